@@ -1,0 +1,11 @@
+"""pathtracer: a NumPy wavefront path tracer whose BSDFs report densities per
+unit projected solid angle and whose lights report densities per unit area."""
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .errors import PathtracerError, SceneError  # noqa: E402
+from .loader import load_scene  # noqa: E402
+from .render import RenderResult, render  # noqa: E402
+
+__all__ = ["load_scene", "render", "RenderResult", "PathtracerError", "SceneError", "__version__"]

@@ -1,0 +1,82 @@
+"""Batched ray casts through Embree: the only module that imports embreex.
+
+Embree starts every ray at t = 0 (embreex sets tnear = 0), so callers offset
+ray origins off the surface they leave (see ``integrator.offset_origin``).
+embreex releases the GIL inside ``run``, so batches cast from several threads
+run in parallel.
+"""
+from __future__ import annotations
+
+import time
+import threading
+
+import numpy as np
+from embreex import rtcore_scene
+from embreex.mesh_construction import TriangleMesh
+
+# Embree reports "no hit" as primID -1; tfar stays at the value passed in.
+NO_HIT = -1
+
+
+class EmbreeTimer:
+    """Wall time spent inside Embree calls, summed over threads (seconds)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.seconds = 0.0
+        self.rays = 0
+
+    def add(self, seconds: float, rays: int) -> None:
+        with self._lock:
+            self.seconds += seconds
+            self.rays += rays
+
+
+class Accelerator:
+    """A BVH over the scene triangles.
+
+    vertices : (n, 3, 3) float32, triangle corners in scene coordinates.
+    """
+
+    def __init__(self, vertices: np.ndarray) -> None:
+        vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+        self._scene = rtcore_scene.EmbreeScene()
+        self._mesh = TriangleMesh(self._scene, vertices)
+        self.timer = EmbreeTimer()
+        # Embree builds the BVH lazily on the first query; build it now so
+        # that the first render pass is not charged for it.
+        probe = np.zeros((1, 3), dtype=np.float32)
+        self._scene.run(probe, probe + np.float32(1.0), query="OCCLUDED")
+
+    def intersect(self, origins: np.ndarray, directions: np.ndarray):
+        """Closest hits.
+
+        origins, directions : (n, 3) float32 (directions need not be unit).
+        Returns (t (n,) float32, prim (n,) int32 with NO_HIT for a miss,
+        u (n,) float32, v (n,) float32): the hit point is
+        v0 + u * (v1 - v0) + v * (v2 - v0).
+        """
+        start = time.perf_counter()
+        out = self._scene.run(
+            np.ascontiguousarray(origins, dtype=np.float32),
+            np.ascontiguousarray(directions, dtype=np.float32),
+            output=1,
+        )
+        self.timer.add(time.perf_counter() - start, len(origins))
+        return out["tfar"], out["primID"], out["u"], out["v"]
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray) -> np.ndarray:
+        """Any-hit visibility test on the open segment (0, t_max).
+
+        Returns (n,) bool, True where something blocks the segment.
+        """
+        start = time.perf_counter()
+        # embreex overwrites the distance array it is given: pass a copy.
+        hit = self._scene.run(
+            np.ascontiguousarray(origins, dtype=np.float32),
+            np.ascontiguousarray(directions, dtype=np.float32),
+            dists=np.array(t_max, dtype=np.float32, copy=True),
+            query="OCCLUDED",
+        )
+        self.timer.add(time.perf_counter() - start, len(origins))
+        return hit != NO_HIT

@@ -1,0 +1,75 @@
+"""Pinhole perspective camera: primary rays for pixel samples.
+
+Pixel (0, 0) is the top-left of the image; a sample at continuous image
+position (x + u, y + v) with (u, v) uniform in the pixel (box filter) maps to
+    dir = forward + ((2 (x+u) / W - 1) tan(fov_y/2) aspect) right
+                  + ((1 - 2 (y+v) / H) tan(fov_y/2)) up
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import PathtracerError
+from .scene import Camera
+
+DEFAULT_FOV = 40.0
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def look_at(position, target, up=(0.0, 1.0, 0.0), fov_y: float = DEFAULT_FOV) -> Camera:
+    position = np.asarray(position, dtype=np.float64)
+    forward = np.asarray(target, dtype=np.float64) - position
+    if not np.linalg.norm(forward) > 0:
+        raise PathtracerError("--look-from and --look-at are the same point")
+    up = np.asarray(up, dtype=np.float64)
+    if not np.linalg.norm(np.cross(forward, up)) > 1e-12 * np.linalg.norm(forward) * np.linalg.norm(up):
+        raise PathtracerError("--up is parallel to the viewing direction (or zero)")
+    return Camera(position=position, forward=forward, up=up, fov_y=float(fov_y), name="look-at")
+
+
+def frame_bbox(bbox_min, bbox_max, fov_y: float = DEFAULT_FOV, aspect: float = 1.0) -> Camera:
+    """A camera on +z looking down -z (the glTF convention) at the box centre,
+    far enough that the box's front face fills the view."""
+    lo, hi = np.asarray(bbox_min, dtype=np.float64), np.asarray(bbox_max, dtype=np.float64)
+    center, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    tan_half = np.tan(np.radians(fov_y) / 2)
+    distance = max(half[1] / tan_half, half[0] / (tan_half * aspect), 1e-30) * 1.05 + half[2]
+    position = center + np.array([0.0, 0.0, distance])
+    return Camera(position=position, forward=np.array([0.0, 0.0, -1.0]), up=np.array([0.0, 1.0, 0.0]),
+                  fov_y=float(fov_y), name="framed")
+
+
+class RayGenerator:
+    """Primary rays of one camera for an image of width x height pixels, in scene coordinates."""
+
+    def __init__(self, camera: Camera, width: int, height: int, center) -> None:
+        if not 0 < camera.fov_y < 180:
+            raise PathtracerError(f"field of view {camera.fov_y} degrees is not in (0, 180)")
+        forward = _unit(np.asarray(camera.forward, dtype=np.float64))
+        right = _unit(np.cross(forward, camera.up))
+        up = np.cross(right, forward)
+        tan_half = np.tan(np.radians(camera.fov_y) / 2)
+        aspect = width / height
+        self.width, self.height = width, height
+        # float64 set-up, float32 per-ray arithmetic
+        self.origin = (np.asarray(camera.position, dtype=np.float64) - center).astype(np.float32)
+        self.forward = forward.astype(np.float32)
+        self.right = (right * tan_half * aspect).astype(np.float32)
+        self.up = (up * tan_half).astype(np.float32)
+
+    def generate(self, pixel: np.ndarray, u: np.ndarray, v: np.ndarray):
+        """pixel : (n,) int64 flat index y * W + x; u, v : (n,) float32 in [0, 1).
+
+        Returns origins (n, 3) float32 and unit directions (n, 3) float32.
+        """
+        px = (pixel % self.width).astype(np.float32) + u
+        py = (pixel // self.width).astype(np.float32) + v
+        sx = np.float32(2.0 / self.width) * px - np.float32(1.0)
+        sy = np.float32(1.0) - np.float32(2.0 / self.height) * py
+        d = self.forward[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        origins = np.broadcast_to(self.origin, d.shape)
+        return origins, d.astype(np.float32, copy=False)

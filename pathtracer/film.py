@@ -1,0 +1,42 @@
+"""Pixel accumulation in float64.
+
+Sample values are float32 radiance; sums are float64 so that 10^7 samples in
+one pixel keep their precision (a float32 sum stops growing once it is 2^24
+times a sample). Samples are box-filtered: the pixel value is the mean.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class Film:
+    """sum, sum_sq : (H*W, 3) float64; samples : int, per pixel (every pixel gets the same)."""
+
+    def __init__(self, width: int, height: int) -> None:
+        self.width, self.height = width, height
+        n = width * height
+        self.sum = np.zeros((n, 3), dtype=np.float64)
+        self.sum_sq = np.zeros((n, 3), dtype=np.float64)
+        self.samples = 0
+
+    def add(self, pixel: np.ndarray, value: np.ndarray) -> None:
+        """Add samples: pixel (k,) int64 flat indices, value (k, 3) float32."""
+        n = self.width * self.height
+        v = value.astype(np.float64)
+        for c in range(3):
+            self.sum[:, c] += np.bincount(pixel, weights=v[:, c], minlength=n)
+            self.sum_sq[:, c] += np.bincount(pixel, weights=v[:, c] * v[:, c], minlength=n)
+
+    def image(self) -> np.ndarray:
+        """(H, W, 3) float32 mean radiance."""
+        mean = self.sum / max(self.samples, 1)
+        return mean.reshape(self.height, self.width, 3).astype(np.float32)
+
+    def variance_of_mean(self) -> np.ndarray:
+        """(H, W, 3) float32 unbiased estimate of the variance of each pixel mean."""
+        k = self.samples
+        if k < 2:
+            return np.full((self.height, self.width, 3), np.inf, dtype=np.float32)
+        mean = self.sum / k
+        var = np.maximum(self.sum_sq / k - mean * mean, 0.0) * (k / (k - 1))
+        return (var / k).reshape(self.height, self.width, 3).astype(np.float32)

@@ -1,0 +1,205 @@
+"""glTF 2.0 (.gltf / .glb) reader: the only module that imports trimesh.
+
+trimesh decodes buffers and accessors (data URIs, external .bin files,
+compressed geometry extensions); everything whose precision or meaning
+matters is read from the file's JSON here, because trimesh drops it or gets it
+wrong:
+- materials: trimesh keeps baseColorFactor as 8-bit colour and drops
+  KHR_materials_emissive_strength;
+- cameras: trimesh derives the horizontal field of view incorrectly, and keeps
+  only one camera; here every perspective camera node is kept, with its
+  vertical field of view ``yfov`` and its ``aspectRatio``;
+- node transforms (matrix or TRS) are composed here, and a mirroring transform
+  (negative determinant) reverses the winding, as the specification requires.
+"""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import warnings
+
+import numpy as np
+
+from .errors import SceneError
+from .scene import Camera, KIND_DIFFUSE, Materials, build_scene, default_material_row
+
+_GL_TRIANGLES, _GL_STRIP = 4, 5
+# Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
+_TRIMESH_MODES = (0, 1, _GL_TRIANGLES, _GL_STRIP)
+
+
+def read_header(path: str) -> dict:
+    """The JSON of a .gltf file or of a .glb's first chunk."""
+    with open(path, "rb") as handle:
+        data = handle.read()
+    if data[:4] == b"glTF":
+        if len(data) < 20:
+            raise SceneError(f"{path}: truncated GLB file")
+        length, chunk_type = struct.unpack_from("<I4s", data, 12)
+        if chunk_type != b"JSON":
+            raise SceneError(f"{path}: GLB file without a JSON chunk")
+        text = data[20:20 + length]
+    else:
+        text = data
+    try:
+        return json.loads(text.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SceneError(f"{path}: not a valid glTF file ({exc})") from None
+
+
+def _node_matrix(node: dict) -> np.ndarray:
+    """Local 4x4 transform of a node (float64): its matrix, or T * R * S."""
+    if "matrix" in node:
+        return np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T  # column-major
+    t = np.array(node.get("translation", (0, 0, 0)), dtype=np.float64)
+    x, y, z, w = np.array(node.get("rotation", (0, 0, 0, 1)), dtype=np.float64)
+    s = np.array(node.get("scale", (1, 1, 1)), dtype=np.float64)
+    rotation = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation * s[None, :]
+    matrix[:3, 3] = t
+    return matrix
+
+
+def _material_rows(header: dict) -> list:
+    """Diffuse albedo and emitted radiance of every glTF material, exact floats."""
+    rows = []
+    ignored = set()
+    for index, material in enumerate(header.get("materials", [])):
+        pbr = material.get("pbrMetallicRoughness", {})
+        base = pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0))
+        emissive = np.array(material.get("emissiveFactor", (0.0, 0.0, 0.0)), dtype=np.float64)
+        extensions = material.get("extensions", {})
+        strength = extensions.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
+        for key in ("baseColorTexture", "metallicRoughnessTexture"):
+            if key in pbr:
+                ignored.add(key)
+        for key in ("emissiveTexture", "normalTexture", "occlusionTexture"):
+            if key in material:
+                ignored.add(key)
+        for key in extensions:
+            if key != "KHR_materials_emissive_strength":
+                ignored.add(key)
+        rows.append({
+            "name": material.get("name", f"material{index}"),
+            "kind": KIND_DIFFUSE,
+            "albedo": tuple(float(c) for c in base[:3]),
+            "emission": tuple(float(c) for c in emissive * float(strength)),
+        })
+    if ignored:
+        warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
+    return rows
+
+
+def _decode_geometry(path: str):
+    """trimesh's decoded geometry: {name: {'vertices', 'faces', ...}} in file order."""
+    from trimesh.exchange.gltf import load_glb, load_gltf
+    from trimesh.resolvers import FilePathResolver
+
+    resolver = FilePathResolver(os.path.abspath(path))
+    with open(path, "rb") as handle:
+        loader = load_glb if handle.read(4) == b"glTF" else load_gltf
+        handle.seek(0)
+        try:
+            kwargs = loader(handle, resolver=resolver, skip_materials=True)
+        except Exception as exc:  # trimesh raises many kinds for broken files
+            raise SceneError(f"{path}: cannot decode glTF geometry ({type(exc).__name__}: {exc})") from None
+    return kwargs.get("geometry", {})
+
+
+def load_gltf(path: str):
+    """A glTF 2.0 file as a Scene with its perspective cameras."""
+    header = read_header(path)
+    version = str(header.get("asset", {}).get("version", ""))
+    if not version.startswith("2"):
+        raise SceneError(f"{path}: glTF version {version or 'unknown'} is not supported (2.0 only)")
+    geometry = _decode_geometry(path)
+
+    # trimesh creates one geometry per primitive, meshes and primitives in file
+    # order, skipping modes it does not read: pair them with the JSON here.
+    names = iter(geometry.keys())
+    primitives: dict = {}  # mesh index -> [(geometry dict, material index or None)]
+    for mesh_index, mesh in enumerate(header.get("meshes", [])):
+        for primitive in mesh.get("primitives", []):
+            mode = primitive.get("mode", _GL_TRIANGLES)
+            if mode not in _TRIMESH_MODES:
+                continue
+            name = next(names, None)
+            if name is None:
+                raise SceneError(f"{path}: glTF primitives and decoded geometry do not match")
+            if mode in (_GL_TRIANGLES, _GL_STRIP):
+                primitives.setdefault(mesh_index, []).append((geometry[name], primitive.get("material")))
+
+    rows = _material_rows(header)
+    default_slot = None
+    corners, face_material, cameras = [], [], []
+    nodes = header.get("nodes", [])
+    scenes = header.get("scenes", [])
+    if scenes:
+        roots = scenes[header.get("scene", 0)].get("nodes", [])
+    else:  # no scene: every node that is nobody's child is a root
+        children = {c for node in nodes for c in node.get("children", [])}
+        roots = [i for i in range(len(nodes)) if i not in children]
+
+    stack = [(index, np.eye(4)) for index in roots]
+    visited = 0
+    while stack:
+        index, parent = stack.pop()
+        visited += 1
+        if visited > 10 * len(nodes) + 10:
+            raise SceneError(f"{path}: the node hierarchy has a cycle")
+        node = nodes[index]
+        world = parent @ _node_matrix(node)
+        for child in node.get("children", []):
+            stack.append((child, world))
+        for geom, material_index in primitives.get(node.get("mesh", -1), []):
+            vertices = np.asarray(geom["vertices"], dtype=np.float64)
+            faces = np.asarray(geom["faces"], dtype=np.int64).reshape(-1, 3)
+            if len(faces) == 0:
+                continue
+            placed = vertices @ world[:3, :3].T + world[:3, 3]
+            if np.linalg.det(world[:3, :3]) < 0:
+                faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
+            corners.append(placed[faces])
+            if material_index is None or not 0 <= material_index < len(rows):
+                if default_slot is None:
+                    default_slot = len(rows)
+                    rows.append(default_material_row("default"))
+                material_index = default_slot
+            face_material.append(np.full(len(faces), material_index, dtype=np.int32))
+        if "camera" in node:
+            camera = _camera(header, node["camera"], world, path)
+            if camera is not None:
+                cameras.append(camera)
+
+    if not corners:
+        raise SceneError(f"{path}: the glTF scene has no triangles")
+    return build_scene(np.concatenate(corners), np.concatenate(face_material),
+                       Materials.from_rows(rows), cameras, source=path)
+
+
+def _camera(header: dict, index: int, world: np.ndarray, path: str):
+    """A perspective camera node; glTF cameras look down their local -z with +y up."""
+    cameras = header.get("cameras", [])
+    if not 0 <= index < len(cameras):
+        raise SceneError(f"{path}: a node refers to camera {index}, which does not exist")
+    camera = cameras[index]
+    if camera.get("type") != "perspective":
+        warnings.warn(f"{path}: {camera.get('type')} camera {index} skipped (only perspective "
+                      "cameras are supported)", stacklevel=3)
+        return None
+    perspective = camera.get("perspective", {})
+    aspect = perspective.get("aspectRatio")
+    return Camera(
+        position=world[:3, 3].copy(),
+        forward=-world[:3, 2],
+        up=world[:3, 1].copy(),
+        fov_y=float(np.degrees(perspective["yfov"])),
+        aspect=float(aspect) if aspect else None,
+        name=camera.get("name", f"camera{index}"),
+    )

@@ -1,0 +1,204 @@
+"""Wavefront path tracer: a batch of paths advances one bounce at a time.
+
+Stages per bounce, in order: intersect; escaped paths pick up the background;
+emission of hit emitters (MIS-weighted against next-event estimation); stop at
+the maximum depth; next-event estimation with shadow rays; BSDF sampling per
+material kind; Russian roulette; compaction of the paths still alive.
+
+All per-path state is struct-of-arrays with the lane first:
+    lane          (m,) int64    which row of the batch result the path adds to
+    origin, dir   (m, 3) float32 the ray to trace next (dir unit length)
+    beta          (m, 3) float32 path throughput: product of estimator weights
+    prev_density  (m,) float32  density of the last BSDF sample, in the convention
+    prev_cos      (m,) float32  cos theta of that sample at its vertex (for p_area -> p_proj)
+    prev_specular (m,) bool     True for the camera ray (emission seen with weight 1)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .accel import Accelerator
+from .bsdf import LOBES
+from .lights import EmitterTable
+from .measures import Convention, estimator_weight, light_density, power_heuristic
+from .sampling import dot, orthonormal_basis
+
+# Ray origins move off the surface by EPS_ABS * scene extent + EPS_REL * max|p|.
+# EPS_REL = 2^-19 is 16 float32 ulps of the largest coordinate: more than the
+# error of p = v0 + u e1 + v e2 and of Embree's hit test; EPS_ABS covers points
+# near the origin, where ulps vanish but the triangle's own error does not.
+EPS_REL = np.float32(2.0 ** -19)
+EPS_ABS = 1e-6
+
+F32_0 = np.float32(0.0)
+F32_1 = np.float32(1.0)
+RR_MAX = np.float32(0.95)
+
+
+@dataclass
+class TraceSettings:
+    """max_depth: Mitsuba 3 semantics (1 = emitters seen directly, 2 = direct lighting,
+    -1 = unlimited, with Russian roulette); rr_depth: first depth with roulette."""
+
+    max_depth: int = 8
+    convention: Convention = Convention.PROJECTED
+    background: tuple = (0.0, 0.0, 0.0)
+    rr_depth: int = 5
+
+
+class PathIntegrator:
+    def __init__(self, scene, settings: TraceSettings, accel: Accelerator | None = None) -> None:
+        self.scene = scene
+        self.settings = settings
+        self.accel = accel if accel is not None else Accelerator(scene.corners())
+        self.emitters = EmitterTable(scene)
+        self.kinds = scene.kinds_present()
+        self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
+        self.background = np.asarray(settings.background, dtype=np.float32)
+        self.has_background = bool(np.any(self.background > 0))
+
+    # ------------------------------------------------------------------ helpers
+    def _offset(self, p: np.ndarray) -> np.ndarray:
+        """(m,) float32 distance to move origins at p off their surface."""
+        return self.eps_abs + EPS_REL * np.max(np.abs(p), axis=1)
+
+    def _by_kind(self, kind_of_lane: np.ndarray):
+        """Yield (lobe, lane indices) for each material kind present; all lanes if one kind."""
+        if len(self.kinds) == 1:
+            yield LOBES[self.kinds[0]], slice(None)
+            return
+        for kind in self.kinds:
+            idx = np.flatnonzero(kind_of_lane == kind)
+            if len(idx):
+                yield LOBES[kind], idx
+
+    # --------------------------------------------------------------------- trace
+    def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Radiance along each primary ray: (n, 3) float32.
+
+        origin, direction : (n, 3) float32 in scene coordinates, unit directions.
+        """
+        scene, emitters, conv = self.scene, self.emitters, self.settings.convention
+        max_depth, rr_depth = self.settings.max_depth, self.settings.rr_depth
+        materials = scene.materials
+        n = len(direction)
+        result = np.zeros((n, 3), dtype=np.float32)
+
+        lane = np.arange(n)
+        origin = np.ascontiguousarray(origin, dtype=np.float32)
+        direction = np.ascontiguousarray(direction, dtype=np.float32)
+        beta = np.ones((n, 3), dtype=np.float32)
+        prev_density = np.zeros(n, dtype=np.float32)
+        prev_cos = np.ones(n, dtype=np.float32)
+        prev_specular = np.ones(n, dtype=bool)
+
+        depth = 1
+        while len(lane):
+            # ---- intersect ------------------------------------------------------
+            t, prim, bu, bv = self.accel.intersect(origin, direction)
+            hit = prim >= 0
+
+            # ---- escaped paths: constant environment ------------------------------
+            if self.has_background and not hit.all():
+                miss = ~hit
+                result[lane[miss]] += beta[miss] * self.background
+
+            if not hit.all():
+                lane, direction, beta, t, prim, bu, bv = (a[hit] for a in (lane, direction, beta, t, prim, bu, bv))
+                prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]
+            if not len(lane):
+                break
+
+            ng = scene.normal[prim]
+            p = scene.v0[prim] + bu[:, None] * scene.e1[prim] + bv[:, None] * scene.e2[prim]
+            cos_o = -dot(direction, ng)  # > 0 when the ray hits the front face
+            mat = scene.material[prim]
+
+            # ---- emitters hit by the ray (front face only) -----------------------
+            if emitters.count:
+                pdf_area = emitters.pdf_area_of_triangle[prim]
+                e = np.flatnonzero((pdf_area > 0) & (cos_o > 0))
+                if len(e):
+                    weight = np.ones(len(e), dtype=np.float32)
+                    ns = ~prev_specular[e]
+                    if ns.any():
+                        en = e[ns]
+                        density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
+                        weight[ns] = power_heuristic(prev_density[en], density_light, conv)
+                    result[lane[e]] += beta[e] * materials.emission[mat[e]] * weight[:, None]
+
+            if 0 <= max_depth <= depth:
+                break
+
+            # shading frame: geometric normal turned towards the incoming side (two-sided)
+            normal = ng * np.where(cos_o >= 0, F32_1, -F32_1)[:, None]
+            kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
+            albedo = materials.albedo[mat]
+            eps = self._offset(p)
+            m = len(lane)
+
+            # ---- next-event estimation ---------------------------------------
+            if emitters.count:
+                u = rng.random((3, m), dtype=np.float32)
+                lprim, y, ny, pdf_area_y = emitters.sample(u[0], u[1], u[2])
+                to_light = y - p
+                dist2 = dot(to_light, to_light)
+                dist = np.sqrt(dist2)
+                wi = to_light / np.where(dist > 0, dist, F32_1)[:, None]
+                cos_x = dot(wi, normal)
+                cos_y = -dot(wi, ny)
+                ok = np.flatnonzero((cos_x > 0) & (cos_y > 0) & (dist2 > 0))
+                if len(ok):
+                    contrib = np.zeros((len(ok), 3), dtype=np.float32)
+                    density_light = light_density(pdf_area_y[ok], dist2[ok], cos_x[ok], cos_y[ok], conv)
+                    sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
+                    for lobe, idx in self._by_kind(sub_kind):
+                        cx = cos_x[ok][idx]
+                        f = lobe.eval(albedo[ok][idx], cx)
+                        w = power_heuristic(density_light[idx], lobe.density(cx, conv), conv)
+                        contrib[idx] = estimator_weight(f, cx, density_light[idx], conv) * w[:, None]
+                    contrib *= beta[ok] * materials.emission[scene.material[lprim[ok]]]
+                    live = np.any(contrib > 0, axis=1)
+                    ok, contrib = ok[live], contrib[live]
+                    if len(ok):
+                        # shadow ray between points pushed off both surfaces, towards each other
+                        start = p[ok] + (eps[ok])[:, None] * normal[ok]
+                        end = y[ok] + self._offset(y[ok])[:, None] * ny[ok]
+                        seg = end - start
+                        length = np.sqrt(dot(seg, seg))
+                        blocked = self.accel.occluded(start, seg / length[:, None], length)
+                        free = ~blocked
+                        result[lane[ok[free]]] += contrib[free]
+
+            # ---- BSDF sampling, per material kind -------------------------------
+            u = rng.random((3, m), dtype=np.float32)
+            wi_local = np.empty((m, 3), dtype=np.float32)
+            weight = np.empty((m, 3), dtype=np.float32)
+            density = np.empty(m, dtype=np.float32)
+            for lobe, idx in self._by_kind(kind_of_lane):
+                wi_local[idx], weight[idx], density[idx] = lobe.sample(albedo[idx], u[0][idx], u[1][idx], conv)
+            tangent, bitangent = orthonormal_basis(normal)
+            direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
+                         + wi_local[:, 2:3] * normal)
+            direction /= np.sqrt(dot(direction, direction))[:, None]
+            beta = beta * weight
+            prev_density, prev_cos = density, wi_local[:, 2]
+            prev_specular = np.zeros(m, dtype=bool)
+            origin = p + eps[:, None] * normal
+            depth += 1
+
+            # ---- Russian roulette (unbiased: survivors are divided by q) ------------
+            beta_max = np.max(beta, axis=1)
+            alive = beta_max > 0
+            if depth > rr_depth:
+                q = np.minimum(beta_max, RR_MAX)
+                alive &= u[2] < q
+                beta = beta / np.where(alive, q, F32_1)[:, None]
+
+            # ---- compaction ------------------------------------------------------
+            if not alive.all():
+                lane, origin, direction, beta = lane[alive], origin[alive], direction[alive], beta[alive]
+                prev_density, prev_cos, prev_specular = prev_density[alive], prev_cos[alive], prev_specular[alive]
+        return result

@@ -1,0 +1,58 @@
+"""Emitter sampling: pick an emissive triangle by power, then a uniform point on it.
+
+Densities are per unit area (``pdf_area``); the integrator converts them to its
+convention with measures.light_density. Emission is one-sided: a triangle emits
+from its counter-clockwise front face only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import SceneError
+from .sampling import square_to_uniform_triangle
+
+
+class EmitterTable:
+    """Discrete distribution over emissive triangles, proportional to area * mean(Le).
+
+    index : (k,) int64, emissive triangle ids; cdf : (k,) float64
+    pdf_area_of_triangle : (n,) float32, for every triangle the density per unit
+        area with which NEE picks a point on it (0 for non-emitters); it is what
+        MIS needs when a BSDF-sampled ray hits an emitter.
+    total_power : (3,) float64, pi * sum(area * Le) (one-sided Lambertian emitters)
+    """
+
+    def __init__(self, scene) -> None:
+        self.index = scene.emissive_triangles()
+        self.count = len(self.index)
+        self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
+        self.total_power = np.zeros(3)
+        if self.count == 0:
+            self.cdf = np.zeros(0)
+            return
+        le = scene.materials.emission[scene.material[self.index]].astype(np.float64)
+        area = scene.area[self.index].astype(np.float64)
+        weight = area * le.mean(axis=1)
+        total = weight.sum()
+        if not total > 0:
+            raise SceneError(f"{scene.source}: the emitters have zero area")
+        self.total_power = np.pi * (area[:, None] * le).sum(axis=0)
+        self.cdf = np.cumsum(weight) / total
+        self.cdf[-1] = 1.0
+        # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
+        self.pdf_area_of_triangle[self.index] = (le.mean(axis=1) / total).astype(np.float32)
+        self._scene = scene
+
+    def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
+        """Points on emitters.
+
+        Returns (prim (n,) int64, point (n, 3) float32, normal (n, 3) float32,
+        pdf_area (n,) float32).
+        """
+        scene = self._scene
+        slot = np.searchsorted(self.cdf, u_select, side="right")
+        np.minimum(slot, self.count - 1, out=slot)
+        prim = self.index[slot]
+        b1, b2 = square_to_uniform_triangle(u1, u2)
+        point = scene.v0[prim] + b1[:, None] * scene.e1[prim] + b2[:, None] * scene.e2[prim]
+        return prim, point, scene.normal[prim], self.pdf_area_of_triangle[prim]

@@ -1,0 +1,91 @@
+"""Pdf conventions and the one place where densities change measure.
+
+A density of a direction w leaving x towards a point y on a surface can be
+stated per unit area at y, per unit solid angle at x, or per unit projected
+solid angle at x:
+
+    p_sa   = p_area * d^2 / |cos theta_y|
+    p_proj = p_sa / |cos theta_x| = p_area * d^2 / (|cos theta_x| |cos theta_y|)
+
+The integrator runs in one *convention*, the measure every sampling routine
+reports its density in (and the reciprocal convention reports 1 / p_proj):
+
+    SOLID_ANGLE  weight = f |cos theta_x| / p_sa     (the textbook estimator)
+    PROJECTED    weight = f / p_proj                 (no cosine on a BSDF bounce)
+    RECIPROCAL   weight = f * inv_p_proj             (no division)
+
+Whatever the convention, MIS compares two densities of the same direction in
+the same measure, so the power heuristic is convention-independent up to the
+reciprocal, where w_a = p_a^2/(p_a^2 + p_b^2) = q_b^2/(q_a^2 + q_b^2), q = 1/p.
+"""
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+F0 = np.float32(0.0)
+
+
+class Convention(enum.Enum):
+    SOLID_ANGLE = "solid-angle"
+    PROJECTED = "projected"
+    RECIPROCAL = "reciprocal"
+
+    @staticmethod
+    def parse(name) -> "Convention":
+        if isinstance(name, Convention):
+            return name
+        return Convention(str(name).lower().replace("_", "-"))
+
+
+def _safe_div(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """num / den, 0 where den is 0 (a density of 0 means the sample cannot occur)."""
+    out = np.zeros(np.broadcast(num, den).shape, dtype=np.float32)
+    np.divide(num, den, out=out, where=den != 0)
+    return out
+
+
+def light_density(pdf_area: np.ndarray, dist2: np.ndarray, cos_x: np.ndarray,
+                  cos_y: np.ndarray, convention: Convention) -> np.ndarray:
+    """A per-area density of a point y, in the convention's measure at x.
+
+    pdf_area, dist2, cos_x, cos_y : (n,) float32; cos_x at the shading point,
+    cos_y at the sampled point (absolute values are taken here).
+    """
+    ax, ay = np.abs(cos_x), np.abs(cos_y)
+    if convention is Convention.SOLID_ANGLE:
+        return _safe_div(pdf_area * dist2, ay)           # p_sa = p_A d^2 / |cos y|
+    if convention is Convention.PROJECTED:
+        return _safe_div(pdf_area * dist2, ax * ay)      # p_proj = p_A d^2 / (|cos x||cos y|)
+    return _safe_div(ax * ay, pdf_area * dist2)          # 1/p_proj = |cos x||cos y| / (p_A d^2)
+
+
+def estimator_weight(f: np.ndarray, cos_x: np.ndarray, density: np.ndarray,
+                     convention: Convention) -> np.ndarray:
+    """Monte Carlo weight of a sampled direction: f |cos|/p_sa, f/p_proj or f * (1/p_proj).
+
+    f : (n, 3) float32 BSDF value (no cosine); cos_x, density : (n,) float32.
+    Zero where the density is zero.
+    """
+    if convention is Convention.SOLID_ANGLE:
+        return f * _safe_div(np.abs(cos_x), density)[:, None]
+    if convention is Convention.PROJECTED:
+        return _safe_div_rows(f, density)
+    return f * density[:, None]
+
+
+def _safe_div_rows(f: np.ndarray, density: np.ndarray) -> np.ndarray:
+    """f / density per row, 0 where density is 0."""
+    out = np.zeros_like(f)
+    np.divide(f, density[:, None], out=out, where=density[:, None] != 0)
+    return out
+
+
+def power_heuristic(density_a: np.ndarray, density_b: np.ndarray, convention: Convention) -> np.ndarray:
+    """MIS weight of strategy a against b (beta = 2), both densities in the convention."""
+    if convention is Convention.RECIPROCAL:
+        num, other = density_b * density_b, density_a * density_a  # q_b^2 / (q_a^2 + q_b^2)
+    else:
+        num, other = density_a * density_a, density_b * density_b
+    return _safe_div(num, num + other)

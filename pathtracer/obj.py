@@ -1,0 +1,187 @@
+"""Wavefront OBJ + MTL reader, tolerant of files as they are found in the wild.
+
+trimesh's OBJ loader (checked with trimesh 5.2) raises on a ``#`` comment after
+values or on tabs inside a ``v`` line, keeps ``Kd`` only as 8-bit colour and
+loses material names when the ``.mtl`` is missing, so OBJ text is tokenised
+here: any whitespace between tokens, trailing comments, ``\\`` line
+continuations, negative indices resolved against the vertex count at that
+line, polygons fan-triangulated, ``usemtl`` switching anywhere. MTL values are
+kept as the exact floats of the file.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+from .errors import SceneError
+from .scene import KIND_DIFFUSE, Materials, build_scene, default_material_row
+
+# MTL keywords that the renderer reads; every other keyword is reported once.
+MTL_USED = {"newmtl", "Kd", "Ke"}
+
+
+def _logical_lines(text: str):
+    """Yield (line_number, tokens) with comments stripped and continuations joined."""
+    pending, start = "", 0
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0]
+        if not pending:
+            start = number
+        if line.rstrip().endswith("\\"):
+            pending += line.rstrip()[:-1] + " "
+            continue
+        tokens = (pending + line).split()
+        pending = ""
+        if tokens:
+            yield start, tokens
+    if pending.split():
+        yield start, pending.split()
+
+
+def _floats(values: list, path: str, number: int, count: int) -> list:
+    try:
+        out = [float(x) for x in values[:count]]
+    except ValueError:
+        raise SceneError(f"{path}:{number}: expected numbers, got {' '.join(values)!r}") from None
+    return out
+
+
+def parse_mtl(path: str) -> dict:
+    """Materials of an MTL file: {name: row} with exact float Kd / Ke."""
+    with open(path, "r", encoding="utf-8", errors="replace") as handle:
+        text = handle.read()
+    rows: dict = {}
+    current = None
+    ignored = set()
+    for number, tokens in _logical_lines(text):
+        key, values = tokens[0], tokens[1:]
+        if key == "newmtl":
+            name = " ".join(values)
+            current = default_material_row(name)
+            current["emission"] = (0.0, 0.0, 0.0)
+            rows[name] = current
+            continue
+        if current is None:
+            continue
+        if key in ("Kd", "Ke"):
+            if values and values[0] in ("spectral", "xyz"):
+                ignored.add(f"{key} {values[0]}")
+                continue
+            rgb = _floats(values, path, number, 3)
+            if len(rgb) == 1:
+                rgb = rgb * 3
+            if len(rgb) != 3:
+                raise SceneError(f"{path}:{number}: {key} needs 1 or 3 numbers")
+            if key == "Kd":
+                if min(rgb) < 0 or max(rgb) > 1:
+                    warnings.warn(f"{path}:{number}: Kd {rgb} clamped to [0, 1]", stacklevel=2)
+                    rgb = [min(max(c, 0.0), 1.0) for c in rgb]
+                current["albedo"] = tuple(rgb)
+            else:
+                if min(rgb) < 0:
+                    raise SceneError(f"{path}:{number}: Ke must not be negative")
+                current["emission"] = tuple(rgb)
+        elif key not in MTL_USED:
+            ignored.add(key)
+    if ignored:
+        warnings.warn(f"{path}: ignored MTL field(s): {', '.join(sorted(ignored))}", stacklevel=2)
+    for row in rows.values():
+        row["kind"] = KIND_DIFFUSE
+    return rows
+
+
+def _find_mtl(obj_dir: str, values: list) -> list:
+    """mtllib may name several files, or one file whose name has spaces."""
+    joined = " ".join(values)
+    if os.path.isfile(os.path.join(obj_dir, joined)):
+        return [joined]
+    return values
+
+
+def parse_obj(path: str):
+    """Read an OBJ file.
+
+    Returns (corners (n, 3, 3) float64, face_material (n,) int32, material rows list).
+    """
+    with open(path, "r", encoding="utf-8", errors="replace") as handle:
+        text = handle.read()
+    obj_dir = os.path.dirname(os.path.abspath(path))
+
+    positions: list = []
+    faces: list = []          # flat list of vertex indices, 3 per triangle
+    face_material: list = []  # one material slot per triangle
+    slot_of_name: dict = {}   # usemtl name -> slot
+    library: dict = {}
+    mtl_files: list = []
+    current_slot = -1          # -1: no usemtl seen yet
+
+    for number, tokens in _logical_lines(text):
+        key = tokens[0]
+        if key == "v":
+            xyz = _floats(tokens[1:], path, number, 3)
+            if len(xyz) < 3:
+                raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
+            positions.append(xyz)
+        elif key == "f":
+            count = len(positions)
+            ids = []
+            for token in tokens[1:]:
+                head = token.split("/", 1)[0]
+                try:
+                    index = int(head)
+                except ValueError:
+                    raise SceneError(f"{path}:{number}: bad face index {token!r}") from None
+                # OBJ indices are 1-based; negative ones count back from the latest vertex.
+                resolved = count + index if index < 0 else index - 1
+                if index == 0 or not 0 <= resolved < count:
+                    raise SceneError(f"{path}:{number}: face index {index} refers to no vertex "
+                                     f"({count} defined so far)")
+                ids.append(resolved)
+            if len(ids) < 3:
+                continue
+            for k in range(1, len(ids) - 1):
+                faces.extend((ids[0], ids[k], ids[k + 1]))
+                face_material.append(current_slot)
+        elif key == "usemtl":
+            name = " ".join(tokens[1:])
+            current_slot = slot_of_name.setdefault(name, len(slot_of_name))
+        elif key == "mtllib":
+            for name in _find_mtl(obj_dir, tokens[1:]):
+                mtl_path = os.path.join(obj_dir, name)
+                mtl_files.append(mtl_path)
+                if os.path.isfile(mtl_path):
+                    library.update(parse_mtl(mtl_path))
+                else:
+                    warnings.warn(f"{path}: material library {name!r} not found; "
+                                  "using grey diffuse", stacklevel=2)
+
+    if not faces:
+        raise SceneError(f"{path}: the OBJ file has no faces")
+
+    rows = []
+    missing = []
+    for name, slot in sorted(slot_of_name.items(), key=lambda item: item[1]):
+        if name in library:
+            rows.append(dict(library[name]))
+        else:
+            rows.append(default_material_row(name))
+            missing.append(name)
+    if missing and mtl_files and any(os.path.isfile(p) for p in mtl_files):
+        warnings.warn(f"{path}: material(s) {', '.join(missing)} not defined; using grey diffuse",
+                      stacklevel=2)
+    face_material = np.array(face_material, dtype=np.int32)
+    if np.any(face_material < 0):
+        face_material[face_material < 0] = len(rows)
+        rows.append(default_material_row("default"))
+        warnings.warn(f"{path}: faces without a usemtl material use grey diffuse", stacklevel=2)
+
+    corners = np.asarray(positions, dtype=np.float64)[np.asarray(faces, dtype=np.int64)].reshape(-1, 3, 3)
+    return corners, face_material, rows
+
+
+def load_obj(path: str):
+    """An OBJ file as a Scene (OBJ has no cameras)."""
+    corners, face_material, rows = parse_obj(path)
+    return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path)

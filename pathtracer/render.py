@@ -1,0 +1,122 @@
+"""Render orchestration: passes over the image, batches of paths, threads.
+
+A pass adds ``spp_per_pass`` samples to every pixel. Its lanes (pixel-major)
+are cut into fixed batches; batch b of pass k draws all of its random numbers
+from the stream (seed, k, b), and batches are accumulated in order, so the
+image is bit-identical for a seed whatever the number of threads.
+"""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import RayGenerator, frame_bbox
+from .errors import PathtracerError
+from .film import Film
+from .integrator import PathIntegrator, TraceSettings
+from .measures import Convention
+
+DEFAULT_BATCH = 1 << 16  # paths per batch: large enough to amortise Python, bounded memory
+
+
+@dataclass
+class RenderResult:
+    """image : (H, W, 3) float32; variance : (H, W, 3) float32 of the pixel means."""
+
+    image: np.ndarray
+    variance: np.ndarray
+    spp: int
+    seconds: float
+    embree_seconds: float
+    rays: int
+    interrupted: bool = False
+    settings: dict = field(default_factory=dict)
+
+
+def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
+    """The camera to render with: an explicit one, the scene's N-th, the first, or a framing."""
+    if camera is not None:
+        return camera
+    if camera_index is not None:
+        if not 0 <= camera_index < len(scene.cameras):
+            raise PathtracerError(f"camera {camera_index} does not exist: the scene has "
+                                  f"{len(scene.cameras)} camera(s)")
+        return scene.cameras[camera_index]
+    if scene.cameras:
+        return scene.cameras[0]
+    return frame_bbox(scene.bbox_min, scene.bbox_max, aspect=aspect)
+
+
+def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int = 0,
+           max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
+           camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
+           progress=None, should_stop=None, rr_depth: int = 5) -> RenderResult:
+    """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
+
+    progress(done_spp, total_spp) is called after each pass; should_stop() is
+    polled between passes (an interrupted render keeps the samples it has).
+    """
+    if width <= 0 or height <= 0:
+        raise PathtracerError(f"image size {width}x{height} must be positive")
+    if spp <= 0:
+        raise PathtracerError(f"--spp must be at least 1 (got {spp})")
+    if max_depth == 0 or max_depth < -1:
+        raise PathtracerError(f"--max-depth must be -1 or at least 1 (got {max_depth})")
+    background = tuple(float(c) for c in background)
+    if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
+        raise PathtracerError("--background must be three finite non-negative numbers")
+    convention = Convention.parse(pdf_convention)
+    threads = max(1, int(threads or os.cpu_count() or 1))
+
+    cam = choose_camera(scene, camera_index, camera, aspect=width / height)
+    rays = RayGenerator(cam, width, height, scene.center)
+    integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention,
+                                                     background=background, rr_depth=rr_depth))
+    film = Film(width, height)
+
+    n_pixels = width * height
+    spp_per_pass = int(max(1, min(spp, batch_size // n_pixels)))
+
+    def batches(count: int):
+        """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major)."""
+        lanes = n_pixels * count
+        k = -(-lanes // batch_size)
+        return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
+
+    def run_batch(pass_index: int, batch_index: int, count: int, lo: int, hi: int):
+        rng = np.random.default_rng([seed, pass_index, batch_index])
+        pixel = np.arange(lo, hi, dtype=np.int64) // count
+        jitter = rng.random((2, hi - lo), dtype=np.float32)
+        origin, direction = rays.generate(pixel, jitter[0], jitter[1])
+        return pixel, integrator.trace(origin, direction, rng)
+
+    start = time.perf_counter()
+    interrupted = False
+    pass_index = 0
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        while film.samples < spp:
+            if should_stop is not None and should_stop():
+                interrupted = True
+                break
+            count = min(spp_per_pass, spp - film.samples)
+            jobs = [pool.submit(run_batch, pass_index, b, count, lo, hi)
+                    for b, (lo, hi) in enumerate(batches(count))]
+            for job in jobs:  # accumulate in batch order: deterministic sums
+                film.add(*job.result())
+            film.samples += count
+            pass_index += 1
+            if progress is not None:
+                progress(film.samples, spp)
+    seconds = time.perf_counter() - start
+    return RenderResult(
+        image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,
+        embree_seconds=integrator.accel.timer.seconds, rays=integrator.accel.timer.rays,
+        interrupted=interrupted,
+        settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
+                  "pdf_convention": convention.value, "width": width, "height": height,
+                  "background": background, "camera": cam.name},
+    )

@@ -1,0 +1,63 @@
+"""Warps from the unit square, each with the density of what it produces.
+
+Every warp states the measure of its density in the name: ``_pdf_proj`` per
+unit projected solid angle, ``_pdf_sa`` per unit solid angle, ``_pdf_area``
+per unit area. All arrays are float32 with the lane as the first axis.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+PI = np.float32(np.pi)
+INV_PI = np.float32(1.0 / np.pi)
+TWO_PI = np.float32(2.0 * np.pi)
+
+
+def square_to_cosine_hemisphere(u1: np.ndarray, u2: np.ndarray):
+    """Cosine-weighted directions about +z (Malley: disk point lifted to the hemisphere).
+
+    u1, u2 : (n,) float32 in [0, 1). Returns (x, y, z) each (n,) float32, z >= 0.
+    Density: cos(theta)/pi per solid angle, i.e. exactly 1/pi per projected solid angle.
+    """
+    r = np.sqrt(u1)
+    phi = TWO_PI * u2
+    z = np.sqrt(np.maximum(np.float32(1.0) - u1, np.float32(0.0)))
+    return r * np.cos(phi), r * np.sin(phi), z
+
+
+def cosine_hemisphere_pdf_proj(z: np.ndarray) -> np.ndarray:
+    """p_perp = 1/pi above the horizon, 0 below."""
+    return np.where(z > 0, INV_PI, np.float32(0.0)).astype(np.float32)
+
+
+def cosine_hemisphere_pdf_sa(z: np.ndarray) -> np.ndarray:
+    """p_omega = cos(theta)/pi above the horizon, 0 below."""
+    return np.where(z > 0, z * INV_PI, np.float32(0.0)).astype(np.float32)
+
+
+def square_to_uniform_triangle(u1: np.ndarray, u2: np.ndarray):
+    """Uniform barycentrics (b1, b2) on a triangle: b1 = 1 - sqrt(u1), b2 = u2 sqrt(u1).
+
+    Density: 1 / area per unit area.
+    """
+    s = np.sqrt(u1)
+    return np.float32(1.0) - s, u2 * s
+
+
+def orthonormal_basis(n: np.ndarray):
+    """Tangents (t, b) with (t, b, n) right-handed, for unit normals n (m, 3).
+
+    Duff et al. 2017, "Building an orthonormal basis, revisited": no branch on n.
+    """
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    sign = np.where(z >= 0, np.float32(1.0), np.float32(-1.0)).astype(np.float32)
+    a = np.float32(-1.0) / (sign + z)
+    b = x * y * a
+    t = np.stack([np.float32(1.0) + sign * x * x * a, sign * b, -sign * x], axis=1)
+    bt = np.stack([b, sign + y * y * a, -y], axis=1)
+    return t, bt
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (n, 3) arrays."""
+    return np.einsum("ij,ij->i", a, b)

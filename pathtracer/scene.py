@@ -1,0 +1,194 @@
+"""The scene as flat struct-of-arrays data: triangles, materials, cameras.
+
+Loaders (``obj.py``, ``gltf.py``) produce triangle corners in float64 world
+coordinates; ``build_scene`` validates them, drops what cannot be rendered and
+stores geometry in float32 *recentred on the bounding-box centre*: float32 has
+24 bits of mantissa, so a unit-sized model 1e5 away from the world origin would
+otherwise be quantised to 2^-7 and shadow itself. Rendering is translation
+invariant, so nothing downstream needs the offset except cameras, which are
+translated with it.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import SceneError
+
+# Material kinds: the integrator dispatches on these, visiting only kinds present.
+KIND_DIFFUSE = 0
+KIND_NAMES = {KIND_DIFFUSE: "diffuse"}
+
+DEFAULT_ALBEDO = (0.5, 0.5, 0.5)
+
+
+@dataclass
+class Materials:
+    """One row per material.
+
+    names : list of str
+    kind : (m,) int8, one of the KIND_* constants
+    albedo : (m, 3) float32, diffuse reflectance in [0, 1]
+    emission : (m, 3) float32, emitted radiance (front face only)
+    """
+
+    names: list
+    kind: np.ndarray
+    albedo: np.ndarray
+    emission: np.ndarray
+
+    @staticmethod
+    def from_rows(rows: list[dict]) -> "Materials":
+        """rows: dicts with 'name', optional 'kind', 'albedo', 'emission'."""
+        if not rows:
+            rows = [default_material_row()]
+        return Materials(
+            names=[r["name"] for r in rows],
+            kind=np.array([r.get("kind", KIND_DIFFUSE) for r in rows], dtype=np.int8),
+            albedo=np.array([r.get("albedo", DEFAULT_ALBEDO) for r in rows], dtype=np.float32).reshape(-1, 3),
+            emission=np.array([r.get("emission", (0.0, 0.0, 0.0)) for r in rows], dtype=np.float32).reshape(-1, 3),
+        )
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+def default_material_row(name: str = "default") -> dict:
+    """The grey diffuse used where a file names no (or an unknown) material."""
+    return {"name": name, "kind": KIND_DIFFUSE, "albedo": DEFAULT_ALBEDO, "emission": (0.0, 0.0, 0.0)}
+
+
+@dataclass
+class Camera:
+    """A pinhole camera in world coordinates (float64).
+
+    position, forward, up : (3,) float64; forward and up need not be unit or orthogonal.
+    fov_y : vertical field of view in degrees.
+    aspect : width / height the camera was authored for, or None (use the image's).
+    """
+
+    position: np.ndarray
+    forward: np.ndarray
+    up: np.ndarray
+    fov_y: float
+    aspect: float | None = None
+    name: str = ""
+
+
+@dataclass
+class Scene:
+    """Triangles in recentred float32 coordinates plus their materials.
+
+    v0, e1, e2 : (n, 3) float32, corner 0 and the edges v1 - v0, v2 - v0
+    normal : (n, 3) float32, unit geometric normal e1 x e2 / |e1 x e2| (CCW front face)
+    area : (n,) float32
+    material : (n,) int32 index into ``materials``
+    center : (3,) float64, the world point at the scene origin (world = scene + center)
+    bbox_min, bbox_max : (3,) float64, world bounding box
+    """
+
+    v0: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    normal: np.ndarray
+    area: np.ndarray
+    material: np.ndarray
+    materials: Materials
+    cameras: list
+    center: np.ndarray
+    bbox_min: np.ndarray
+    bbox_max: np.ndarray
+    source: str = ""
+    dropped: dict = field(default_factory=dict)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.v0)
+
+    @property
+    def extent(self) -> float:
+        """Length of the bounding-box diagonal."""
+        return float(np.linalg.norm(self.bbox_max - self.bbox_min))
+
+    def corners(self) -> np.ndarray:
+        """(n, 3, 3) float32 triangle corners in scene coordinates."""
+        return np.stack([self.v0, self.v0 + self.e1, self.v0 + self.e2], axis=1)
+
+    def to_scene(self, point_world) -> np.ndarray:
+        """World point (3,) -> scene coordinates, float64."""
+        return np.asarray(point_world, dtype=np.float64) - self.center
+
+    def emissive_triangles(self) -> np.ndarray:
+        """Indices of triangles whose material emits."""
+        emits = np.any(self.materials.emission > 0, axis=1)
+        return np.flatnonzero(emits[self.material])
+
+    def kinds_present(self) -> list:
+        return sorted(set(int(k) for k in np.unique(self.materials.kind[np.unique(self.material)])))
+
+
+def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
+                cameras: list, source: str = "") -> Scene:
+    """Validate and pack triangles.
+
+    corners : (n, 3, 3) float64 world-space triangle corners
+    material : (n,) int, index into materials
+    Triangles with a non-finite corner or zero area (in float32, after
+    recentring) are dropped with one warning that counts them.
+    """
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 3, 3)
+    material = np.asarray(material, dtype=np.int32).reshape(-1)
+    if len(corners) == 0:
+        raise SceneError(f"{source}: the scene has no triangles")
+    finite = np.all(np.isfinite(corners), axis=(1, 2))
+    n_nonfinite = int(np.count_nonzero(~finite))
+    corners, material = corners[finite], material[finite]
+    if len(corners) == 0:
+        raise SceneError(f"{source}: every triangle has a non-finite vertex")
+
+    flat = corners.reshape(-1, 3)
+    bbox_min, bbox_max = flat.min(axis=0), flat.max(axis=0)
+    center = 0.5 * (bbox_min + bbox_max)
+    local = (corners - center).astype(np.float32)
+
+    v0 = local[:, 0]
+    e1 = local[:, 1] - v0
+    e2 = local[:, 2] - v0
+    # Area from the float32 corners the renderer will actually intersect; float64
+    # for the cross product so that slivers are not mistaken for degenerate.
+    cross = np.cross(e1.astype(np.float64), e2.astype(np.float64))
+    twice_area = np.linalg.norm(cross, axis=1)
+    scale2 = np.maximum(np.sum(e1.astype(np.float64) ** 2, axis=1), np.sum(e2.astype(np.float64) ** 2, axis=1))
+    good = (twice_area > 1e-12 * scale2) & (twice_area > 0)
+    n_degenerate = int(np.count_nonzero(~good))
+
+    dropped = {}
+    if n_nonfinite:
+        dropped["non-finite"] = n_nonfinite
+    if n_degenerate:
+        dropped["degenerate"] = n_degenerate
+    if dropped:
+        what = ", ".join(f"{n} {k}" for k, n in dropped.items())
+        warnings.warn(f"{source}: dropped {what} triangle(s)", stacklevel=2)
+    if not np.any(good):
+        raise SceneError(f"{source}: every triangle is degenerate (zero area)")
+
+    v0, e1, e2, material = v0[good], e1[good], e2[good], material[good]
+    cross, twice_area = cross[good], twice_area[good]
+    return Scene(
+        v0=np.ascontiguousarray(v0),
+        e1=np.ascontiguousarray(e1),
+        e2=np.ascontiguousarray(e2),
+        normal=(cross / twice_area[:, None]).astype(np.float32),
+        area=(0.5 * twice_area).astype(np.float32),
+        material=np.ascontiguousarray(material),
+        materials=materials,
+        cameras=list(cameras),
+        center=center,
+        bbox_min=bbox_min,
+        bbox_max=bbox_max,
+        source=source,
+        dropped=dropped,
+    )
