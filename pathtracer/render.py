@@ -51,10 +51,22 @@ def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
     return frame_bbox(scene.bbox_min, scene.bbox_max, aspect=aspect)
 
 
+def check_lighting(scene, background, allow_dark: bool = False) -> None:
+    """Refuse to render an image that can only be black, unless asked to."""
+    if len(scene.emissive_triangles()):
+        return
+    if scene.dropped_emitters:
+        raise PathtracerError(f"{scene.source}: the scene's emitters have zero area "
+                              f"({scene.dropped_emitters} degenerate emissive triangle(s))")
+    if max(background) <= 0 and not allow_dark:
+        raise PathtracerError(f"{scene.source}: the scene has no emitter and no --background, so the "
+                              "image would be black (pass --allow-dark to render it anyway)")
+
+
 def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int = 0,
            max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
            camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
-           progress=None, should_stop=None, rr_depth: int = 5) -> RenderResult:
+           progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True) -> RenderResult:
     """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
     progress(done_spp, total_spp) is called after each pass; should_stop() is
@@ -70,6 +82,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
         raise PathtracerError("--background must be three finite non-negative numbers")
     convention = Convention.parse(pdf_convention)
+    check_lighting(scene, background, allow_dark)
     threads = max(1, int(threads or os.cpu_count() or 1))
 
     cam = choose_camera(scene, camera_index, camera, aspect=width / height)

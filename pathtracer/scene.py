@@ -102,6 +102,7 @@ class Scene:
     bbox_max: np.ndarray
     source: str = ""
     dropped: dict = field(default_factory=dict)
+    dropped_emitters: int = 0  # emissive triangles dropped as degenerate
 
     @property
     def n_triangles(self) -> int:
@@ -175,6 +176,8 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     if not np.any(good):
         raise SceneError(f"{source}: every triangle is degenerate (zero area)")
 
+    emits = np.any(materials.emission > 0, axis=1)
+    dropped_emitters = int(np.count_nonzero(emits[material[~good]]))
     v0, e1, e2, material = v0[good], e1[good], e2[good], material[good]
     cross, twice_area = cross[good], twice_area[good]
     return Scene(
@@ -191,4 +194,5 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         bbox_max=bbox_max,
         source=source,
         dropped=dropped,
+        dropped_emitters=dropped_emitters,
     )

@@ -1,0 +1,95 @@
+"""Shared helpers: small scenes built in code, statistics without SciPy."""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from pathtracer.scene import Materials, build_scene
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+CORNELL_OBJ = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")
+CORNELL_GLTF = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.gltf")
+SHARED_SCENES = os.path.normpath(os.path.join(ROOT, "..", "shared", "scenes"))
+
+
+def shared_scene(relative: str) -> str:
+    path = os.path.join(SHARED_SCENES, relative)
+    if not os.path.exists(path):
+        pytest.skip(f"shared scene {relative} not available")
+    return path
+
+
+def quad(a, b, c, d):
+    """Two triangles (a, b, c), (a, c, d): counter-clockwise seen from the front."""
+    return [[a, b, c], [a, c, d]]
+
+
+def make_scene(groups, cameras=()):
+    """groups: list of (triangles, material row dict)."""
+    corners, ids, rows = [], [], []
+    for k, (tris, row) in enumerate(groups):
+        corners += tris
+        ids += [k] * len(tris)
+        rows.append({"name": f"m{k}", **row})
+    return build_scene(np.array(corners, dtype=np.float64), np.array(ids), Materials.from_rows(rows),
+                       list(cameras), source="test")
+
+
+def box_triangles(lo, hi, inward: bool):
+    """12 triangles of an axis-aligned box, wound to face out (or in)."""
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    faces = [  # outward counter-clockwise
+        quad((x0, y0, z0), (x0, y1, z0), (x1, y1, z0), (x1, y0, z0)),  # -z
+        quad((x0, y0, z1), (x1, y0, z1), (x1, y1, z1), (x0, y1, z1)),  # +z
+        quad((x0, y0, z0), (x1, y0, z0), (x1, y0, z1), (x0, y0, z1)),  # -y
+        quad((x0, y1, z0), (x0, y1, z1), (x1, y1, z1), (x1, y1, z0)),  # +y
+        quad((x0, y0, z0), (x0, y0, z1), (x0, y1, z1), (x0, y1, z0)),  # -x
+        quad((x1, y0, z0), (x1, y1, z0), (x1, y1, z1), (x1, y0, z1)),  # +x
+    ]
+    tris = [t for f in faces for t in f]
+    if inward:
+        tris = [[t[0], t[2], t[1]] for t in tris]
+    return tris
+
+
+def chi2_pvalue(statistic: float, dof: int) -> float:
+    """Upper tail of the chi-square distribution (Wilson-Hilferty; accurate for dof >= 30)."""
+    k = float(dof)
+    z = ((statistic / k) ** (1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / math.sqrt(2.0 / (9.0 * k))
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def chi2_test(observed: np.ndarray, expected: np.ndarray, min_expected: float = 5.0):
+    """Pearson's statistic with low-expectation cells pooled (as Mitsuba's chi2 harness does).
+
+    Returns (p-value, dof). Observed mass in cells of zero expectation fails outright.
+    """
+    observed = np.asarray(observed, dtype=np.float64).ravel()
+    expected = np.asarray(expected, dtype=np.float64).ravel()
+    if np.any(observed[expected == 0] > 0):
+        return 0.0, 0
+    order = np.argsort(expected)
+    obs, exp = observed[order], expected[order]
+    stat, dof, pool_o, pool_e = 0.0, -1, 0.0, 0.0
+    for o, e in zip(obs, exp):
+        if e == 0:
+            continue
+        if e < min_expected or pool_e > 0:
+            pool_o += o
+            pool_e += e
+            if pool_e >= min_expected:
+                stat += (pool_o - pool_e) ** 2 / pool_e
+                dof += 1
+                pool_o = pool_e = 0.0
+            continue
+        stat += (o - e) ** 2 / e
+        dof += 1
+    if pool_e > 0:
+        stat += (pool_o - pool_e) ** 2 / pool_e
+        dof += 1
+    return chi2_pvalue(stat, dof), dof

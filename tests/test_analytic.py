@@ -1,0 +1,97 @@
+"""Analytic scenes: white furnaces, a closed emitting room, Lambert's polygon irradiance."""
+import numpy as np
+import pytest
+
+import pathtracer
+from pathtracer.integrator import PathIntegrator, TraceSettings
+from pathtracer.measures import Convention
+from pathtracer.scene import Camera
+
+from conftest import box_triangles, make_scene, quad
+
+CONVENTIONS = list(Convention)
+
+
+def _camera(position, target, fov=40.0):
+    position = np.array(position, float)
+    return Camera(position=position, forward=np.array(target, float) - position,
+                  up=np.array([0.0, 1.0, 0.0]), fov_y=fov)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_white_furnace_convex_object(convention):
+    """An albedo-1 diffuse box under a uniform environment is invisible: every pixel = background.
+
+    Projected convention: weight = albedo = 1 exactly, so the image is exactly 1.
+    The others compute f|cos|/p_sa or f * pi: within 2 float32 ulps per bounce.
+    """
+    scene = make_scene([(box_triangles((-1, -1, -1), (1, 1, 1), inward=False), {"albedo": (1, 1, 1)})])
+    result = pathtracer.render(scene, 32, 32, spp=8, max_depth=-1, pdf_convention=convention,
+                               background=(1, 1, 1), camera=_camera((0.5, 1.2, 5), (0, 0, 0)))
+    if convention is Convention.PROJECTED:
+        assert np.all(result.image == 1.0)
+    else:
+        np.testing.assert_allclose(result.image, 1.0, rtol=4 * np.finfo(np.float32).eps)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_closed_room_geometric_series(convention):
+    """Inside a closed room whose walls have albedo a and emit Le: L = Le / (1 - a)."""
+    albedo, le = 0.5, 1.0
+    scene = make_scene([(box_triangles((-1, -1, -1), (1, 1, 1), inward=True),
+                         {"albedo": (albedo,) * 3, "emission": (le,) * 3})])
+    result = pathtracer.render(scene, 16, 16, spp=64, max_depth=-1, pdf_convention=convention,
+                               camera=_camera((0.1, 0.2, 0.3), (0, 0, -1), fov=90), seed=3)
+    expected = le / (1 - albedo)
+    mean = result.image.mean()
+    stderr = np.sqrt(result.variance.mean() / result.image.size)
+    assert abs(mean - expected) < 5 * stderr + 1e-3, (mean, stderr)
+    assert np.all(np.isfinite(result.image))
+
+
+def polygon_irradiance(x, normal, polygon, radiance):
+    """Lambert's formula: E = L/2 * sum_i angle_i * (n . unit(r_i x r_{i+1})) for a
+    uniformly emitting polygon seen from x, r_i the unit vectors to its corners."""
+    r = polygon - x
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    total = 0.0
+    for i in range(len(r)):
+        a, b = r[i], r[(i + 1) % len(r)]
+        c = np.cross(a, b)
+        total += np.arccos(np.clip(a @ b, -1, 1)) * (normal @ c) / np.linalg.norm(c)
+    return 0.5 * radiance * abs(total)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_direct_lighting_matches_polygon_irradiance(convention):
+    """A diffuse plane under a quad emitter: L_o = albedo / pi * E(x), with E from Lambert's formula."""
+    albedo, le = 0.8, 3.0
+    light = np.array([(-0.5, 1, -0.3), (0.7, 1, -0.3), (0.7, 1, 0.4), (-0.5, 1, 0.4)], float)
+    floor = quad((-20, 0, -20), (-20, 0, 20), (20, 0, 20), (20, 0, -20))  # faces +y
+    emitter = quad(*light)  # wound to face -y (towards the floor)
+    assert np.cross(light[1] - light[0], light[2] - light[0])[1] < 0
+    scene = make_scene([(floor, {"albedo": (albedo,) * 3}), (emitter, {"albedo": (0, 0, 0), "emission": (le,) * 3})])
+    points = np.array([(0.0, 0.0, 0.0), (0.5, 0.0, 0.2), (2.0, 0.0, -1.0), (-3.0, 0.0, 4.0), (0.1, 0, 0.39)])
+    samples = 40_000
+    integrator = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
+    rng = np.random.default_rng(7)
+    origin = np.repeat(points + [0, 0.5, 0], samples, axis=0) - scene.center
+    direction = np.tile(np.array([[0.0, -1.0, 0.0]], np.float32), (len(origin), 1))
+    radiance = integrator.trace(origin.astype(np.float32), direction, rng)[:, 0].reshape(len(points), samples)
+    for k, x in enumerate(points):
+        expected = albedo / np.pi * polygon_irradiance(x, np.array([0, 1.0, 0]), light, le)
+        mean = radiance[k].mean()
+        stderr = radiance[k].std() / np.sqrt(samples)
+        assert abs(mean - expected) < 5 * stderr + 1e-6 * expected, (k, mean, expected, stderr)
+
+
+def test_max_depth_one_sees_only_emitters():
+    light = quad((-1, 1, -1), (1, 1, -1), (1, 1, 1), (-1, 1, 1))  # faces -y
+    floor = quad((-5, 0, -5), (-5, 0, 5), (5, 0, 5), (5, 0, -5))
+    scene = make_scene([(floor, {"albedo": (0.5,) * 3}), (light, {"emission": (2, 2, 2)})])
+    cam = _camera((0, 0.5, 0), (0, 10, 0.001), fov=30)  # looks up at the light
+    image = pathtracer.render(scene, 8, 8, spp=4, max_depth=1, camera=cam).image
+    assert np.all(image == 2.0)
+    cam_down = _camera((0, 0.5, 0), (0, -10, 0.001), fov=30)  # the floor: lit only indirectly
+    assert np.all(pathtracer.render(scene, 8, 8, spp=4, max_depth=1, camera=cam_down).image == 0)
+    assert np.all(pathtracer.render(scene, 8, 8, spp=4, max_depth=2, camera=cam_down).image > 0)

@@ -1,0 +1,114 @@
+"""Chi-square tests of every sampling routine against the density it reports."""
+import numpy as np
+
+from pathtracer.bsdf import Diffuse
+from pathtracer.lights import EmitterTable
+from pathtracer.measures import Convention
+from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere
+
+from conftest import chi2_test, make_scene
+
+N = 1_000_000
+SIGNIFICANCE = 0.01
+
+
+def test_cosine_hemisphere_chi2():
+    rng = np.random.default_rng(1)
+    u = rng.random((2, N), dtype=np.float32)
+    x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+    # Bins uniform in (cos theta, phi): not the parametrisation the warp uses.
+    n_cos, n_phi = 40, 80
+    phi = np.mod(np.arctan2(y, x), 2 * np.pi)
+    i = np.minimum((z * n_cos).astype(int), n_cos - 1)
+    j = np.minimum((phi / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
+    observed = np.bincount(i * n_phi + j, minlength=n_cos * n_phi)
+    # P(bin) = integral of cos/pi over the bin = (dphi / pi) * (z1^2 - z0^2) / 2
+    z_edges = np.linspace(0, 1, n_cos + 1)
+    p_cos = (z_edges[1:] ** 2 - z_edges[:-1] ** 2) / 2
+    expected = np.outer(p_cos, np.full(n_phi, 2 * np.pi / n_phi / np.pi)) * N
+    p, dof = chi2_test(observed, expected)
+    assert dof > 1000
+    assert p > SIGNIFICANCE, p
+
+
+def test_cosine_hemisphere_unit_and_above():
+    rng = np.random.default_rng(2)
+    u = rng.random((2, 100_000), dtype=np.float32)
+    x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+    assert np.all(z >= 0)
+    np.testing.assert_allclose(x * x + y * y + z * z, 1.0, atol=1e-6)
+
+
+def test_diffuse_densities_agree_across_conventions():
+    """p_proj = p_sa / cos and reciprocal = 1 / p_proj for the Lambertian lobe."""
+    cos = np.linspace(0.01, 1, 100, dtype=np.float32)
+    sa = Diffuse.density(cos, Convention.SOLID_ANGLE)
+    proj = Diffuse.density(cos, Convention.PROJECTED)
+    rec = Diffuse.density(cos, Convention.RECIPROCAL)
+    np.testing.assert_allclose(proj, sa / cos, rtol=1e-6)
+    np.testing.assert_allclose(rec * proj, 1.0, rtol=1e-6)
+    assert np.all(proj == INV_PI)
+
+
+def test_diffuse_projected_weight_is_exactly_the_albedo():
+    rng = np.random.default_rng(3)
+    albedo = rng.random((10_000, 3), dtype=np.float32)
+    u = rng.random((2, 10_000), dtype=np.float32)
+    _, weight, density = Diffuse.sample(albedo, u[0], u[1], Convention.PROJECTED)
+    assert np.array_equal(weight, albedo)
+    for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
+        _, weight, _ = Diffuse.sample(albedo, u[0], u[1], convention)
+        np.testing.assert_allclose(weight, albedo, rtol=2e-6)
+
+
+def test_orthonormal_basis():
+    rng = np.random.default_rng(4)
+    n = rng.normal(size=(10_000, 3)).astype(np.float32)
+    n[:5] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [0, 0, -0.0]]
+    n[4] = [1e-8, 0, -1]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    t, b = orthonormal_basis(n)
+    for a, c in ((t, b), (t, n), (b, n)):
+        np.testing.assert_allclose(np.sum(a * c, axis=1), 0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-6)
+    np.testing.assert_allclose(np.cross(t, b), n, atol=1e-5)
+
+
+def test_emitter_point_sampling_chi2():
+    """Triangles are picked in proportion to area * Le, points uniformly on each."""
+    tris = [
+        [[0, 0, 0], [2, 0, 0], [0, 1, 0]],     # area 1, Le 1
+        [[5, 0, 0], [6, 0, 0], [5, 3, 0]],     # area 1.5, Le 2
+        [[0, 5, 0], [0.5, 5, 0], [0, 5.5, 0]],  # area 0.125, Le 4
+    ]
+    groups = [([tris[0]], {"emission": (1, 1, 1)}), ([tris[1]], {"emission": (2, 2, 2)}),
+              ([tris[2]], {"emission": (4, 4, 4)}), ([[[9, 9, 9], [10, 9, 9], [9, 10, 9]]], {})]
+    scene = make_scene(groups)
+    table = EmitterTable(scene)
+    rng = np.random.default_rng(5)
+    u = rng.random((3, N), dtype=np.float32)
+    prim, point, normal, pdf_area = table.sample(u[0], u[1], u[2])
+    grid = 8
+    observed = np.zeros((table.count, grid * grid))
+    expected = np.zeros_like(observed)
+    weight = scene.area[table.index] * scene.materials.emission[scene.material[table.index], 0]
+    for slot, tri in enumerate(table.index):
+        sel = prim == tri
+        v0, e1, e2 = (a[tri].astype(np.float64) for a in (scene.v0, scene.e1, scene.e2))
+        d = point[sel].astype(np.float64) - v0
+        # barycentrics from the 2x2 normal equations
+        g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+        b1, b2 = np.linalg.solve(g, np.stack([d @ e1, d @ e2]))
+        i = np.clip((b1 * grid).astype(int), 0, grid - 1)
+        j = np.clip((b2 * grid).astype(int), 0, grid - 1)
+        upper = (b1 * grid - i) + (b2 * grid - j) > 1
+        # cells (i, j) with i + j < grid - 1 have a lower and an upper triangle
+        cell = np.where(i + j >= grid - 1, i * grid + j, np.where(upper, grid * grid - 1 - (i * grid + j), i * grid + j))
+        observed[slot] = np.bincount(cell, minlength=grid * grid)
+        expected[slot] = N * weight[slot] / weight.sum() / (grid * grid)
+        # reported density: P(triangle) / area
+        np.testing.assert_allclose(pdf_area[sel], weight[slot] / weight.sum() / scene.area[tri], rtol=1e-5)
+    p, dof = chi2_test(observed, expected)
+    assert dof > 150
+    assert p > SIGNIFICANCE, p
+    assert np.all(prim != 3)
