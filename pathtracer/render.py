@@ -20,7 +20,7 @@ from .film import Film
 from .integrator import PathIntegrator, TraceSettings
 from .measures import Convention
 
-DEFAULT_BATCH = 1 << 16  # paths per batch: large enough to amortise Python, bounded memory
+DEFAULT_BATCH = 1 << 15  # paths per batch: amortises Python overhead, bounded memory, >1 batch per pass for threads
 
 
 @dataclass

@@ -1,0 +1,52 @@
+"""Throughput of the bundled Cornell box: samples/s, rays/s, share of time inside Embree.
+
+    python benchmarks/throughput.py [--spp 16] [--runs 5] [--threads N]
+
+Renders scenes/cornell-box/cornell-box.gltf at 256x256, max depth 8, projected convention,
+`--runs` times per thread count, and prints medians. The Embree share is the time spent inside
+embreex calls summed over threads, divided by (wall time x threads).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+
+import pathtracer
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCENE = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.gltf")
+
+
+def measure(scene, threads: int, spp: int, runs: int):
+    rows = []
+    for run in range(runs):
+        r = pathtracer.render(scene, 256, 256, spp=spp, max_depth=8, seed=run, threads=threads)
+        rows.append((r.seconds, r.rays, r.embree_seconds))
+    seconds = statistics.median(s for s, _, _ in rows)
+    rays = statistics.median(n / s for s, n, _ in rows)
+    share = statistics.median(e / (s * threads) for s, _, e in rows)
+    return 256 * 256 * spp / seconds, rays, share, seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--spp", type=int, default=16)
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=os.cpu_count())
+    args = parser.parse_args()
+    scene = pathtracer.load_scene(SCENE)
+    pathtracer.render(scene, 32, 32, spp=1)  # warm-up: imports, BVH, caches
+    print(f"# Cornell box 256x256, max depth 8, {args.spp} spp, median of {args.runs} runs")
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, pathtracer {pathtracer.__version__}")
+    print("| threads | samples/s | rays/s | time in Embree | seconds |")
+    print("|---:|---:|---:|---:|---:|")
+    for threads in sorted({1, args.threads}):
+        sps, rays, share, seconds = measure(scene, threads, args.spp, args.runs)
+        print(f"| {threads} | {sps:,.0f} | {rays:,.0f} | {100 * share:.0f}% | {seconds:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

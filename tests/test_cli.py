@@ -1,0 +1,104 @@
+"""The command line end to end (click's CliRunner), and every bad input it must refuse cleanly."""
+import os
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from pathtracer.cli import main
+from pathtracer.exr import read_exr
+
+from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_render_writes_exr_with_header_and_preview(tmp_path):
+    out, png = tmp_path / "c.exr", tmp_path / "c.png"
+    result = run("render", CORNELL_OBJ, "-o", out, "--width", 24, "--height", 16, "--spp", 4,
+                 "--seed", 5, "--max-depth", 3, "--pdf-convention", "reciprocal", "--preview", png)
+    assert result.exit_code == 0, result.output
+    image, header = read_exr(str(out))
+    assert image.shape == (16, 24, 3) and np.all(np.isfinite(image)) and image.max() > 0
+    assert header["spp"] == "4" and header["seed"] == "5" and header["max_depth"] == "3"
+    assert header["pdf_convention"] == "reciprocal" and "version" in header and "seconds" in header
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_render_is_deterministic_from_the_cli(tmp_path):
+    for name in ("a.exr", "b.exr"):
+        assert run("render", CORNELL_GLTF, "-o", tmp_path / name, "--width", 16, "--spp", 2, "-q").exit_code == 0
+    assert np.array_equal(read_exr(str(tmp_path / "a.exr"))[0], read_exr(str(tmp_path / "b.exr"))[0])
+
+
+def test_camera_aspect_sets_the_height(tmp_path):
+    path = shared_scene("TransmissionTest/TransmissionTest.glb")
+    result = run("render", path, "-o", tmp_path / "t.exr", "--width", 40, "--spp", 1, "-q")
+    assert result.exit_code == 0, result.output
+    assert read_exr(str(tmp_path / "t.exr"))[0].shape == (30, 40, 3)  # aspectRatio 4:3
+
+
+def test_look_at_options(tmp_path):
+    result = run("render", CORNELL_OBJ, "-o", tmp_path / "l.exr", "--width", 8, "--spp", 1, "-q",
+                 "--look-from", "-278,273,800", "--look-at", "-278,273,0", "--fov", "39.3")
+    assert result.exit_code == 0, result.output
+
+
+def test_info_lists_the_scene():
+    result = run("info", CORNELL_GLTF)
+    assert result.exit_code == 0
+    for text in ("triangles  32", "diffuse", "emitters   2", "cameras    1", "fov_y 39.31", "bounds"):
+        assert text in result.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["render", "missing.obj"], "no such file"),
+    (["render", "{tmp}/scene.txt"], "unknown scene format"),
+    (["render", "{tmp}/empty.obj"], "no faces"),
+    (["render", "{tmp}/dark.obj"], "no emitter and no --background"),
+    (["render", "{tmp}/flatlight.obj"], "zero area"),
+    (["render", CORNELL_OBJ, "--spp", "0"], "--spp must be a positive number"),
+    (["render", CORNELL_OBJ, "--width", "-5"], "--width must be a positive number"),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/nodir/x.exr"], "does not exist"),
+    (["render", CORNELL_OBJ, "-o", "/proc/x.exr"], "not writable"),
+    (["render", CORNELL_GLTF, "--camera", "3"], "camera 3 does not exist"),
+    (["render", CORNELL_OBJ, "--max-depth", "0"], "--max-depth"),
+    (["render", CORNELL_OBJ, "--look-from", "1,2"], "three numbers"),
+    (["render", CORNELL_OBJ, "--look-from", "1,2,3"], "must be given together"),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/x.png"], "must be an .exr"),
+    (["info", "missing.gltf"], "no such file"),
+    (["render", "{tmp}/broken.glb"], "truncated GLB"),
+    (["render", "{tmp}/broken.gltf"], "not a valid glTF"),
+])
+def test_bad_input_gives_one_clear_line(tmp_path, args, message):
+    (tmp_path / "scene.txt").write_text("hello")
+    (tmp_path / "empty.obj").write_text("# nothing\n")
+    (tmp_path / "dark.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "flat.mtl").write_text("newmtl lamp\nKe 1 1 1\n")
+    (tmp_path / "flatlight.obj").write_text("mtllib flat.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\n"
+                                            "f 1 2 3\nusemtl lamp\nf 1 2 4\n")
+    (tmp_path / "broken.glb").write_bytes(b"glTF\x02\x00\x00\x00garbage")
+    (tmp_path / "broken.gltf").write_text("{\"asset\": ")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    if "-o" not in args and args[0] == "render":
+        args += ["-o", str(tmp_path / "out.exr")]
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        result = CliRunner().invoke(main, args)
+    finally:
+        os.chdir(cwd)
+    assert result.exit_code != 0
+    assert message in result.output, result.output
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "out.exr").exists()
+
+
+def test_allow_dark_renders_black(tmp_path):
+    (tmp_path / "dark.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    result = run("render", tmp_path / "dark.obj", "-o", tmp_path / "d.exr", "--allow-dark",
+                 "--width", 8, "--spp", 1, "-q")
+    assert result.exit_code == 0, result.output
+    assert np.all(read_exr(str(tmp_path / "d.exr"))[0] == 0)

@@ -1,0 +1,112 @@
+"""glTF loading: emissive strength, cameras, transforms, the shared third-party scenes."""
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import pathtracer
+from pathtracer.gltf import read_header
+
+from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
+
+
+def test_emissive_strength_multiplies_emissive_factor():
+    path = shared_scene("EmissiveStrengthTest/EmissiveStrengthTest.glb")
+    header = read_header(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = pathtracer.load_scene(path)
+    checked = 0
+    for material in header["materials"]:
+        strength = material.get("extensions", {}).get("KHR_materials_emissive_strength", {}).get(
+            "emissiveStrength", 1.0)
+        expected = np.float32(np.array(material.get("emissiveFactor", [0, 0, 0])) * strength)
+        row = scene.materials.names.index(material["name"])
+        np.testing.assert_array_equal(scene.materials.emission[row], expected)
+        checked += strength != 1.0
+    assert checked == 4  # strengths 2, 4, 8, 16
+
+
+def test_perspective_camera_keeps_vertical_fov_and_aspect():
+    path = shared_scene("TransmissionTest/TransmissionTest.glb")
+    header = read_header(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = pathtracer.load_scene(path)
+    persp = header["cameras"][0]["perspective"]
+    assert len(scene.cameras) == 1
+    assert scene.cameras[0].fov_y == pytest.approx(math.degrees(persp["yfov"]))
+    assert scene.cameras[0].aspect == pytest.approx(persp["aspectRatio"])
+
+
+def test_camera_node_transform_and_orthographic_skipped():
+    path = shared_scene("Cameras/glTF/Cameras.gltf")
+    header = read_header(path)
+    with pytest.warns(UserWarning, match="orthographic"):
+        scene = pathtracer.load_scene(path)
+    assert len(scene.cameras) == 1
+    node = next(n for n in header["nodes"] if n.get("camera") == 0)
+    np.testing.assert_allclose(scene.cameras[0].position, node["translation"])
+
+
+def test_cornell_gltf_matches_obj():
+    """The bundled glTF Cornell box has the OBJ's triangles, albedos and (emissive-strength) light."""
+    obj, gltf = pathtracer.load_scene(CORNELL_OBJ), pathtracer.load_scene(CORNELL_GLTF)
+    assert obj.n_triangles == gltf.n_triangles
+    np.testing.assert_allclose(obj.bbox_min, gltf.bbox_min, atol=1e-4)
+    for name in obj.materials.names:
+        i, j = obj.materials.names.index(name), gltf.materials.names.index(name)
+        np.testing.assert_allclose(obj.materials.albedo[i], gltf.materials.albedo[j], rtol=1e-6)
+        np.testing.assert_allclose(obj.materials.emission[i], gltf.materials.emission[j], rtol=1e-6)
+    assert gltf.cameras[0].fov_y == pytest.approx(2 * math.degrees(math.atan(12.5 / 35)))
+
+
+def _gltf_with_nodes(tmp_path, nodes, scene_nodes):
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    import base64
+    data = base64.b64encode(positions.tobytes()).decode()
+    doc = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": scene_nodes}], "nodes": nodes,
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
+        "materials": [{"emissiveFactor": [1, 1, 1]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [1, 1, 0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36, "uri": "data:application/octet-stream;base64," + data}],
+    }
+    path = tmp_path / "t.gltf"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def test_instancing_hierarchy_and_mirroring(tmp_path):
+    """One mesh used by two nodes (one under a translated parent, one mirrored): two triangles,
+    both facing +z, as the specification requires of mirrored instances."""
+    nodes = [{"mesh": 0}, {"translation": [5, 0, 0], "children": [2]},
+             {"mesh": 0, "scale": [-1, 1, 1]}]
+    scene = pathtracer.load_scene(_gltf_with_nodes(tmp_path, nodes, [0, 1]))
+    assert scene.n_triangles == 2
+    corners = scene.corners().astype(np.float64) + scene.center
+    assert sorted(corners[:, :, 0].min(axis=1)) == pytest.approx([0, 4])
+    np.testing.assert_allclose(scene.normal[:, 2], [1, 1])
+
+
+SHARED = ["AttenuationTest/AttenuationTest.glb", "Box/Box.glb", "BoxTextured/BoxTextured.glb",
+          "Cameras/glTF/Cameras.gltf", "EmissiveStrengthTest/EmissiveStrengthTest.glb",
+          "LightsPunctualLamp/glTF/LightsPunctualLamp.gltf", "SpecularTest/SpecularTest.glb",
+          "TransmissionRoughnessTest/TransmissionRoughnessTest.glb", "TransmissionTest/TransmissionTest.glb",
+          "MetalRoughSpheresNoTextures/MetalRoughSpheresNoTextures.glb"]
+
+
+@pytest.mark.parametrize("relative", SHARED)
+def test_shared_scenes_load_and_render_finite(relative):
+    path = shared_scene(relative)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = pathtracer.load_scene(path)
+    assert scene.n_triangles > 0
+    result = pathtracer.render(scene, 24, 16, spp=2, max_depth=3, background=(0.5, 0.5, 0.5))
+    assert np.all(np.isfinite(result.image)) and np.all(result.image >= 0)
+    assert result.image.max() > 0

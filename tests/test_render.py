@@ -1,0 +1,92 @@
+"""Determinism, the film, EXR output, and agreement of the three pdf conventions."""
+import numpy as np
+import pytest
+
+import pathtracer
+from pathtracer.exr import read_exr, write_exr
+from pathtracer.film import Film
+from pathtracer.files import atomic_write
+from pathtracer.preview import png_bytes
+
+from conftest import CORNELL_GLTF
+
+
+@pytest.fixture(scope="module")
+def cornell():
+    return pathtracer.load_scene(CORNELL_GLTF)
+
+
+def test_same_seed_same_image_whatever_the_threads(cornell):
+    a = pathtracer.render(cornell, 40, 30, spp=6, seed=11, threads=1, batch_size=1000)
+    b = pathtracer.render(cornell, 40, 30, spp=6, seed=11, threads=2, batch_size=1000)
+    c = pathtracer.render(cornell, 40, 30, spp=6, seed=12, threads=2, batch_size=1000)
+    assert np.array_equal(a.image, b.image)
+    assert not np.array_equal(a.image, c.image)
+
+
+def test_interrupted_render_keeps_whole_passes(cornell):
+    calls = []
+    result = pathtracer.render(cornell, 16, 16, spp=40, batch_size=16 * 16 * 4,
+                               should_stop=lambda: len(calls) >= 2,
+                               progress=lambda done, total: calls.append(done))
+    assert result.interrupted and result.spp == 8 and result.settings["spp"] == 8
+    assert calls == [4, 8]
+
+
+def test_conventions_agree_on_the_cornell_box(cornell):
+    """Block means (8x8 pixels) of the three conventions agree within 4.5 sigma (Sidak-style bound
+    for 48 blocks x 3 channels x 2 pairs at 1%)."""
+    images = {}
+    for convention in ("projected", "solid-angle", "reciprocal"):
+        images[convention] = pathtracer.render(cornell, 48, 64, spp=48, seed=hash(convention) % 1000,
+                                               pdf_convention=convention)
+    def blocks(a):
+        return a.reshape(8, 8, 6, 8, 3).mean(axis=(1, 3))
+    base = images["projected"]
+    for other in ("solid-angle", "reciprocal"):
+        r = images[other]
+        diff = blocks(base.image) - blocks(r.image)
+        sigma = np.sqrt((blocks(base.variance) + blocks(r.variance)) / 64)
+        z = np.abs(diff) / np.maximum(sigma, 1e-12)
+        assert z.max() < 4.5, (other, z.max())
+
+
+def test_film_accumulates_in_float64():
+    film = Film(1, 1)
+    one = np.ones((1, 3), np.float32)
+    pixel = np.zeros(1, np.int64)
+    film.add(pixel, one * np.float32(2.0 ** 24))
+    for _ in range(4):
+        film.add(pixel, one)  # a float32 sum would stay at 2^24
+    assert film.sum[0, 0] == 2.0 ** 24 + 4
+
+
+def test_exr_round_trip_with_header(tmp_path):
+    rng = np.random.default_rng(0)
+    image = rng.random((7, 5, 3), dtype=np.float32) * 100
+    path = str(tmp_path / "x.exr")
+    write_exr(path, image, {"spp": 3, "pdf_convention": "projected"})
+    back, attributes = read_exr(path)
+    assert np.array_equal(back, image)
+    assert attributes["spp"] == "3" and attributes["pdf_convention"] == "projected"
+    assert [p.name for p in tmp_path.iterdir()] == ["x.exr"]  # no temporary left behind
+
+
+def test_failed_write_leaves_old_file_intact(tmp_path):
+    path = tmp_path / "keep.exr"
+    path.write_bytes(b"old")
+
+    def half_then_fail(tmp):
+        with open(tmp, "wb") as handle:
+            handle.write(b"partial")
+        raise KeyboardInterrupt  # e.g. Ctrl-C in the middle of writing
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(str(path), half_then_fail)
+    assert path.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.exr"]
+
+
+def test_png_preview_is_valid():
+    data = png_bytes(np.full((3, 4, 3), 0.5, np.float32))
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and b"IHDR" in data and data.endswith(b"IEND\xaeB`\x82")
