@@ -23,7 +23,7 @@ from .accel import Accelerator
 from .bsdf import LOBES
 from .lights import EmitterTable
 from .measures import Convention, estimator_weight, light_density, power_heuristic
-from .sampling import dot, orthonormal_basis
+from .sampling import dot, max3, orthonormal_basis, take
 
 # Ray origins move off the surface by EPS_ABS * scene extent + EPS_REL * max|p|.
 # EPS_REL = 2^-19 is 16 float32 ulps of the largest coordinate: more than the
@@ -58,15 +58,18 @@ class PathIntegrator:
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
+        # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
+        self.triangles = np.ascontiguousarray(np.concatenate(
+            [scene.v0, scene.e1, scene.e2, scene.normal], axis=1), dtype=np.float32)
 
     # ------------------------------------------------------------------ helpers
-    def _offset(self, p: np.ndarray) -> np.ndarray:
+    def offset(self, p: np.ndarray) -> np.ndarray:
         """(m,) float32 distance to move origins at p off their surface."""
-        return self.eps_abs + EPS_REL * np.max(np.abs(p), axis=1)
+        return self.eps_abs + EPS_REL * max3(np.abs(p))
 
-    def _by_kind(self, kind_of_lane: np.ndarray):
+    def _by_kind(self, kind_of_lane):
         """Yield (lobe, lane indices) for each material kind present; all lanes if one kind."""
-        if len(self.kinds) == 1:
+        if kind_of_lane is None:
             yield LOBES[self.kinds[0]], slice(None)
             return
         for kind in self.kinds:
@@ -98,21 +101,23 @@ class PathIntegrator:
         while len(lane):
             # ---- intersect ------------------------------------------------------
             t, prim, bu, bv = self.accel.intersect(origin, direction)
-            hit = prim >= 0
+            hit = np.flatnonzero(prim >= 0)
 
             # ---- escaped paths: constant environment ------------------------------
-            if self.has_background and not hit.all():
-                miss = ~hit
-                result[lane[miss]] += beta[miss] * self.background
-
-            if not hit.all():
-                lane, direction, beta, t, prim, bu, bv = (a[hit] for a in (lane, direction, beta, t, prim, bu, bv))
+            if len(hit) < len(lane):
+                if self.has_background:
+                    miss = np.flatnonzero(prim < 0)
+                    result[lane[miss]] += take(beta, miss) * self.background
+                lane, direction, beta = lane[hit], take(direction, hit), take(beta, hit)
+                t, prim, bu, bv = t[hit], prim[hit], bu[hit], bv[hit]
                 prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]
-            if not len(lane):
+            m = len(lane)
+            if not m:
                 break
 
-            ng = scene.normal[prim]
-            p = scene.v0[prim] + bu[:, None] * scene.e1[prim] + bv[:, None] * scene.e2[prim]
+            tri = take(self.triangles, prim)
+            ng = tri[:, 9:12]
+            p = tri[:, 0:3] + bu[:, None] * tri[:, 3:6] + bv[:, None] * tri[:, 6:9]
             cos_o = -dot(direction, ng)  # > 0 when the ray hits the front face
             mat = scene.material[prim]
 
@@ -127,7 +132,7 @@ class PathIntegrator:
                         en = e[ns]
                         density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
                         weight[ns] = power_heuristic(prev_density[en], density_light, conv)
-                    result[lane[e]] += beta[e] * materials.emission[mat[e]] * weight[:, None]
+                    result[lane[e]] += take(beta, e) * take(materials.emission, mat[e]) * weight[:, None]
 
             if 0 <= max_depth <= depth:
                 break
@@ -135,50 +140,54 @@ class PathIntegrator:
             # shading frame: geometric normal turned towards the incoming side (two-sided)
             normal = ng * np.where(cos_o >= 0, F32_1, -F32_1)[:, None]
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
-            albedo = materials.albedo[mat]
-            eps = self._offset(p)
-            m = len(lane)
+            albedo = take(materials.albedo, mat)
+            eps = self.offset(p)
 
             # ---- next-event estimation ---------------------------------------
             if emitters.count:
                 u = rng.random((3, m), dtype=np.float32)
-                lprim, y, ny, pdf_area_y = emitters.sample(u[0], u[1], u[2])
+                y, ny, pdf_area_y, le = emitters.sample(u[0], u[1], u[2])
                 to_light = y - p
                 dist2 = dot(to_light, to_light)
-                dist = np.sqrt(dist2)
-                wi = to_light / np.where(dist > 0, dist, F32_1)[:, None]
-                cos_x = dot(wi, normal)
-                cos_y = -dot(wi, ny)
+                cos_x = dot(to_light, normal)   # still times |y - p|
+                cos_y = -dot(to_light, ny)
                 ok = np.flatnonzero((cos_x > 0) & (cos_y > 0) & (dist2 > 0))
                 if len(ok):
-                    contrib = np.zeros((len(ok), 3), dtype=np.float32)
-                    density_light = light_density(pdf_area_y[ok], dist2[ok], cos_x[ok], cos_y[ok], conv)
+                    dist2, to_light = dist2[ok], take(to_light, ok)
+                    inv_dist = F32_1 / np.sqrt(dist2)
+                    cos_x, cos_y = cos_x[ok] * inv_dist, cos_y[ok] * inv_dist
+                    density_light = light_density(pdf_area_y[ok], dist2, cos_x, cos_y, conv)
+                    contrib = np.empty((len(ok), 3), dtype=np.float32)
                     sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
+                    albedo_ok = take(albedo, ok)
                     for lobe, idx in self._by_kind(sub_kind):
-                        cx = cos_x[ok][idx]
-                        f = lobe.eval(albedo[ok][idx], cx)
+                        cx = cos_x[idx]
+                        f = lobe.eval(albedo_ok[idx], cx)
                         w = power_heuristic(density_light[idx], lobe.density(cx, conv), conv)
                         contrib[idx] = estimator_weight(f, cx, density_light[idx], conv) * w[:, None]
-                    contrib *= beta[ok] * materials.emission[scene.material[lprim[ok]]]
-                    live = np.any(contrib > 0, axis=1)
-                    ok, contrib = ok[live], contrib[live]
-                    if len(ok):
+                    contrib *= take(beta, ok) * take(le, ok)
+                    live = np.flatnonzero(max3(contrib) > 0)
+                    if len(live):
+                        ok, contrib = ok[live], take(contrib, live)
                         # shadow ray between points pushed off both surfaces, towards each other
-                        start = p[ok] + (eps[ok])[:, None] * normal[ok]
-                        end = y[ok] + self._offset(y[ok])[:, None] * ny[ok]
+                        start = take(p, ok) + eps[ok][:, None] * take(normal, ok)
+                        y_ok, ny_ok = take(y, ok), take(ny, ok)
+                        end = y_ok + self.offset(y_ok)[:, None] * ny_ok
                         seg = end - start
                         length = np.sqrt(dot(seg, seg))
-                        blocked = self.accel.occluded(start, seg / length[:, None], length)
-                        free = ~blocked
-                        result[lane[ok[free]]] += contrib[free]
+                        free = np.flatnonzero(~self.accel.occluded(start, seg / length[:, None], length))
+                        result[lane[ok[free]]] += take(contrib, free)
 
             # ---- BSDF sampling, per material kind -------------------------------
             u = rng.random((3, m), dtype=np.float32)
-            wi_local = np.empty((m, 3), dtype=np.float32)
-            weight = np.empty((m, 3), dtype=np.float32)
-            density = np.empty(m, dtype=np.float32)
-            for lobe, idx in self._by_kind(kind_of_lane):
-                wi_local[idx], weight[idx], density[idx] = lobe.sample(albedo[idx], u[0][idx], u[1][idx], conv)
+            if kind_of_lane is None:
+                wi_local, weight, density = LOBES[self.kinds[0]].sample(albedo, u[0], u[1], conv)
+            else:
+                wi_local = np.empty((m, 3), dtype=np.float32)
+                weight = np.empty((m, 3), dtype=np.float32)
+                density = np.empty(m, dtype=np.float32)
+                for lobe, idx in self._by_kind(kind_of_lane):
+                    wi_local[idx], weight[idx], density[idx] = lobe.sample(albedo[idx], u[0][idx], u[1][idx], conv)
             tangent, bitangent = orthonormal_basis(normal)
             direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
                          + wi_local[:, 2:3] * normal)
@@ -190,15 +199,17 @@ class PathIntegrator:
             depth += 1
 
             # ---- Russian roulette (unbiased: survivors are divided by q) ------------
-            beta_max = np.max(beta, axis=1)
-            alive = beta_max > 0
+            beta_max = max3(beta)
             if depth > rr_depth:
                 q = np.minimum(beta_max, RR_MAX)
-                alive &= u[2] < q
-                beta = beta / np.where(alive, q, F32_1)[:, None]
+                survive = u[2] < q
+                beta /= np.where(survive, q, F32_1)[:, None]
+                alive = np.flatnonzero(survive & (beta_max > 0))
+            else:
+                alive = np.flatnonzero(beta_max > 0)
 
             # ---- compaction ------------------------------------------------------
-            if not alive.all():
-                lane, origin, direction, beta = lane[alive], origin[alive], direction[alive], beta[alive]
+            if len(alive) < m:
+                lane, origin, direction, beta = lane[alive], take(origin, alive), take(direction, alive), take(beta, alive)
                 prev_density, prev_cos, prev_specular = prev_density[alive], prev_cos[alive], prev_specular[alive]
         return result

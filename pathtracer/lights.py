@@ -41,18 +41,27 @@ class EmitterTable:
         self.cdf[-1] = 1.0
         # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
         self.pdf_area_of_triangle[self.index] = (le.mean(axis=1) / total).astype(np.float32)
-        self._scene = scene
+        # Per-emitter rows [v0 | e1 | e2 | normal | Le | pdf_area], (k, 16) float32: sampling
+        # gathers from this small table, not from the whole scene.
+        self.table = np.ascontiguousarray(np.concatenate([
+            scene.v0[self.index], scene.e1[self.index], scene.e2[self.index], scene.normal[self.index],
+            le.astype(np.float32), self.pdf_area_of_triangle[self.index][:, None]], axis=1))
+        self.cdf32 = self.cdf.astype(np.float32)
 
     def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
         """Points on emitters.
 
-        Returns (prim (n,) int64, point (n, 3) float32, normal (n, 3) float32,
-        pdf_area (n,) float32).
+        Returns (point (n, 3) float32, normal (n, 3) float32, pdf_area (n,) float32,
+        emitted radiance Le (n, 3) float32).
         """
-        scene = self._scene
-        slot = np.searchsorted(self.cdf, u_select, side="right")
+        slot = np.searchsorted(self.cdf32, u_select, side="right")
         np.minimum(slot, self.count - 1, out=slot)
-        prim = self.index[slot]
+        row = np.take(self.table, slot, axis=0)
         b1, b2 = square_to_uniform_triangle(u1, u2)
-        point = scene.v0[prim] + b1[:, None] * scene.e1[prim] + b2[:, None] * scene.e2[prim]
-        return prim, point, scene.normal[prim], self.pdf_area_of_triangle[prim]
+        point = row[:, 0:3] + b1[:, None] * row[:, 3:6] + b2[:, None] * row[:, 6:9]
+        return point, row[:, 9:12], row[:, 15], row[:, 12:15]
+
+    def sample_prim(self, u_select: np.ndarray) -> np.ndarray:
+        """The triangle ids that sample() picks for u_select (for tests)."""
+        slot = np.minimum(np.searchsorted(self.cdf32, u_select, side="right"), self.count - 1)
+        return self.index[slot]

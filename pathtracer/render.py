@@ -101,7 +101,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
     def run_batch(pass_index: int, batch_index: int, count: int, lo: int, hi: int):
-        rng = np.random.default_rng([seed, pass_index, batch_index])
+        rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([seed, pass_index, batch_index])))
         pixel = np.arange(lo, hi, dtype=np.int64) // count
         jitter = rng.random((2, hi - lo), dtype=np.float32)
         origin, direction = rays.generate(pixel, jitter[0], jitter[1])

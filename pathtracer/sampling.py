@@ -59,5 +59,15 @@ def orthonormal_basis(n: np.ndarray):
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot product of (n, 3) arrays."""
-    return np.einsum("ij,ij->i", a, b)
+    """Row-wise dot product of (n, 3) arrays (written out: 2x faster than einsum, 8x than sum)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+def max3(a: np.ndarray) -> np.ndarray:
+    """Row-wise maximum of an (n, 3) array (np.max(axis=1) is ~50x slower on a length-3 axis)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[index] along the first axis; np.take is ~3x faster than fancy indexing on 2-D arrays."""
+    return np.take(a, index, axis=0)
