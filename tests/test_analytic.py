@@ -95,3 +95,39 @@ def test_max_depth_one_sees_only_emitters():
     cam_down = _camera((0, 0.5, 0), (0, -10, 0.001), fov=30)  # the floor: lit only indirectly
     assert np.all(pathtracer.render(scene, 8, 8, spp=4, max_depth=1, camera=cam_down).image == 0)
     assert np.all(pathtracer.render(scene, 8, 8, spp=4, max_depth=2, camera=cam_down).image > 0)
+
+
+def test_russian_roulette_from_the_first_bounce_is_unbiased():
+    """Roulette from depth 1 changes the noise, not the mean: the closed room still gives Le/(1-a)."""
+    albedo = 0.7
+    scene = make_scene([(box_triangles((-1, -1, -1), (1, 1, 1), inward=True),
+                         {"albedo": (albedo,) * 3, "emission": (1.0,) * 3})])
+    result = pathtracer.render(scene, 16, 16, spp=128, max_depth=-1, rr_depth=1, seed=9,
+                               camera=_camera((0.1, 0.2, 0.3), (0, 0, -1), fov=90))
+    stderr = np.sqrt(result.variance.mean() / result.image.size)
+    assert abs(result.image.mean() - 1 / (1 - albedo)) < 5 * stderr, (result.image.mean(), stderr)
+
+
+def test_pixel_zero_zero_is_top_left():
+    """A light seen only in the upper-left quadrant of the view lands in the first rows and columns."""
+    light = quad((-2, 0.5, -5), (-0.5, 0.5, -5), (-0.5, 2, -5), (-2, 2, -5))  # faces +z, up-left
+    scene = make_scene([(light, {"emission": (1, 1, 1)})])
+    image = pathtracer.render(scene, 20, 20, spp=1, camera=_camera((0, 0, 0), (0, 0, -1), fov=60)).image
+    lit = np.argwhere(image[:, :, 0] > 0)
+    assert len(lit) and lit[:, 0].max() < 10 and lit[:, 1].max() < 10
+
+
+def test_scene_far_from_the_origin_renders_like_at_the_origin():
+    """Translated by 1e5, the Cornell-like room gives the same image (recentred float32 geometry)."""
+    def room(offset):
+        offset = np.array(offset, float)
+        walls = [[list(np.add(v, offset)) for v in t] for t in box_triangles((-1, -1, -1), (1, 1, 1), inward=True)]
+        lamp = [[list(np.add(v, offset)) for v in t]
+                for t in quad((-0.3, 0.99, -0.3), (0.3, 0.99, -0.3), (0.3, 0.99, 0.3), (-0.3, 0.99, 0.3))]
+        cam = _camera(offset + [0, 0, 0.9], offset + [0, 0, -1], fov=70)
+        return make_scene([(walls, {"albedo": (0.6,) * 3}), (lamp, {"emission": (5, 5, 5)})]), cam
+    near, cam_near = room((0, 0, 0))
+    far, cam_far = room((1e5, -1e5, 1e5))
+    a = pathtracer.render(near, 24, 24, spp=32, camera=cam_near, seed=1)
+    b = pathtracer.render(far, 24, 24, spp=32, camera=cam_far, seed=1)
+    np.testing.assert_allclose(b.image, a.image, rtol=1e-4, atol=1e-5)
