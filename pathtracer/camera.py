@@ -70,6 +70,6 @@ class RayGenerator:
         sx = np.float32(2.0 / self.width) * px - np.float32(1.0)
         sy = np.float32(1.0) - np.float32(2.0 / self.height) * py
         d = self.forward[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        d /= np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])[:, None]
         origins = np.broadcast_to(self.origin, d.shape)
         return origins, d.astype(np.float32, copy=False)

@@ -21,11 +21,11 @@ class Film:
 
     def add(self, pixel: np.ndarray, value: np.ndarray) -> None:
         """Add samples: pixel (k,) int64 flat indices, value (k, 3) float32."""
-        n = self.width * self.height
-        v = value.astype(np.float64)
-        for c in range(3):
-            self.sum[:, c] += np.bincount(pixel, weights=v[:, c], minlength=n)
-            self.sum_sq[:, c] += np.bincount(pixel, weights=v[:, c] * v[:, c], minlength=n)
+        n = 3 * self.width * self.height
+        v = value.astype(np.float64).ravel()
+        slot = (3 * pixel[:, None] + np.arange(3)).ravel()  # flat (pixel, channel) index
+        self.sum.ravel()[:] += np.bincount(slot, weights=v, minlength=n)
+        self.sum_sq.ravel()[:] += np.bincount(slot, weights=v * v, minlength=n)
 
     def image(self) -> np.ndarray:
         """(H, W, 3) float32 mean radiance."""

@@ -53,9 +53,9 @@ class PathIntegrator:
         self.scene = scene
         self.settings = settings
         self.accel = accel if accel is not None else Accelerator(scene.corners())
-        self.emitters = EmitterTable(scene)
         self.kinds = scene.kinds_present()
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
+        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL)
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
@@ -141,19 +141,20 @@ class PathIntegrator:
             normal = ng * np.where(cos_o >= 0, F32_1, -F32_1)[:, None]
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
             albedo = take(materials.albedo, mat)
-            eps = self.offset(p)
+            # both the shadow rays and the continuation leave on the normal's side
+            origin = p + self.offset(p)[:, None] * normal
 
             # ---- next-event estimation ---------------------------------------
             if emitters.count:
                 u = rng.random((3, m), dtype=np.float32)
-                y, ny, pdf_area_y, le = emitters.sample(u[0], u[1], u[2])
+                y, ny, pdf_area_y, le, ny_eps = emitters.sample(u[0], u[1], u[2])
                 to_light = y - p
                 dist2 = dot(to_light, to_light)
                 cos_x = dot(to_light, normal)   # still times |y - p|
                 cos_y = -dot(to_light, ny)
                 ok = np.flatnonzero((cos_x > 0) & (cos_y > 0) & (dist2 > 0))
                 if len(ok):
-                    dist2, to_light = dist2[ok], take(to_light, ok)
+                    dist2 = dist2[ok]
                     inv_dist = F32_1 / np.sqrt(dist2)
                     cos_x, cos_y = cos_x[ok] * inv_dist, cos_y[ok] * inv_dist
                     density_light = light_density(pdf_area_y[ok], dist2, cos_x, cos_y, conv)
@@ -170,9 +171,8 @@ class PathIntegrator:
                     if len(live):
                         ok, contrib = ok[live], take(contrib, live)
                         # shadow ray between points pushed off both surfaces, towards each other
-                        start = take(p, ok) + eps[ok][:, None] * take(normal, ok)
-                        y_ok, ny_ok = take(y, ok), take(ny, ok)
-                        end = y_ok + self.offset(y_ok)[:, None] * ny_ok
+                        start = take(origin, ok)
+                        end = take(y, ok) + take(ny_eps, ok)
                         seg = end - start
                         length = np.sqrt(dot(seg, seg))
                         free = np.flatnonzero(~self.accel.occluded(start, seg / length[:, None], length))
@@ -189,13 +189,12 @@ class PathIntegrator:
                 for lobe, idx in self._by_kind(kind_of_lane):
                     wi_local[idx], weight[idx], density[idx] = lobe.sample(albedo[idx], u[0][idx], u[1][idx], conv)
             tangent, bitangent = orthonormal_basis(normal)
+            # unit to float32 rounding: the local direction is unit and the frame orthonormal
             direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
                          + wi_local[:, 2:3] * normal)
-            direction /= np.sqrt(dot(direction, direction))[:, None]
             beta = beta * weight
             prev_density, prev_cos = density, wi_local[:, 2]
             prev_specular = np.zeros(m, dtype=bool)
-            origin = p + eps[:, None] * normal
             depth += 1
 
             # ---- Russian roulette (unbiased: survivors are divided by q) ------------

@@ -22,7 +22,7 @@ class EmitterTable:
     total_power : (3,) float64, pi * sum(area * Le) (one-sided Lambertian emitters)
     """
 
-    def __init__(self, scene) -> None:
+    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0) -> None:
         self.index = scene.emissive_triangles()
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
@@ -41,25 +41,31 @@ class EmitterTable:
         self.cdf[-1] = 1.0
         # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
         self.pdf_area_of_triangle[self.index] = (le.mean(axis=1) / total).astype(np.float32)
-        # Per-emitter rows [v0 | e1 | e2 | normal | Le | pdf_area], (k, 16) float32: sampling
-        # gathers from this small table, not from the whole scene.
+        # Per-emitter rows [v0 | e1 | e2 | normal | Le | pdf_area | eps * normal], (k, 19)
+        # float32: sampling gathers from this small table, not from the whole scene. The last
+        # columns push shadow-ray end points off the emitter, by the integrator's offset rule
+        # evaluated at the triangle's farthest corner.
+        v0, e1, e2 = scene.v0[self.index], scene.e1[self.index], scene.e2[self.index]
+        corner_max = np.max(np.abs(np.stack([v0, v0 + e1, v0 + e2])), axis=(0, 2))
+        eps = offset_abs + offset_rel * corner_max
         self.table = np.ascontiguousarray(np.concatenate([
-            scene.v0[self.index], scene.e1[self.index], scene.e2[self.index], scene.normal[self.index],
-            le.astype(np.float32), self.pdf_area_of_triangle[self.index][:, None]], axis=1))
+            v0, e1, e2, scene.normal[self.index], le.astype(np.float32),
+            self.pdf_area_of_triangle[self.index][:, None], eps[:, None] * scene.normal[self.index]],
+            axis=1), dtype=np.float32)
         self.cdf32 = self.cdf.astype(np.float32)
 
     def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
         """Points on emitters.
 
         Returns (point (n, 3) float32, normal (n, 3) float32, pdf_area (n,) float32,
-        emitted radiance Le (n, 3) float32).
+        emitted radiance Le (n, 3) float32, offset (n, 3) float32 along the normal).
         """
         slot = np.searchsorted(self.cdf32, u_select, side="right")
         np.minimum(slot, self.count - 1, out=slot)
         row = np.take(self.table, slot, axis=0)
         b1, b2 = square_to_uniform_triangle(u1, u2)
         point = row[:, 0:3] + b1[:, None] * row[:, 3:6] + b2[:, None] * row[:, 6:9]
-        return point, row[:, 9:12], row[:, 15], row[:, 12:15]
+        return point, row[:, 9:12], row[:, 15], row[:, 12:15], row[:, 16:19]
 
     def sample_prim(self, u_select: np.ndarray) -> np.ndarray:
         """The triangle ids that sample() picks for u_select (for tests)."""
