@@ -138,7 +138,7 @@ class PathIntegrator:
                 break
 
             # shading frame: geometric normal turned towards the incoming side (two-sided)
-            normal = ng * np.where(cos_o >= 0, F32_1, -F32_1)[:, None]
+            normal = ng * np.copysign(F32_1, cos_o)[:, None]
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
             albedo = take(materials.albedo, mat)
             # both the shadow rays and the continuation leave on the normal's side
