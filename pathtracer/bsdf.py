@@ -1,51 +1,271 @@
-"""BSDF lobes, one class per material kind, all vectorised over lanes.
+"""BSDF lobes, one class per material kind, vectorised over lanes.
 
-Convention of the project (see measures.py for the three integrator conventions):
-- ``sample(params, u1, u2, convention)`` -> (wi_local (n, 3), weight (n, 3), density (n,))
-  where ``density`` is in the convention's measure (p_sa, p_proj or 1/p_proj) and
-  ``weight`` is the estimator weight f |cos| / p_sa = f / p_proj.
-- ``eval(params, cos_i)`` -> f (n, 3), *without* the cosine.
-- ``density(cos_i, convention)`` -> (n,) the density ``sample`` would report for wi.
-Local frames have the shading normal on +z and the outgoing direction above it.
+Every lobe works in a local frame whose +z is the shading normal turned towards the outgoing
+direction wo (so wo_z >= 0); ``entering`` (m,) bool says whether wo is on the front (outside)
+side of the surface, which dielectrics need. ``P`` is a dict of per-lane material columns.
+
+- ``sample(P, wo, u, convention, entering)`` -> (wi (m, 3), weight (m, 3), density (m,), delta (m,))
+  weight is the estimator weight f |cos| / p_sa = f / p_proj; density is in the convention's
+  measure (p_sa, p_proj or 1/p_proj), or the discrete probability of the chosen delta component.
+- ``eval(P, wo, wi, entering)`` -> f (m, 3), *without* the cosine (0 for delta components).
+- ``density(P, wo, wi, convention, entering)`` -> (m,), what ``sample`` reports for wi.
+Lobes with ``smooth = False`` are purely delta: next-event estimation skips them.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, estimator_weight
-from .sampling import INV_PI, PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
-    square_to_cosine_hemisphere
-from .scene import KIND_DIFFUSE
+from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal
+from .sampling import INV_PI, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
+    dot, orthonormal_basis, square_to_cosine_hemisphere
+from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_MIRROR, KIND_PHONG
+
+F0_ = np.float32(0.0)
+F1_ = np.float32(1.0)
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)  # linear sRGB / Rec. 709
+
+
+def _luminance(rgb: np.ndarray) -> np.ndarray:
+    return rgb[:, 0] * LUMINANCE[0] + rgb[:, 1] * LUMINANCE[1] + rgb[:, 2] * LUMINANCE[2]
+
+
+def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
+    """p_proj -> the convention's density (for the reciprocal: 1/p_proj, 0 where p_proj = 0)."""
+    if convention is Convention.RECIPROCAL:
+        out = np.zeros_like(pdf_proj)
+        np.divide(F1_, pdf_proj, out=out, where=pdf_proj > 0)
+        return out
+    return pdf_proj
+
+
+def _stack(x, y, z):
+    return np.stack([x, y, z], axis=1)
 
 
 class Diffuse:
     """Lambertian reflection f = albedo / pi, sampled cosine-weighted (p_perp = 1/pi)."""
 
-    kind = KIND_DIFFUSE
+    kind, columns, smooth, needs_wo = KIND_DIFFUSE, ("albedo",), True, False
 
     @staticmethod
-    def sample(albedo: np.ndarray, u1: np.ndarray, u2: np.ndarray, convention: Convention):
-        x, y, z = square_to_cosine_hemisphere(u1, u2)
-        wi = np.stack([x, y, z], axis=1)
+    def sample(P, wo, u, convention, entering=None):
+        albedo = P["albedo"]
+        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+        wi = _stack(x, y, z)
+        delta = np.zeros(len(z), dtype=bool)
         if convention is Convention.PROJECTED:
             # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
-            density = np.full(len(u1), INV_PI, dtype=np.float32)
-            return wi, albedo.astype(np.float32, copy=True), density
-        density = Diffuse.density(z, convention)
-        return wi, estimator_weight(Diffuse.eval(albedo, z), z, density, convention), density
+            return wi, albedo.astype(np.float32, copy=True), np.full(len(z), INV_PI, np.float32), delta
+        density = Diffuse.density(P, wo, wi, convention)
+        return wi, estimator_weight(Diffuse.eval(P, wo, wi), z, density, convention), density, delta
 
     @staticmethod
-    def eval(albedo: np.ndarray, cos_i: np.ndarray) -> np.ndarray:
+    def eval(P, wo, wi, entering=None):
         """f = albedo/pi for wi above the surface, 0 below (no cosine)."""
-        return np.where((cos_i > 0)[:, None], albedo * INV_PI, np.float32(0.0)).astype(np.float32)
+        return np.where((wi[:, 2] > 0)[:, None], P["albedo"] * INV_PI, F0_).astype(np.float32)
 
     @staticmethod
-    def density(cos_i: np.ndarray, convention: Convention) -> np.ndarray:
+    def density(P, wo, wi, convention, entering=None):
+        cos_i = wi[:, 2]
         if convention is Convention.SOLID_ANGLE:
             return cosine_hemisphere_pdf_sa(cos_i)                       # cos/pi
         if convention is Convention.PROJECTED:
             return cosine_hemisphere_pdf_proj(cos_i)                     # 1/pi
-        return np.where(cos_i > 0, PI, np.float32(0.0)).astype(np.float32)  # 1/p_perp = pi
+        return np.where(cos_i > 0, PI, F0_).astype(np.float32)            # 1/p_perp = pi
 
 
-LOBES = {KIND_DIFFUSE: Diffuse}
+class Mirror:
+    """Perfect specular reflection, weight = tint (delta; density = discrete probability 1)."""
+
+    kind, columns, smooth, needs_wo = KIND_MIRROR, ("specular",), False, True
+
+    @staticmethod
+    def sample(P, wo, u, convention, entering=None):
+        wi = _stack(-wo[:, 0], -wo[:, 1], wo[:, 2])
+        m = len(wo)
+        return wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool)
+
+    @staticmethod
+    def eval(P, wo, wi, entering=None):
+        return np.zeros((len(wo), 3), np.float32)
+
+    @staticmethod
+    def density(P, wo, wi, convention, entering=None):
+        return np.zeros(len(wo), np.float32)
+
+
+class Dielectric:
+    """Smooth dielectric interface: delta reflection with probability F (exact Fresnel), delta
+    refraction otherwise. Refracted radiance is scaled by 1/eta^2 (eta = eta_t/eta_i seen from wo):
+    radiance is not invariant across an interface, pbrt-v4's TransportMode::Radiance."""
+
+    kind, columns, smooth, needs_wo = KIND_DIELECTRIC, ("specular", "ior"), False, True
+    transmits = True
+
+    @staticmethod
+    def sample(P, wo, u, convention, entering):
+        ior = P["ior"]
+        eta = np.where(entering, ior, F1_ / ior).astype(np.float32)
+        f, cos_t = fresnel_dielectric(wo[:, 2], eta)
+        refl = u[2] < f
+        inv_eta = F1_ / eta
+        wi = np.where(refl[:, None], _stack(-wo[:, 0], -wo[:, 1], wo[:, 2]),
+                      _stack(-wo[:, 0] * inv_eta, -wo[:, 1] * inv_eta, -cos_t)).astype(np.float32)
+        scale = np.where(refl, F1_, inv_eta * inv_eta)
+        weight = P["specular"] * scale[:, None]
+        density = np.where(refl, f, F1_ - f).astype(np.float32)
+        return wi, weight.astype(np.float32), density, np.ones(len(wo), bool)
+
+    eval = staticmethod(Mirror.eval)
+    density = staticmethod(Mirror.density)
+
+
+class GltfPBR:
+    """glTF 2.0 metallic-roughness (specification, appendix B):
+    f = (1 - metallic) [(1 - F_d) baseColor/pi + F_d S] + metallic F_m S,
+    S = D G2 / (4 wo_z wi_z) (GGX, alpha = roughness^2), F_d = Schlick(f0 = ((ior-1)/(ior+1))^2),
+    F_m = Schlick(f0 = baseColor), both at wo.h. Sampled by choosing the GGX lobe (visible normals)
+    with probability p_spec, else cosine-weighted diffuse; the density is the mixture's."""
+
+    kind, columns, smooth, needs_wo = KIND_GLTF, ("albedo", "metallic", "roughness", "ior"), True, True
+
+    @staticmethod
+    def _alpha(P):
+        r = P["roughness"]
+        return np.maximum(r * r, ALPHA_MIN)
+
+    @staticmethod
+    def spec_probability(P, wo):
+        """p_spec from the lobes' approximate albedos at wo (Schlick at the normal)."""
+        metallic, base = P["metallic"], P["albedo"]
+        f0_d = ior_to_f0(P["ior"])
+        f0 = (F1_ - metallic) * f0_d + metallic * _luminance(base)
+        w_spec = schlick(f0, wo[:, 2])
+        w_diff = (F1_ - metallic) * _luminance(base) * (F1_ - schlick(f0_d, wo[:, 2]))
+        total = w_spec + w_diff
+        return np.where(total > 0, w_spec / np.where(total > 0, total, F1_), F1_).astype(np.float32)
+
+    @staticmethod
+    def sample(P, wo, u, convention, entering=None):
+        alpha = GltfPBR._alpha(P)
+        p_spec = GltfPBR.spec_probability(P, wo)
+        spec = u[2] < p_spec
+        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+        wi = _stack(x, y, z)
+        s = np.flatnonzero(spec)
+        if len(s):
+            h = sample_visible_normal(wo[s], alpha[s], u[0][s], u[1][s])
+            wi[s] = reflect(wo[s], h)
+        f = GltfPBR.eval(P, wo, wi)
+        density = GltfPBR._density(P, wo, wi, convention, alpha, p_spec)
+        weight = estimator_weight(f, wi[:, 2], density, convention)
+        weight[wi[:, 2] <= 0] = 0
+        return wi, weight, density, np.zeros(len(wo), bool)
+
+    @staticmethod
+    def eval(P, wo, wi, entering=None):
+        alpha = GltfPBR._alpha(P)
+        base, metallic = P["albedo"], P["metallic"]
+        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        valid = (cos_o > 0) & (cos_i > 0)
+        h = wo + wi
+        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        v_dot_h = np.clip(dot(wo, h), 0, 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            spec = ggx_d(h[:, 2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
+        spec = np.where(valid & np.isfinite(spec), spec, F0_)
+        f_d = schlick(ior_to_f0(P["ior"]), v_dot_h)
+        f_m = schlick(base, v_dot_h)
+        dielectric = ((F1_ - f_d) * INV_PI)[:, None] * base + (f_d * spec)[:, None]
+        f = (F1_ - metallic)[:, None] * dielectric + (metallic * spec)[:, None] * f_m
+        return np.where(valid[:, None], f, F0_).astype(np.float32)
+
+    @staticmethod
+    def _density(P, wo, wi, convention, alpha, p_spec):
+        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        valid = (cos_o > 0) & (cos_i > 0)
+        h = wo + wi
+        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vis = ggx_g1(wo, alpha) * ggx_d(h[:, 2], alpha) / (np.float32(4.0) * cos_o)  # p_sa of GGX
+            if convention is Convention.SOLID_ANGLE:
+                d = p_spec * vis + (F1_ - p_spec) * cos_i * INV_PI
+            else:
+                d = p_spec * vis / cos_i + (F1_ - p_spec) * INV_PI
+        d = np.where(valid & np.isfinite(d), d, F0_).astype(np.float32)
+        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+
+    @staticmethod
+    def density(P, wo, wi, convention, entering=None):
+        return GltfPBR._density(P, wo, wi, convention, GltfPBR._alpha(P), GltfPBR.spec_probability(P, wo))
+
+
+class Phong:
+    """MTL Kd + Ks: f = Kd/pi + Ks (n + 2)/(2 pi) max(0, cos a)^n, a the angle between wi and the
+    mirror direction of wo (the normalised modified Phong model, Lafortune & Willems 1994).
+    The specular lobe is sampled around the mirror direction, p_sa = (n + 1)/(2 pi) cos^n a,
+    chosen with probability lum(Ks) / (lum(Kd) + lum(Ks))."""
+
+    kind, columns, smooth, needs_wo = KIND_PHONG, ("albedo", "specular", "exponent"), True, True
+
+    @staticmethod
+    def _p_spec(P):
+        kd, ks = _luminance(P["albedo"]), _luminance(P["specular"])
+        total = kd + ks
+        return np.where(total > 0, ks / np.where(total > 0, total, F1_), F0_).astype(np.float32)
+
+    @staticmethod
+    def sample(P, wo, u, convention, entering=None):
+        n = P["exponent"]
+        p_spec = Phong._p_spec(P)
+        spec = u[2] < p_spec
+        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+        wi = _stack(x, y, z)
+        s = np.flatnonzero(spec)
+        if len(s):
+            r = _stack(-wo[s, 0], -wo[s, 1], wo[s, 2])
+            cos_a = np.power(u[0][s], F1_ / (n[s] + F1_))
+            sin_a = np.sqrt(np.maximum(F1_ - cos_a * cos_a, F0_))
+            phi = TWO_PI * u[1][s]
+            t, b = orthonormal_basis(r)
+            wi[s] = ((sin_a * np.cos(phi))[:, None] * t + (sin_a * np.sin(phi))[:, None] * b
+                     + cos_a[:, None] * r)
+        f = Phong.eval(P, wo, wi)
+        density = Phong._density(P, wo, wi, convention, p_spec)
+        weight = estimator_weight(f, wi[:, 2], density, convention)
+        weight[wi[:, 2] <= 0] = 0
+        return wi, weight, density, np.zeros(len(wo), bool)
+
+    @staticmethod
+    def _cos_alpha(wo, wi):
+        return np.maximum(-wo[:, 0] * wi[:, 0] - wo[:, 1] * wi[:, 1] + wo[:, 2] * wi[:, 2], F0_)
+
+    @staticmethod
+    def eval(P, wo, wi, entering=None):
+        n = P["exponent"]
+        lobe = (n + np.float32(2.0)) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
+        f = P["albedo"] * INV_PI + P["specular"] * lobe[:, None]
+        valid = (wo[:, 2] > 0) & (wi[:, 2] > 0)
+        return np.where(valid[:, None], f, F0_).astype(np.float32)
+
+    @staticmethod
+    def _density(P, wo, wi, convention, p_spec):
+        n = P["exponent"]
+        cos_i = wi[:, 2]
+        lobe_sa = (n + F1_) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
+        if convention is Convention.SOLID_ANGLE:
+            d = p_spec * lobe_sa + (F1_ - p_spec) * cos_i * INV_PI
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d = p_spec * lobe_sa / cos_i + (F1_ - p_spec) * INV_PI
+        d = np.where((cos_i > 0) & np.isfinite(d), d, F0_).astype(np.float32)
+        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+
+    @staticmethod
+    def density(P, wo, wi, convention, entering=None):
+        return Phong._density(P, wo, wi, convention, Phong._p_spec(P))
+
+
+LOBES = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong)}

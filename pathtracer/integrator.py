@@ -54,6 +54,14 @@ class PathIntegrator:
         self.settings = settings
         self.accel = accel if accel is not None else Accelerator(scene.corners())
         self.kinds = scene.kinds_present()
+        lobes = [LOBES[k] for k in self.kinds]
+        self.needs_wo = any(lobe.needs_wo for lobe in lobes)
+        self.any_smooth = any(lobe.smooth for lobe in lobes)
+        self.all_smooth = all(lobe.smooth for lobe in lobes)
+        self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
+        self.smooth_kind = np.zeros(max(LOBES) + 1, dtype=bool)
+        for kind, lobe in LOBES.items():
+            self.smooth_kind[kind] = lobe.smooth
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
         self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL)
         self.background = np.asarray(settings.background, dtype=np.float32)
@@ -66,6 +74,11 @@ class PathIntegrator:
     def offset(self, p: np.ndarray) -> np.ndarray:
         """(m,) float32 distance to move origins at p off their surface."""
         return self.eps_abs + EPS_REL * max3(np.abs(p))
+
+    def _params(self, lobe, mat: np.ndarray, idx) -> dict:
+        """The material columns a lobe reads, gathered for the lanes idx (all lanes if a slice)."""
+        m = mat if isinstance(idx, slice) else mat[idx]
+        return {name: take(getattr(self.scene.materials, name), m) for name in lobe.columns}
 
     def _by_kind(self, kind_of_lane):
         """Yield (lobe, lane indices) for each material kind present; all lanes if one kind."""
@@ -138,34 +151,56 @@ class PathIntegrator:
                 break
 
             # shading frame: geometric normal turned towards the incoming side (two-sided)
-            normal = ng * np.copysign(F32_1, cos_o)[:, None]
+            side = np.copysign(F32_1, cos_o)
+            normal = ng * side[:, None]
+            entering = side > 0  # wo on the front face: outside a dielectric
+            tangent, bitangent = orthonormal_basis(normal)
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
-            albedo = take(materials.albedo, mat)
-            # both the shadow rays and the continuation leave on the normal's side
-            origin = p + self.offset(p)[:, None] * normal
+            groups = [(lobe, idx, self._params(lobe, mat, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
+            wo_local = None
+            if self.needs_wo:
+                wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), -cos_o * side], axis=1)
+            eps = self.offset(p)
+            origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
-            # ---- next-event estimation ---------------------------------------
-            if emitters.count:
+            # ---- next-event estimation (smooth lobes only) ---------------------------
+            if emitters.count and self.any_smooth:
                 u = rng.random((3, m), dtype=np.float32)
                 y, ny, pdf_area_y, le, ny_eps = emitters.sample(u[0], u[1], u[2])
                 to_light = y - p
                 dist2 = dot(to_light, to_light)
                 cos_x = dot(to_light, normal)   # still times |y - p|
                 cos_y = -dot(to_light, ny)
-                ok = np.flatnonzero((cos_x > 0) & (cos_y > 0) & (dist2 > 0))
+                ok_mask = (cos_x > 0) & (cos_y > 0) & (dist2 > 0)
+                if not self.all_smooth:
+                    ok_mask &= self.smooth_kind[materials.kind[mat]]
+                ok = np.flatnonzero(ok_mask)
                 if len(ok):
                     dist2 = dist2[ok]
                     inv_dist = F32_1 / np.sqrt(dist2)
                     cos_x, cos_y = cos_x[ok] * inv_dist, cos_y[ok] * inv_dist
                     density_light = light_density(pdf_area_y[ok], dist2, cos_x, cos_y, conv)
-                    contrib = np.empty((len(ok), 3), dtype=np.float32)
+                    contrib = np.zeros((len(ok), 3), dtype=np.float32)
+                    if self.needs_wo:
+                        wl = take(to_light, ok) * inv_dist[:, None]
+                        wi_nee = np.stack([dot(wl, take(tangent, ok)), dot(wl, take(bitangent, ok)), cos_x], axis=1)
+                    else:
+                        wi_nee = np.stack([cos_x, cos_x, cos_x], axis=1)  # diffuse reads only z
                     sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
-                    albedo_ok = take(albedo, ok)
-                    for lobe, idx in self._by_kind(sub_kind):
-                        cx = cos_x[idx]
-                        f = lobe.eval(albedo_ok[idx], cx)
-                        w = power_heuristic(density_light[idx], lobe.density(cx, conv), conv)
-                        contrib[idx] = estimator_weight(f, cx, density_light[idx], conv) * w[:, None]
+                    for lobe, _, _ in groups:
+                        if not lobe.smooth:
+                            continue
+                        rows = slice(None) if sub_kind is None else np.flatnonzero(sub_kind == lobe.kind)
+                        lanes = ok[rows]
+                        if not len(lanes):
+                            continue
+                        P = self._params(lobe, mat, lanes)
+                        wo_k = take(wo_local, lanes) if wo_local is not None else None
+                        wi_k = wi_nee[rows]
+                        f = lobe.eval(P, wo_k, wi_k, entering[lanes])
+                        density_bsdf = lobe.density(P, wo_k, wi_k, conv, entering[lanes])
+                        w = power_heuristic(density_light[rows], density_bsdf, conv)
+                        contrib[rows] = estimator_weight(f, cos_x[rows], density_light[rows], conv) * w[:, None]
                     contrib *= take(beta, ok) * take(le, ok)
                     live = np.flatnonzero(max3(contrib) > 0)
                     if len(live):
@@ -179,29 +214,34 @@ class PathIntegrator:
                         result[lane[ok[free]]] += take(contrib, free)
 
             # ---- BSDF sampling, per material kind -------------------------------
-            u = rng.random((3, m), dtype=np.float32)
+            u = rng.random((4, m), dtype=np.float32)
             if kind_of_lane is None:
-                wi_local, weight, density = LOBES[self.kinds[0]].sample(albedo, u[0], u[1], conv)
+                lobe, _, P = groups[0]
+                wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], conv, entering)
             else:
                 wi_local = np.empty((m, 3), dtype=np.float32)
                 weight = np.empty((m, 3), dtype=np.float32)
                 density = np.empty(m, dtype=np.float32)
-                for lobe, idx in self._by_kind(kind_of_lane):
-                    wi_local[idx], weight[idx], density[idx] = lobe.sample(albedo[idx], u[0][idx], u[1][idx], conv)
-            tangent, bitangent = orthonormal_basis(normal)
+                delta = np.empty(m, dtype=bool)
+                for lobe, idx, P in groups:
+                    wo_k = wo_local[idx] if wo_local is not None else None
+                    wi_local[idx], weight[idx], density[idx], delta[idx] = lobe.sample(
+                        P, wo_k, u[:3, idx], conv, entering[idx])
             # unit to float32 rounding: the local direction is unit and the frame orthonormal
             direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
                          + wi_local[:, 2:3] * normal)
             beta = beta * weight
-            prev_density, prev_cos = density, wi_local[:, 2]
-            prev_specular = np.zeros(m, dtype=bool)
+            prev_density, prev_cos, prev_specular = density, np.abs(wi_local[:, 2]), delta
+            if self.transmits:  # refracted rays leave from the other side
+                below = np.flatnonzero(wi_local[:, 2] < 0)
+                origin[below] = p[below] - eps[below, None] * normal[below]
             depth += 1
 
             # ---- Russian roulette (unbiased: survivors are divided by q) ------------
             beta_max = max3(beta)
             if depth > rr_depth:
                 q = np.minimum(beta_max, RR_MAX)
-                survive = u[2] < q
+                survive = u[3] < q
                 beta /= np.where(survive, q, F32_1)[:, None]
                 alive = np.flatnonzero(survive & (beta_max > 0))
             else:

@@ -18,38 +18,55 @@ import numpy as np
 from .errors import SceneError
 
 # Material kinds: the integrator dispatches on these, visiting only kinds present.
-KIND_DIFFUSE = 0
-KIND_NAMES = {KIND_DIFFUSE: "diffuse"}
+KIND_DIFFUSE = 0     # Lambertian: albedo
+KIND_MIRROR = 1      # perfect specular reflection tinted by `specular` (delta)
+KIND_DIELECTRIC = 2  # smooth dielectric interface of index `ior`, tinted by `specular` (delta)
+KIND_GLTF = 3        # glTF 2.0 metallic-roughness: albedo = baseColor, metallic, roughness, ior
+KIND_PHONG = 4       # MTL Kd + Ks with normalised modified Phong exponent Ns
+KIND_NAMES = {KIND_DIFFUSE: "diffuse", KIND_MIRROR: "mirror", KIND_DIELECTRIC: "dielectric",
+              KIND_GLTF: "gltf-pbr", KIND_PHONG: "phong"}
 
 DEFAULT_ALBEDO = (0.5, 0.5, 0.5)
+
+# Material columns: name -> (default value, components). Every kind reads the ones it needs.
+COLUMNS = {
+    "albedo": (DEFAULT_ALBEDO, 3),          # diffuse reflectance / glTF baseColor, in [0, 1]
+    "emission": ((0.0, 0.0, 0.0), 3),       # emitted radiance, front face only
+    "specular": ((1.0, 1.0, 1.0), 3),       # MTL Ks / mirror and glass tint
+    "metallic": (0.0, 1),
+    "roughness": (1.0, 1),                  # glTF perceptual roughness; alpha = roughness^2
+    "ior": (1.5, 1),
+    "exponent": (0.0, 1),                   # Phong exponent Ns
+}
 
 
 @dataclass
 class Materials:
-    """One row per material.
-
-    names : list of str
-    kind : (m,) int8, one of the KIND_* constants
-    albedo : (m, 3) float32, diffuse reflectance in [0, 1]
-    emission : (m, 3) float32, emitted radiance (front face only)
-    """
+    """One row per material: ``names`` (list of str), ``kind`` (m,) int8 and one float32 array
+    per entry of COLUMNS, (m, 3) for colours and (m,) for scalars."""
 
     names: list
     kind: np.ndarray
     albedo: np.ndarray
     emission: np.ndarray
+    specular: np.ndarray
+    metallic: np.ndarray
+    roughness: np.ndarray
+    ior: np.ndarray
+    exponent: np.ndarray
 
     @staticmethod
     def from_rows(rows: list[dict]) -> "Materials":
-        """rows: dicts with 'name', optional 'kind', 'albedo', 'emission'."""
+        """rows: dicts with 'name', optional 'kind' and any COLUMNS entry."""
         if not rows:
             rows = [default_material_row()]
-        return Materials(
-            names=[r["name"] for r in rows],
-            kind=np.array([r.get("kind", KIND_DIFFUSE) for r in rows], dtype=np.int8),
-            albedo=np.array([r.get("albedo", DEFAULT_ALBEDO) for r in rows], dtype=np.float32).reshape(-1, 3),
-            emission=np.array([r.get("emission", (0.0, 0.0, 0.0)) for r in rows], dtype=np.float32).reshape(-1, 3),
-        )
+        columns = {}
+        for key, (default, width) in COLUMNS.items():
+            values = np.array([r.get(key, default) for r in rows], dtype=np.float32)
+            columns[key] = values.reshape(-1, 3) if width == 3 else values.reshape(-1)
+        return Materials(names=[r["name"] for r in rows],
+                         kind=np.array([r.get("kind", KIND_DIFFUSE) for r in rows], dtype=np.int8),
+                         **columns)
 
     def __len__(self) -> int:
         return len(self.names)

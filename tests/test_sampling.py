@@ -42,9 +42,10 @@ def test_cosine_hemisphere_unit_and_above():
 def test_diffuse_densities_agree_across_conventions():
     """p_proj = p_sa / cos and reciprocal = 1 / p_proj for the Lambertian lobe."""
     cos = np.linspace(0.01, 1, 100, dtype=np.float32)
-    sa = Diffuse.density(cos, Convention.SOLID_ANGLE)
-    proj = Diffuse.density(cos, Convention.PROJECTED)
-    rec = Diffuse.density(cos, Convention.RECIPROCAL)
+    wi = np.stack([np.sqrt(1 - cos * cos), 0 * cos, cos], axis=1)
+    sa = Diffuse.density({}, None, wi, Convention.SOLID_ANGLE)
+    proj = Diffuse.density({}, None, wi, Convention.PROJECTED)
+    rec = Diffuse.density({}, None, wi, Convention.RECIPROCAL)
     np.testing.assert_allclose(proj, sa / cos, rtol=1e-6)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=1e-6)
     assert np.all(proj == INV_PI)
@@ -54,10 +55,10 @@ def test_diffuse_projected_weight_is_exactly_the_albedo():
     rng = np.random.default_rng(3)
     albedo = rng.random((10_000, 3), dtype=np.float32)
     u = rng.random((2, 10_000), dtype=np.float32)
-    _, weight, density = Diffuse.sample(albedo, u[0], u[1], Convention.PROJECTED)
-    assert np.array_equal(weight, albedo)
+    _, weight, density, delta = Diffuse.sample({"albedo": albedo}, None, u, Convention.PROJECTED)
+    assert np.array_equal(weight, albedo) and not delta.any()
     for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
-        _, weight, _ = Diffuse.sample(albedo, u[0], u[1], convention)
+        _, weight, _, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
         np.testing.assert_allclose(weight, albedo, rtol=2e-6)
 
 
