@@ -1,0 +1,212 @@
+"""Every non-delta lobe: chi-square of its sampling against its density at several incident angles
+(grazing included), consistency of sample/eval/density across the three conventions, reciprocity,
+energy; delta lobes: Fresnel and the smooth dielectric's energy split."""
+import numpy as np
+import pytest
+
+from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
+from pathtracer.fresnel import fresnel_dielectric, schlick
+from pathtracer.measures import Convention
+
+from conftest import chi2_test
+
+N = 400_000
+ANGLES = [0.0, 30.0, 60.0, 89.0]
+
+
+def _params(lobe, m, **values):
+    defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
+                "roughness": 0.5, "ior": 1.5, "exponent": 10.0}
+    defaults.update(values)
+    P = {}
+    for name in lobe.columns:
+        v = np.asarray(defaults[name], dtype=np.float32)
+        P[name] = np.broadcast_to(v, (m,) + v.shape).copy()
+    return P
+
+
+def _wo(theta_deg, m):
+    t = np.radians(theta_deg)
+    return np.tile(np.array([[np.sin(t), 0.0, np.cos(t)]], np.float32), (m, 1))
+
+
+def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48):
+    """Probability of each (cos theta, phi) bin: p_sa integrated with d omega = dz dphi. Inside a bin
+    z = z0 + dz t^2 (Jacobian 2 t dz) puts nodes near the lower edge, where GGX at grazing
+    incidence peaks at the horizon; a plain midpoint rule misses that peak by 10%."""
+    t = (np.arange(sub_z) + 0.5) / sub_z
+    dz = 1.0 / n_cos
+    z = (np.arange(n_cos)[:, None] + t[None, :] ** 2) * dz            # (n_cos, sub_z)
+    jac = (2 * t * dz / sub_z)[None, :].repeat(n_cos, axis=0)
+    ph = (np.arange(n_phi * sub_phi) + 0.5) / (n_phi * sub_phi) * 2 * np.pi
+    zz, pp = np.meshgrid(z.ravel(), ph, indexing="ij")
+    s = np.sqrt(1 - zz ** 2)
+    dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
+    P = _params(lobe, len(dirs), **values)
+    pdf = lobe.density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.ones(len(dirs), bool))
+    pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
+    weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
+    return (pdf * weights).sum(axis=(1, 3))
+
+
+CASES = [
+    (Diffuse, {}),
+    (GltfPBR, {"roughness": 0.3}), (GltfPBR, {"roughness": 0.7, "metallic": 1.0}),
+    (GltfPBR, {"roughness": 1.0, "metallic": 0.5}), (GltfPBR, {"roughness": 0.5, "ior": 2.5}),
+    (Phong, {"exponent": 2.0}), (Phong, {"exponent": 30.0, "specular": (0.6, 0.6, 0.6), "albedo": (0.1, 0.1, 0.1)}),
+]
+# Sidak correction: a 1% chance that any of the chi-square tests below fails by chance
+SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 7))
+IDS = [f"{lobe.__name__}-{'-'.join(f'{k}{v}' for k, v in p.items())}" for lobe, p in CASES]
+
+
+@pytest.mark.parametrize("theta", ANGLES)
+@pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
+def test_chi2_sampling_matches_density(lobe, values, theta):
+    rng = np.random.default_rng(int(theta * 10) + 1)
+    P = _params(lobe, N, **values)
+    wo = _wo(theta, N)
+    u = rng.random((3, N), dtype=np.float32)
+    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.ones(N, bool))
+    assert not delta.any()
+    valid = (weight.max(axis=1) > 0) & (wi[:, 2] > 0)
+    wi = wi[valid]
+    n_cos, n_phi = 20, 40
+    phi = np.mod(np.arctan2(wi[:, 1], wi[:, 0]), 2 * np.pi)
+    i = np.minimum((wi[:, 2] * n_cos).astype(int), n_cos - 1)
+    j = np.minimum((phi / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
+    observed = np.bincount(i * n_phi + j, minlength=n_cos * n_phi)
+    expected = _expected_counts(lobe, values, theta, n_cos, n_phi) * N
+    # the sampler may lose mass below the horizon: compare the mass it puts above, with that total
+    assert observed.sum() <= N
+    p, dof = chi2_test(observed, expected * observed.sum() / max(expected.sum(), 1e-300))
+    assert p > SIGNIFICANCE, (p, dof)
+    # mass lost below the horizon must equal what the density misses (within 1%)
+    assert abs(observed.sum() / N - expected.sum() / N) < 0.01
+
+
+@pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
+def test_sample_eval_density_agree_in_every_convention(lobe, values):
+    rng = np.random.default_rng(3)
+    m = 20_000
+    P = _params(lobe, m, **values)
+    theta = rng.uniform(0, 89.5, m)
+    wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
+    u = rng.random((3, m), dtype=np.float32)
+    results = {}
+    for conv in Convention:
+        wi, weight, density, _ = lobe.sample(P, wo, u, conv, np.ones(m, bool))
+        results[conv] = (wi, weight, density)
+    wi = results[Convention.PROJECTED][0]
+    for conv in Convention:
+        assert np.array_equal(results[conv][0], wi)  # the direction does not depend on the convention
+    ok = (wi[:, 2] > 1e-3) & (results[Convention.PROJECTED][2] > 0)
+    sa, proj, rec = (results[c][2][ok].astype(np.float64) for c in Convention)
+    np.testing.assert_allclose(proj, sa / wi[ok, 2], rtol=2e-4)
+    np.testing.assert_allclose(rec * proj, 1.0, rtol=2e-5)
+    f = lobe.eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
+    for conv in Convention:
+        w = results[conv][1][ok]
+        np.testing.assert_allclose(w, f * wi[ok, 2:3] / sa[:, None], rtol=5e-4, atol=1e-7)
+        assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
+    # density() reports what sample() reported
+    for conv in Convention:
+        np.testing.assert_allclose(lobe.density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
+
+
+@pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
+def test_reciprocity(lobe, values):
+    rng = np.random.default_rng(4)
+    m = 5000
+    P = _params(lobe, m, **values)
+    a = rng.normal(size=(m, 3)).astype(np.float32)
+    b = rng.normal(size=(m, 3)).astype(np.float32)
+    a[:, 2], b[:, 2] = np.abs(a[:, 2]), np.abs(b[:, 2])
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    e = np.ones(m, bool)
+    np.testing.assert_allclose(lobe.eval(P, a, b, e), lobe.eval(P, b, a, e), rtol=1e-4, atol=1e-6)
+
+
+def _albedo_quadrature(lobe, P1, theta, n=400):
+    """Directional albedo integral of f |cos| over the hemisphere (midpoint rule in z = t^2, phi)."""
+    t = (np.arange(n) + 0.5) / n
+    z, jac = t * t, 2 * t / n
+    ph = (np.arange(2 * n) + 0.5) / (2 * n) * 2 * np.pi
+    zz, pp = np.meshgrid(z, ph, indexing="ij")
+    s = np.sqrt(1 - zz * zz)
+    dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
+    P = {k: np.broadcast_to(v[:1], (len(dirs),) + v.shape[1:]).copy() for k, v in P1.items()}
+    f = lobe.eval(P, _wo(theta, len(dirs)), dirs, np.ones(len(dirs), bool)).astype(np.float64)
+    w = (jac[:, None] * (np.pi / n) * np.ones((1, 2 * n))).reshape(-1)
+    return (f * (dirs[:, 2:3] * w[:, None])).sum(axis=0)
+
+
+@pytest.mark.parametrize("theta", ANGLES)
+@pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
+def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
+    """Furnace per lobe: with white parameters the mean weight (directional albedo) is <= 1 and
+    equals the quadrature of f |cos|. Exception, measured and kept: the glTF specification's
+    dielectric fresnel_mix (diffuse weighted by 1 - F(v.h)) is known not to conserve energy
+    (KhronosGroup/glTF#1853); there only the agreement with the quadrature is asserted."""
+    white = dict(values)
+    white.update({"albedo": (1, 1, 1)})
+    if lobe is Phong:  # Kd + Ks <= 1 is the MTL energy condition
+        white.update({"albedo": (0.5, 0.5, 0.5), "specular": (0.5, 0.5, 0.5)})
+    rng = np.random.default_rng(5)
+    P = _params(lobe, N, **white)
+    u = rng.random((3, N), dtype=np.float32)
+    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.ones(N, bool))
+    weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
+    mean, err = weight.mean(axis=0), weight.std(axis=0) / np.sqrt(N)
+    quadrature = _albedo_quadrature(lobe, P, theta)
+    assert np.all(np.abs(mean - quadrature) < 5 * err + 2e-3 * quadrature), (mean, quadrature, err)
+    spec_mix = lobe is GltfPBR and white.get("metallic", 0.0) < 1 and theta > 30
+    if not spec_mix:
+        assert np.all(mean <= 1 + 4 * err), (mean, err)
+
+
+def test_fresnel_against_analytic_values():
+    f, _ = fresnel_dielectric(np.float32([1.0]), np.float32([1.5]))
+    assert f[0] == pytest.approx(0.04, rel=1e-6)  # ((1.5-1)/(1.5+1))^2
+    # Brewster angle: r_p = 0, F = r_s^2 / 2
+    tb = np.arctan(1.5)
+    f, cos_t = fresnel_dielectric(np.float32([np.cos(tb)]), np.float32([1.5]))
+    r_s = (np.cos(tb) - 1.5 * cos_t[0]) / (np.cos(tb) + 1.5 * cos_t[0])
+    assert f[0] == pytest.approx(0.5 * r_s ** 2, rel=1e-5)
+    # total internal reflection beyond the critical angle from the dense side
+    crit = np.arcsin(1 / 1.5)
+    f, cos_t = fresnel_dielectric(np.float32([np.cos(crit + 0.01), np.cos(crit - 0.01)]), np.float32([1 / 1.5] * 2))
+    assert f[0] == 1.0 and cos_t[0] == 0.0 and f[1] < 1.0
+    assert fresnel_dielectric(np.float32([0.0]), np.float32([1.5]))[0][0] == 1.0  # grazing
+    np.testing.assert_allclose(schlick(np.float32([0.04]), np.float32([0.0])), [1.0])
+
+
+@pytest.mark.parametrize("entering", [True, False])
+def test_smooth_dielectric_splits_energy_by_fresnel(entering):
+    m = 200_000
+    rng = np.random.default_rng(6)
+    P = _params(Dielectric, m, specular=(1, 1, 1), ior=1.5)
+    wo = _wo(40.0, m)
+    wi, weight, density, delta = Dielectric.sample(P, wo, rng.random((3, m), dtype=np.float32),
+                                                   Convention.PROJECTED, np.full(m, entering))
+    assert delta.all()
+    eta = 1.5 if entering else 1 / 1.5
+    f, cos_t = fresnel_dielectric(np.float32([np.cos(np.radians(40))]), np.float32([eta]))
+    reflected = wi[:, 2] > 0
+    assert abs(reflected.mean() - f[0]) < 4 * np.sqrt(f[0] * (1 - f[0]) / m)
+    np.testing.assert_allclose(np.linalg.norm(wi, axis=1), 1, atol=1e-6)
+    if f[0] < 1:  # Snell: eta sin t = sin i, and radiance scales by 1/eta^2
+        t = wi[~reflected]
+        np.testing.assert_allclose(eta * np.hypot(t[:, 0], t[:, 1]), np.sin(np.radians(40)), rtol=1e-5)
+        np.testing.assert_allclose(weight[~reflected], 1 / eta ** 2, rtol=1e-6)
+
+
+def test_mirror_reflects():
+    m = 10
+    P = _params(Mirror, m, specular=(0.9, 0.8, 0.7))
+    wo = _wo(30.0, m)
+    wi, weight, density, delta = Mirror.sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
+    np.testing.assert_allclose(wi, wo * [-1, -1, 1])
+    np.testing.assert_allclose(weight, np.float32([[0.9, 0.8, 0.7]] * m))
+    assert delta.all()
