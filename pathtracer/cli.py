@@ -198,7 +198,7 @@ def info(scene_path):
         kinds.setdefault(KIND_NAMES[int(scene.materials.kind[m])], []).append(scene.materials.names[m])
     click.echo(f"materials  {len(used)} used of {len(scene.materials)}")
     for kind, names in kinds.items():
-        click.echo(f"  {kind:9s}{len(names)}: {', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
+        click.echo(f"  {kind:11s}{len(names)}: {', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
     power = ", ".join(f"{p:.6g}" for p in emitters.total_power)
     click.echo(f"emitters   {emitters.count} triangle(s), total power (RGB) {power}")
     click.echo(f"cameras    {len(scene.cameras)}")

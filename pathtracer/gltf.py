@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 
 from .errors import SceneError
-from .scene import Camera, KIND_DIFFUSE, Materials, build_scene, default_material_row
+from .scene import Camera, KIND_DIELECTRIC, KIND_GLTF, Materials, build_scene
 
 _GL_TRIANGLES, _GL_STRIP = 4, 5
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
@@ -67,7 +67,13 @@ def _node_matrix(node: dict) -> np.ndarray:
 
 
 def _material_rows(header: dict) -> list:
-    """Diffuse albedo and emitted radiance of every glTF material, exact floats."""
+    """Every glTF material as a renderer row, exact floats from the JSON.
+
+    metallic-roughness (core): baseColorFactor, metallicFactor, roughnessFactor (defaults 1, 1, 1),
+    KHR_materials_ior (default 1.5); emissiveFactor x KHR_materials_emissive_strength.
+    KHR_materials_transmission >= 0.5: a smooth dielectric tinted by baseColor (rough and partial
+    transmission are not modelled yet, and said so in a warning).
+    """
     rows = []
     ignored = set()
     for index, material in enumerate(header.get("materials", [])):
@@ -76,6 +82,8 @@ def _material_rows(header: dict) -> list:
         emissive = np.array(material.get("emissiveFactor", (0.0, 0.0, 0.0)), dtype=np.float64)
         extensions = material.get("extensions", {})
         strength = extensions.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
+        ior = float(extensions.get("KHR_materials_ior", {}).get("ior", 1.5))
+        transmission = float(extensions.get("KHR_materials_transmission", {}).get("transmissionFactor", 0.0))
         for key in ("baseColorTexture", "metallicRoughnessTexture"):
             if key in pbr:
                 ignored.add(key)
@@ -83,14 +91,22 @@ def _material_rows(header: dict) -> list:
             if key in material:
                 ignored.add(key)
         for key in extensions:
-            if key != "KHR_materials_emissive_strength":
+            if key not in ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission"):
                 ignored.add(key)
-        rows.append({
+        row = {
             "name": material.get("name", f"material{index}"),
-            "kind": KIND_DIFFUSE,
+            "kind": KIND_GLTF,
             "albedo": tuple(float(c) for c in base[:3]),
+            "metallic": float(pbr.get("metallicFactor", 1.0)),
+            "roughness": float(pbr.get("roughnessFactor", 1.0)),
+            "ior": ior if ior >= 1.0 else 1.5,
             "emission": tuple(float(c) for c in emissive * float(strength)),
-        })
+        }
+        if transmission > 0:
+            if transmission >= 0.5:
+                row.update(kind=KIND_DIELECTRIC, specular=row["albedo"])
+            ignored.add("KHR_materials_transmission (as smooth glass when >= 0.5, else opaque)")
+        rows.append(row)
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
     return rows
@@ -167,9 +183,10 @@ def load_gltf(path: str):
                 faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
             corners.append(placed[faces])
             if material_index is None or not 0 <= material_index < len(rows):
-                if default_slot is None:
+                if default_slot is None:  # the specification's default material
                     default_slot = len(rows)
-                    rows.append(default_material_row("default"))
+                    rows.append({"name": "default", "kind": KIND_GLTF, "albedo": (1.0, 1.0, 1.0),
+                                 "metallic": 1.0, "roughness": 1.0})
                 material_index = default_slot
             face_material.append(np.full(len(faces), material_index, dtype=np.int32))
         if "camera" in node:

@@ -16,10 +16,12 @@ import warnings
 import numpy as np
 
 from .errors import SceneError
-from .scene import KIND_DIFFUSE, Materials, build_scene, default_material_row
+from .scene import DEFAULT_ALBEDO, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR, KIND_PHONG, Materials, build_scene, \
+    default_material_row
 
-# MTL keywords that the renderer reads; every other keyword is reported once.
-MTL_USED = {"newmtl", "Kd", "Ke"}
+# MTL keywords read: Kd Ks Ke Ns Ni d Tr Tf illum (mtl_material maps them); others are reported once.
+MIRROR_NS = 1000.0     # illum 3/5 with Ns at least this: a perfect mirror tinted by Ks
+DEFAULT_GLASS_IOR = 1.5
 
 
 def _logical_lines(text: str):
@@ -49,23 +51,20 @@ def _floats(values: list, path: str, number: int, count: int) -> list:
 
 
 def parse_mtl(path: str) -> dict:
-    """Materials of an MTL file: {name: row} with exact float Kd / Ke."""
+    """Materials of an MTL file: {name: material row}, values as the exact floats of the file."""
     with open(path, "r", encoding="utf-8", errors="replace") as handle:
         text = handle.read()
-    rows: dict = {}
+    fields: dict = {}
     current = None
     ignored = set()
     for number, tokens in _logical_lines(text):
         key, values = tokens[0], tokens[1:]
         if key == "newmtl":
-            name = " ".join(values)
-            current = default_material_row(name)
-            current["emission"] = (0.0, 0.0, 0.0)
-            rows[name] = current
+            current = {}
+            fields[" ".join(values)] = current
+        elif current is None:
             continue
-        if current is None:
-            continue
-        if key in ("Kd", "Ke"):
+        elif key in ("Kd", "Ks", "Ke", "Tf"):
             if values and values[0] in ("spectral", "xyz"):
                 ignored.add(f"{key} {values[0]}")
                 continue
@@ -74,22 +73,56 @@ def parse_mtl(path: str) -> dict:
                 rgb = rgb * 3
             if len(rgb) != 3:
                 raise SceneError(f"{path}:{number}: {key} needs 1 or 3 numbers")
-            if key == "Kd":
-                if min(rgb) < 0 or max(rgb) > 1:
-                    warnings.warn(f"{path}:{number}: Kd {rgb} clamped to [0, 1]", stacklevel=2)
-                    rgb = [min(max(c, 0.0), 1.0) for c in rgb]
-                current["albedo"] = tuple(rgb)
-            else:
-                if min(rgb) < 0:
-                    raise SceneError(f"{path}:{number}: Ke must not be negative")
-                current["emission"] = tuple(rgb)
-        elif key not in MTL_USED:
+            if min(rgb) < 0:
+                raise SceneError(f"{path}:{number}: {key} must not be negative")
+            current[key] = rgb
+        elif key in ("Ns", "Ni", "d", "Tr", "illum"):
+            if not values:
+                raise SceneError(f"{path}:{number}: {key} needs a number")
+            current[key] = _floats(values, path, number, 1)[0]
+        else:
             ignored.add(key)
     if ignored:
         warnings.warn(f"{path}: ignored MTL field(s): {', '.join(sorted(ignored))}", stacklevel=2)
-    for row in rows.values():
-        row["kind"] = KIND_DIFFUSE
-    return rows
+    return {name: mtl_material(name, f, path) for name, f in fields.items()}
+
+
+def _clamp01(rgb, what: str, path: str):
+    if min(rgb) < 0 or max(rgb) > 1:
+        warnings.warn(f"{path}: {what} {list(rgb)} clamped to [0, 1]", stacklevel=3)
+    return tuple(min(max(c, 0.0), 1.0) for c in rgb)
+
+
+def mtl_material(name: str, f: dict, path: str = "") -> dict:
+    """One MTL material as a renderer material row (the README's MTL table).
+
+    glass  : illum 4, 6, 7 or 9, or d < 1, or Tr > 0, or Tf given -> smooth dielectric, index Ni
+             (1.5 if absent), tinted by Tf
+    mirror : illum 3 or 5 with Ns >= 1000 -> perfect mirror tinted by Ks
+    phong  : Ks > 0 (illum 2, 3, 5 or none) -> Kd/pi + normalised Phong lobe Ks, exponent Ns
+    diffuse: otherwise (and illum 0, 1) -> Kd
+    Ke is the emitted radiance in every case.
+    """
+    kd = _clamp01(f.get("Kd", DEFAULT_ALBEDO), f"{name}: Kd", path)
+    ks = _clamp01(f.get("Ks", (0.0, 0.0, 0.0)), f"{name}: Ks", path)
+    row = {"name": name, "kind": KIND_DIFFUSE, "albedo": kd,
+           "emission": tuple(f.get("Ke", (0.0, 0.0, 0.0)))}
+    illum = int(f.get("illum", 2))
+    dissolve = f.get("d", 1.0 - f.get("Tr", 0.0))
+    if illum in (4, 6, 7, 9) or dissolve < 1.0 or "Tf" in f:
+        ior = f.get("Ni", DEFAULT_GLASS_IOR)
+        if ior <= 0:
+            raise SceneError(f"{path}: {name}: Ni {ior} is not a refractive index")
+        row.update(kind=KIND_DIELECTRIC, ior=ior, specular=_clamp01(f.get("Tf", (1.0, 1.0, 1.0)), f"{name}: Tf", path))
+    elif illum in (3, 5) and f.get("Ns", 0.0) >= MIRROR_NS:
+        row.update(kind=KIND_MIRROR, specular=ks)
+    elif illum >= 2 and max(ks) > 0:
+        total = max(a + b for a, b in zip(kd, ks))
+        if total > 1:  # Kd + Ks <= 1 keeps the lobe energy-conserving
+            warnings.warn(f"{path}: {name}: Kd + Ks exceeds 1; both scaled by {1 / total:.4g}", stacklevel=2)
+            kd, ks = tuple(c / total for c in kd), tuple(c / total for c in ks)
+        row.update(kind=KIND_PHONG, albedo=kd, specular=ks, exponent=max(f.get("Ns", 0.0), 0.0))
+    return row
 
 
 def _find_mtl(obj_dir: str, values: list) -> list:

@@ -49,7 +49,7 @@ def test_look_at_options(tmp_path):
 def test_info_lists_the_scene():
     result = run("info", CORNELL_GLTF)
     assert result.exit_code == 0
-    for text in ("triangles  32", "diffuse", "emitters   2", "cameras    1", "fov_y 39.31", "bounds"):
+    for text in ("triangles  32", "gltf-pbr", "emitters   2", "cameras    1", "fov_y 39.31", "bounds"):
         assert text in result.output
 
 
