@@ -153,7 +153,7 @@ def load_gltf(path: str):
 
     rows = _material_rows(header)
     default_slot = None
-    corners, face_material, cameras = [], [], []
+    corners, face_material, cameras, normals = [], [], [], []
     nodes = header.get("nodes", [])
     scenes = header.get("scenes", [])
     if scenes:
@@ -182,6 +182,13 @@ def load_gltf(path: str):
             if np.linalg.det(world[:3, :3]) < 0:
                 faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
             corners.append(placed[faces])
+            vn = geom.get("vertex_normals")
+            if vn is not None and len(vn) == len(vertices):
+                # normals transform by the inverse transpose of the linear part
+                placed_n = np.asarray(vn, dtype=np.float64) @ np.linalg.inv(world[:3, :3])
+                normals.append(placed_n[faces])
+            else:
+                normals.append(np.full((len(faces), 3, 3), np.nan))
             if material_index is None or not 0 <= material_index < len(rows):
                 if default_slot is None:  # the specification's default material
                     default_slot = len(rows)
@@ -196,8 +203,9 @@ def load_gltf(path: str):
 
     if not corners:
         raise SceneError(f"{path}: the glTF scene has no triangles")
+    shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path)
+                       Materials.from_rows(rows), cameras, source=path, normals=shading)
 
 
 def _camera(header: dict, index: int, world: np.ndarray, path: str):

@@ -33,6 +33,7 @@ EPS_REL = np.float32(2.0 ** -19)
 EPS_ABS = 1e-6
 
 F32_0 = np.float32(0.0)
+SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading normals
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 
@@ -74,6 +75,22 @@ class PathIntegrator:
     def offset(self, p: np.ndarray) -> np.ndarray:
         """(m,) float32 distance to move origins at p off their surface."""
         return self.eps_abs + EPS_REL * max3(np.abs(p))
+
+    def _shading_normal(self, prim, bu, bv, side, normal, direction) -> np.ndarray:
+        """Interpolated vertex normal, on the side of `normal` (the geometric normal facing wo),
+        bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
+        a shading normal facing away from the viewer would otherwise give black pixels."""
+        corners = take(self.scene.shading_normal, prim)
+        w0 = F32_1 - bu - bv
+        n = w0[:, None] * corners[:, 0:3] + bu[:, None] * corners[:, 3:6] + bv[:, None] * corners[:, 6:9]
+        n *= (side / np.sqrt(dot(n, n)))[:, None]
+        wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
+        low = np.flatnonzero(wo_n < SHADE_MIN_COS)
+        if len(low):  # n + t g with wo.(n + t g) = SHADE_MIN_COS, then normalised
+            t = (SHADE_MIN_COS - wo_n[low]) / np.maximum(wo_g[low], np.float32(1e-6))
+            bent = n[low] + t[:, None] * normal[low]
+            n[low] = bent / np.sqrt(dot(bent, bent))[:, None]
+        return n
 
     def _params(self, lobe, mat: np.ndarray, idx) -> dict:
         """The material columns a lobe reads, gathered for the lanes idx (all lanes if a slice)."""
@@ -154,12 +171,13 @@ class PathIntegrator:
             side = np.copysign(F32_1, cos_o)
             normal = ng * side[:, None]
             entering = side > 0  # wo on the front face: outside a dielectric
-            tangent, bitangent = orthonormal_basis(normal)
+            shade = normal if scene.shading_normal is None else self._shading_normal(prim, bu, bv, side, normal, direction)
+            tangent, bitangent = orthonormal_basis(shade)
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
             groups = [(lobe, idx, self._params(lobe, mat, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
             wo_local = None
             if self.needs_wo:
-                wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), -cos_o * side], axis=1)
+                wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), dot(direction, shade)], axis=1)
             eps = self.offset(p)
             origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
@@ -169,9 +187,11 @@ class PathIntegrator:
                 y, ny, pdf_area_y, le, ny_eps = emitters.sample(u[0], u[1], u[2])
                 to_light = y - p
                 dist2 = dot(to_light, to_light)
-                cos_x = dot(to_light, normal)   # still times |y - p|
+                cos_x = dot(to_light, shade)   # still times |y - p|
                 cos_y = -dot(to_light, ny)
                 ok_mask = (cos_x > 0) & (cos_y > 0) & (dist2 > 0)
+                if shade is not normal:  # the light must also be above the actual surface
+                    ok_mask &= dot(to_light, normal) > 0
                 if not self.all_smooth:
                     ok_mask &= self.smooth_kind[materials.kind[mat]]
                 ok = np.flatnonzero(ok_mask)
@@ -229,7 +249,10 @@ class PathIntegrator:
                         P, wo_k, u[:3, idx], conv, entering[idx])
             # unit to float32 rounding: the local direction is unit and the frame orthonormal
             direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
-                         + wi_local[:, 2:3] * normal)
+                         + wi_local[:, 2:3] * shade)
+            if shade is not normal:  # no leaks: wi must be on the side of the actual surface it claims
+                leak = (dot(direction, normal) > 0) != (wi_local[:, 2] > 0)
+                weight[leak] = 0
             beta = beta * weight
             prev_density, prev_cos, prev_specular = density, np.abs(wi_local[:, 2]), delta
             if self.transmits:  # refracted rays leave from the other side

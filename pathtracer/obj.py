@@ -136,19 +136,23 @@ def _find_mtl(obj_dir: str, values: list) -> list:
 def parse_obj(path: str):
     """Read an OBJ file.
 
-    Returns (corners (n, 3, 3) float64, face_material (n,) int32, material rows list).
+    Returns (corners (n, 3, 3) float64, face_material (n,) int32, material rows list,
+    vertex normals (n, 3, 3) float64 or None; NaN rows where a face gives no normals).
     """
     with open(path, "r", encoding="utf-8", errors="replace") as handle:
         text = handle.read()
     obj_dir = os.path.dirname(os.path.abspath(path))
 
     positions: list = []
+    vertex_normals: list = []
     faces: list = []          # flat list of vertex indices, 3 per triangle
+    face_normals: list = []   # flat list of normal indices (-1: none), 3 per triangle
     face_material: list = []  # one material slot per triangle
     slot_of_name: dict = {}   # usemtl name -> slot
     library: dict = {}
     mtl_files: list = []
     current_slot = -1          # -1: no usemtl seen yet
+    bad_normals = 0
 
     for number, tokens in _logical_lines(text):
         key = tokens[0]
@@ -157,25 +161,27 @@ def parse_obj(path: str):
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
             positions.append(xyz)
+        elif key == "vn":
+            xyz = _floats(tokens[1:], path, number, 3)
+            if len(xyz) < 3:
+                raise SceneError(f"{path}:{number}: a normal needs 3 coordinates")
+            vertex_normals.append(xyz)
         elif key == "f":
-            count = len(positions)
-            ids = []
+            ids, nids = [], []
             for token in tokens[1:]:
-                head = token.split("/", 1)[0]
-                try:
-                    index = int(head)
-                except ValueError:
-                    raise SceneError(f"{path}:{number}: bad face index {token!r}") from None
-                # OBJ indices are 1-based; negative ones count back from the latest vertex.
-                resolved = count + index if index < 0 else index - 1
-                if index == 0 or not 0 <= resolved < count:
-                    raise SceneError(f"{path}:{number}: face index {index} refers to no vertex "
-                                     f"({count} defined so far)")
-                ids.append(resolved)
+                parts = token.split("/")
+                ids.append(_resolve(parts[0], len(positions), "vertex", path, number))
+                nids.append(-1)
+                if len(parts) >= 3 and parts[2] != "":
+                    try:
+                        nids[-1] = _resolve(parts[2], len(vertex_normals), "normal", path, number)
+                    except SceneError:
+                        bad_normals += 1  # tolerated: the face is shaded flat
             if len(ids) < 3:
                 continue
             for k in range(1, len(ids) - 1):
                 faces.extend((ids[0], ids[k], ids[k + 1]))
+                face_normals.extend((nids[0], nids[k], nids[k + 1]))
                 face_material.append(current_slot)
         elif key == "usemtl":
             name = " ".join(tokens[1:])
@@ -192,6 +198,9 @@ def parse_obj(path: str):
 
     if not faces:
         raise SceneError(f"{path}: the OBJ file has no faces")
+    if bad_normals:
+        warnings.warn(f"{path}: {bad_normals} face corner(s) name a normal that does not exist; "
+                      "those faces are shaded flat", stacklevel=2)
 
     rows = []
     missing = []
@@ -211,10 +220,29 @@ def parse_obj(path: str):
         warnings.warn(f"{path}: faces without a usemtl material use grey diffuse", stacklevel=2)
 
     corners = np.asarray(positions, dtype=np.float64)[np.asarray(faces, dtype=np.int64)].reshape(-1, 3, 3)
-    return corners, face_material, rows
+    normals = None
+    if vertex_normals:
+        nid = np.asarray(face_normals, dtype=np.int64).reshape(-1, 3)
+        table = np.vstack([np.asarray(vertex_normals, dtype=np.float64), np.full((1, 3), np.nan)])
+        normals = table[np.where(np.all(nid >= 0, axis=1)[:, None], nid, -1)]  # a corner missing: flat
+    return corners, face_material, rows, normals
+
+
+def _resolve(text: str, count: int, what: str, path: str, number: int) -> int:
+    """A 1-based (or negative, relative) OBJ index -> 0-based, checked against the count so far."""
+    try:
+        index = int(text)
+    except ValueError:
+        raise SceneError(f"{path}:{number}: bad face index {text!r}") from None
+    resolved = count + index if index < 0 else index - 1
+    if index == 0 or not 0 <= resolved < count:
+        raise SceneError(f"{path}:{number}: face index {index} refers to no {what} "
+                         f"({count} defined so far)")
+    return resolved
 
 
 def load_obj(path: str):
     """An OBJ file as a Scene (OBJ has no cameras)."""
-    corners, face_material, rows = parse_obj(path)
-    return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path)
+    corners, face_material, rows, normals = parse_obj(path)
+    return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path,
+                       normals=normals)

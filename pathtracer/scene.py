@@ -102,6 +102,7 @@ class Scene:
     normal : (n, 3) float32, unit geometric normal e1 x e2 / |e1 x e2| (CCW front face)
     area : (n,) float32
     material : (n,) int32 index into ``materials``
+    shading_normal : (n, 9) float32 interpolated-normal corners, or None (flat shading)
     center : (3,) float64, the world point at the scene origin (world = scene + center)
     bbox_min, bbox_max : (3,) float64, world bounding box
     """
@@ -119,6 +120,7 @@ class Scene:
     bbox_max: np.ndarray
     source: str = ""
     dropped: dict = field(default_factory=dict)
+    shading_normal: np.ndarray | None = None  # (n, 9) float32 unit vertex normals n0|n1|n2, or None
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
 
     @property
@@ -148,11 +150,12 @@ class Scene:
 
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
-                cameras: list, source: str = "") -> Scene:
+                cameras: list, source: str = "", normals: np.ndarray | None = None) -> Scene:
     """Validate and pack triangles.
 
     corners : (n, 3, 3) float64 world-space triangle corners
     material : (n,) int, index into materials
+    normals : optional (n, 3, 3) vertex normals per corner (NaN rows: none for that triangle)
     Triangles with a non-finite corner or zero area (in float32, after
     recentring) are dropped with one warning that counts them.
     """
@@ -163,6 +166,8 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     finite = np.all(np.isfinite(corners), axis=(1, 2))
     n_nonfinite = int(np.count_nonzero(~finite))
     corners, material = corners[finite], material[finite]
+    if normals is not None:
+        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3, 3)[finite]
     if len(corners) == 0:
         raise SceneError(f"{source}: every triangle has a non-finite vertex")
 
@@ -197,11 +202,23 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     dropped_emitters = int(np.count_nonzero(emits[material[~good]]))
     v0, e1, e2, material = v0[good], e1[good], e2[good], material[good]
     cross, twice_area = cross[good], twice_area[good]
+    geometric = cross / twice_area[:, None]
+    shading = None
+    if normals is not None:
+        normals = normals[good]
+        length = np.linalg.norm(normals, axis=2, keepdims=True)
+        usable = np.isfinite(length) & (length > 0)
+        unit = np.where(usable, normals / np.where(usable, length, 1.0), geometric[:, None, :])
+        # vertex normals on the back of their triangle are data errors: flip them to the front
+        unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
+        if not np.allclose(unit, geometric[:, None, :], atol=1e-6):
+            shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
     return Scene(
         v0=np.ascontiguousarray(v0),
         e1=np.ascontiguousarray(e1),
         e2=np.ascontiguousarray(e2),
-        normal=(cross / twice_area[:, None]).astype(np.float32),
+        normal=geometric.astype(np.float32),
+        shading_normal=shading,
         area=(0.5 * twice_area).astype(np.float32),
         material=np.ascontiguousarray(material),
         materials=materials,

@@ -36,7 +36,7 @@ def test_tabs_comments_negative_indices_polygons_and_usemtl_switching(tmp_path):
         "usemtl red\n"
         "f -5// -4// \\\n -3//\n"     # back to red, line continuation
     ))
-    corners, material, rows = parse_obj(path)
+    corners, material, rows, normals = parse_obj(path)
     assert len(corners) == 2 + 3 + 1
     names = [rows[m]["name"] for m in material]
     assert names == ["red", "red", "lamp", "lamp", "lamp", "red"]
