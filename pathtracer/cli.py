@@ -201,6 +201,12 @@ def info(scene_path):
         click.echo(f"  {kind:11s}{len(names)}: {', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
     power = ", ".join(f"{p:.6g}" for p in emitters.total_power)
     click.echo(f"emitters   {emitters.count} triangle(s), total power (RGB) {power}")
+    if scene.lights is not None:
+        from .lights import PUNCTUAL_NAMES
+        click.echo(f"lights     {len(scene.lights)} punctual")
+        for i in range(len(scene.lights)):
+            rgb = ", ".join(f"{c:.4g}" for c in scene.lights.intensity[i])
+            click.echo(f"  [{i}] {PUNCTUAL_NAMES[int(scene.lights.kind[i])]}: {rgb}")
     click.echo(f"cameras    {len(scene.cameras)}")
     for i, cam in enumerate(scene.cameras):
         pos = ", ".join(f"{c:.4g}" for c in cam.position)

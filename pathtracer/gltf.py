@@ -154,6 +154,8 @@ def load_gltf(path: str):
     rows = _material_rows(header)
     default_slot = None
     corners, face_material, cameras, normals = [], [], [], []
+    lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
+              "cos_outer": [], "light_range": [], "names": []}
     nodes = header.get("nodes", [])
     scenes = header.get("scenes", [])
     if scenes:
@@ -196,6 +198,9 @@ def load_gltf(path: str):
                                  "metallic": 1.0, "roughness": 1.0})
                 material_index = default_slot
             face_material.append(np.full(len(faces), material_index, dtype=np.int32))
+        light_ref = node.get("extensions", {}).get("KHR_lights_punctual", {}).get("light")
+        if light_ref is not None:
+            _punctual_light(header, light_ref, world, lights, path)
         if "camera" in node:
             camera = _camera(header, node["camera"], world, path)
             if camera is not None:
@@ -205,7 +210,30 @@ def load_gltf(path: str):
         raise SceneError(f"{path}: the glTF scene has no triangles")
     shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path, normals=shading)
+                       Materials.from_rows(rows), cameras, source=path, normals=shading, lights=lights)
+
+
+def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict, path: str) -> None:
+    """Append a KHR_lights_punctual light placed by a node (it shines down the node's -z)."""
+    from .lights import DIRECTIONAL, POINT, SPOT
+    table = header.get("extensions", {}).get("KHR_lights_punctual", {}).get("lights", [])
+    if not 0 <= index < len(table):
+        raise SceneError(f"{path}: a node refers to light {index}, which does not exist")
+    light = table[index]
+    kind = {"point": POINT, "spot": SPOT, "directional": DIRECTIONAL}.get(light.get("type"))
+    if kind is None:
+        warnings.warn(f"{path}: light {index} of unknown type {light.get('type')!r} skipped", stacklevel=3)
+        return
+    spot = light.get("spot", {})
+    inner, outer = float(spot.get("innerConeAngle", 0.0)), float(spot.get("outerConeAngle", np.pi / 4))
+    lights["kind"].append(kind)
+    lights["position"].append(world[:3, 3].copy())
+    lights["direction"].append(-world[:3, 2])
+    lights["intensity"].append(np.array(light.get("color", (1.0, 1.0, 1.0)), float) * float(light.get("intensity", 1.0)))
+    lights["cos_inner"].append(np.cos(inner))
+    lights["cos_outer"].append(np.cos(outer))
+    lights["light_range"].append(float(light["range"]) if light.get("range") else np.inf)
+    lights["names"].append(light.get("name", f"light{index}"))
 
 
 def _camera(header: dict, index: int, world: np.ndarray, path: str):

@@ -64,7 +64,21 @@ class PathIntegrator:
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
-        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL)
+        # NEE chooses among the area emitters (one entry) and each punctual light by power
+        area_power = EmitterTable(scene).total_power @ np.array([0.2126, 0.7152, 0.0722])
+        punctual_power = scene.lights.power(0.5 * scene.extent) if scene.lights is not None else np.zeros(0)
+        power = np.concatenate([[area_power], punctual_power])
+        self.light_cdf, self.light_prob, self.first_punctual = None, None, 1
+        if len(punctual_power) and power.sum() > 0:
+            prob = power / power.sum()
+            self.light_cdf = np.cumsum(prob).astype(np.float32)
+            self.light_cdf[-1] = 1.0
+            self.light_prob = prob[1:].astype(np.float32)
+            area_share = float(prob[0])
+        else:
+            area_share = 1.0
+        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=area_share)
+        self.has_lights = bool(self.emitters.count) or (scene.lights is not None and len(scene.lights) > 0)
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
@@ -75,6 +89,109 @@ class PathIntegrator:
     def offset(self, p: np.ndarray) -> np.ndarray:
         """(m,) float32 distance to move origins at p off their surface."""
         return self.eps_abs + EPS_REL * max3(np.abs(p))
+
+    def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
+                    kind_of_lane, groups, beta):
+        """One light sample per lane, by power among the area emitters (one entry) and the
+        punctual lights. Returns the lanes that receive light if unoccluded, their contributions
+        (k, 3), and the shadow rays (start (k, 3), unit direction (k, 3), length (k,)).
+
+        Area emitters: contrib = beta * estimator_weight(f, cos_x, p_light) * w_mis * Le, the
+        light density in the convention's measure and MIS against the BSDF.
+        Delta lights: contrib = beta * f * cos_x * E / P(light), no MIS (BSDFs cannot hit them).
+        """
+        conv, materials = self.settings.convention, self.scene.materials
+        m = len(p)
+        u = rng.random((3, m), dtype=np.float32)
+        if self.light_cdf is None:
+            area, punct = np.arange(m), np.zeros(0, dtype=np.int64)
+            u_area = u[0]
+        else:
+            source = np.minimum(np.searchsorted(self.light_cdf, u[0], side="right"), len(self.light_cdf) - 1)
+            area = np.flatnonzero(source == 0) if self.emitters.count else np.zeros(0, dtype=np.int64)
+            punct = np.flatnonzero(source >= self.first_punctual)
+            u_area = np.minimum(u[0][area] / np.float32(self.light_cdf[0]), np.float32(1.0 - 2 ** -24))
+            light_index = source[punct] - self.first_punctual
+
+        lanes, wi_parts, cos_parts, scale_parts, density_parts, end_parts, length_parts = [], [], [], [], [], [], []
+        if len(area):
+            y, ny, pdf_area_y, le, ny_eps = self.emitters.sample(u_area, u[1][area], u[2][area])
+            to_light = y - take(p, area)
+            dist2 = dot(to_light, to_light)
+            inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
+            wi = to_light * inv_dist[:, None]
+            cos_x, cos_y = dot(wi, take(shade, area)), -dot(wi, ny)
+            ok = (cos_x > 0) & (cos_y > 0) & (dist2 > 0)
+            if shade is not normal:  # the light must also be above the actual surface
+                ok &= dot(wi, take(normal, area)) > 0
+            k = np.flatnonzero(ok)
+            lanes.append(area[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
+            scale_parts.append(take(le, k))
+            density_parts.append(light_density(pdf_area_y[k], dist2[k], cos_x[k], cos_y[k], conv))
+            end = take(y, k) + take(ny_eps, k)
+            seg = end - take(origin, area[k])
+            length = np.sqrt(dot(seg, seg))
+            wi_parts[-1] = seg / length[:, None]  # aim the shadow ray between the offset end points
+            end_parts.append(None); length_parts.append(length)
+        n_area = len(lanes[0]) if lanes else 0
+        if len(punct):
+            wi, dist, incident = self.scene.lights.illuminate(light_index, take(p, punct))
+            cos_x = dot(wi, take(shade, punct))
+            ok = (cos_x > 0) & (max3(incident) > 0)
+            if shade is not normal:
+                ok &= dot(wi, take(normal, punct)) > 0
+            k = np.flatnonzero(ok)
+            lanes.append(punct[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
+            scale_parts.append(take(incident, k) / self.light_prob[light_index[k]][:, None])
+            # a point light sits in free space: the segment ends at it; directional: far away
+            length_parts.append(np.where(np.isfinite(dist[k]), dist[k] - take(self.offset(p), punct[k]),
+                                         np.float32(1e30)).astype(np.float32))
+        if not lanes:
+            return np.zeros(0, dtype=np.int64), None, None, None, None
+        ok = np.concatenate(lanes)
+        wi_world = np.concatenate(wi_parts)
+        cos_x = np.concatenate(cos_parts)
+        scale = np.concatenate(scale_parts)
+        length = np.concatenate(length_parts)
+        if not self.all_smooth:  # delta lobes receive nothing from NEE
+            keep = np.flatnonzero(self.smooth_kind[materials.kind[mat[ok]]])
+            ok, wi_world, cos_x, scale, length = ok[keep], take(wi_world, keep), cos_x[keep], take(scale, keep), length[keep]
+            is_area = keep < n_area
+            density_light = np.concatenate(density_parts)[keep[is_area]] if density_parts else None
+        else:
+            is_area = np.arange(len(ok)) < n_area
+            density_light = np.concatenate(density_parts) if density_parts else None
+
+        if self.needs_wo:
+            wi_local = np.stack([dot(wi_world, take(tangent, ok)), dot(wi_world, take(bitangent, ok)), cos_x], axis=1)
+        else:
+            wi_local = np.stack([cos_x, cos_x, cos_x], axis=1)  # diffuse reads only z
+        f = np.zeros((len(ok), 3), dtype=np.float32)
+        density_bsdf = np.zeros(len(ok), dtype=np.float32)
+        sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
+        for lobe, _, _ in groups:
+            if not lobe.smooth:
+                continue
+            rows = slice(None) if sub_kind is None else np.flatnonzero(sub_kind == lobe.kind)
+            lanes_k = ok[rows]
+            if not len(lanes_k):
+                continue
+            P = self._params(lobe, mat, lanes_k)
+            wo_k = take(wo_local, lanes_k) if wo_local is not None else None
+            f[rows] = lobe.eval(P, wo_k, wi_local[rows], entering[lanes_k])
+            density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], conv, entering[lanes_k])
+
+        contrib = np.empty_like(f)
+        a = np.flatnonzero(is_area)
+        if len(a):
+            w = power_heuristic(density_light, density_bsdf[a], conv)
+            contrib[a] = estimator_weight(take(f, a), cos_x[a], density_light, conv) * w[:, None]
+        d = np.flatnonzero(~is_area)
+        if len(d):
+            contrib[d] = take(f, d) * cos_x[d][:, None]
+        contrib *= take(beta, ok) * scale
+        live = np.flatnonzero(max3(contrib) > 0)
+        return ok[live], take(contrib, live), take(origin, ok[live]), take(wi_world, live), length[live]
 
     def _shading_normal(self, prim, bu, bv, side, normal, direction) -> np.ndarray:
         """Interpolated vertex normal, on the side of `normal` (the geometric normal facing wo),
@@ -182,56 +299,13 @@ class PathIntegrator:
             origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
             # ---- next-event estimation (smooth lobes only) ---------------------------
-            if emitters.count and self.any_smooth:
-                u = rng.random((3, m), dtype=np.float32)
-                y, ny, pdf_area_y, le, ny_eps = emitters.sample(u[0], u[1], u[2])
-                to_light = y - p
-                dist2 = dot(to_light, to_light)
-                cos_x = dot(to_light, shade)   # still times |y - p|
-                cos_y = -dot(to_light, ny)
-                ok_mask = (cos_x > 0) & (cos_y > 0) & (dist2 > 0)
-                if shade is not normal:  # the light must also be above the actual surface
-                    ok_mask &= dot(to_light, normal) > 0
-                if not self.all_smooth:
-                    ok_mask &= self.smooth_kind[materials.kind[mat]]
-                ok = np.flatnonzero(ok_mask)
+            if self.has_lights and self.any_smooth:
+                ok, contrib, start, wi, length = self._next_event(
+                    rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
+                    kind_of_lane, groups, beta)
                 if len(ok):
-                    dist2 = dist2[ok]
-                    inv_dist = F32_1 / np.sqrt(dist2)
-                    cos_x, cos_y = cos_x[ok] * inv_dist, cos_y[ok] * inv_dist
-                    density_light = light_density(pdf_area_y[ok], dist2, cos_x, cos_y, conv)
-                    contrib = np.zeros((len(ok), 3), dtype=np.float32)
-                    if self.needs_wo:
-                        wl = take(to_light, ok) * inv_dist[:, None]
-                        wi_nee = np.stack([dot(wl, take(tangent, ok)), dot(wl, take(bitangent, ok)), cos_x], axis=1)
-                    else:
-                        wi_nee = np.stack([cos_x, cos_x, cos_x], axis=1)  # diffuse reads only z
-                    sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
-                    for lobe, _, _ in groups:
-                        if not lobe.smooth:
-                            continue
-                        rows = slice(None) if sub_kind is None else np.flatnonzero(sub_kind == lobe.kind)
-                        lanes = ok[rows]
-                        if not len(lanes):
-                            continue
-                        P = self._params(lobe, mat, lanes)
-                        wo_k = take(wo_local, lanes) if wo_local is not None else None
-                        wi_k = wi_nee[rows]
-                        f = lobe.eval(P, wo_k, wi_k, entering[lanes])
-                        density_bsdf = lobe.density(P, wo_k, wi_k, conv, entering[lanes])
-                        w = power_heuristic(density_light[rows], density_bsdf, conv)
-                        contrib[rows] = estimator_weight(f, cos_x[rows], density_light[rows], conv) * w[:, None]
-                    contrib *= take(beta, ok) * take(le, ok)
-                    live = np.flatnonzero(max3(contrib) > 0)
-                    if len(live):
-                        ok, contrib = ok[live], take(contrib, live)
-                        # shadow ray between points pushed off both surfaces, towards each other
-                        start = take(origin, ok)
-                        end = take(y, ok) + take(ny_eps, ok)
-                        seg = end - start
-                        length = np.sqrt(dot(seg, seg))
-                        free = np.flatnonzero(~self.accel.occluded(start, seg / length[:, None], length))
-                        result[lane[ok[free]]] += take(contrib, free)
+                    free = np.flatnonzero(~self.accel.occluded(start, wi, length))
+                    result[lane[ok[free]]] += take(contrib, free)
 
             # ---- BSDF sampling, per material kind -------------------------------
             u = rng.random((4, m), dtype=np.float32)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import SceneError
-from .sampling import square_to_uniform_triangle
+from .sampling import dot, square_to_uniform_triangle
 
 
 class EmitterTable:
@@ -22,7 +22,9 @@ class EmitterTable:
     total_power : (3,) float64, pi * sum(area * Le) (one-sided Lambertian emitters)
     """
 
-    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0) -> None:
+    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0, scale: float = 1.0) -> None:
+        """scale: the probability with which NEE chooses the area emitters at all (punctual lights
+        take the rest); it multiplies every pdf_area."""
         self.index = scene.emissive_triangles()
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
@@ -40,7 +42,7 @@ class EmitterTable:
         self.cdf = np.cumsum(weight) / total
         self.cdf[-1] = 1.0
         # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
-        self.pdf_area_of_triangle[self.index] = (le.mean(axis=1) / total).astype(np.float32)
+        self.pdf_area_of_triangle[self.index] = (scale * le.mean(axis=1) / total).astype(np.float32)
         # Per-emitter rows [v0 | e1 | e2 | normal | Le | pdf_area | eps * normal], (k, 19)
         # float32: sampling gathers from this small table, not from the whole scene. The last
         # columns push shadow-ray end points off the emitter, by the integrator's offset rule
@@ -71,3 +73,76 @@ class EmitterTable:
         """The triangle ids that sample() picks for u_select (for tests)."""
         slot = np.minimum(np.searchsorted(self.cdf32, u_select, side="right"), self.count - 1)
         return self.index[slot]
+
+
+POINT, SPOT, DIRECTIONAL = 0, 1, 2
+PUNCTUAL_NAMES = {POINT: "point", SPOT: "spot", DIRECTIONAL: "directional"}
+
+
+class PunctualLights:
+    """KHR_lights_punctual lights as delta lights, struct of arrays (k lights):
+
+    kind : (k,) int8 POINT / SPOT / DIRECTIONAL
+    position : (k, 3) float32 scene coordinates (unused for directional lights)
+    direction : (k, 3) float32 unit, the way the light travels (the node's -z axis)
+    intensity : (k, 3) float32 colour x intensity: radiant intensity I [W/sr] for point and spot
+        lights (glTF candela 1:1), irradiance E [W/m^2] for directional lights (glTF lux 1:1)
+    cos_inner, cos_outer : (k,) float32 spot cone; range : (k,) float32 (inf: none)
+    """
+
+    def __init__(self, kind, position, direction, intensity, cos_inner, cos_outer, light_range, names=()):
+        self.kind = np.asarray(kind, dtype=np.int8)
+        self.position = np.asarray(position, dtype=np.float32).reshape(-1, 3)
+        d = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+        self.direction = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        self.intensity = np.asarray(intensity, dtype=np.float32).reshape(-1, 3)
+        self.cos_inner = np.asarray(cos_inner, dtype=np.float32)
+        self.cos_outer = np.asarray(cos_outer, dtype=np.float32)
+        self.range = np.asarray(light_range, dtype=np.float32)
+        self.names = list(names)
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    def power(self, scene_radius: float) -> np.ndarray:
+        """(k,) float64 luminance of the emitted power, for choosing among lights:
+        point 4 pi I, spot 2 pi (1 - cos_outer) I, directional pi R^2 E over the scene's disc."""
+        lum = self.intensity.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])
+        solid = np.where(self.kind == POINT, 4 * np.pi, 2 * np.pi * (1 - self.cos_outer.astype(np.float64)))
+        return np.where(self.kind == DIRECTIONAL, np.pi * scene_radius ** 2, solid) * lum
+
+    def illuminate(self, index: np.ndarray, p: np.ndarray):
+        """Light `index` (m,) seen from points p (m, 3).
+
+        Returns (wi (m, 3) unit towards the light, dist (m,) float32 (inf for directional lights),
+        incident (m, 3) float32: the irradiance on a surface facing the light, I att / d^2 or E).
+        Spot attenuation and the range window follow the KHR_lights_punctual specification:
+        att = clamp((cos - cos_outer) / (cos_inner - cos_outer), 0, 1)^2, window = clamp(1 - (d/range)^4, 0, 1).
+        """
+        kind = self.kind[index]
+        to_light = np.take(self.position, index, axis=0) - p
+        dist2 = dot(to_light, to_light)
+        dist = np.sqrt(dist2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wi = to_light / dist[:, None]
+        intensity = np.take(self.intensity, index, axis=0)
+        direction = np.take(self.direction, index, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            incident = intensity / dist2[:, None]
+        spot = kind == SPOT
+        if spot.any():
+            cos = -dot(wi, direction)
+            ci, co = self.cos_inner[index], self.cos_outer[index]
+            att = np.clip((cos - co) / np.maximum(ci - co, np.float32(1e-3)), 0, 1)
+            incident *= np.where(spot, att * att, np.float32(1.0))[:, None]
+        window = np.clip(1 - (dist / self.range[index]) ** 4, 0, 1)
+        incident *= np.where(np.isfinite(self.range[index]), window, np.float32(1.0))[:, None]
+        directional = kind == DIRECTIONAL
+        if directional.any():
+            wi[directional] = -direction[directional]
+            dist[directional] = np.inf
+            incident[directional] = intensity[directional]
+        good = np.isfinite(incident).all(axis=1) & (dist > 0)
+        incident[~good] = 0
+        wi[~good] = 0
+        return wi.astype(np.float32), dist.astype(np.float32), incident.astype(np.float32)

@@ -53,7 +53,7 @@ def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
 
 def check_lighting(scene, background, allow_dark: bool = False) -> None:
     """Refuse to render an image that can only be black, unless asked to."""
-    if len(scene.emissive_triangles()):
+    if len(scene.emissive_triangles()) or (scene.lights is not None and len(scene.lights)):
         return
     if scene.dropped_emitters:
         raise PathtracerError(f"{scene.source}: the scene's emitters have zero area "

@@ -121,6 +121,7 @@ class Scene:
     source: str = ""
     dropped: dict = field(default_factory=dict)
     shading_normal: np.ndarray | None = None  # (n, 9) float32 unit vertex normals n0|n1|n2, or None
+    lights: object = None  # lights.PunctualLights in scene coordinates, or None
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
 
     @property
@@ -150,12 +151,15 @@ class Scene:
 
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
-                cameras: list, source: str = "", normals: np.ndarray | None = None) -> Scene:
+                cameras: list, source: str = "", normals: np.ndarray | None = None,
+                lights: dict | None = None) -> Scene:
     """Validate and pack triangles.
 
     corners : (n, 3, 3) float64 world-space triangle corners
     material : (n,) int, index into materials
     normals : optional (n, 3, 3) vertex normals per corner (NaN rows: none for that triangle)
+    lights : optional punctual lights, keyword arguments of lights.PunctualLights with world
+        positions (float64); they are moved into scene coordinates here
     Triangles with a non-finite corner or zero area (in float32, after
     recentring) are dropped with one warning that counts them.
     """
@@ -213,7 +217,14 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
         if not np.allclose(unit, geometric[:, None, :], atol=1e-6):
             shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
+    punctual = None
+    if lights and len(lights["kind"]):
+        from .lights import PunctualLights
+        placed = dict(lights)
+        placed["position"] = np.asarray(lights["position"], dtype=np.float64).reshape(-1, 3) - center
+        punctual = PunctualLights(**placed)
     return Scene(
+        lights=punctual,
         v0=np.ascontiguousarray(v0),
         e1=np.ascontiguousarray(e1),
         e2=np.ascontiguousarray(e2),

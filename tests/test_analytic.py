@@ -131,3 +131,47 @@ def test_scene_far_from_the_origin_renders_like_at_the_origin():
     a = pathtracer.render(near, 24, 24, spp=32, camera=cam_near, seed=1)
     b = pathtracer.render(far, 24, 24, spp=32, camera=cam_far, seed=1)
     np.testing.assert_allclose(b.image, a.image, rtol=1e-4, atol=1e-5)
+
+
+def _lit_plane_radiance(lights, points, convention=Convention.PROJECTED, albedo=0.6, samples=2000):
+    """Radiance leaving points of a diffuse floor (y = 0) lit only by punctual lights, max depth 2."""
+    floor = quad((-50, 0, -50), (-50, 0, 50), (50, 0, 50), (50, 0, -50))
+    scene = make_scene([(floor, {"albedo": (albedo,) * 3})])
+    from pathtracer.lights import PunctualLights
+    placed = dict(lights)
+    placed["position"] = np.asarray(lights["position"], float) - scene.center
+    scene.lights = PunctualLights(**placed)
+    integrator = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
+    origin = np.repeat(np.asarray(points, float) + [0, 0.25, 0], samples, axis=0) - scene.center
+    direction = np.tile(np.float32([[0, -1, 0]]), (len(origin), 1))
+    out = integrator.trace(origin.astype(np.float32), direction, np.random.default_rng(2))
+    return out.reshape(len(points), samples, 3).astype(np.float64).mean(axis=1)
+
+
+def _light(kind, position, direction, intensity, inner=0.0, outer=np.pi / 4):
+    return {"kind": [kind], "position": [position], "direction": [direction], "intensity": [intensity],
+            "cos_inner": [np.cos(inner)], "cos_outer": [np.cos(outer)], "light_range": [np.inf]}
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_point_spot_and_directional_light_irradiance(convention):
+    from pathtracer.lights import DIRECTIONAL, POINT, SPOT
+    albedo = 0.6
+    pts = np.array([(0.0, 0, 0), (1.5, 0, 0.5), (-3.0, 0, 2.0)])
+    # point light of intensity I at height h: E = I cos / d^2
+    I, h = np.array([4.0, 2.0, 1.0]), 2.0
+    got = _lit_plane_radiance(_light(POINT, (0, h, 0), (0, -1, 0), I), pts, convention)
+    d2 = pts[:, 0] ** 2 + pts[:, 2] ** 2 + h * h
+    expected = albedo / np.pi * I[None, :] * (h / np.sqrt(d2))[:, None] / d2[:, None]
+    np.testing.assert_allclose(got, expected, rtol=1e-5)
+    # directional light of irradiance E at 60 degrees from the normal: L = albedo/pi E cos
+    E, t = np.array([3.0, 3.0, 3.0]), np.radians(60)
+    got = _lit_plane_radiance(_light(DIRECTIONAL, (0, 0, 0), (np.sin(t), -np.cos(t), 0), E), pts, convention)
+    np.testing.assert_allclose(got, np.tile(albedo / np.pi * E * np.cos(t), (3, 1)), rtol=1e-5)
+    # spot light pointing down: full inside the inner cone, (smooth)^2 between, 0 outside
+    inner, outer = np.radians(20), np.radians(40)
+    got = _lit_plane_radiance(_light(SPOT, (0, h, 0), (0, -1, 0), I, inner, outer), pts, convention)
+    cos = h / np.sqrt(d2)
+    att = np.clip((cos - np.cos(outer)) / (np.cos(inner) - np.cos(outer)), 0, 1) ** 2
+    np.testing.assert_allclose(got, expected * att[:, None], rtol=1e-5, atol=1e-7)
+    assert att[0] == 1 and 0 < att[1] < 1 and att[2] == 0
