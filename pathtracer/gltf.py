@@ -22,6 +22,7 @@ import warnings
 import numpy as np
 
 from .errors import SceneError
+from .gltf_data import GltfData
 from .scene import Camera, KIND_DIELECTRIC, KIND_GLTF, Materials, build_scene
 
 _GL_TRIANGLES, _GL_STRIP = 4, 5
@@ -84,12 +85,8 @@ def _material_rows(header: dict) -> list:
         strength = extensions.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
         ior = float(extensions.get("KHR_materials_ior", {}).get("ior", 1.5))
         transmission = float(extensions.get("KHR_materials_transmission", {}).get("transmissionFactor", 0.0))
-        for key in ("baseColorTexture", "metallicRoughnessTexture"):
-            if key in pbr:
-                ignored.add(key)
-        for key in ("emissiveTexture", "normalTexture", "occlusionTexture"):
-            if key in material:
-                ignored.add(key)
+        if "occlusionTexture" in material:
+            ignored.add("occlusionTexture (ambient occlusion is not light transport)")
         for key in extensions:
             if key not in ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission"):
                 ignored.add(key)
@@ -102,6 +99,13 @@ def _material_rows(header: dict) -> list:
             "ior": ior if ior >= 1.0 else 1.5,
             "emission": tuple(float(c) for c in emissive * float(strength)),
         }
+        for slot, info, srgb in (("base_tex", pbr.get("baseColorTexture"), True),
+                                 ("mr_tex", pbr.get("metallicRoughnessTexture"), False),
+                                 ("emissive_tex", material.get("emissiveTexture"), True),
+                                 ("normal_tex", material.get("normalTexture"), False)):
+            if info is not None and "index" in info:
+                row[slot] = _texture_ref(info, srgb)
+        row["normal_scale"] = float(material.get("normalTexture", {}).get("scale", 1.0))
         if transmission > 0:
             if transmission >= 0.5:
                 row.update(kind=KIND_DIELECTRIC, specular=row["albedo"])
@@ -110,6 +114,50 @@ def _material_rows(header: dict) -> list:
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
     return rows
+
+
+def _texture_ref(info: dict, srgb: bool) -> tuple:
+    """(glTF texture index, sRGB?, uv set, 2x3 transform) of a textureInfo, KHR_texture_transform
+    applied as uv' = T(offset) R(rotation) S(scale) uv, the extension's matrix order."""
+    transform = info.get("extensions", {}).get("KHR_texture_transform", {})
+    ox, oy = transform.get("offset", (0.0, 0.0))
+    sx, sy = transform.get("scale", (1.0, 1.0))
+    r = float(transform.get("rotation", 0.0))
+    c, s = np.cos(r), np.sin(r)
+    matrix = (c * sx, s * sy, ox, -s * sx, c * sy, oy)
+    return int(info["index"]), srgb, int(transform.get("texCoord", info.get("texCoord", 0))), matrix
+
+
+def _resolve_textures(header: dict, data, rows: list, path: str) -> list:
+    """Decode the images the material rows use; rewrite their refs to (index, uv set, transform)."""
+    from .textures import REPEAT, Texture, decode_image, srgb_to_linear
+    textures, cache = [], {}
+    for row in rows:
+        for slot in ("base_tex", "mr_tex", "emissive_tex", "normal_tex"):
+            ref = row.get(slot)
+            if ref is None:
+                continue
+            tex_index, srgb, uv_set, matrix = ref
+            key = (tex_index, srgb)
+            if key not in cache:
+                gl_textures = header.get("textures", [])
+                if not 0 <= tex_index < len(gl_textures) or "source" not in gl_textures[tex_index]:
+                    warnings.warn(f"{path}: texture {tex_index} has no image; ignored", stacklevel=3)
+                    cache[key] = None
+                else:
+                    tex = gl_textures[tex_index]
+                    sampler = header.get("samplers", [])[tex["sampler"]] if "sampler" in tex else {}
+                    rgba = decode_image(data.image_bytes(tex["source"]), f"{path}: image {tex['source']}")
+                    if srgb:
+                        rgba[..., :3] = srgb_to_linear(rgba[..., :3])
+                    cache[key] = len(textures)
+                    textures.append(Texture(rgba, sampler.get("wrapS", REPEAT), sampler.get("wrapT", REPEAT),
+                                            name=f"texture{tex_index}"))
+            if cache[key] is None:
+                row.pop(slot)
+            else:
+                row[slot] = (cache[key], uv_set, matrix)
+    return textures
 
 
 def _decode_geometry(path: str):
@@ -149,9 +197,14 @@ def load_gltf(path: str):
             if name is None:
                 raise SceneError(f"{path}: glTF primitives and decoded geometry do not match")
             if mode in (_GL_TRIANGLES, _GL_STRIP):
-                primitives.setdefault(mesh_index, []).append((geometry[name], primitive.get("material")))
+                primitives.setdefault(mesh_index, []).append((geometry[name], primitive))
 
     rows = _material_rows(header)
+    data = GltfData(path, header)
+    textures = _resolve_textures(header, data, rows, path)
+    uv_sets = sorted({r[slot][1] for r in rows for slot in ("base_tex", "mr_tex", "emissive_tex", "normal_tex")
+                      if slot in r})
+    uvs = {k: [] for k in uv_sets}
     default_slot = None
     corners, face_material, cameras, normals = [], [], [], []
     lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
@@ -175,7 +228,8 @@ def load_gltf(path: str):
         world = parent @ _node_matrix(node)
         for child in node.get("children", []):
             stack.append((child, world))
-        for geom, material_index in primitives.get(node.get("mesh", -1), []):
+        for geom, primitive in primitives.get(node.get("mesh", -1), []):
+            material_index = primitive.get("material")
             vertices = np.asarray(geom["vertices"], dtype=np.float64)
             faces = np.asarray(geom["faces"], dtype=np.int64).reshape(-1, 3)
             if len(faces) == 0:
@@ -184,6 +238,11 @@ def load_gltf(path: str):
             if np.linalg.det(world[:3, :3]) < 0:
                 faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
             corners.append(placed[faces])
+            for k in uv_sets:
+                accessor = primitive.get("attributes", {}).get(f"TEXCOORD_{k}")
+                uv = data.accessor(accessor)[:, :2] if accessor is not None else None
+                uvs[k].append(uv[faces] if uv is not None and len(uv) == len(vertices)
+                              else np.full((len(faces), 3, 2), np.nan))
             vn = geom.get("vertex_normals")
             if vn is not None and len(vn) == len(vertices):
                 # normals transform by the inverse transpose of the linear part
@@ -210,7 +269,8 @@ def load_gltf(path: str):
         raise SceneError(f"{path}: the glTF scene has no triangles")
     shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path, normals=shading, lights=lights)
+                       Materials.from_rows(rows), cameras, source=path, normals=shading, lights=lights,
+                       uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures)
 
 
 def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict, path: str) -> None:

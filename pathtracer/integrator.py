@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .accel import Accelerator
+from . import shading
 from .bsdf import LOBES
 from .lights import EmitterTable
 from .measures import Convention, estimator_weight, light_density, power_heuristic
@@ -91,7 +92,7 @@ class PathIntegrator:
         return self.eps_abs + EPS_REL * max3(np.abs(p))
 
     def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta):
+                    kind_of_lane, groups, beta, hit_info):
         """One light sample per lane, by power among the area emitters (one entry) and the
         punctual lights. Returns the lanes that receive light if unoccluded, their contributions
         (k, 3), and the shadow rays (start (k, 3), unit direction (k, 3), length (k,)).
@@ -115,7 +116,9 @@ class PathIntegrator:
 
         lanes, wi_parts, cos_parts, scale_parts, density_parts, end_parts, length_parts = [], [], [], [], [], [], []
         if len(area):
-            y, ny, pdf_area_y, le, ny_eps = self.emitters.sample(u_area, u[1][area], u[2][area])
+            y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u[1][area], u[2][area])
+            if self.emitters.textured:
+                le = shading.emission(self.scene, self.scene.material[lprim], lprim, b1, b2)
             to_light = y - take(p, area)
             dist2 = dot(to_light, to_light)
             inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -176,7 +179,7 @@ class PathIntegrator:
             lanes_k = ok[rows]
             if not len(lanes_k):
                 continue
-            P = self._params(lobe, mat, lanes_k)
+            P = self._params(lobe, hit_info, lanes_k)
             wo_k = take(wo_local, lanes_k) if wo_local is not None else None
             f[rows] = lobe.eval(P, wo_k, wi_local[rows], entering[lanes_k])
             density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], conv, entering[lanes_k])
@@ -209,10 +212,10 @@ class PathIntegrator:
             n[low] = bent / np.sqrt(dot(bent, bent))[:, None]
         return n
 
-    def _params(self, lobe, mat: np.ndarray, idx) -> dict:
-        """The material columns a lobe reads, gathered for the lanes idx (all lanes if a slice)."""
-        m = mat if isinstance(idx, slice) else mat[idx]
-        return {name: take(getattr(self.scene.materials, name), m) for name in lobe.columns}
+    def _params(self, lobe, hit, idx) -> dict:
+        """The material parameters a lobe reads, textures applied, for the lanes idx (a slice: all)."""
+        mat, prim, bu, bv = hit if isinstance(idx, slice) else (a[idx] for a in hit)
+        return shading.params(self.scene, lobe.columns, mat, prim, bu, bv)
 
     def _by_kind(self, kind_of_lane):
         """Yield (lobe, lane indices) for each material kind present; all lanes if one kind."""
@@ -279,7 +282,7 @@ class PathIntegrator:
                         en = e[ns]
                         density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
                         weight[ns] = power_heuristic(prev_density[en], density_light, conv)
-                    result[lane[e]] += take(beta, e) * take(materials.emission, mat[e]) * weight[:, None]
+                    result[lane[e]] += take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight[:, None]
 
             if 0 <= max_depth <= depth:
                 break
@@ -291,7 +294,8 @@ class PathIntegrator:
             shade = normal if scene.shading_normal is None else self._shading_normal(prim, bu, bv, side, normal, direction)
             tangent, bitangent = orthonormal_basis(shade)
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
-            groups = [(lobe, idx, self._params(lobe, mat, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
+            hit_info = (mat, prim, bu, bv)
+            groups = [(lobe, idx, self._params(lobe, hit_info, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
             wo_local = None
             if self.needs_wo:
                 wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), dot(direction, shade)], axis=1)
@@ -302,7 +306,7 @@ class PathIntegrator:
             if self.has_lights and self.any_smooth:
                 ok, contrib, start, wi, length = self._next_event(
                     rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta)
+                    kind_of_lane, groups, beta, hit_info)
                 if len(ok):
                     free = np.flatnonzero(~self.accel.occluded(start, wi, length))
                     result[lane[ok[free]]] += take(contrib, free)

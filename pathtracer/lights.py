@@ -32,11 +32,16 @@ class EmitterTable:
         if self.count == 0:
             self.cdf = np.zeros(0)
             return
-        le = scene.materials.emission[scene.material[self.index]].astype(np.float64)
+        self.textured = "emissive_tex" in scene.materials.slots
+        le = self._mean_emission(scene).astype(np.float64)
         area = scene.area[self.index].astype(np.float64)
         weight = area * le.mean(axis=1)
         total = weight.sum()
         if not total > 0:
+            if self.textured:  # emissive factors whose textures are black everywhere
+                self.count = 0
+                self.cdf = np.zeros(0)
+                return
             raise SceneError(f"{scene.source}: the emitters have zero area")
         self.total_power = np.pi * (area[:, None] * le).sum(axis=0)
         self.cdf = np.cumsum(weight) / total
@@ -56,18 +61,36 @@ class EmitterTable:
             axis=1), dtype=np.float32)
         self.cdf32 = self.cdf.astype(np.float32)
 
+    def _mean_emission(self, scene) -> np.ndarray:
+        """(k, 3) mean emitted radiance of each emissive triangle: the factor, times the mean of
+        its emissive texture over 25 stratified points when it has one (for choosing by power)."""
+        le = scene.materials.emission[scene.material[self.index]]
+        if not self.textured:
+            return le
+        from .shading import emission
+        g = (np.arange(5) + 0.5) / 5
+        s, t = np.meshgrid(g, g)
+        b1, b2 = square_to_uniform_triangle(s.ravel().astype(np.float32), t.ravel().astype(np.float32))
+        k, q = len(self.index), len(b1)
+        prim = np.repeat(self.index, q)
+        values = emission(scene, scene.material[prim], prim, np.tile(b1, k), np.tile(b2, k))
+        return values.reshape(k, q, 3).mean(axis=1)
+
     def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
         """Points on emitters.
 
         Returns (point (n, 3) float32, normal (n, 3) float32, pdf_area (n,) float32,
-        emitted radiance Le (n, 3) float32, offset (n, 3) float32 along the normal).
+        emitted radiance Le (n, 3) float32, offset (n, 3) float32 along the normal,
+        (prim (n,), b1 (n,), b2 (n,)): the triangle and barycentrics of the point).
+        For textured emitters the Le column holds the triangle's mean; callers evaluate the
+        texture at (prim, b1, b2).
         """
         slot = np.searchsorted(self.cdf32, u_select, side="right")
         np.minimum(slot, self.count - 1, out=slot)
         row = np.take(self.table, slot, axis=0)
         b1, b2 = square_to_uniform_triangle(u1, u2)
         point = row[:, 0:3] + b1[:, None] * row[:, 3:6] + b2[:, None] * row[:, 6:9]
-        return point, row[:, 9:12], row[:, 15], row[:, 12:15], row[:, 16:19]
+        return point, row[:, 9:12], row[:, 15], row[:, 12:15], row[:, 16:19], (self.index[slot], b1, b2)
 
     def sample_prim(self, u_select: np.ndarray) -> np.ndarray:
         """The triangle ids that sample() picks for u_select (for tests)."""

@@ -40,10 +40,30 @@ COLUMNS = {
 }
 
 
+# Texture slots: a material row may carry slot -> (texture index, uv set, 2x3 uv transform).
+#   base_tex     RGBA, multiplies albedo (glTF baseColorTexture, MTL map_Kd)
+#   mr_tex       glTF metallicRoughnessTexture: G multiplies roughness, B metallic
+#   emissive_tex RGB, multiplies emission
+#   normal_tex   tangent-space normal map (glTF normalTexture), strength `normal_scale`
+TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex")
+IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+
+@dataclass
+class TextureSlot:
+    """index (m,) int32 into Scene.textures (-1: none), uv_set (m,) int8, transform (m, 6) float32
+    rows (a, b, c, d, e, f): uv' = (a u + b v + c, d u + e v + f)."""
+
+    index: np.ndarray
+    uv_set: np.ndarray
+    transform: np.ndarray
+
+
 @dataclass
 class Materials:
-    """One row per material: ``names`` (list of str), ``kind`` (m,) int8 and one float32 array
-    per entry of COLUMNS, (m, 3) for colours and (m,) for scalars."""
+    """One row per material: ``names`` (list of str), ``kind`` (m,) int8, one float32 array
+    per entry of COLUMNS, (m, 3) for colours and (m,) for scalars, and a TextureSlot per
+    entry of TEXTURE_SLOTS."""
 
     names: list
     kind: np.ndarray
@@ -54,19 +74,30 @@ class Materials:
     roughness: np.ndarray
     ior: np.ndarray
     exponent: np.ndarray
+    normal_scale: np.ndarray = None
+    slots: dict = field(default_factory=dict)
 
     @staticmethod
     def from_rows(rows: list[dict]) -> "Materials":
-        """rows: dicts with 'name', optional 'kind' and any COLUMNS entry."""
+        """rows: dicts with 'name', optional 'kind', any COLUMNS entry and any texture slot."""
         if not rows:
             rows = [default_material_row()]
         columns = {}
         for key, (default, width) in COLUMNS.items():
             values = np.array([r.get(key, default) for r in rows], dtype=np.float32)
             columns[key] = values.reshape(-1, 3) if width == 3 else values.reshape(-1)
+        slots = {}
+        for slot in TEXTURE_SLOTS:
+            refs = [r.get(slot) for r in rows]
+            if any(ref is not None for ref in refs):
+                slots[slot] = TextureSlot(
+                    index=np.array([-1 if ref is None else ref[0] for ref in refs], dtype=np.int32),
+                    uv_set=np.array([0 if ref is None else ref[1] for ref in refs], dtype=np.int8),
+                    transform=np.array([IDENTITY_UV if ref is None else ref[2] for ref in refs], dtype=np.float32))
         return Materials(names=[r["name"] for r in rows],
                          kind=np.array([r.get("kind", KIND_DIFFUSE) for r in rows], dtype=np.int8),
-                         **columns)
+                         normal_scale=np.array([r.get("normal_scale", 1.0) for r in rows], dtype=np.float32),
+                         slots=slots, **columns)
 
     def __len__(self) -> int:
         return len(self.names)
@@ -122,6 +153,8 @@ class Scene:
     dropped: dict = field(default_factory=dict)
     shading_normal: np.ndarray | None = None  # (n, 9) float32 unit vertex normals n0|n1|n2, or None
     lights: object = None  # lights.PunctualLights in scene coordinates, or None
+    textures: list = field(default_factory=list)  # textures.Texture, indexed by TextureSlot.index
+    uv: dict = field(default_factory=dict)  # uv set -> (n, 6) float32 corner coordinates u0 v0 u1 v1 u2 v2
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
 
     @property
@@ -152,7 +185,7 @@ class Scene:
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
                 cameras: list, source: str = "", normals: np.ndarray | None = None,
-                lights: dict | None = None) -> Scene:
+                lights: dict | None = None, uvs: dict | None = None, textures: list | None = None) -> Scene:
     """Validate and pack triangles.
 
     corners : (n, 3, 3) float64 world-space triangle corners
@@ -172,6 +205,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     corners, material = corners[finite], material[finite]
     if normals is not None:
         normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3, 3)[finite]
+    uvs = {k: np.asarray(v, dtype=np.float64).reshape(-1, 3, 2)[finite] for k, v in (uvs or {}).items()}
     if len(corners) == 0:
         raise SceneError(f"{source}: every triangle has a non-finite vertex")
 
@@ -217,6 +251,8 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
         if not np.allclose(unit, geometric[:, None, :], atol=1e-6):
             shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
+    uv = {k: np.ascontiguousarray(np.nan_to_num(v[good], nan=0.0).reshape(-1, 6), dtype=np.float32)
+          for k, v in uvs.items()}
     punctual = None
     if lights and len(lights["kind"]):
         from .lights import PunctualLights
@@ -225,6 +261,8 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         punctual = PunctualLights(**placed)
     return Scene(
         lights=punctual,
+        uv=uv,
+        textures=list(textures or []),
         v0=np.ascontiguousarray(v0),
         e1=np.ascontiguousarray(e1),
         e2=np.ascontiguousarray(e2),

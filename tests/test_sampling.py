@@ -88,7 +88,7 @@ def test_emitter_point_sampling_chi2():
     table = EmitterTable(scene)
     rng = np.random.default_rng(5)
     u = rng.random((3, N), dtype=np.float32)
-    point, normal, pdf_area, le, _ = table.sample(u[0], u[1], u[2])
+    point, normal, pdf_area, le, _, _ = table.sample(u[0], u[1], u[2])
     prim = table.sample_prim(u[0])
     grid = 8
     observed = np.zeros((table.count, grid * grid))

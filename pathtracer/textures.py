@@ -1,0 +1,81 @@
+"""Image textures: decoding (Pillow), sRGB to linear, wrap modes and bilinear lookups.
+
+Texture coordinates follow glTF: (0, 0) is the top-left of the image, u to the right, v down.
+Texel centres sit at ((i + 0.5) / W, (j + 0.5) / H); a lookup at (u, v) blends the four nearest
+texels (bilinear), each index wrapped by the sampler's mode: REPEAT (10497), CLAMP_TO_EDGE
+(33071) or MIRRORED_REPEAT (33648).
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from .errors import SceneError
+
+REPEAT, CLAMP, MIRROR = 10497, 33071, 33648
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1 decoding of values in [0, 1]."""
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def decode_image(data: bytes, what: str) -> np.ndarray:
+    """(H, W, 4) float32 in [0, 1] from PNG/JPEG/... bytes (alpha 1 when the image has none)."""
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow is a dependency
+        raise SceneError(f"{what}: textures need Pillow (pip install pillow)") from None
+    try:
+        with Image.open(io.BytesIO(data)) as image:
+            image.load()
+            if image.mode in ("I;16", "I;16B", "I"):  # 16-bit greyscale
+                grey = np.asarray(image, dtype=np.float64) / 65535.0
+                rgba = np.stack([grey, grey, grey, np.ones_like(grey)], axis=-1)
+            else:
+                rgba = np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
+    except Exception as exc:  # Pillow raises many kinds for broken data
+        raise SceneError(f"{what}: cannot decode image ({exc})") from None
+    return rgba.astype(np.float32)
+
+
+def _wrap(i: np.ndarray, n: int, mode: int) -> np.ndarray:
+    if mode == CLAMP:
+        return np.clip(i, 0, n - 1)
+    if mode == MIRROR:
+        period = np.mod(i, 2 * n)
+        return np.where(period < n, period, 2 * n - 1 - period)
+    return np.mod(i, n)
+
+
+class Texture:
+    """texels : (H, W, C) float32 linear values; wrap_s, wrap_t : sampler modes."""
+
+    def __init__(self, texels: np.ndarray, wrap_s: int = REPEAT, wrap_t: int = REPEAT, name: str = ""):
+        self.texels = np.ascontiguousarray(texels, dtype=np.float32)
+        self.height, self.width = self.texels.shape[:2]
+        self.wrap_s, self.wrap_t = wrap_s, wrap_t
+        self.name = name
+
+    def lookup(self, uv: np.ndarray) -> np.ndarray:
+        """Bilinear lookup: uv (m, 2) float32 -> (m, C) float32."""
+        x = uv[:, 0].astype(np.float64) * self.width - 0.5
+        y = uv[:, 1].astype(np.float64) * self.height - 0.5
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0).astype(np.float32)[:, None], (y - y0).astype(np.float32)[:, None]
+        x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+        xa, xb = _wrap(x0, self.width, self.wrap_s), _wrap(x0 + 1, self.width, self.wrap_s)
+        ya, yb = _wrap(y0, self.height, self.wrap_t), _wrap(y0 + 1, self.height, self.wrap_t)
+        flat = self.texels.reshape(-1, self.texels.shape[2])
+        w = self.width
+
+        def texel(yy, xx):
+            return np.take(flat, yy * w + xx, axis=0)
+
+        top = texel(ya, xa) * (1 - fx) + texel(ya, xb) * fx
+        bottom = texel(yb, xa) * (1 - fx) + texel(yb, xb) * fx
+        return (top * (1 - fy) + bottom * fy).astype(np.float32)
+
+    def mean(self) -> np.ndarray:
+        return self.texels.reshape(-1, self.texels.shape[2]).mean(axis=0)
