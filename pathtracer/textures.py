@@ -62,6 +62,11 @@ class Texture:
         """Bilinear lookup: uv (m, 2) float32 -> (m, C) float32."""
         x = uv[:, 0].astype(np.float64) * self.width - 0.5
         y = uv[:, 1].astype(np.float64) * self.height - 0.5
+        # float32 uv cannot hit a texel centre exactly: within 1e-4 texel, snap to it so that
+        # centres return their texel's value, not a 1e-7 blend with the neighbour
+        for a in (x, y):
+            r = np.round(a)
+            np.copyto(a, r, where=np.abs(a - r) < 1e-4)
         x0, y0 = np.floor(x), np.floor(y)
         fx, fy = (x - x0).astype(np.float32)[:, None], (y - y0).astype(np.float32)[:, None]
         x0, y0 = x0.astype(np.int64), y0.astype(np.int64)

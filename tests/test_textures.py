@@ -1,0 +1,124 @@
+"""Texture lookups: exact texel values, sRGB decoding, wrap modes, transforms, glTF end to end."""
+import base64
+import io
+import json
+
+import numpy as np
+import pytest
+
+import pathtracer
+from pathtracer.textures import CLAMP, MIRROR, REPEAT, Texture, decode_image, srgb_to_linear
+
+
+def _grid_texture(wrap_s=REPEAT, wrap_t=REPEAT):
+    texels = np.arange(4 * 3 * 1, dtype=np.float32).reshape(3, 4, 1)  # H=3, W=4
+    return Texture(texels, wrap_s, wrap_t)
+
+
+def _uv_of(i, j, w=4, h=3):
+    """uv of the centre of texel (column i, row j)."""
+    return np.array([[(i + 0.5) / w, (j + 0.5) / h]], np.float32)
+
+
+def test_texel_centres_return_exact_values():
+    tex = _grid_texture()
+    for j in range(3):
+        for i in range(4):
+            assert tex.lookup(_uv_of(i, j))[0, 0] == tex.texels[j, i, 0]
+
+
+def test_bilinear_halfway_between_texels():
+    tex = _grid_texture()
+    uv = np.array([[1.0 / 4, 0.5 / 3]], np.float32)  # between columns 0 and 1 of row 0
+    assert tex.lookup(uv)[0, 0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("mode, expected", [(REPEAT, 3.0), (CLAMP, 0.0), (MIRROR, 0.0)])
+def test_wrap_modes_left_of_the_image(mode, expected):
+    """Texel centre of column -1: repeat -> column 3, clamp -> column 0, mirror -> column 0."""
+    tex = _grid_texture(wrap_s=mode)
+    assert tex.lookup(_uv_of(-1, 0))[0, 0] == expected
+
+
+@pytest.mark.parametrize("mode, expected", [(REPEAT, 1.0), (CLAMP, 3.0), (MIRROR, 2.0)])
+def test_wrap_modes_right_of_the_image(mode, expected):
+    """Column 5 (two past the last): repeat -> 1, clamp -> 3, mirror -> 2."""
+    tex = _grid_texture(wrap_s=mode)
+    assert tex.lookup(_uv_of(5, 0))[0, 0] == expected
+
+
+def test_srgb_decoding():
+    np.testing.assert_allclose(srgb_to_linear(np.array([0.0, 0.04045, 0.5, 1.0])),
+                               [0.0, 0.04045 / 12.92, ((0.5 + 0.055) / 1.055) ** 2.4, 1.0], rtol=1e-12)
+
+
+def _png(rgba):
+    from PIL import Image
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(rgba, np.uint8), "RGBA").save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def test_decode_png_keeps_8bit_values():
+    rgba = np.array([[[255, 0, 128, 255], [1, 2, 3, 4]]], np.uint8)
+    out = decode_image(_png(rgba), "test")
+    np.testing.assert_array_equal(np.round(out * 255), rgba)
+
+
+def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1)):
+    """A unit quad (z = 0, facing +z) with uv (0,0) at its top-left, emissive with a texture."""
+    pos = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    idx = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+    blob = pos.tobytes() + uv.tobytes() + idx.tobytes()
+    doc = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
+                       "emissiveFactor": list(factor[:3]), "emissiveTexture": texture_info}],
+        "textures": [{"source": 0, **({"sampler": 0} if sampler else {})}],
+        "samplers": [sampler] if sampler else [],
+        "images": [{"uri": "data:image/png;base64," + base64.b64encode(_png(image_rgba)).decode()}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+                        {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
+        "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+    }
+    path = tmp_path / "quad.gltf"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def _render_emission(path, width=4, height=4):
+    from pathtracer.scene import Camera
+    scene = pathtracer.load_scene(path)
+    cam = Camera(position=np.array([0.5, 0.5, 2.0]), forward=np.array([0, 0, -1.0]),
+                 up=np.array([0, 1.0, 0]), fov_y=2 * np.degrees(np.arctan(0.25)))  # sees exactly the quad
+    return pathtracer.render(scene, width, height, spp=64, max_depth=1, camera=cam).image
+
+
+def test_emissive_texture_is_srgb_decoded_and_oriented(tmp_path):
+    """A 2x2 texture: top-left red (sRGB 255), top-right sRGB 128 grey. The top-left image quadrant
+    shows the top-left texel (uv (0,0) is the image's top-left), linearised."""
+    rgba = np.array([[[255, 0, 0, 255], [128, 128, 128, 255]],
+                     [[0, 0, 255, 255], [0, 255, 0, 255]]], np.uint8)
+    image = _render_emission(_textured_quad_gltf(tmp_path, rgba, {"index": 0}, {"magFilter": 9728, "wrapS": 33071, "wrapT": 33071}))
+    # pixel centres at 1/8 and 3/8 of the quad stay within a texel's flat region only at the
+    # corners; compare the outer corner pixels, which bilinear-clamp to the corner texels
+    np.testing.assert_allclose(image[0, 0], [1, 0, 0], atol=0.15)
+    grey = srgb_to_linear(128 / 255)
+    assert image[0, 3, 0] == pytest.approx(grey, abs=0.08) and image[0, 3, 1] == pytest.approx(grey, abs=0.08)
+    assert image[3, 0, 2] > 0.8 and image[3, 3, 1] > 0.8
+
+
+def test_texture_transform_offset_and_scale(tmp_path):
+    """KHR_texture_transform scale 0.5 offset (0.5, 0): the quad shows the right half of the image."""
+    rgba = np.zeros((1, 2, 4), np.uint8)
+    rgba[..., 3] = 255
+    rgba[0, 1, 1] = 255  # right texel green, left black
+    info = {"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0], "scale": [0.5, 1]}}}
+    image = _render_emission(_textured_quad_gltf(tmp_path, rgba, info, {"wrapS": 33071, "wrapT": 33071}))
+    assert image[:, :, 1].min() > 0.5 and image[:, :, 0].max() == 0
