@@ -39,6 +39,21 @@ F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 
 
+def uv_tangents(scene, uv_set: int) -> np.ndarray:
+    """(n, 6) float32 per-triangle T = dP/du and B = -dP/dv of a uv set (zero where the mapping
+    is degenerate), from e1 = du1 T' + dv1 B', e2 = du2 T' + dv2 B' solved for T', B'."""
+    uv = scene.uv[uv_set].astype(np.float64)
+    du1, dv1 = uv[:, 2] - uv[:, 0], uv[:, 3] - uv[:, 1]
+    du2, dv2 = uv[:, 4] - uv[:, 0], uv[:, 5] - uv[:, 1]
+    det = du1 * dv2 - du2 * dv1
+    good = np.abs(det) > 1e-20
+    r = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)[:, None]
+    e1, e2 = scene.e1.astype(np.float64), scene.e2.astype(np.float64)
+    t = (e1 * dv2[:, None] - e2 * dv1[:, None]) * r
+    b = -(e2 * du1[:, None] - e1 * du2[:, None]) * r
+    return np.ascontiguousarray(np.concatenate([t, b], axis=1), dtype=np.float32)
+
+
 @dataclass
 class TraceSettings:
     """max_depth: Mitsuba 3 semantics (1 = emitters seen directly, 2 = direct lighting,
@@ -82,6 +97,10 @@ class PathIntegrator:
         self.has_lights = bool(self.emitters.count) or (scene.lights is not None and len(scene.lights) > 0)
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
+        # Normal maps need per-triangle tangents dP/du, -dP/dv for the uv sets they use.
+        self.normal_maps = "normal_tex" in scene.materials.slots
+        self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
+        self.shading = scene.shading_normal is not None or self.normal_maps
         # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
         self.triangles = np.ascontiguousarray(np.concatenate(
             [scene.v0, scene.e1, scene.e2, scene.normal], axis=1), dtype=np.float32)
@@ -196,14 +215,22 @@ class PathIntegrator:
         live = np.flatnonzero(max3(contrib) > 0)
         return ok[live], take(contrib, live), take(origin, ok[live]), take(wi_world, live), length[live]
 
-    def _shading_normal(self, prim, bu, bv, side, normal, direction) -> np.ndarray:
-        """Interpolated vertex normal, on the side of `normal` (the geometric normal facing wo),
-        bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
+    def _shading_normal(self, prim, bu, bv, side, normal, direction, mat) -> np.ndarray:
+        """Interpolated vertex normal (the geometric one where there are none), tilted by the
+        material's normal map, turned to the side of `normal` (the geometric normal facing wo)
+        and bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
         a shading normal facing away from the viewer would otherwise give black pixels."""
-        corners = take(self.scene.shading_normal, prim)
-        w0 = F32_1 - bu - bv
-        n = w0[:, None] * corners[:, 0:3] + bu[:, None] * corners[:, 3:6] + bv[:, None] * corners[:, 6:9]
-        n *= (side / np.sqrt(dot(n, n)))[:, None]
+        scene = self.scene
+        if scene.shading_normal is not None:
+            corners = take(scene.shading_normal, prim)
+            w0 = F32_1 - bu - bv
+            n = w0[:, None] * corners[:, 0:3] + bu[:, None] * corners[:, 3:6] + bv[:, None] * corners[:, 6:9]
+            n /= np.sqrt(dot(n, n))[:, None]
+        else:
+            n = take(scene.normal, prim)
+        if self.normal_maps:
+            n = self._apply_normal_map(n, mat, prim, bu, bv)
+        n *= side[:, None]
         wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
         low = np.flatnonzero(wo_n < SHADE_MIN_COS)
         if len(low):  # n + t g with wo.(n + t g) = SHADE_MIN_COS, then normalised
@@ -211,6 +238,38 @@ class PathIntegrator:
             bent = n[low] + t[:, None] * normal[low]
             n[low] = bent / np.sqrt(dot(bent, bent))[:, None]
         return n
+
+    def _apply_normal_map(self, n, mat, prim, bu, bv):
+        """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times normalTexture.scale;
+        T, B: the triangle's dP/du and -dP/dv (glTF's v runs down; normal maps are +Y up),
+        made orthonormal to n, B keeping the handedness of the uv mapping."""
+        values = shading.slot_values(self.scene, "normal_tex", mat, prim, bu, bv)
+        if values is None:
+            return n
+        slot = self.scene.materials.slots["normal_tex"]
+        lanes = np.flatnonzero(slot.index[mat] >= 0)
+        uv_set = slot.uv_set[mat[lanes]]
+        tb = np.zeros((len(lanes), 6), dtype=np.float32)
+        for k in np.unique(uv_set):
+            rows = np.flatnonzero(uv_set == k)
+            table = self.tangents.get(int(k))
+            if table is not None:
+                tb[rows] = take(table, prim[lanes[rows]])
+        nl = n[lanes]
+        t = tb[:, 0:3] - dot(tb[:, 0:3], nl)[:, None] * nl
+        t_len = np.sqrt(dot(t, t))
+        ok = t_len > 0
+        t = t / np.where(ok, t_len, F32_1)[:, None]
+        handed = np.copysign(F32_1, dot(np.cross(nl, t), tb[:, 3:6]))
+        b = np.cross(nl, t) * handed[:, None]
+        xyz = np.float32(2.0) * values[lanes, :3] - F32_1
+        scale = self.scene.materials.normal_scale[mat[lanes]]
+        bent = (xyz[:, 0] * scale)[:, None] * t + (xyz[:, 1] * scale)[:, None] * b + xyz[:, 2:3] * nl
+        length = np.sqrt(dot(bent, bent))
+        good = ok & (length > 0)
+        out = n.copy()
+        out[lanes[good]] = bent[good] / length[good][:, None]
+        return out
 
     def _params(self, lobe, hit, idx) -> dict:
         """The material parameters a lobe reads, textures applied, for the lanes idx (a slice: all)."""
@@ -291,7 +350,7 @@ class PathIntegrator:
             side = np.copysign(F32_1, cos_o)
             normal = ng * side[:, None]
             entering = side > 0  # wo on the front face: outside a dielectric
-            shade = normal if scene.shading_normal is None else self._shading_normal(prim, bu, bv, side, normal, direction)
+            shade = normal if not self.shading else self._shading_normal(prim, bu, bv, side, normal, direction, mat)
             tangent, bitangent = orthonormal_basis(shade)
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
             hit_info = (mat, prim, bu, bv)

@@ -65,8 +65,9 @@ def test_decode_png_keeps_8bit_values():
     np.testing.assert_array_equal(np.round(out * 255), rgba)
 
 
-def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1)):
-    """A unit quad (z = 0, facing +z) with uv (0,0) at its top-left, emissive with a texture."""
+def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1), material=None):
+    """A unit quad (z = 0, facing +z) with uv (0,0) at its top-left, emissive with a texture
+    (or with the given material, whose textures refer to texture 0)."""
     pos = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
     uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
     idx = np.array([0, 1, 2, 0, 2, 3], np.uint16)
@@ -74,8 +75,8 @@ def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor
     doc = {
         "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
-        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
-                       "emissiveFactor": list(factor[:3]), "emissiveTexture": texture_info}],
+        "materials": [material or {"pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, 1]},
+                                   "emissiveFactor": list(factor[:3]), "emissiveTexture": texture_info}],
         "textures": [{"source": 0, **({"sampler": 0} if sampler else {})}],
         "samplers": [sampler] if sampler else [],
         "images": [{"uri": "data:image/png;base64," + base64.b64encode(_png(image_rgba)).decode()}],
@@ -122,3 +123,32 @@ def test_texture_transform_offset_and_scale(tmp_path):
     info = {"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0], "scale": [0.5, 1]}}}
     image = _render_emission(_textured_quad_gltf(tmp_path, rgba, info, {"wrapS": 33071, "wrapT": 33071}))
     assert image[:, :, 1].min() > 0.5 and image[:, :, 0].max() == 0
+
+
+def test_normal_map_tilts_the_shading_normal(tmp_path):
+    """A constant normal map encoding n = (sin t, 0, cos t) in tangent space (T = +x, B = +y here):
+    a directional light along that tilted normal gives the full albedo/pi E, not E cos t."""
+    from pathtracer.integrator import PathIntegrator, TraceSettings
+    from pathtracer.lights import DIRECTIONAL, PunctualLights
+    t = np.radians(35)
+    texel = np.round((np.array([np.sin(t), 0.0, np.cos(t)]) * 0.5 + 0.5) * 255).astype(np.uint8)
+    rgba = np.concatenate([texel, [255]])[None, None, :].repeat(2, 0).repeat(2, 1)
+    material = {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1], "metallicFactor": 0.0,
+                                         "roughnessFactor": 1.0},
+                "normalTexture": {"index": 0}}
+    scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, material=material))
+    decoded = (texel / 255.0) * 2 - 1
+    decoded /= np.linalg.norm(decoded)
+    results = []
+    for direction in (-decoded, np.array([0, 0, -1.0])):
+        scene.lights = PunctualLights([DIRECTIONAL], [[0, 0, 0]], [direction], [[1.0, 1.0, 1.0]], [1.0], [0.7], [np.inf])
+        integrator = PathIntegrator(scene, TraceSettings(max_depth=2))
+        origin = np.tile(np.float32([[0.5, 0.5, 1.0]]) - scene.center.astype(np.float32), (4000, 1))
+        direction_in = np.tile(np.float32([[0, 0, -1]]), (4000, 1))
+        results.append(integrator.trace(origin, direction_in, np.random.default_rng(0)).astype(np.float64).mean(axis=0))
+    along_normal, along_geometric = results
+    # the glTF BRDF with roughness 1 is not exactly Lambertian: compare the ratio, which is
+    # cos(tilt) for a diffuse response (the specular part is small at roughness 1, F0 0.04)
+    ratio = along_geometric[0] / along_normal[0]
+    assert ratio == pytest.approx(decoded[2], rel=0.05), (ratio, decoded[2])
+    assert along_normal[0] > along_geometric[0]
