@@ -48,8 +48,8 @@ class Accelerator:
         probe = np.zeros((1, 3), dtype=np.float32)
         self._scene.run(probe, probe + np.float32(1.0), query="OCCLUDED")
 
-    def intersect(self, origins: np.ndarray, directions: np.ndarray):
-        """Closest hits.
+    def intersect(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray | None = None):
+        """Closest hits, on (0, t_max) if given.
 
         origins, directions : (n, 3) float32 (directions need not be unit).
         Returns (t (n,) float32, prim (n,) int32 with NO_HIT for a miss,
@@ -60,6 +60,7 @@ class Accelerator:
         out = self._scene.run(
             np.ascontiguousarray(origins, dtype=np.float32),
             np.ascontiguousarray(directions, dtype=np.float32),
+            dists=None if t_max is None else np.array(t_max, dtype=np.float32, copy=True),
             output=1,
         )
         self.timer.add(time.perf_counter() - start, len(origins))

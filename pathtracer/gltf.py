@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import SceneError
 from .gltf_data import GltfData
-from .scene import Camera, KIND_DIELECTRIC, KIND_GLTF, Materials, build_scene
+from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_DIELECTRIC, KIND_GLTF, Materials, build_scene
 
 _GL_TRIANGLES, _GL_STRIP = 4, 5
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
@@ -106,6 +106,11 @@ def _material_rows(header: dict) -> list:
             if info is not None and "index" in info:
                 row[slot] = _texture_ref(info, srgb)
         row["normal_scale"] = float(material.get("normalTexture", {}).get("scale", 1.0))
+        mode = material.get("alphaMode", "OPAQUE")
+        if mode in ("MASK", "BLEND"):
+            row["alpha"] = float(base[3]) if len(base) > 3 else 1.0
+            row["alpha_mode"] = ALPHA_MASK if mode == "MASK" else ALPHA_BLEND
+            row["alpha_cutoff"] = float(material.get("alphaCutoff", 0.5))
         if transmission > 0:
             if transmission >= 0.5:
                 row.update(kind=KIND_DIELECTRIC, specular=row["albedo"])

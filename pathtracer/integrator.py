@@ -25,6 +25,7 @@ from .bsdf import LOBES
 from .lights import EmitterTable
 from .measures import Convention, estimator_weight, light_density, power_heuristic
 from .sampling import dot, max3, orthonormal_basis, take
+from .scene import ALPHA_MASK
 
 # Ray origins move off the surface by EPS_ABS * scene extent + EPS_REL * max|p|.
 # EPS_REL = 2^-19 is 16 float32 ulps of the largest coordinate: more than the
@@ -34,7 +35,8 @@ EPS_REL = np.float32(2.0 ** -19)
 EPS_ABS = 1e-6
 
 F32_0 = np.float32(0.0)
-SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading normals
+SHADE_MIN_COS = np.float32(0.01)
+MAX_ALPHA_SKIPS = 64  # transparent (alpha) surfaces a ray may pass through before it stops  # smallest wo . n_s kept when bending shading normals
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 
@@ -101,6 +103,7 @@ class PathIntegrator:
         self.normal_maps = "normal_tex" in scene.materials.slots
         self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
         self.shading = scene.shading_normal is not None or self.normal_maps
+        self.has_alpha = bool(np.any(scene.materials.alpha_mode[np.unique(scene.material)] > 0))
         # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
         self.triangles = np.ascontiguousarray(np.concatenate(
             [scene.v0, scene.e1, scene.e2, scene.normal], axis=1), dtype=np.float32)
@@ -215,6 +218,64 @@ class PathIntegrator:
         live = np.flatnonzero(max3(contrib) > 0)
         return ok[live], take(contrib, live), take(origin, ok[live]), take(wi_world, live), length[live]
 
+    # ---------------------------------------------------------- alpha coverage
+    def _transparent(self, prim, bu, bv, rng) -> np.ndarray:
+        """(m,) bool: hits a ray passes through. glTF alphaMode MASK: coverage < alphaCutoff;
+        BLEND: transparent with probability 1 - coverage (stochastic, unbiased on average).
+        coverage = baseColorFactor alpha x base texture alpha."""
+        materials = self.scene.materials
+        out = np.zeros(len(prim), dtype=bool)
+        mat = self.scene.material[prim]
+        cand = np.flatnonzero(materials.alpha_mode[mat] > 0)
+        if not len(cand):
+            return out
+        mc = mat[cand]
+        coverage = materials.alpha[mc]
+        tex = shading.slot_values(self.scene, "base_tex", mc, prim[cand], bu[cand], bv[cand])
+        if tex is not None:
+            coverage = coverage * tex[:, 3]
+        mode = materials.alpha_mode[mc]
+        u = rng.random(len(cand), dtype=np.float32)
+        out[cand] = np.where(mode == ALPHA_MASK, coverage < materials.alpha_cutoff[mc], u >= coverage)
+        return out
+
+    def _intersect(self, origin, direction, rng, t_max=None):
+        """Closest hits that are not transparent (alpha): hits the ray passes through are skipped
+        by re-casting from just behind them, at most MAX_ALPHA_SKIPS times. t is the total
+        distance from the original origin."""
+        t, prim, bu, bv = self.accel.intersect(origin, direction, t_max)
+        if not self.has_alpha:
+            return t, prim, bu, bv
+        t = t.copy()
+        lanes = np.arange(len(prim))
+        for _ in range(MAX_ALPHA_SKIPS):
+            hit = np.flatnonzero(prim[lanes] >= 0)
+            lanes = lanes[hit]
+            if not len(lanes):
+                break
+            skip = self._transparent(prim[lanes], bu[lanes], bv[lanes], rng)
+            lanes = lanes[skip]
+            if not len(lanes):
+                break
+            tri = take(self.triangles, prim[lanes])
+            p = tri[:, 0:3] + bu[lanes, None] * tri[:, 3:6] + bv[lanes, None] * tri[:, 6:9]
+            d = take(direction, lanes)
+            # restart on the far side of the surface the ray passes through
+            through = np.copysign(F32_1, dot(d, tri[:, 9:12]))
+            o = p + (self.offset(p) * through)[:, None] * tri[:, 9:12]
+            remaining = None if t_max is None else np.maximum(t_max[lanes] - t[lanes], F32_0)
+            t2, prim2, bu2, bv2 = self.accel.intersect(o, d, remaining)
+            t[lanes] = t[lanes] + np.where(prim2 >= 0, t2, np.float32(1e30))
+            prim[lanes], bu[lanes], bv[lanes] = prim2, bu2, bv2
+        return t, prim, bu, bv
+
+    def _occluded(self, start, direction, length, rng) -> np.ndarray:
+        """(k,) bool: the segment is blocked by an opaque (or, for BLEND, sampled opaque) surface."""
+        if not self.has_alpha:
+            return self.accel.occluded(start, direction, length)
+        _, prim, _, _ = self._intersect(start, direction, rng, t_max=length)
+        return prim >= 0
+
     def _shading_normal(self, prim, bu, bv, side, normal, direction, mat) -> np.ndarray:
         """Interpolated vertex normal (the geometric one where there are none), tilted by the
         material's normal map, turned to the side of `normal` (the geometric normal facing wo)
@@ -309,7 +370,7 @@ class PathIntegrator:
         depth = 1
         while len(lane):
             # ---- intersect ------------------------------------------------------
-            t, prim, bu, bv = self.accel.intersect(origin, direction)
+            t, prim, bu, bv = self._intersect(origin, direction, rng)
             hit = np.flatnonzero(prim >= 0)
 
             # ---- escaped paths: constant environment ------------------------------
@@ -367,7 +428,7 @@ class PathIntegrator:
                     rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, beta, hit_info)
                 if len(ok):
-                    free = np.flatnonzero(~self.accel.occluded(start, wi, length))
+                    free = np.flatnonzero(~self._occluded(start, wi, length, rng))
                     result[lane[ok[free]]] += take(contrib, free)
 
             # ---- BSDF sampling, per material kind -------------------------------

@@ -37,7 +37,11 @@ COLUMNS = {
     "roughness": (1.0, 1),                  # glTF perceptual roughness; alpha = roughness^2
     "ior": (1.5, 1),
     "exponent": (0.0, 1),                   # Phong exponent Ns
+    "alpha": (1.0, 1),                      # coverage: glTF baseColorFactor alpha (times texture alpha)
+    "alpha_mode": (0.0, 1),                 # ALPHA_OPAQUE / ALPHA_MASK / ALPHA_BLEND
+    "alpha_cutoff": (0.5, 1),
 }
+ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 
 
 # Texture slots: a material row may carry slot -> (texture index, uv set, 2x3 uv transform).
@@ -74,6 +78,9 @@ class Materials:
     roughness: np.ndarray
     ior: np.ndarray
     exponent: np.ndarray
+    alpha: np.ndarray = None
+    alpha_mode: np.ndarray = None
+    alpha_cutoff: np.ndarray = None
     normal_scale: np.ndarray = None
     slots: dict = field(default_factory=dict)
 

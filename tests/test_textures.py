@@ -152,3 +152,42 @@ def test_normal_map_tilts_the_shading_normal(tmp_path):
     ratio = along_geometric[0] / along_normal[0]
     assert ratio == pytest.approx(decoded[2], rel=0.05), (ratio, decoded[2])
     assert along_normal[0] > along_geometric[0]
+
+
+def _alpha_scene(tmp_path, rgba, mode, factor_alpha=1.0, cutoff=0.5):
+    """The textured quad as an alpha-tested/blended black occluder at z = 0, in front of an
+    emitter of radiance 1 at z = -1 (facing +z)."""
+    material = {"pbrMetallicRoughness": {"baseColorFactor": [0, 0, 0, factor_alpha], "baseColorTexture": {"index": 0}},
+                "alphaMode": mode, "alphaCutoff": cutoff}
+    scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, {"wrapS": 33071, "wrapT": 33071},
+                                                      material=material))
+    from pathtracer.scene import Materials, build_scene
+    corners = scene.corners().astype(np.float64) + scene.center
+    back = np.array([[[-5, -5, -1], [5, -5, -1], [5, 5, -1]], [[-5, -5, -1], [5, 5, -1], [-5, 5, -1]]], float)
+    rows = [{"name": "quad", "kind": scene.materials.kind[0], "albedo": (0, 0, 0), "alpha": factor_alpha,
+             "alpha_mode": scene.materials.alpha_mode[0], "alpha_cutoff": cutoff,
+             "base_tex": (0, 0, (1, 0, 0, 0, 1, 0))},
+            {"name": "lamp", "albedo": (0, 0, 0), "emission": (1, 1, 1)}]
+    uv = np.concatenate([scene.uv[0].reshape(-1, 3, 2), np.zeros((2, 3, 2))])
+    return build_scene(np.concatenate([corners, back]), np.array([0, 0, 1, 1]), Materials.from_rows(rows), [],
+                       uvs={0: uv}, textures=scene.textures)
+
+
+def test_alpha_mask_lets_light_through_the_cut_out_part(tmp_path):
+    rgba = np.zeros((1, 2, 4), np.uint8)
+    rgba[0, 0, 3] = 255  # left half opaque, right half transparent (alpha 0)
+    image = _render_emission_scene(_alpha_scene(tmp_path, rgba, "MASK"))
+    assert np.all(image[:, 0] == 0) and np.all(image[:, 3] == 1)
+
+
+def test_alpha_blend_transmits_one_minus_alpha_on_average(tmp_path):
+    rgba = np.full((1, 1, 4), 255, np.uint8)
+    image = _render_emission_scene(_alpha_scene(tmp_path, rgba, "BLEND", factor_alpha=0.25), spp=256)
+    assert image.mean() == pytest.approx(0.75, abs=0.02)
+
+
+def _render_emission_scene(scene, spp=16):
+    from pathtracer.scene import Camera
+    cam = Camera(position=np.array([0.5, 0.5, 2.0]), forward=np.array([0, 0, -1.0]),
+                 up=np.array([0, 1.0, 0]), fov_y=2 * np.degrees(np.arctan(0.25)))
+    return pathtracer.render(scene, 4, 4, spp=spp, max_depth=1, camera=cam).image
