@@ -76,6 +76,8 @@ def parse_mtl(path: str) -> dict:
             if min(rgb) < 0:
                 raise SceneError(f"{path}:{number}: {key} must not be negative")
             current[key] = rgb
+        elif key == "map_Kd":
+            current[key] = _map_file(values, path, number)
         elif key in ("Ns", "Ni", "d", "Tr", "illum"):
             if not values:
                 raise SceneError(f"{path}:{number}: {key} needs a number")
@@ -85,6 +87,30 @@ def parse_mtl(path: str) -> dict:
     if ignored:
         warnings.warn(f"{path}: ignored MTL field(s): {', '.join(sorted(ignored))}", stacklevel=2)
     return {name: mtl_material(name, f, path) for name, f in fields.items()}
+
+
+def _map_file(values: list, path: str, number: int) -> dict:
+    """A map_* statement: options (-o u v w offset, -s u v w scale; others skipped) and the file."""
+    options, k = {"offset": (0.0, 0.0), "scale": (1.0, 1.0)}, 0
+    takes = {"-o": 3, "-s": 3, "-t": 3, "-mm": 2, "-bm": 1, "-boost": 1, "-texres": 1, "-blendu": 1,
+             "-blendv": 1, "-clamp": 1, "-cc": 1, "-imfchan": 1, "-type": 1}
+    while k < len(values) and values[k] in takes:
+        name, count = values[k], takes[values[k]]
+        numbers = []
+        for v in values[k + 1:k + 1 + count]:
+            try:
+                numbers.append(float(v))
+            except ValueError:
+                break
+        if name == "-o" and numbers:
+            options["offset"] = (numbers[0], numbers[1] if len(numbers) > 1 else 0.0)
+        if name == "-s" and numbers:
+            options["scale"] = (numbers[0], numbers[1] if len(numbers) > 1 else numbers[0])
+        k += 1 + len(numbers) if name in ("-o", "-s", "-t", "-mm") else 1 + count
+    if k >= len(values):
+        raise SceneError(f"{path}:{number}: map statement without a file name")
+    options["file"] = os.path.join(os.path.dirname(os.path.abspath(path)), " ".join(values[k:]).replace("\\", "/"))
+    return options
 
 
 def _clamp01(rgb, what: str, path: str):
@@ -103,10 +129,13 @@ def mtl_material(name: str, f: dict, path: str = "") -> dict:
     diffuse: otherwise (and illum 0, 1) -> Kd
     Ke is the emitted radiance in every case.
     """
-    kd = _clamp01(f.get("Kd", DEFAULT_ALBEDO), f"{name}: Kd", path)
+    # map_Kd is multiplied by Kd (the MTL specification); without Kd the texture is the colour
+    kd = _clamp01(f.get("Kd", (1.0, 1.0, 1.0) if "map_Kd" in f else DEFAULT_ALBEDO), f"{name}: Kd", path)
     ks = _clamp01(f.get("Ks", (0.0, 0.0, 0.0)), f"{name}: Ks", path)
     row = {"name": name, "kind": KIND_DIFFUSE, "albedo": kd,
            "emission": tuple(f.get("Ke", (0.0, 0.0, 0.0)))}
+    if "map_Kd" in f:
+        row["map_Kd"] = f["map_Kd"]
     illum = int(f.get("illum", 2))
     dissolve = f.get("d", 1.0 - f.get("Tr", 0.0))
     if illum in (4, 6, 7, 9) or dissolve < 1.0 or "Tf" in f:
@@ -137,7 +166,8 @@ def parse_obj(path: str):
     """Read an OBJ file.
 
     Returns (corners (n, 3, 3) float64, face_material (n,) int32, material rows list,
-    vertex normals (n, 3, 3) float64 or None; NaN rows where a face gives no normals).
+    vertex normals (n, 3, 3) float64 or None, texture coordinates (n, 3, 2) float64 or None;
+    NaN rows where a face gives none).
     """
     with open(path, "r", encoding="utf-8", errors="replace") as handle:
         text = handle.read()
@@ -145,6 +175,8 @@ def parse_obj(path: str):
 
     positions: list = []
     vertex_normals: list = []
+    texcoords: list = []
+    face_uvs: list = []       # flat list of texture-coordinate indices (-1: none), 3 per triangle
     faces: list = []          # flat list of vertex indices, 3 per triangle
     face_normals: list = []   # flat list of normal indices (-1: none), 3 per triangle
     face_material: list = []  # one material slot per triangle
@@ -161,16 +193,25 @@ def parse_obj(path: str):
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
             positions.append(xyz)
+        elif key == "vt":
+            uv = _floats(tokens[1:], path, number, 2)
+            texcoords.append(uv + [0.0] * (2 - len(uv)))
         elif key == "vn":
             xyz = _floats(tokens[1:], path, number, 3)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a normal needs 3 coordinates")
             vertex_normals.append(xyz)
         elif key == "f":
-            ids, nids = [], []
+            ids, nids, tids = [], [], []
             for token in tokens[1:]:
                 parts = token.split("/")
                 ids.append(_resolve(parts[0], len(positions), "vertex", path, number))
+                tids.append(-1)
+                if len(parts) >= 2 and parts[1] != "":
+                    try:
+                        tids[-1] = _resolve(parts[1], len(texcoords), "texture coordinate", path, number)
+                    except SceneError:
+                        bad_normals += 1
                 nids.append(-1)
                 if len(parts) >= 3 and parts[2] != "":
                     try:
@@ -182,6 +223,7 @@ def parse_obj(path: str):
             for k in range(1, len(ids) - 1):
                 faces.extend((ids[0], ids[k], ids[k + 1]))
                 face_normals.extend((nids[0], nids[k], nids[k + 1]))
+                face_uvs.extend((tids[0], tids[k], tids[k + 1]))
                 face_material.append(current_slot)
         elif key == "usemtl":
             name = " ".join(tokens[1:])
@@ -199,8 +241,8 @@ def parse_obj(path: str):
     if not faces:
         raise SceneError(f"{path}: the OBJ file has no faces")
     if bad_normals:
-        warnings.warn(f"{path}: {bad_normals} face corner(s) name a normal that does not exist; "
-                      "those faces are shaded flat", stacklevel=2)
+        warnings.warn(f"{path}: {bad_normals} face corner(s) name a normal or texture coordinate "
+                      "that does not exist; ignored there", stacklevel=2)
 
     rows = []
     missing = []
@@ -225,7 +267,12 @@ def parse_obj(path: str):
         nid = np.asarray(face_normals, dtype=np.int64).reshape(-1, 3)
         table = np.vstack([np.asarray(vertex_normals, dtype=np.float64), np.full((1, 3), np.nan)])
         normals = table[np.where(np.all(nid >= 0, axis=1)[:, None], nid, -1)]  # a corner missing: flat
-    return corners, face_material, rows, normals
+    uvs = None
+    if texcoords:
+        tid = np.asarray(face_uvs, dtype=np.int64).reshape(-1, 3)
+        table = np.vstack([np.asarray(texcoords, dtype=np.float64), np.full((1, 2), np.nan)])
+        uvs = table[np.where(np.all(tid >= 0, axis=1)[:, None], tid, -1)]
+    return corners, face_material, rows, normals, uvs
 
 
 def _resolve(text: str, count: int, what: str, path: str, number: int) -> int:
@@ -243,6 +290,36 @@ def _resolve(text: str, count: int, what: str, path: str, number: int) -> int:
 
 def load_obj(path: str):
     """An OBJ file as a Scene (OBJ has no cameras)."""
-    corners, face_material, rows, normals = parse_obj(path)
+    corners, face_material, rows, normals, uvs = parse_obj(path)
+    textures = _load_maps(rows, path) if uvs is not None else []
     return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path,
-                       normals=normals)
+                       normals=normals, uvs={0: uvs} if uvs is not None else None, textures=textures)
+
+
+def _load_maps(rows: list, path: str) -> list:
+    """Decode map_Kd images (sRGB) into textures; rows get base_tex slots. OBJ texture
+    coordinates have v up from the bottom-left: the slot's transform flips them to image rows,
+    with the map's -s scale and -o offset: (u, v) -> (s_u u + o_u, 1 - (s_v v + o_v))."""
+    from .textures import REPEAT, Texture, decode_image, srgb_to_linear
+    textures, cache = [], {}
+    for row in rows:
+        spec = row.pop("map_Kd", None)
+        if spec is None:
+            continue
+        file = spec["file"]
+        if file not in cache:
+            try:
+                with open(file, "rb") as handle:
+                    rgba = decode_image(handle.read(), file)
+            except OSError:
+                warnings.warn(f"{path}: texture {file} not found; {row['name']} uses its Kd", stacklevel=3)
+                cache[file] = None
+                continue
+            rgba[..., :3] = srgb_to_linear(rgba[..., :3])
+            cache[file] = len(textures)
+            textures.append(Texture(rgba, REPEAT, REPEAT, name=os.path.basename(file)))
+        if cache[file] is None:
+            continue
+        (su, sv), (ou, ov) = spec["scale"], spec["offset"]
+        row["base_tex"] = (cache[file], 0, (su, 0.0, ou, 0.0, -sv, 1.0 - ov))
+    return textures

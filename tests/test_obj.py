@@ -36,7 +36,7 @@ def test_tabs_comments_negative_indices_polygons_and_usemtl_switching(tmp_path):
         "usemtl red\n"
         "f -5// -4// \\\n -3//\n"     # back to red, line continuation
     ))
-    corners, material, rows, normals = parse_obj(path)
+    corners, material, rows, normals, uvs = parse_obj(path)
     assert len(corners) == 2 + 3 + 1
     names = [rows[m]["name"] for m in material]
     assert names == ["red", "red", "lamp", "lamp", "lamp", "red"]
@@ -95,3 +95,20 @@ def test_broken_obj_files_raise_scene_errors(tmp_path, text, message):
     path = write(tmp_path, "bad.obj", text)
     with pytest.raises(SceneError, match=message):
         load_scene(path)
+
+
+def test_map_kd_texture_with_obj_texture_coordinates(tmp_path):
+    """map_Kd (with -s/-o options) times Kd; OBJ v runs up from the bottom of the image."""
+    from PIL import Image
+
+    from pathtracer import shading
+    rgba = np.zeros((2, 1, 4), np.uint8)
+    rgba[0, 0] = (255, 255, 255, 255)   # top row white (sRGB 1 -> linear 1)
+    rgba[1, 0] = (0, 0, 0, 255)         # bottom row black
+    Image.fromarray(rgba, "RGBA").save(tmp_path / "tex.png")
+    write(tmp_path, "t.mtl", "newmtl tex\nKd 0.5 0.25 1\nmap_Kd -s 1 1 1 tex.png\n")
+    path = write(tmp_path, "t.obj", "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+                                     "vt 0 0.75\nvt 1 0.75\nvt 0 0.75\nusemtl tex\nf 1/1 2/2 3/3\n")
+    scene = load_scene(path)
+    P = shading.params(scene, ("albedo",), np.array([0]), np.array([0]), np.float32([0.3]), np.float32([0.3]))
+    np.testing.assert_allclose(P["albedo"][0], [0.5, 0.25, 1.0], rtol=1e-6)  # v = 0.75: the centre of the top (white) row

@@ -11,7 +11,7 @@ import numpy as np
 from pathtracer.obj import parse_obj
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-corners, face_material, rows, _ = parse_obj(os.path.join(HERE, "cornell-box.obj"))
+corners, face_material, rows, _, _ = parse_obj(os.path.join(HERE, "cornell-box.obj"))
 meshes, accessors, views, blob = [], [], [], b""
 primitives = []
 for m, row in enumerate(rows):
