@@ -71,6 +71,9 @@ def main():
                    "All give the same expected image.")
 @click.option("--background", callback=_triple("colour"), default=None, metavar="R,G,B",
               help="Constant environment radiance seen by escaping paths [default: black].")
+@click.option("--environment", type=click.Path(dir_okay=False), default=None, metavar="FILE.exr",
+              help="Equirectangular environment map (linear RGB EXR, +y up, image centre towards -z), "
+                   "importance-sampled and combined with BSDF sampling by MIS.")
 @click.option("--allow-dark", is_flag=True, help="Render even if the scene has no light at all.")
 @click.option("--camera", "camera_index", type=int, default=None,
               help="Index of the scene camera to use [default: the first, if any].")
@@ -86,7 +89,7 @@ def main():
 @click.option("--threads", type=int, default=None, help="Worker threads [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 def render(scene_path, output, width, height, spp, seed, max_depth, pdf_convention, background,
-           allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, quiet):
+           environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, quiet):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
@@ -114,7 +117,16 @@ def render(scene_path, output, width, height, spp, seed, max_depth, pdf_conventi
         if preview:
             check_writable(preview)
         scene = load_scene(scene_path)
-        check_lighting(scene, background or (0.0, 0.0, 0.0), allow_dark)
+        env_map = None
+        if environment is not None:
+            if background is not None:
+                raise PathtracerError("--environment and --background cannot be used together")
+            if not os.path.isfile(environment):
+                raise PathtracerError(f"{environment}: no such file")
+            from .environment import EnvironmentMap
+            from .exr import read_exr
+            env_map = EnvironmentMap(read_exr(environment)[0], name=os.path.basename(environment))
+        check_lighting(scene, background or (0.0, 0.0, 0.0), allow_dark, env_map)
 
         camera = None
         if look_from is not None:
@@ -151,7 +163,7 @@ def render(scene_path, output, width, height, spp, seed, max_depth, pdf_conventi
                 result = run_render(scene, width=width, height=height, spp=spp, seed=seed,
                                     max_depth=max_depth, pdf_convention=pdf_convention,
                                     background=background or (0.0, 0.0, 0.0), camera=camera,
-                                    threads=threads, allow_dark=True,
+                                    threads=threads, allow_dark=True, environment=env_map,
                                     progress=lambda done, total: bar.update(done - bar.pos),
                                     should_stop=lambda: stop["requested"])
         finally:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import OpenEXR
 
+from .errors import PathtracerError
 from .files import atomic_write
 
 HEADER_PREFIX = "pathtracer."
@@ -30,8 +31,20 @@ def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, laye
 
 
 def read_exr(path: str):
-    """(image (H, W, 3) float32, {attribute: str} of the pathtracer.* header entries)."""
-    exr = OpenEXR.File(path)
-    image = np.asarray(exr.channels()["RGB"].pixels, dtype=np.float32)
+    """(image (H, W, 3) float32, {attribute: str} of the pathtracer.* header entries).
+
+    Reads RGB or RGBA images (alpha dropped) and single-channel ones (as grey)."""
+    try:
+        exr = OpenEXR.File(path)
+    except Exception as exc:  # OpenEXR raises RuntimeError with its own message
+        raise PathtracerError(f"{path}: cannot read EXR ({exc})") from None
+    channels = exr.channels()
+    if "RGB" in channels or "RGBA" in channels:
+        image = np.asarray(channels.get("RGB", channels.get("RGBA")).pixels, dtype=np.float32)[..., :3]
+    elif len(channels) == 1:
+        grey = np.asarray(next(iter(channels.values())).pixels, dtype=np.float32)
+        image = np.repeat(grey.reshape(grey.shape[0], grey.shape[1], 1), 3, axis=2)
+    else:
+        raise PathtracerError(f"{path}: expected an RGB EXR, found channels {', '.join(channels)}")
     attributes = {k[len(HEADER_PREFIX):]: v for k, v in exr.header().items() if k.startswith(HEADER_PREFIX)}
     return image, attributes

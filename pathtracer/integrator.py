@@ -23,7 +23,7 @@ from .accel import Accelerator
 from . import shading
 from .bsdf import LOBES
 from .lights import EmitterTable
-from .measures import Convention, estimator_weight, light_density, power_heuristic
+from .measures import Convention, estimator_weight, light_density, power_heuristic, solid_angle_density
 from .sampling import dot, max3, orthonormal_basis, take
 from .scene import ALPHA_MASK
 
@@ -65,6 +65,7 @@ class TraceSettings:
     convention: Convention = Convention.PROJECTED
     background: tuple = (0.0, 0.0, 0.0)
     rr_depth: int = 5
+    environment: object = None  # environment.EnvironmentMap or None
 
 
 class PathIntegrator:
@@ -82,21 +83,22 @@ class PathIntegrator:
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
-        # NEE chooses among the area emitters (one entry) and each punctual light by power
-        area_power = EmitterTable(scene).total_power @ np.array([0.2126, 0.7152, 0.0722])
-        punctual_power = scene.lights.power(0.5 * scene.extent) if scene.lights is not None else np.zeros(0)
-        power = np.concatenate([[area_power], punctual_power])
-        self.light_cdf, self.light_prob, self.first_punctual = None, None, 1
-        if len(punctual_power) and power.sum() > 0:
-            prob = power / power.sum()
-            self.light_cdf = np.cumsum(prob).astype(np.float32)
-            self.light_cdf[-1] = 1.0
-            self.light_prob = prob[1:].astype(np.float32)
-            area_share = float(prob[0])
-        else:
-            area_share = 1.0
-        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=area_share)
-        self.has_lights = bool(self.emitters.count) or (scene.lights is not None and len(scene.lights) > 0)
+        # NEE chooses a light source by power: the area emitters (one entry, then a triangle by
+        # power), the environment map (one entry) and each punctual light
+        lum = np.array([0.2126, 0.7152, 0.0722])
+        radius = 0.5 * scene.extent
+        self.environment = settings.environment
+        area_power = EmitterTable(scene).total_power @ lum
+        env_power = np.pi ** 2 * radius ** 2 * self.environment.mean_luminance if self.environment else 0.0
+        punctual_power = scene.lights.power(radius) if scene.lights is not None else np.zeros(0)
+        power = np.concatenate([[area_power, env_power], punctual_power])
+        self.has_lights = bool(power.sum() > 0)
+        prob = power / power.sum() if self.has_lights else np.zeros_like(power)
+        self.source_cdf = np.cumsum(prob).astype(np.float32)
+        if self.has_lights:
+            self.source_cdf[np.flatnonzero(prob > 0)[-1]:] = 1.0
+        self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
+        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=float(prob[0]))
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         # Normal maps need per-triangle tangents dP/du, -dP/dv for the uv sets they use.
@@ -126,15 +128,11 @@ class PathIntegrator:
         conv, materials = self.settings.convention, self.scene.materials
         m = len(p)
         u = rng.random((3, m), dtype=np.float32)
-        if self.light_cdf is None:
-            area, punct = np.arange(m), np.zeros(0, dtype=np.int64)
-            u_area = u[0]
-        else:
-            source = np.minimum(np.searchsorted(self.light_cdf, u[0], side="right"), len(self.light_cdf) - 1)
-            area = np.flatnonzero(source == 0) if self.emitters.count else np.zeros(0, dtype=np.int64)
-            punct = np.flatnonzero(source >= self.first_punctual)
-            u_area = np.minimum(u[0][area] / np.float32(self.light_cdf[0]), np.float32(1.0 - 2 ** -24))
-            light_index = source[punct] - self.first_punctual
+        source = np.minimum(np.searchsorted(self.source_cdf, u[0], side="right"), len(self.source_cdf) - 1)
+        area, env = np.flatnonzero(source == 0), np.flatnonzero(source == 1)
+        punct = np.flatnonzero(source >= 2)
+        light_index = source[punct] - 2
+        u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
 
         lanes, wi_parts, cos_parts, scale_parts, density_parts, end_parts, length_parts = [], [], [], [], [], [], []
         if len(area):
@@ -158,7 +156,18 @@ class PathIntegrator:
             length = np.sqrt(dot(seg, seg))
             wi_parts[-1] = seg / length[:, None]  # aim the shadow ray between the offset end points
             end_parts.append(None); length_parts.append(length)
-        n_area = len(lanes[0]) if lanes else 0
+        if len(env):
+            wi, radiance, pdf_sa = self.environment.sample(u[1][env], u[2][env])
+            cos_x = dot(wi, take(shade, env))
+            ok = (cos_x > 0) & (pdf_sa > 0)
+            if shade is not normal:
+                ok &= dot(wi, take(normal, env)) > 0
+            k = np.flatnonzero(ok)
+            lanes.append(env[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
+            scale_parts.append(take(radiance, k))
+            density_parts.append(solid_angle_density(pdf_sa[k] * self.source_prob[1], cos_x[k], conv))
+            length_parts.append(np.full(len(k), 1e30, dtype=np.float32))
+        n_area = sum(len(part) for part in lanes)  # lanes with a light density (MIS), before punctual
         if len(punct):
             wi, dist, incident = self.scene.lights.illuminate(light_index, take(p, punct))
             cos_x = dot(wi, take(shade, punct))
@@ -167,7 +176,7 @@ class PathIntegrator:
                 ok &= dot(wi, take(normal, punct)) > 0
             k = np.flatnonzero(ok)
             lanes.append(punct[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
-            scale_parts.append(take(incident, k) / self.light_prob[light_index[k]][:, None])
+            scale_parts.append(take(incident, k) / self.source_prob[2 + light_index[k]][:, None])
             # a point light sits in free space: the segment ends at it; directional: far away
             length_parts.append(np.where(np.isfinite(dist[k]), dist[k] - take(self.offset(p), punct[k]),
                                          np.float32(1e30)).astype(np.float32))
@@ -378,6 +387,17 @@ class PathIntegrator:
                 if self.has_background:
                     miss = np.flatnonzero(prim < 0)
                     result[lane[miss]] += take(beta, miss) * self.background
+                if self.environment is not None:
+                    miss = np.flatnonzero(prim < 0)
+                    d = take(direction, miss)
+                    weight = np.ones(len(miss), dtype=np.float32)
+                    ns = np.flatnonzero(~prev_specular[miss])
+                    if len(ns):  # MIS against NEE's sampling of the map
+                        mn = miss[ns]
+                        density_env = solid_angle_density(self.environment.pdf_sa(take(d, ns)) * self.source_prob[1],
+                                                          prev_cos[mn], conv)
+                        weight[ns] = power_heuristic(prev_density[mn], density_env, conv)
+                    result[lane[miss]] += take(beta, miss) * self.environment.lookup(d) * weight[:, None]
                 lane, direction, beta = lane[hit], take(direction, hit), take(beta, hit)
                 t, prim, bu, bv = t[hit], prim[hit], bu[hit], bv[hit]
                 prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]

@@ -61,6 +61,17 @@ def light_density(pdf_area: np.ndarray, dist2: np.ndarray, cos_x: np.ndarray,
     return _safe_div(ax * ay, pdf_area * dist2)          # 1/p_proj = |cos x||cos y| / (p_A d^2)
 
 
+def solid_angle_density(pdf_sa: np.ndarray, cos_x: np.ndarray, convention: Convention) -> np.ndarray:
+    """A per-solid-angle density (e.g. of an environment map) in the convention's measure:
+    p_sa, p_proj = p_sa / |cos x| or 1/p_proj = |cos x| / p_sa."""
+    ax = np.abs(cos_x)
+    if convention is Convention.SOLID_ANGLE:
+        return pdf_sa.astype(np.float32)
+    if convention is Convention.PROJECTED:
+        return _safe_div(pdf_sa, ax)
+    return _safe_div(ax, pdf_sa)
+
+
 def estimator_weight(f: np.ndarray, cos_x: np.ndarray, density: np.ndarray,
                      convention: Convention) -> np.ndarray:
     """Monte Carlo weight of a sampled direction: f |cos|/p_sa, f/p_proj or f * (1/p_proj).

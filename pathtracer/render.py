@@ -51,9 +51,9 @@ def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
     return frame_bbox(scene.bbox_min, scene.bbox_max, aspect=aspect)
 
 
-def check_lighting(scene, background, allow_dark: bool = False) -> None:
+def check_lighting(scene, background, allow_dark: bool = False, environment=None) -> None:
     """Refuse to render an image that can only be black, unless asked to."""
-    if len(scene.emissive_triangles()) or (scene.lights is not None and len(scene.lights)):
+    if len(scene.emissive_triangles()) or (scene.lights is not None and len(scene.lights)) or environment is not None:
         return
     if scene.dropped_emitters:
         raise PathtracerError(f"{scene.source}: the scene's emitters have zero area "
@@ -66,11 +66,13 @@ def check_lighting(scene, background, allow_dark: bool = False) -> None:
 def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int = 0,
            max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
            camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
-           progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True) -> RenderResult:
+           progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True,
+           environment=None) -> RenderResult:
     """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
     progress(done_spp, total_spp) is called after each pass; should_stop() is
     polled between passes (an interrupted render keeps the samples it has).
+    environment: an equirectangular EXR path or an environment.EnvironmentMap (not with background).
     """
     if width <= 0 or height <= 0:
         raise PathtracerError(f"image size {width}x{height} must be positive")
@@ -82,13 +84,20 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
         raise PathtracerError("--background must be three finite non-negative numbers")
     convention = Convention.parse(pdf_convention)
-    check_lighting(scene, background, allow_dark)
+    if isinstance(environment, (str, bytes)) or hasattr(environment, "__fspath__"):
+        from .environment import EnvironmentMap
+        from .exr import read_exr
+        environment = EnvironmentMap(read_exr(str(environment))[0], name=str(environment))
+    if environment is not None and max(background) > 0:
+        raise PathtracerError("--environment and --background cannot be used together")
+    check_lighting(scene, background, allow_dark, environment)
     threads = max(1, int(threads or os.cpu_count() or 1))
 
     cam = choose_camera(scene, camera_index, camera, aspect=width / height)
     rays = RayGenerator(cam, width, height, scene.center)
     integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention,
-                                                     background=background, rr_depth=rr_depth))
+                                                     background=background, rr_depth=rr_depth,
+                                                     environment=environment))
     film = Film(width, height)
 
     n_pixels = width * height
@@ -131,5 +140,6 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         interrupted=interrupted,
         settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
                   "pdf_convention": convention.value, "width": width, "height": height,
-                  "background": background, "camera": cam.name},
+                  "background": background, "camera": cam.name,
+                  "environment": getattr(environment, "name", "") or "none"},
     )

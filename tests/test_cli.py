@@ -69,6 +69,9 @@ def test_info_lists_the_scene():
     (["render", CORNELL_OBJ, "--look-from", "1,2,3"], "must be given together"),
     (["render", CORNELL_OBJ, "-o", "{tmp}/x.png"], "must be an .exr"),
     (["info", "missing.gltf"], "no such file"),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/missing.exr"], "no such file"),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt"], "cannot read EXR"),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt", "--background", "1,1,1"], "cannot be used together"),
     (["render", "{tmp}/broken.glb"], "truncated GLB"),
     (["render", "{tmp}/broken.gltf"], "not a valid glTF"),
 ])
