@@ -20,7 +20,7 @@ from .measures import Convention, estimator_weight
 from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal
 from .sampling import INV_PI, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
     dot, orthonormal_basis, square_to_cosine_hemisphere
-from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_MIRROR, KIND_PHONG
+from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
 
 F0_ = np.float32(0.0)
 F1_ = np.float32(1.0)
@@ -268,4 +268,156 @@ class Phong:
         return Phong._density(P, wo, wi, convention, Phong._p_spec(P))
 
 
-LOBES = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong)}
+def _refract(wo, h, eta):
+    """Refract wo (above, wo.h > 0) through microfacet h, eta = eta_t / eta_i:
+    wi = -wo/eta + (wo.h/eta - cos_t) h, cos_t = sqrt(1 - (1 - (wo.h)^2)/eta^2); (wi, valid)."""
+    c = dot(wo, h)
+    sin2_t = (F1_ - c * c) / (eta * eta)
+    valid = (sin2_t < F1_) & (c > 0)
+    cos_t = np.sqrt(np.maximum(F1_ - sin2_t, F0_))
+    wi = -wo / eta[:, None] + ((c / eta) - cos_t)[:, None] * h
+    return wi.astype(np.float32), valid
+
+
+class GltfTransmission:
+    """glTF metallic-roughness with KHR_materials_transmission t (specification, extension text):
+    f = (1 - m) [F_d S + (1 - F_d) ((1 - t) base/pi + t base T)] + m F_m S,
+    where T is GGX transmission through the same microfacets: thin-walled (no KHR_materials_volume)
+    T(wo, wi) = S(wo, mirror(wi)), the reflection lobe mirrored through the surface, so light
+    passes without bending; with a volume, the Walter et al. (2007) BTDF with eta = ior (seen from
+    wo), radiance scaled by 1/eta^2. F_d is Schlick at the (generalised) half vector.
+    Three sampled components: GGX reflection, cosine diffuse, GGX transmission."""
+
+    kind, columns, smooth, needs_wo = KIND_GLTF_TRANSMISSION, ("albedo", "metallic", "roughness", "ior",
+                                                              "transmission", "thin"), True, True
+    transmits = True
+
+    @staticmethod
+    def _probabilities(P, wo):
+        """(p_spec, p_diff, p_trans) from the components' approximate albedos at wo."""
+        m, t, base = P["metallic"], P["transmission"], P["albedo"]
+        f0_d = ior_to_f0(P["ior"])
+        lum = _luminance(base)
+        w_spec = schlick((F1_ - m) * f0_d + m * lum, wo[:, 2])
+        rest = (F1_ - m) * lum * (F1_ - schlick(f0_d, wo[:, 2]))
+        w_diff, w_trans = rest * (F1_ - t), rest * t
+        total = w_spec + w_diff + w_trans
+        safe = np.where(total > 0, total, F1_)
+        return (np.where(total > 0, w_spec / safe, F1_).astype(np.float32),
+                (w_diff / safe).astype(np.float32), (w_trans / safe).astype(np.float32))
+
+    @staticmethod
+    def _eta(P, entering):
+        ior = P["ior"]
+        return np.where(entering, ior, F1_ / ior).astype(np.float32)
+
+    @staticmethod
+    def sample(P, wo, u, convention, entering):
+        alpha = GltfPBR._alpha(P)
+        p_spec, p_diff, p_trans = GltfTransmission._probabilities(P, wo)
+        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+        wi = _stack(x, y, z)
+        choice = np.where(u[2] < p_spec, 0, np.where(u[2] < p_spec + p_diff, 1, 2))
+        micro = np.flatnonzero(choice != 1)
+        if len(micro):
+            h = sample_visible_normal(wo[micro], alpha[micro], u[0][micro], u[1][micro])
+            refl = reflect(wo[micro], h)
+            wi[micro] = refl
+            tr = np.flatnonzero(choice[micro] == 2)
+            if len(tr):
+                lanes = micro[tr]
+                thin = P["thin"][lanes] > 0
+                mirrored = refl[tr] * np.float32([1, 1, -1])
+                refracted, ok = _refract(wo[lanes], h[tr], GltfTransmission._eta(P, entering)[lanes])
+                wi[lanes] = np.where(thin[:, None], mirrored, refracted)
+                bad = lanes[~thin & ~ok]
+                wi[bad] = 0  # total internal reflection on this microfacet: no transmitted sample
+        f = GltfTransmission.eval(P, wo, wi, entering)
+        density = GltfTransmission._density(P, wo, wi, convention, entering, alpha, (p_spec, p_diff, p_trans))
+        weight = estimator_weight(f, wi[:, 2], density, convention)
+        weight[(wi[:, 2] == 0) | ((choice == 2) & (wi[:, 2] >= 0)) | ((choice != 2) & (wi[:, 2] <= 0))] = 0
+        return wi, weight, density, np.zeros(len(wo), bool)
+
+    @staticmethod
+    def _transmission_half(wo, wi, eta, thin):
+        """Half vector of a transmitted pair: thin -> that of wo and mirror(wi); volume ->
+        the generalised half vector normalize(wo + eta wi), turned to +z."""
+        mirrored = wi * np.float32([1, 1, -1])
+        h_thin = wo + mirrored
+        h_vol = wo + eta[:, None] * wi
+        h = np.where(thin[:, None], h_thin, h_vol)
+        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        return h * np.copysign(F1_, h[:, 2])[:, None]
+
+    @staticmethod
+    def eval(P, wo, wi, entering):
+        alpha = GltfPBR._alpha(P)
+        m, t, base = P["metallic"], P["transmission"], P["albedo"]
+        f = GltfPBR.eval(P, wo, wi) * np.float32(1.0)
+        # the diffuse part keeps only (1 - t) of itself on the reflection side
+        up = wi[:, 2] > 0
+        h = wo + wi
+        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        f_d = schlick(ior_to_f0(P["ior"]), np.clip(dot(wo, h), 0, 1))
+        f = f - (((F1_ - m) * (F1_ - f_d) * t * INV_PI)[:, None] * base) * up[:, None]
+        down = np.flatnonzero(wi[:, 2] < 0)
+        if len(down):
+            f[down] = GltfTransmission._btdf(wo[down], wi[down], {k: v[down] for k, v in P.items()},
+                                             entering[down], alpha[down])
+        return np.maximum(f, F0_).astype(np.float32)
+
+    @staticmethod
+    def _btdf(wo, wi, P, entering, alpha):
+        """(1 - m) t base (1 - F) T(wo, wi) for wi below the surface."""
+        m, t, base = P["metallic"], P["transmission"], P["albedo"]
+        thin = P["thin"] > 0
+        eta = GltfTransmission._eta(P, entering)
+        h = GltfTransmission._transmission_half(wo, wi, eta, thin)
+        cos_o, cos_i = wo[:, 2], -wi[:, 2]
+        o_h, i_h = dot(wo, h), dot(wi, h)
+        f_d = schlick(ior_to_f0(P["ior"]), np.clip(o_h, 0, 1))
+        mirrored = wi * np.float32([1, 1, -1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = ggx_d(h[:, 2], alpha)
+            thin_t = d * ggx_g2(wo, mirrored, alpha) / (np.float32(4.0) * cos_o * cos_i)
+            denom = i_h + o_h / eta
+            vol_t = (d * ggx_g2(wo, mirrored, alpha) * np.abs(i_h * o_h) / (cos_o * cos_i * denom * denom)
+                     / (eta * eta))
+        valid = (cos_o > 0) & (cos_i > 0) & (o_h > 0) & (thin | (i_h < 0))
+        value = np.where(thin, thin_t, vol_t)
+        value = np.where(valid & np.isfinite(value), value, F0_)
+        return ((F1_ - m) * t * (F1_ - f_d) * value)[:, None] * base
+
+    @staticmethod
+    def _density(P, wo, wi, convention, entering, alpha, probabilities):
+        p_spec, p_diff, p_trans = probabilities
+        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        up = cos_i > 0
+        h = wo + wi
+        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        thin = P["thin"] > 0
+        eta = GltfTransmission._eta(P, entering)
+        ht = GltfTransmission._transmission_half(wo, wi, eta, thin)
+        mirrored = wi * np.float32([1, 1, -1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g1 = ggx_g1(wo, alpha)
+            spec_sa = g1 * ggx_d(h[:, 2], alpha) / (np.float32(4.0) * cos_o)   # reflection by VNDF
+            o_h, i_h = dot(wo, ht), dot(wi, ht)
+            d_t = ggx_d(ht[:, 2], alpha)
+            thin_sa = g1 * d_t / (np.float32(4.0) * cos_o)                     # mirrored reflection
+            denom = i_h + o_h / eta
+            vol_sa = g1 * np.maximum(o_h, F0_) * d_t / cos_o * np.abs(i_h) / (denom * denom)
+            trans_sa = np.where(thin, thin_sa, np.where(i_h < 0, vol_sa, F0_))
+            sa = np.where(up, p_spec * spec_sa + p_diff * cos_i * INV_PI, p_trans * trans_sa)
+            d = sa if convention is Convention.SOLID_ANGLE else sa / np.abs(cos_i)
+        valid = (cos_o > 0) & (cos_i != 0) & np.isfinite(d)
+        d = np.where(valid, d, F0_).astype(np.float32)
+        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+
+    @staticmethod
+    def density(P, wo, wi, convention, entering):
+        return GltfTransmission._density(P, wo, wi, convention, entering, GltfPBR._alpha(P),
+                                         GltfTransmission._probabilities(P, wo))
+
+
+LOBES = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission)}

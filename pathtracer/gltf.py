@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import SceneError
 from .gltf_data import GltfData
-from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_DIELECTRIC, KIND_GLTF, Materials, build_scene
+from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_GLTF, KIND_GLTF_TRANSMISSION, Materials, build_scene
 
 _GL_TRIANGLES, _GL_STRIP = 4, 5
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
@@ -72,8 +72,10 @@ def _material_rows(header: dict) -> list:
 
     metallic-roughness (core): baseColorFactor, metallicFactor, roughnessFactor (defaults 1, 1, 1),
     KHR_materials_ior (default 1.5); emissiveFactor x KHR_materials_emissive_strength.
-    KHR_materials_transmission >= 0.5: a smooth dielectric tinted by baseColor (rough and partial
-    transmission are not modelled yet, and said so in a warning).
+    KHR_materials_transmission: the same BRDF with its diffuse part replaced, in proportion to the
+    transmission factor, by GGX transmission tinted by baseColor: thin-walled (the reflection
+    lobe mirrored through the surface) unless KHR_materials_volume gives a thickness, then
+    refracting with index ior. Volume attenuation is not modelled.
     """
     rows = []
     ignored = set()
@@ -88,7 +90,8 @@ def _material_rows(header: dict) -> list:
         if "occlusionTexture" in material:
             ignored.add("occlusionTexture (ambient occlusion is not light transport)")
         for key in extensions:
-            if key not in ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission"):
+            if key not in ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission",
+                           "KHR_materials_volume"):
                 ignored.add(key)
         row = {
             "name": material.get("name", f"material{index}"),
@@ -112,9 +115,13 @@ def _material_rows(header: dict) -> list:
             row["alpha_mode"] = ALPHA_MASK if mode == "MASK" else ALPHA_BLEND
             row["alpha_cutoff"] = float(material.get("alphaCutoff", 0.5))
         if transmission > 0:
-            if transmission >= 0.5:
-                row.update(kind=KIND_DIELECTRIC, specular=row["albedo"])
-            ignored.add("KHR_materials_transmission (as smooth glass when >= 0.5, else opaque)")
+            volume = extensions.get("KHR_materials_volume", {})
+            row.update(kind=KIND_GLTF_TRANSMISSION, transmission=min(transmission, 1.0),
+                       thin=0.0 if float(volume.get("thicknessFactor", 0.0)) > 0 else 1.0)
+            if "transmissionTexture" in extensions.get("KHR_materials_transmission", {}):
+                ignored.add("transmissionTexture")
+            if "attenuationDistance" in volume or "attenuationColor" in volume:
+                ignored.add("KHR_materials_volume attenuation")
         rows.append(row)
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)

@@ -474,6 +474,9 @@ class PathIntegrator:
             beta = beta * weight
             prev_density, prev_cos, prev_specular = density, np.abs(wi_local[:, 2]), delta
             if self.transmits:  # refracted rays leave from the other side
+                # NEE samples lights on the wo side only, so light reached through a surface is
+                # counted by BSDF sampling alone: full MIS weight, like a delta sample
+                prev_specular = delta | (wi_local[:, 2] < 0)
                 below = np.flatnonzero(wi_local[:, 2] < 0)
                 origin[below] = p[below] - eps[below, None] * normal[below]
             depth += 1

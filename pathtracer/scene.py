@@ -23,8 +23,9 @@ KIND_MIRROR = 1      # perfect specular reflection tinted by `specular` (delta)
 KIND_DIELECTRIC = 2  # smooth dielectric interface of index `ior`, tinted by `specular` (delta)
 KIND_GLTF = 3        # glTF 2.0 metallic-roughness: albedo = baseColor, metallic, roughness, ior
 KIND_PHONG = 4       # MTL Kd + Ks with normalised modified Phong exponent Ns
+KIND_GLTF_TRANSMISSION = 5  # glTF metallic-roughness + KHR_materials_transmission (thin or volume)
 KIND_NAMES = {KIND_DIFFUSE: "diffuse", KIND_MIRROR: "mirror", KIND_DIELECTRIC: "dielectric",
-              KIND_GLTF: "gltf-pbr", KIND_PHONG: "phong"}
+              KIND_GLTF: "gltf-pbr", KIND_PHONG: "phong", KIND_GLTF_TRANSMISSION: "gltf-transmission"}
 
 DEFAULT_ALBEDO = (0.5, 0.5, 0.5)
 
@@ -37,6 +38,8 @@ COLUMNS = {
     "roughness": (1.0, 1),                  # glTF perceptual roughness; alpha = roughness^2
     "ior": (1.5, 1),
     "exponent": (0.0, 1),                   # Phong exponent Ns
+    "transmission": (0.0, 1),               # KHR_materials_transmission factor
+    "thin": (1.0, 1),                       # 1: thin-walled (no KHR_materials_volume), 0: refracting volume
     "alpha": (1.0, 1),                      # coverage: glTF baseColorFactor alpha (times texture alpha)
     "alpha_mode": (0.0, 1),                 # ALPHA_OPAQUE / ALPHA_MASK / ALPHA_BLEND
     "alpha_cutoff": (0.5, 1),
@@ -78,6 +81,8 @@ class Materials:
     roughness: np.ndarray
     ior: np.ndarray
     exponent: np.ndarray
+    transmission: np.ndarray = None
+    thin: np.ndarray = None
     alpha: np.ndarray = None
     alpha_mode: np.ndarray = None
     alpha_cutoff: np.ndarray = None

@@ -4,7 +4,7 @@ energy; delta lobes: Fresnel and the smooth dielectric's energy split."""
 import numpy as np
 import pytest
 
-from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
+from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirror, Phong
 from pathtracer.fresnel import fresnel_dielectric, schlick
 from pathtracer.measures import Convention
 
@@ -16,7 +16,8 @@ ANGLES = [0.0, 30.0, 60.0, 89.0]
 
 def _params(lobe, m, **values):
     defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
-                "roughness": 0.5, "ior": 1.5, "exponent": 10.0}
+                "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0}
+    values = {k: v for k, v in values.items() if not k.startswith("_")}
     defaults.update(values)
     P = {}
     for name in lobe.columns:
@@ -30,20 +31,24 @@ def _wo(theta_deg, m):
     return np.tile(np.array([[np.sin(t), 0.0, np.cos(t)]], np.float32), (m, 1))
 
 
-def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48):
-    """Probability of each (cos theta, phi) bin: p_sa integrated with d omega = dz dphi. Inside a bin
-    z = z0 + dz t^2 (Jacobian 2 t dz) puts nodes near the lower edge, where GGX at grazing
-    incidence peaks at the horizon; a plain midpoint rule misses that peak by 10%."""
+def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_min=0.0, entering=True):
+    """Probability of each (cos theta, phi) bin, z from z_min to 1: p_sa integrated with
+    d omega = dz dphi. Inside a bin, z = edge + dz t^2 (Jacobian 2 t dz) puts the nodes near the
+    edge closer to the horizon, where GGX at grazing incidence peaks; a plain midpoint rule
+    misses that peak by 10%."""
     t = (np.arange(sub_z) + 0.5) / sub_z
-    dz = 1.0 / n_cos
-    z = (np.arange(n_cos)[:, None] + t[None, :] ** 2) * dz            # (n_cos, sub_z)
+    dz = (1.0 - z_min) / n_cos
+    lower = z_min + np.arange(n_cos) * dz
+    toward_horizon = np.where(lower + dz <= 0, -1.0, 1.0)[:, None]  # bins below 0 grow from their top
+    start = np.where(lower + dz <= 0, lower + dz, lower)[:, None]
+    z = start + toward_horizon * t[None, :] ** 2 * dz                 # (n_cos, sub_z)
     jac = (2 * t * dz / sub_z)[None, :].repeat(n_cos, axis=0)
     ph = (np.arange(n_phi * sub_phi) + 0.5) / (n_phi * sub_phi) * 2 * np.pi
     zz, pp = np.meshgrid(z.ravel(), ph, indexing="ij")
     s = np.sqrt(1 - zz ** 2)
     dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
     P = _params(lobe, len(dirs), **values)
-    pdf = lobe.density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.ones(len(dirs), bool))
+    pdf = lobe.density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.full(len(dirs), entering))
     pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
     weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
     return (pdf * weights).sum(axis=(1, 3))
@@ -54,9 +59,12 @@ CASES = [
     (GltfPBR, {"roughness": 0.3}), (GltfPBR, {"roughness": 0.7, "metallic": 1.0}),
     (GltfPBR, {"roughness": 1.0, "metallic": 0.5}), (GltfPBR, {"roughness": 0.5, "ior": 2.5}),
     (Phong, {"exponent": 2.0}), (Phong, {"exponent": 30.0, "specular": (0.6, 0.6, 0.6), "albedo": (0.1, 0.1, 0.1)}),
+    (GltfTransmission, {"roughness": 0.4, "transmission": 1.0, "thin": 1.0}),
+    (GltfTransmission, {"roughness": 0.5, "transmission": 0.6, "thin": 0.0}),
+    (GltfTransmission, {"roughness": 0.5, "transmission": 1.0, "thin": 0.0, "_entering": False}),
 ]
 # Sidak correction: a 1% chance that any of the chi-square tests below fails by chance
-SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 7))
+SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 10))
 IDS = [f"{lobe.__name__}-{'-'.join(f'{k}{v}' for k, v in p.items())}" for lobe, p in CASES]
 
 
@@ -67,16 +75,18 @@ def test_chi2_sampling_matches_density(lobe, values, theta):
     P = _params(lobe, N, **values)
     wo = _wo(theta, N)
     u = rng.random((3, N), dtype=np.float32)
-    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.ones(N, bool))
+    entering = values.get("_entering", True)
+    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
     assert not delta.any()
-    valid = (weight.max(axis=1) > 0) & (wi[:, 2] > 0)
+    z_min = -1.0 if getattr(lobe, "transmits", False) else 0.0
+    valid = (weight.max(axis=1) > 0) & (wi[:, 2] != 0)
     wi = wi[valid]
-    n_cos, n_phi = 20, 40
+    n_cos, n_phi = (40 if z_min < 0 else 20), 40
     phi = np.mod(np.arctan2(wi[:, 1], wi[:, 0]), 2 * np.pi)
-    i = np.minimum((wi[:, 2] * n_cos).astype(int), n_cos - 1)
+    i = np.clip(((wi[:, 2] - z_min) / (1 - z_min) * n_cos).astype(int), 0, n_cos - 1)
     j = np.minimum((phi / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
     observed = np.bincount(i * n_phi + j, minlength=n_cos * n_phi)
-    expected = _expected_counts(lobe, values, theta, n_cos, n_phi) * N
+    expected = _expected_counts(lobe, values, theta, n_cos, n_phi, z_min=z_min, entering=entering) * N
     # the sampler may lose mass below the horizon: compare the mass it puts above, with that total
     assert observed.sum() <= N
     p, dof = chi2_test(observed, expected * observed.sum() / max(expected.sum(), 1e-300))
@@ -105,9 +115,15 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     np.testing.assert_allclose(proj, sa / wi[ok, 2], rtol=2e-4)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=2e-5)
     f = lobe.eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
+    # a component may produce a direction on the side it does not serve (a transmission sample
+    # mirrored above the surface): such samples are discarded with weight 0, and the mixture
+    # density leaves them out, so only kept samples must satisfy weight = f |cos| / p_sa
+    kept = results[Convention.PROJECTED][1][ok].max(axis=1) > 0
+    if not getattr(lobe, "transmits", False):
+        assert kept.all()
     for conv in Convention:
         w = results[conv][1][ok]
-        np.testing.assert_allclose(w, f * wi[ok, 2:3] / sa[:, None], rtol=5e-4, atol=1e-7)
+        np.testing.assert_allclose(w[kept], (f * wi[ok, 2:3] / sa[:, None])[kept], rtol=5e-4, atol=1e-7)
         assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
     # density() reports what sample() reported
     for conv in Convention:
@@ -128,18 +144,20 @@ def test_reciprocity(lobe, values):
     np.testing.assert_allclose(lobe.eval(P, a, b, e), lobe.eval(P, b, a, e), rtol=1e-4, atol=1e-6)
 
 
-def _albedo_quadrature(lobe, P1, theta, n=400):
-    """Directional albedo integral of f |cos| over the hemisphere (midpoint rule in z = t^2, phi)."""
-    t = (np.arange(n) + 0.5) / n
-    z, jac = t * t, 2 * t / n
+def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
+    """Directional albedo: f |cos| integrated over the hemisphere, or the sphere for lobes that
+    transmit, by the midpoint rule in (theta, phi), d omega = sin theta d theta d phi (nodes
+    dense at the poles, where lobes at normal incidence peak)."""
+    top = np.pi if getattr(lobe, "transmits", False) else np.pi / 2
+    th = (np.arange(n) + 0.5) / n * top
     ph = (np.arange(2 * n) + 0.5) / (2 * n) * 2 * np.pi
-    zz, pp = np.meshgrid(z, ph, indexing="ij")
-    s = np.sqrt(1 - zz * zz)
-    dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
+    tt, pp = np.meshgrid(th, ph, indexing="ij")
+    dirs = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1).reshape(-1, 3)
+    w = (np.sin(tt) * (top / n) * (np.pi / n)).reshape(-1)
+    dirs = dirs.astype(np.float32)
     P = {k: np.broadcast_to(v[:1], (len(dirs),) + v.shape[1:]).copy() for k, v in P1.items()}
-    f = lobe.eval(P, _wo(theta, len(dirs)), dirs, np.ones(len(dirs), bool)).astype(np.float64)
-    w = (jac[:, None] * (np.pi / n) * np.ones((1, 2 * n))).reshape(-1)
-    return (f * (dirs[:, 2:3] * w[:, None])).sum(axis=0)
+    f = lobe.eval(P, _wo(theta, len(dirs)), dirs, np.full(len(dirs), entering)).astype(np.float64)
+    return (f * (np.abs(dirs[:, 2:3]) * w[:, None])).sum(axis=0)
 
 
 @pytest.mark.parametrize("theta", ANGLES)
@@ -156,14 +174,18 @@ def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     rng = np.random.default_rng(5)
     P = _params(lobe, N, **white)
     u = rng.random((3, N), dtype=np.float32)
-    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.ones(N, bool))
+    entering = values.get("_entering", True)
+    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
     weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
     mean, err = weight.mean(axis=0), weight.std(axis=0) / np.sqrt(N)
-    quadrature = _albedo_quadrature(lobe, P, theta)
+    quadrature = _albedo_quadrature(lobe, P, theta, entering=entering)
     assert np.all(np.abs(mean - quadrature) < 5 * err + 2e-3 * quadrature), (mean, quadrature, err)
-    spec_mix = lobe is GltfPBR and white.get("metallic", 0.0) < 1 and theta > 30
+    spec_mix = lobe in (GltfPBR, GltfTransmission) and white.get("metallic", 0.0) < 1 and theta > 30
+    # refraction out of a denser medium raises radiance by eta^2 (radiance / eta^2 is what is
+    # conserved), so the bound for a volume seen from inside is ior^2
+    bound = white.get("ior", 1.5) ** 2 if (lobe is GltfTransmission and not entering and not white.get("thin", 1)) else 1.0
     if not spec_mix:
-        assert np.all(mean <= 1 + 4 * err), (mean, err)
+        assert np.all(mean <= bound * (1 + 4 * err)), (mean, err)
 
 
 def test_fresnel_against_analytic_values():
