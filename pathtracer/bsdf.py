@@ -113,7 +113,10 @@ class Dielectric:
         inv_eta = F1_ / eta
         wi = np.where(refl[:, None], _stack(-wo[:, 0], -wo[:, 1], wo[:, 2]),
                       _stack(-wo[:, 0] * inv_eta, -wo[:, 1] * inv_eta, -cos_t)).astype(np.float32)
-        scale = np.where(refl, F1_, inv_eta * inv_eta)
+        # 1/eta^2 straight from the index (ior^2 or 1/ior^2), not as (1/(1/ior))^2: then going in
+        # and out again multiplies to exactly 1 in float32 for common indices such as 1.5
+        ior2 = ior * ior
+        scale = np.where(refl, F1_, np.where(entering, F1_ / ior2, ior2))
         weight = P["specular"] * scale[:, None]
         density = np.where(refl, f, F1_ - f).astype(np.float32)
         return wi, weight.astype(np.float32), density, np.ones(len(wo), bool)

@@ -175,3 +175,15 @@ def test_point_spot_and_directional_light_irradiance(convention):
     att = np.clip((cos - np.cos(outer)) / (np.cos(inner) - np.cos(outer)), 0, 1) ** 2
     np.testing.assert_allclose(got, expected * att[:, None], rtol=1e-5, atol=1e-7)
     assert att[0] == 1 and 0 < att[1] < 1 and att[2] == 0
+
+
+def test_smooth_glass_in_a_white_furnace_returns_exactly_the_background():
+    """A non-absorbing smooth dielectric sphere (ior 1.5) under a uniform environment: every path
+    escapes with throughput 1 (reflection: 1; refraction in and out: (1/1.5^2) x 1.5^2 = 1 in
+    float32), so the image equals the background exactly."""
+    from test_shading import _sphere
+    corners, _ = _sphere(8, 16)
+    scene = make_scene([([list(map(list, t)) for t in corners], {"kind": 2, "specular": (1, 1, 1), "ior": 1.5})])
+    result = pathtracer.render(scene, 24, 24, spp=8, max_depth=1000, rr_depth=1000, background=(1, 1, 1),
+                               camera=_camera((0.3, 0.4, 3.5), (0, 0, 0), fov=40))
+    assert np.all(result.image == 1.0), np.unique(result.image)
