@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Render the README gallery: 256-pixel-wide PNG previews of the shared glTF scenes and of the
+# bundled Cornell boxes. Run from the repository root: bash docs/make_gallery.sh
+# (scenes without lights get a grey constant environment so that they are visible).
+set -euo pipefail
+shared=${SHARED_SCENES:-../shared/scenes}
+out=docs/gallery
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+mkdir -p "$out"
+render() {  # name scene [options...]
+  local name=$1 scene=$2
+  shift 2
+  pathtracer render "$scene" -o "$tmp/$name.exr" --preview "$out/$name.png" --width 256 -q "$@"
+  echo "$out/$name.png"
+}
+render cornell-box scenes/cornell-box/cornell-box.obj --spp 256
+render cornell-spheres scenes/cornell-spheres/cornell-spheres.obj --spp 256
+render cornell-box-gltf scenes/cornell-box/cornell-box.gltf --spp 256
+render emissive-strength "$shared/EmissiveStrengthTest/EmissiveStrengthTest.glb" --spp 64 --background 0.05,0.05,0.05
+render lights-punctual-lamp "$shared/LightsPunctualLamp/glTF/LightsPunctualLamp.gltf" --spp 64 --background 0.2,0.2,0.2
+render metal-rough-spheres "$shared/MetalRoughSpheresNoTextures/MetalRoughSpheresNoTextures.glb" --spp 64 --background 0.8,0.8,0.8
+render transmission "$shared/TransmissionTest/TransmissionTest.glb" --spp 64
+render transmission-roughness "$shared/TransmissionRoughnessTest/TransmissionRoughnessTest.glb" --spp 64 --background 0.8,0.8,0.8
+render box-textured "$shared/BoxTextured/BoxTextured.glb" --spp 32 --background 0.8,0.8,0.8 --look-from 1.2,1.0,1.6 --look-at 0,0,0
+render specular "$shared/SpecularTest/SpecularTest.glb" --spp 64 --background 0.8,0.8,0.8
+render attenuation "$shared/AttenuationTest/AttenuationTest.glb" --spp 64 --background 0.8,0.8,0.8
