@@ -59,7 +59,15 @@ def main():
 @click.option("--width", type=int, default=None, help="Image width in pixels [default: 512].")
 @click.option("--height", type=int, default=None,
               help="Image height in pixels [default: from the camera's aspect ratio, else the width].")
-@click.option("--spp", type=int, default=64, show_default=True, help="Samples per pixel.")
+@click.option("--spp", type=int, default=None,
+              help="Samples per pixel [default: 64; with --time-limit or --target-error, the maximum, "
+                   "unlimited by default].")
+@click.option("--time-limit", type=float, default=None, metavar="SECONDS",
+              help="Render passes until this much time is spent, then write the image.")
+@click.option("--target-error", type=float, default=None, metavar="REL",
+              help="Render passes until the estimated relative RMS error of the image is this small.")
+@click.option("--aov", type=click.Choice(["variance"]), multiple=True,
+              help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Random seed: the same seed gives a bit-identical image.")
 @click.option("--max-depth", type=int, default=8, show_default=True,
@@ -88,7 +96,8 @@ def main():
               help="Also write an 8-bit sRGB PNG preview here.")
 @click.option("--threads", type=int, default=None, help="Worker threads [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
-def render(scene_path, output, width, height, spp, seed, max_depth, pdf_convention, background,
+def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, max_depth,
+           pdf_convention, background,
            environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, quiet):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
@@ -106,9 +115,13 @@ def render(scene_path, output, width, height, spp, seed, max_depth, pdf_conventi
 
     try:
         output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
+        progressive = time_limit is not None or target_error is not None
+        if spp is None:
+            spp = (1 << 31) - 1 if progressive else 64
         if not output.lower().endswith(".exr"):
             raise PathtracerError(f"{output}: the output must be an .exr file")
-        for name, value in (("--spp", spp), ("--width", width), ("--height", height), ("--threads", threads)):
+        for name, value in (("--spp", spp), ("--width", width), ("--height", height), ("--threads", threads),
+                            ("--time-limit", time_limit), ("--target-error", target_error)):
             if value is not None and value <= 0:
                 raise PathtracerError(f"{name} must be a positive number (got {value})")
         if (look_from is None) != (look_at is None):
@@ -158,14 +171,16 @@ def render(scene_path, output, width, height, spp, seed, max_depth, pdf_conventi
         previous = signal.signal(signal.SIGINT, on_sigint)
         show_bar = not quiet and sys.stderr.isatty()
         try:
+            # a progressive render has no known length: no bar, the summary line says what stopped it
             with click.progressbar(length=spp, label="rendering", file=sys.stderr,
-                                   hidden=not show_bar) as bar:
+                                   hidden=not show_bar or progressive) as bar:
                 result = run_render(scene, width=width, height=height, spp=spp, seed=seed,
                                     max_depth=max_depth, pdf_convention=pdf_convention,
                                     background=background or (0.0, 0.0, 0.0), camera=camera,
                                     threads=threads, allow_dark=True, environment=env_map,
                                     progress=lambda done, total: bar.update(done - bar.pos),
-                                    should_stop=lambda: stop["requested"])
+                                    should_stop=lambda: stop["requested"],
+                                    time_limit=time_limit, target_error=target_error)
         finally:
             signal.signal(signal.SIGINT, previous)
 
@@ -173,13 +188,18 @@ def render(scene_path, output, width, height, spp, seed, max_depth, pdf_conventi
         attributes.update({"scene": os.path.basename(scene_path), "seconds": f"{result.seconds:.3f}",
                            "version": __version__, "interrupted": str(result.interrupted).lower(),
                            "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-        write_exr(output, result.image, attributes)
+        attributes.update({"stopped_by": result.stopped_by, "relative_error": f"{result.relative_error:.6g}"})
+        layers = {"variance": result.variance} if "variance" in aov else None
+        write_exr(output, result.image, attributes, layers)
         if preview:
             write_png(preview, result.image)
         if not quiet:
             rate = result.spp * width * height / max(result.seconds, 1e-9)
+            stopped = {"spp": "", "interrupt": ", interrupted", "time-limit": ", stopped by --time-limit",
+                       "target-error": ", stopped by --target-error"}[result.stopped_by]
             click.echo(f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s "
-                       f"({rate:,.0f} samples/s){' [interrupted]' if result.interrupted else ''}", err=True)
+                       f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}"
+                       f"{stopped}", err=True)
     except PathtracerError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:

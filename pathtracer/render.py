@@ -35,6 +35,20 @@ class RenderResult:
     rays: int
     interrupted: bool = False
     settings: dict = field(default_factory=dict)
+    stopped_by: str = "spp"  # what ended the render: spp, time-limit, target-error or interrupt
+
+    @property
+    def relative_error(self) -> float:
+        """Estimated relative RMS error of the image, sqrt(sum var(mean) / sum mean^2), from the
+        per-pixel sample variance (inf with fewer than 2 samples)."""
+        return relative_error(self.image, self.variance)
+
+
+def relative_error(image: np.ndarray, variance: np.ndarray) -> float:
+    power = float(np.sum(np.asarray(image, dtype=np.float64) ** 2))
+    if power <= 0:
+        return float("inf") if not np.all(np.asarray(variance) == 0) else 0.0
+    return float(np.sqrt(np.sum(np.asarray(variance, dtype=np.float64)) / power))
 
 
 def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
@@ -67,17 +81,23 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
            max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
            camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
            progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True,
-           environment=None) -> RenderResult:
+           environment=None, time_limit: float | None = None, target_error: float | None = None) -> RenderResult:
     """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
     progress(done_spp, total_spp) is called after each pass; should_stop() is
     polled between passes (an interrupted render keeps the samples it has).
     environment: an equirectangular EXR path or an environment.EnvironmentMap (not with background).
+    time_limit (seconds) and target_error (relative RMS error, see RenderResult.relative_error)
+    stop the render early, after the pass that reached them; spp is then the maximum.
     """
     if width <= 0 or height <= 0:
         raise PathtracerError(f"image size {width}x{height} must be positive")
     if spp <= 0:
         raise PathtracerError(f"--spp must be at least 1 (got {spp})")
+    if time_limit is not None and not time_limit > 0:
+        raise PathtracerError(f"--time-limit must be positive (got {time_limit})")
+    if target_error is not None and not target_error > 0:
+        raise PathtracerError(f"--target-error must be positive (got {target_error})")
     if max_depth == 0 or max_depth < -1:
         raise PathtracerError(f"--max-depth must be -1 or at least 1 (got {max_depth})")
     background = tuple(float(c) for c in background)
@@ -118,11 +138,19 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
 
     start = time.perf_counter()
     interrupted = False
+    stopped_by = "spp"
     pass_index = 0
     with ThreadPoolExecutor(max_workers=threads) as pool:
         while film.samples < spp:
             if should_stop is not None and should_stop():
-                interrupted = True
+                interrupted, stopped_by = True, "interrupt"
+                break
+            if time_limit is not None and film.samples and time.perf_counter() - start >= time_limit:
+                stopped_by = "time-limit"
+                break
+            if target_error is not None and film.samples >= 2 and \
+                    relative_error(film.image(), film.variance_of_mean()) <= target_error:
+                stopped_by = "target-error"
                 break
             count = min(spp_per_pass, spp - film.samples)
             jobs = [pool.submit(run_batch, pass_index, b, count, lo, hi)
@@ -137,7 +165,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     return RenderResult(
         image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,
         embree_seconds=integrator.accel.timer.seconds, rays=integrator.accel.timer.rays,
-        interrupted=interrupted,
+        interrupted=interrupted, stopped_by=stopped_by,
         settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
                   "pdf_convention": convention.value, "width": width, "height": height,
                   "background": background, "camera": cam.name,

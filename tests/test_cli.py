@@ -105,3 +105,23 @@ def test_allow_dark_renders_black(tmp_path):
                  "--width", 8, "--spp", 1, "-q")
     assert result.exit_code == 0, result.output
     assert np.all(read_exr(str(tmp_path / "d.exr"))[0] == 0)
+
+
+def test_target_error_and_variance_layer(tmp_path):
+    out = tmp_path / "p.exr"
+    result = run("render", CORNELL_GLTF, "-o", out, "--width", 32, "--target-error", 0.1, "--aov", "variance")
+    assert result.exit_code == 0, result.output
+    assert "stopped by --target-error" in result.output and "estimated relative RMS error" in result.output
+    import OpenEXR
+    exr = OpenEXR.File(str(out))
+    assert "variance" in exr.channels()
+    header = exr.header()
+    assert header["pathtracer.stopped_by"] == "target-error" and float(header["pathtracer.relative_error"]) <= 0.1
+    variance = np.asarray(exr.channels()["variance"].pixels)
+    assert variance.shape == (32, 32, 3) and np.all(variance >= 0) and variance.max() > 0
+
+
+def test_time_limit_stops_the_render(tmp_path):
+    result = run("render", CORNELL_GLTF, "-o", tmp_path / "t.exr", "--width", 16, "--time-limit", 0.5)
+    assert result.exit_code == 0, result.output
+    assert "stopped by --time-limit" in result.output

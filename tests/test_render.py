@@ -90,3 +90,14 @@ def test_failed_write_leaves_old_file_intact(tmp_path):
 def test_png_preview_is_valid():
     data = png_bytes(np.full((3, 4, 3), 0.5, np.float32))
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and b"IHDR" in data and data.endswith(b"IEND\xaeB`\x82")
+
+
+def test_relative_error_estimate_matches_the_actual_error(cornell):
+    """The variance-based estimate of the relative RMS error agrees (within 25%) with the error
+    measured against an independent high-spp render."""
+    from pathtracer.render import relative_error
+    reference = pathtracer.render(cornell, 16, 16, spp=2048, seed=100).image.astype(np.float64)
+    low = pathtracer.render(cornell, 16, 16, spp=32, seed=1)
+    actual = np.sqrt(np.sum((low.image - reference) ** 2) / np.sum(reference ** 2))
+    assert low.relative_error == pytest.approx(actual, rel=0.25)
+    assert relative_error(np.zeros((2, 2, 3)), np.zeros((2, 2, 3))) == 0.0
