@@ -249,5 +249,26 @@ def info(scene_path):
     click.echo(f"bounds     ({lo}) .. ({hi})")
 
 
+@main.group()
+def bench():
+    """Benchmarks (see benchmarks/ for the scripts)."""
+
+
+@bench.command("conventions")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
+@click.option("--quick", is_flag=True, help="Small sizes: a smoke test, not a measurement.")
+@click.option("--threads", type=int, default=None, help="Worker threads for the renders.")
+def bench_conventions(out, quick, threads):
+    """Compare the pdf conventions: kernel speed and float32 error, render error against time.
+    Writes OUT/report.md, OUT/results.json and OUT/error_vs_time.png."""
+    from .bench import run
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        _fail(f"{out}: {exc.strerror}")
+    run(out, quick=quick, threads=threads)
+    click.echo(f"wrote {os.path.join(out, 'report.md')}", err=True)
+
+
 if __name__ == "__main__":
     main()

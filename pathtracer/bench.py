@@ -1,0 +1,348 @@
+"""The pdf-convention benchmark: sampling kernels and whole renders under the three conventions.
+
+    python benchmarks/pdf_conventions.py --out DIR      (or: pathtracer bench conventions --out DIR)
+
+writes DIR/report.md, DIR/results.json and DIR/*.png (matplotlib, the ``bench`` extra).
+
+Kernels: every lobe samples 10^6 directions and weights per convention (median time of repeated
+runs); the float32 weights are compared with float64 references computed here from the closed
+forms (independently of bsdf.py): exact-match rate, relative error in float32 ulps, NaN, Inf and
+negative counts; once with uniform random numbers, once with hard cases.
+Renders: per scene and convention, relative MSE against a cached high-spp reference versus wall
+time, over a range of spp; an equal-time table; fireflies and non-finite pixels.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from .bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
+from .measures import Convention
+
+CONVENTIONS = [Convention.PROJECTED, Convention.SOLID_ANGLE, Convention.RECIPROCAL]
+LUM = np.array([0.2126, 0.7152, 0.0722])
+
+# ------------------------------------------------------------------------------ references
+
+
+def _schlick64(f0, c):
+    m = np.clip(1.0 - c, 0.0, 1.0)
+    return f0 + (1.0 - f0) * m ** 5
+
+
+def _lambda64(w, alpha):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tan2 = (w[:, 0] ** 2 + w[:, 1] ** 2) / w[:, 2] ** 2
+    return (np.sqrt(1.0 + alpha ** 2 * tan2) - 1.0) / 2.0
+
+
+def _ggx_d64(hz, alpha):
+    a2 = alpha ** 2
+    t = hz * hz * (a2 - 1.0) + 1.0
+    return np.where(hz > 0, a2 / (np.pi * t * t), 0.0)
+
+
+def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, entering: np.ndarray) -> np.ndarray:
+    """float64 estimator weight f |cos| / p_sa of the sampled directions, from closed forms."""
+    wo, wi = wo.astype(np.float64), wi.astype(np.float64)
+    m = len(wo)
+    if name == "lambertian":
+        return np.where((wi[:, 2] > 0)[:, None], np.asarray(values["albedo"], float)[None, :], 0.0) * np.ones((m, 1))
+    if name == "mirror":
+        return np.tile(np.asarray(values["specular"], float), (m, 1))
+    if name == "dielectric":
+        ior = values["ior"]
+        scale = np.where(wi[:, 2] > 0, 1.0, np.where(entering, 1.0 / ior ** 2, ior ** 2))
+        return scale[:, None] * np.ones((1, 3))
+    if name.startswith("phong"):
+        n, ks = values["exponent"], np.asarray(values["specular"], float)
+        # pure Phong lobe, sampled around the mirror direction: f cos / p = Ks (n+2)/(n+1) cos(theta_i)
+        return np.where((wi[:, 2] > 0)[:, None], ks[None, :] * ((n + 2) / (n + 1) * wi[:, 2])[:, None], 0.0)
+    # glTF metallic-roughness: f cos / p_mixture in float64
+    base = np.asarray(values["albedo"], float)[None, :]
+    metal, alpha = values["metallic"], max(values["roughness"] ** 2, 1e-3)
+    f0_d = ((values["ior"] - 1) / (values["ior"] + 1)) ** 2
+    h = wo + wi
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    vh = np.clip(np.sum(wo * h, axis=1), 0, 1)
+    cos_o, cos_i = wo[:, 2], wi[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = _ggx_d64(h[:, 2], alpha)
+        g2 = 1.0 / (1.0 + _lambda64(wo, alpha) + _lambda64(wi, alpha))
+        g1 = 1.0 / (1.0 + _lambda64(wo, alpha))
+        spec = d * g2 / (4 * cos_o * cos_i)
+        fd = _schlick64(f0_d, vh)[:, None]
+        fm = _schlick64(base, vh[:, None])
+        f = (1 - metal) * ((1 - fd) * base / np.pi + fd * spec[:, None]) + metal * fm * spec[:, None]
+        lum_base = float(base[0] @ LUM)
+        f0 = (1 - metal) * f0_d + metal * lum_base
+        w_spec = _schlick64(f0, cos_o)
+        w_diff = (1 - metal) * lum_base * (1 - _schlick64(f0_d, cos_o))
+        p_spec = np.where(w_spec + w_diff > 0, w_spec / (w_spec + w_diff), 1.0)
+        pdf_sa = p_spec * g1 * d / (4 * cos_o) + (1 - p_spec) * cos_i / np.pi
+        w = f * (cos_i / pdf_sa)[:, None]
+    return np.where(((cos_i > 0) & (cos_o > 0) & np.isfinite(w).all(axis=1))[:, None], w, 0.0)
+
+
+LOBES = [
+    ("lambertian", Diffuse, {"albedo": (0.8, 0.6, 0.4)}),
+    ("mirror", Mirror, {"specular": (0.9, 0.8, 0.7)}),
+    ("dielectric", Dielectric, {"specular": (1.0, 1.0, 1.0), "ior": 1.5}),
+    ("phong n=10", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 10.0}),
+    ("phong n=100", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 100.0}),
+    ("phong n=1000", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 1000.0}),
+    ("ggx r=0.1", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.1, "ior": 1.5}),
+    ("ggx r=0.3", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.3, "ior": 1.5}),
+    ("ggx r=0.7", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.7, "ior": 1.5}),
+    ("gltf mixture", GltfPBR, {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.5, "ior": 1.5}),
+]
+
+
+def _params(lobe, values, m, dtype):
+    return {k: np.broadcast_to(np.asarray(values[k], dtype=dtype), (m,) + np.shape(values[k])).copy()
+            for k in lobe.columns}
+
+
+def _inputs(kind: str, m: int, rng, dtype):
+    """(wo (m, 3), u (3, m)): 'uniform' random, or 'hard' cases: u at 0 and 1 - 2^-24, outgoing
+    directions within 1e-4 of the horizon and at 89.9 / 89.99 degrees."""
+    if kind == "uniform":
+        theta = np.arccos(rng.random(m))  # wo uniform in cos theta
+        u = rng.random((3, m))
+    else:
+        edge = np.array([0.0, 2.0 ** -24, 0.5, 1.0 - 2.0 ** -24])
+        u = rng.random((3, m))
+        pick = rng.integers(0, 4, size=(2, m))
+        hard_u = rng.random(m) < 0.5
+        u[:2, hard_u] = edge[pick[:, hard_u]]
+        z = np.where(rng.random(m) < 0.5, 10.0 ** rng.uniform(-8, -4, m),
+                     np.cos(np.radians(np.where(rng.random(m) < 0.5, 89.9, 89.99))))
+        theta = np.arccos(z)
+    phi = rng.random(m) * 2 * np.pi
+    wo = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+    return wo.astype(dtype), np.minimum(u, 1 - 2.0 ** -24).astype(dtype)
+
+
+def _ulps(value: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    ref32 = reference.astype(np.float32)
+    spacing = np.spacing(np.abs(ref32)).astype(np.float64)
+    spacing[spacing == 0] = np.spacing(np.float32(0))
+    return np.abs(value.astype(np.float64) - reference) / spacing
+
+
+def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> list:
+    rows = []
+    for name, lobe, values in LOBES:
+        for case in ("uniform", "hard"):
+            rng = np.random.default_rng(seed)
+            wo, u = _inputs(case, n, rng, np.float32)
+            entering = np.ones(n, bool)
+            P = _params(lobe, values, n, np.float32)
+            for conv in CONVENTIONS:
+                times = []
+                for _ in range(repeats if case == "uniform" else 1):
+                    start = time.perf_counter()
+                    wi, weight, density, delta = lobe.sample(P, wo, u, conv, entering)
+                    times.append(time.perf_counter() - start)
+                reference = reference_weight(name, values, wo, wi, entering)
+                kept = reference.max(axis=1) > 0
+                ulps = _ulps(weight[kept], reference[kept])
+                row = {"lobe": name, "inputs": case, "convention": conv.value,
+                       "seconds_per_million": statistics.median(times) * 1e6 / n if case == "uniform" else None,
+                       "exact_rate": float(np.mean(weight[kept] == reference[kept].astype(np.float32))) if kept.any() else None,
+                       "max_ulps": float(ulps.max()) if kept.any() else None,
+                       "mean_ulps": float(ulps.mean()) if kept.any() else None,
+                       "nan": int(np.isnan(weight).sum()), "inf": int(np.isinf(weight).sum()),
+                       "negative": int((weight < 0).sum())}
+                if case == "uniform":
+                    P64 = _params(lobe, values, n, np.float64)
+                    wo64, u64 = wo.astype(np.float64), u.astype(np.float64)
+                    t64 = []
+                    for _ in range(repeats):
+                        start = time.perf_counter()
+                        lobe.sample(P64, wo64, u64, conv, entering)
+                        t64.append(time.perf_counter() - start)
+                    row["seconds_per_million_f64_inputs"] = statistics.median(t64) * 1e6 / n
+                rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------------------ renders
+
+
+def _scenes():
+    """name -> (scene, camera) for the whole-render comparison."""
+    from .camera import look_at
+    from .loader import load_scene
+    from .scene import KIND_GLTF, Materials, build_scene
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    cornell = load_scene(os.path.join(here, "scenes", "cornell-box", "cornell-box.obj"))
+    scenes = {"cornell": (cornell, None)}
+
+    def quad(a, b, c, d):
+        return [[a, b, c], [a, c, d]]
+
+    def build(groups):
+        corners, ids, rows = [], [], []
+        for k, (tris, row) in enumerate(groups):
+            corners += tris
+            ids += [k] * len(tris)
+            rows.append({"name": f"m{k}", **row})
+        return build_scene(np.array(corners, float), np.array(ids), Materials.from_rows(rows), [], source="bench")
+
+    plane = quad((-100, 0, -100), (-100, 0, 100), (100, 0, 100), (100, 0, -100))
+    # grazing: a camera 0.05 above a huge plane looking 89 degrees from the normal, lit by a light
+    # whose direction is 89 degrees from the normal too
+    light = quad((-2, 0.9, -60), (-2, 0.0, -60), (2, 0.0, -60), (2, 0.9, -60))
+    scenes["grazing"] = (build([(plane, {"albedo": (0.7, 0.7, 0.7)}), (light, {"albedo": (0, 0, 0), "emission": (50, 50, 50)})]),
+                         look_at((0, 0.05, 2), (0, 0.05 - np.tan(np.radians(1)) * 2, 0), (0, 1, 0), 30))
+    # tiny and close: a 1e-3 x 1e-3 light 1e-3 above the plane, same power as a 1 x 1 light
+    s, h = 1e-3, 1e-3
+    tiny = quad((-s / 2, h, -s / 2), (s / 2, h, -s / 2), (s / 2, h, s / 2), (-s / 2, h, s / 2))
+    scenes["tiny-light"] = (build([(plane, {"albedo": (0.7, 0.7, 0.7)}), (tiny, {"albedo": (0, 0, 0), "emission": (1e6 * 0.5,) * 3})]),
+                            look_at((0, 0.02, 0.02), (0, 0, 0), (0, 1, 0), 60))
+    glossy = load_scene(os.path.join(here, "scenes", "cornell-box", "cornell-box.gltf"))
+    m = glossy.materials
+    emitting = np.any(m.emission > 0, axis=1)
+    m.kind[~emitting] = KIND_GLTF
+    m.metallic[~emitting] = 1.0
+    m.roughness[~emitting] = 0.3
+    scenes["glossy"] = (glossy, None)
+    return scenes
+
+
+def _relmse(image, reference):
+    return float(np.mean((image.astype(np.float64) - reference) ** 2 / (reference ** 2 + 1e-2)))
+
+
+def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), reference_spp: int = 4096,
+                     repeats: int = 3, threads=None) -> dict:
+    from .render import render
+    results = {}
+    for name, (scene, camera) in _scenes().items():
+        cache = os.path.join(out, f"reference-{name}-{size}-{reference_spp}.npy")
+        if os.path.exists(cache):
+            reference = np.load(cache)
+        else:
+            reference = render(scene, size, size, spp=reference_spp, seed=12345, camera=camera,
+                               threads=threads).image.astype(np.float64)
+            np.save(cache, reference)
+        ref_lum = reference @ LUM
+        rows = []
+        for conv in CONVENTIONS:
+            for spp in spps:
+                runs = [render(scene, size, size, spp=spp, seed=rep + 1, camera=camera, pdf_convention=conv,
+                               threads=threads) for rep in range(repeats)]
+                lum = [r.image.astype(np.float64) @ LUM for r in runs]
+                rows.append({
+                    "convention": conv.value, "spp": spp,
+                    "seconds": statistics.median(r.seconds for r in runs),
+                    "relmse": statistics.median(_relmse(r.image, reference) for r in runs),
+                    "fireflies": int(np.median([np.sum(l > 10 * ref_lum + 0.1) for l in lum])),
+                    "non_finite": int(sum(np.sum(~np.isfinite(r.image)) for r in runs)),
+                    "negative": int(sum(np.sum(r.image < 0) for r in runs)),
+                })
+        results[name] = rows
+    return results
+
+
+def equal_time(rows: list) -> dict:
+    """relMSE of each convention interpolated (log-log) at the time the projected convention took
+    at its largest spp."""
+    target = max(r["seconds"] for r in rows if r["convention"] == "projected")
+    out = {}
+    for conv in CONVENTIONS:
+        pts = sorted((r["seconds"], r["relmse"]) for r in rows if r["convention"] == conv.value)
+        t = np.log([p[0] for p in pts])
+        e = np.log([max(p[1], 1e-300) for p in pts])
+        out[conv.value] = float(np.exp(np.interp(np.log(target), t, e)))
+    return {"seconds": target, "relmse": out}
+
+
+# ------------------------------------------------------------------------------ report
+
+
+def _plot(results: dict, path: str) -> bool:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    names = list(results)
+    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.6))
+    for ax, name in zip(np.atleast_1d(axes), names):
+        for conv, style in zip(CONVENTIONS, ("-o", "--s", ":^")):
+            pts = sorted((r["seconds"], r["relmse"]) for r in results[name] if r["convention"] == conv.value)
+            ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, label=conv.value, markersize=4)
+        ax.set_title(name)
+        ax.set_xlabel("wall time (s)")
+        ax.grid(True, which="both", alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("relative MSE")
+    np.atleast_1d(axes)[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _fmt(v, spec):
+    return "—" if v is None else format(v, spec)
+
+
+def write_report(out: str, kernels: list, renders: dict, meta: dict) -> str:
+    lines = ["# pdf-convention benchmark", "",
+             f"Machine: {meta['machine']}; {meta['date']}; pathtracer {meta['version']}.", "",
+             "## Sampling kernels (10^6 samples, float32)", "",
+             "Time: median of repeated runs, microseconds per million samples would read oddly: the",
+             "column is seconds per 10^6 samples. Errors: float32 weight against the float64 closed form.", "",
+             "| lobe | convention | s / 10^6 (f32) | s / 10^6 (f64 inputs) | exact | max ulps | mean ulps | hard: exact | hard: max ulps | hard: NaN/Inf/neg |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    by = {(r["lobe"], r["inputs"], r["convention"]): r for r in kernels}
+    for name, _, _ in LOBES:
+        for conv in CONVENTIONS:
+            u, h = by[(name, "uniform", conv.value)], by[(name, "hard", conv.value)]
+            lines.append(f"| {name} | {conv.value} | {_fmt(u['seconds_per_million'], '.4f')} | "
+                         f"{_fmt(u.get('seconds_per_million_f64_inputs'), '.4f')} | {_fmt(u['exact_rate'], '.4f')} | "
+                         f"{_fmt(u['max_ulps'], '.3g')} | {_fmt(u['mean_ulps'], '.3g')} | {_fmt(h['exact_rate'], '.4f')} | "
+                         f"{_fmt(h['max_ulps'], '.3g')} | {h['nan']}/{h['inf']}/{h['negative']} |")
+    lines += ["", "## Whole renders", "",
+              "relMSE = mean((I - R)^2 / (R^2 + 0.01)) against a high-spp reference; median of runs.", ""]
+    for name, rows in renders.items():
+        eq = equal_time(rows)
+        lines += [f"### {name}", "", f"Equal time ({eq['seconds']:.2f} s): " +
+                  ", ".join(f"{k} {v:.4g}" for k, v in eq["relmse"].items()), "",
+                  "| convention | spp | seconds | relMSE | fireflies | non-finite | negative |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
+        for r in rows:
+            lines.append(f"| {r['convention']} | {r['spp']} | {r['seconds']:.3f} | {r['relmse']:.4g} | "
+                         f"{r['fireflies']} | {r['non_finite']} | {r['negative']} |")
+        lines.append("")
+    if meta.get("plot"):
+        lines += ["![error against time](error_vs_time.png)", ""]
+    text = "\n".join(lines) + "\n"
+    with open(os.path.join(out, "report.md"), "w") as handle:
+        handle.write(text)
+    return text
+
+
+def run(out: str, quick: bool = False, threads=None) -> str:
+    from . import __version__
+    os.makedirs(out, exist_ok=True)
+    n = 100_000 if quick else 1_000_000
+    kernels = kernel_benchmark(n=n, repeats=2 if quick else 5)
+    renders = render_benchmark(out, size=24 if quick else 64, spps=(1, 2, 4) if quick else (1, 2, 4, 8, 16, 32, 64),
+                               reference_spp=256 if quick else 4096, repeats=1 if quick else 3, threads=threads)
+    meta = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+                       f"numpy {np.__version__}",
+            "date": time.strftime("%Y-%m-%d %H:%M"), "version": __version__, "quick": quick}
+    meta["plot"] = _plot(renders, os.path.join(out, "error_vs_time.png"))
+    with open(os.path.join(out, "results.json"), "w") as handle:
+        json.dump({"meta": meta, "kernels": kernels, "renders": renders,
+                   "equal_time": {k: equal_time(v) for k, v in renders.items()}}, handle, indent=1)
+    return write_report(out, kernels, renders, meta)

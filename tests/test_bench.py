@@ -1,0 +1,38 @@
+"""The pdf-convention benchmark runs end to end (quick sizes) and reports what it measured."""
+import json
+
+import numpy as np
+from click.testing import CliRunner
+
+from pathtracer.bench import LOBES, reference_weight
+from pathtracer.cli import main
+from pathtracer.measures import Convention
+
+
+def test_bench_conventions_quick(tmp_path):
+    result = CliRunner().invoke(main, ["bench", "conventions", "--out", str(tmp_path), "--quick"])
+    assert result.exit_code == 0, result.output
+    report = (tmp_path / "report.md").read_text()
+    assert "## Sampling kernels" in report and "## Whole renders" in report
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert {r["lobe"] for r in data["kernels"]} == {name for name, _, _ in LOBES}
+    lambert = [r for r in data["kernels"] if r["lobe"] == "lambertian" and r["convention"] == "projected"]
+    assert all(r["exact_rate"] == 1.0 for r in lambert)  # weight == albedo, hard cases included
+    for rows in data["renders"].values():
+        assert all(r["non_finite"] == 0 and r["negative"] == 0 for r in rows)
+
+
+def test_references_agree_with_the_lobes():
+    """The float64 closed forms of the benchmark match the lobes to float32 precision (typical case)."""
+    rng = np.random.default_rng(0)
+    m = 2000
+    for name, lobe, values in LOBES:
+        P = {k: np.broadcast_to(np.asarray(values[k], np.float32), (m,) + np.shape(values[k])).copy()
+             for k in lobe.columns}
+        theta = rng.uniform(0, 80, m)
+        wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
+        u = rng.random((3, m), dtype=np.float32)
+        wi, weight, _, _ = lobe.sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
+        ref = reference_weight(name, values, wo, wi, np.ones(m, bool))
+        keep = (ref.max(axis=1) > 0) & (weight.max(axis=1) > 0)
+        np.testing.assert_allclose(weight[keep], ref[keep], rtol=1e-4, err_msg=name)
