@@ -27,16 +27,19 @@ from .measures import Convention, estimator_weight, light_density, power_heurist
 from .sampling import dot, max3, orthonormal_basis, take
 from .scene import ALPHA_MASK
 
-# Ray origins move off the surface by EPS_ABS * scene extent + EPS_REL * max|p|.
-# EPS_REL = 2^-19 is 16 float32 ulps of the largest coordinate: more than the
-# error of p = v0 + u e1 + v e2 and of Embree's hit test; EPS_ABS covers points
-# near the origin, where ulps vanish but the triangle's own error does not.
+# Ray origins move off the surface along the geometric normal n by
+#   |n| . ERR_REL (|v0| + |u e1| + |v e2|)   the float32 error bound of p = v0 + u e1 + v e2 (8 ulps
+#                                            of each term, projected on the normal: 0 for a plane
+#                                            through exact coordinates, whatever its size)
+# + EPS_REL max|p|                           16 ulps of the point itself, for Embree's hit test
+# + EPS_ABS x scene diagonal                 a floor for points at the origin.
+ERR_REL = np.float32(2.0 ** -21)
 EPS_REL = np.float32(2.0 ** -19)
-EPS_ABS = 1e-6
+EPS_ABS = 1e-9
 
 F32_0 = np.float32(0.0)
-SHADE_MIN_COS = np.float32(0.01)
-MAX_ALPHA_SKIPS = 64  # transparent (alpha) surfaces a ray may pass through before it stops  # smallest wo . n_s kept when bending shading normals
+SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading normals
+MAX_ALPHA_SKIPS = 64  # transparent (alpha) surfaces a ray may pass through before it stops
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 
@@ -98,7 +101,7 @@ class PathIntegrator:
         if self.has_lights:
             self.source_cdf[np.flatnonzero(prob > 0)[-1]:] = 1.0
         self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
-        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=float(prob[0]))
+        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=float(prob[0]), offset_err=ERR_REL)
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         # Normal maps need per-triangle tangents dP/du, -dP/dv for the uv sets they use.
@@ -111,12 +114,15 @@ class PathIntegrator:
             [scene.v0, scene.e1, scene.e2, scene.normal], axis=1), dtype=np.float32)
 
     # ------------------------------------------------------------------ helpers
-    def offset(self, p: np.ndarray) -> np.ndarray:
-        """(m,) float32 distance to move origins at p off their surface."""
-        return self.eps_abs + EPS_REL * max3(np.abs(p))
+    def offset(self, p: np.ndarray, tri: np.ndarray, bu: np.ndarray, bv: np.ndarray) -> np.ndarray:
+        """(m,) float32 distance to move origins at p = v0 + bu e1 + bv e2 off their triangle
+        (tri: the gathered rows [v0 | e1 | e2 | normal])."""
+        err = (np.abs(tri[:, 0:3]) + np.abs(bu)[:, None] * np.abs(tri[:, 3:6])
+               + np.abs(bv)[:, None] * np.abs(tri[:, 6:9]))
+        return ERR_REL * dot(err, np.abs(tri[:, 9:12])) + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta, hit_info):
+                    kind_of_lane, groups, beta, hit_info, eps):
         """One light sample per lane, by power among the area emitters (one entry) and the
         punctual lights. Returns the lanes that receive light if unoccluded, their contributions
         (k, 3), and the shadow rays (start (k, 3), unit direction (k, 3), length (k,)).
@@ -178,7 +184,7 @@ class PathIntegrator:
             lanes.append(punct[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
             scale_parts.append(take(incident, k) / self.source_prob[2 + light_index[k]][:, None])
             # a point light sits in free space: the segment ends at it; directional: far away
-            length_parts.append(np.where(np.isfinite(dist[k]), dist[k] - take(self.offset(p), punct[k]),
+            length_parts.append(np.where(np.isfinite(dist[k]), dist[k] - eps[punct[k]],
                                          np.float32(1e30)).astype(np.float32))
         if not lanes:
             return np.zeros(0, dtype=np.int64), None, None, None, None
@@ -271,7 +277,7 @@ class PathIntegrator:
             d = take(direction, lanes)
             # restart on the far side of the surface the ray passes through
             through = np.copysign(F32_1, dot(d, tri[:, 9:12]))
-            o = p + (self.offset(p) * through)[:, None] * tri[:, 9:12]
+            o = p + (self.offset(p, tri, bu[lanes], bv[lanes]) * through)[:, None] * tri[:, 9:12]
             remaining = None if t_max is None else np.maximum(t_max[lanes] - t[lanes], F32_0)
             t2, prim2, bu2, bv2 = self.accel.intersect(o, d, remaining)
             t[lanes] = t[lanes] + np.where(prim2 >= 0, t2, np.float32(1e30))
@@ -439,14 +445,14 @@ class PathIntegrator:
             wo_local = None
             if self.needs_wo:
                 wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), dot(direction, shade)], axis=1)
-            eps = self.offset(p)
+            eps = self.offset(p, tri, bu, bv)
             origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
             # ---- next-event estimation (smooth lobes only) ---------------------------
             if self.has_lights and self.any_smooth:
                 ok, contrib, start, wi, length = self._next_event(
                     rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta, hit_info)
+                    kind_of_lane, groups, beta, hit_info, eps)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
                     result[lane[ok[free]]] += take(contrib, free)

@@ -22,7 +22,8 @@ class EmitterTable:
     total_power : (3,) float64, pi * sum(area * Le) (one-sided Lambertian emitters)
     """
 
-    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0, scale: float = 1.0) -> None:
+    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0, scale: float = 1.0,
+                 offset_err: float = 0.0) -> None:
         """scale: the probability with which NEE chooses the area emitters at all (punctual lights
         take the rest); it multiplies every pdf_area."""
         self.index = scene.emissive_triangles()
@@ -50,11 +51,13 @@ class EmitterTable:
         self.pdf_area_of_triangle[self.index] = (scale * le.mean(axis=1) / total).astype(np.float32)
         # Per-emitter rows [v0 | e1 | e2 | normal | Le | pdf_area | eps * normal], (k, 19)
         # float32: sampling gathers from this small table, not from the whole scene. The last
-        # columns push shadow-ray end points off the emitter, by the integrator's offset rule
-        # evaluated at the triangle's farthest corner.
+        # columns push shadow-ray end points off the emitter by the integrator's offset rule
+        # bounded over the triangle (error of v0 + b1 e1 + b2 e2 with b1, b2 <= 1, and the
+        # farthest corner).
         v0, e1, e2 = scene.v0[self.index], scene.e1[self.index], scene.e2[self.index]
         corner_max = np.max(np.abs(np.stack([v0, v0 + e1, v0 + e2])), axis=(0, 2))
-        eps = offset_abs + offset_rel * corner_max
+        err = np.sum((np.abs(v0) + np.abs(e1) + np.abs(e2)) * np.abs(scene.normal[self.index]), axis=1)
+        eps = offset_err * err + offset_abs + offset_rel * corner_max
         self.table = np.ascontiguousarray(np.concatenate([
             v0, e1, e2, scene.normal[self.index], le.astype(np.float32),
             self.pdf_area_of_triangle[self.index][:, None], eps[:, None] * scene.normal[self.index]],

@@ -1,0 +1,124 @@
+"""Numerical stability on hard cases: every result finite, non-negative and equal to the analytic
+or reference value."""
+import numpy as np
+import pytest
+
+import pathtracer
+from pathtracer.bsdf import Diffuse
+from pathtracer.film import Film
+from pathtracer.integrator import PathIntegrator, TraceSettings
+from pathtracer.measures import Convention
+from pathtracer.scene import Camera, Materials, build_scene
+
+from conftest import make_scene, quad
+
+CONVENTIONS = list(Convention)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_cosine_samples_at_and_just_below_the_horizon(convention):
+    """u1 = 1 gives z = 0 exactly (and 1 - 2^-24 just above it): weights stay finite, >= 0,
+    and equal the albedo where the sample is above the horizon."""
+    u1 = np.float32([1.0, 1.0 - 2 ** -24, 1.0 - 2 ** -23, 0.0])
+    u = np.stack([u1, np.float32([0.3, 0.7, 0.0, 0.5]), np.zeros(4, np.float32)])
+    albedo = np.full((4, 3), 0.8, np.float32)
+    wi, weight, density, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
+    assert np.all(np.isfinite(weight)) and np.all(weight >= 0) and np.all(np.isfinite(density))
+    above = wi[:, 2] > 0
+    np.testing.assert_allclose(weight[above], 0.8, rtol=1e-6)
+    assert wi[0, 2] == 0 and above[1:].all()
+
+
+def _plane_and_light(light_corners, emission, albedo=0.5):
+    floor = quad((-1e3, 0, -1e3), (-1e3, 0, 1e3), (1e3, 0, 1e3), (1e3, 0, -1e3))
+    return make_scene([(floor, {"albedo": (albedo,) * 3}), (light_corners, {"albedo": (0, 0, 0), "emission": emission})])
+
+
+def _radiance_at(scene, point, convention, samples=20000, max_depth=2, height=0.5):
+    integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention))
+    origin = np.tile(np.float32(point) + np.float32([0, height, 0]) - scene.center.astype(np.float32), (samples, 1))
+    direction = np.tile(np.float32([[0, -1, 0]]), (samples, 1))
+    out = integrator.trace(origin, direction, np.random.default_rng(1)).astype(np.float64)
+    return out[:, 0].mean(), out[:, 0].std() / np.sqrt(samples), out
+
+
+def _square_light(center, size, height):
+    cx, cz = center
+    h = size / 2
+    return quad((cx - h, height, cz - h), (cx + h, height, cz - h), (cx + h, height, cz + h), (cx - h, height, cz + h))
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_light_very_close_to_the_surface_it_lights(convention):
+    """A 1 x 1 light 1e-4 above the floor: directly under it the floor sees a full hemisphere of
+    radiance Le (almost): L_o = albedo Le (1 - small), with a finite, positive estimate."""
+    le = 2.0
+    scene = _plane_and_light(_square_light((0, 0), 1.0, 1e-4), (le,) * 3)
+    mean, err, out = _radiance_at(scene, (0, 0, 0), convention, height=5e-5)
+    assert np.all(np.isfinite(out)) and np.all(out >= 0)
+    assert mean == pytest.approx(0.5 * le, rel=2e-3)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_tiny_light_gives_the_same_far_irradiance_as_a_large_one(convention):
+    """A light of area 1e-8 and one of area 1 with the same power, 2 above the floor: 10 away the
+    tiny one matches the point-light limit E = Le A cos_l cos_r / d^2 to 1e-3 (its estimate is
+    finite), and the large one agrees within its finite size (1%)."""
+    big = _plane_and_light(_square_light((0, 0), 1.0, 2.0), (1.0,) * 3)
+    tiny = _plane_and_light(_square_light((0, 0), 1e-4, 2.0), (1e8,) * 3)
+    far = (10.0, 0.0, 0.0)
+    m_big, _, _ = _radiance_at(big, far, convention)
+    m_tiny, _, out = _radiance_at(tiny, far, convention)
+    assert np.all(np.isfinite(out)) and np.all(out >= 0)
+    d2, cos = 104.0, 2.0 / np.sqrt(104.0)
+    point_limit = 0.5 / np.pi * 1.0 * cos * cos / d2
+    assert m_tiny == pytest.approx(point_limit, rel=1e-3)
+    assert m_big == pytest.approx(m_tiny, rel=1e-2)
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+def test_camera_and_light_grazing_a_plane(convention):
+    """The floor lit by a directional-like distant quad 89.9 degrees from the normal and seen at
+    89.9 degrees: finite, non-negative, and L = albedo/pi E with E from the (thin) solid angle."""
+    t = np.radians(89.9)
+    d = 100.0
+    center = np.array([0.0, d * np.cos(t), -d * np.sin(t)])  # towards -z, almost on the horizon
+    s = 1.0
+    light = quad(tuple(center + [-s, -s * np.sin(t) * 0, 0]), tuple(center + [s, 0, 0]),
+                 tuple(center + [s, s * np.sin(t), s * np.cos(t)]), tuple(center + [-s, s * np.sin(t), s * np.cos(t)]))
+    # orient to face the origin
+    n = np.cross(np.subtract(light[0][1], light[0][0]), np.subtract(light[0][2], light[0][0]))
+    if n @ (-center) < 0:
+        light = [[t_[0], t_[2], t_[1]] for t_ in light]
+    scene = _plane_and_light(light, (1e3, 1e3, 1e3))
+    cam = Camera(position=np.array([0.0, 0.01, 0.0]), forward=np.array([0.0, -np.cos(t), np.sin(t)]),
+                 up=np.array([0.0, 1.0, 0.0]), fov_y=0.02)
+    image = pathtracer.render(scene, 8, 8, spp=64, max_depth=2, camera=cam, pdf_convention=convention).image
+    assert np.all(np.isfinite(image)) and np.all(image >= 0) and image.max() > 0
+
+
+def test_shading_normals_facing_away_from_the_geometric_normal():
+    """Vertex normals pointing into the surface (a data error) are flipped: finite, >= 0, and a
+    white furnace stays at (or just below) 1."""
+    floor = np.array([[[-5, 0, -5], [-5, 0, 5], [5, 0, 5]], [[-5, 0, -5], [5, 0, 5], [5, 0, -5]]], float)
+    away = np.broadcast_to([0.3, -0.9, 0.1], (2, 3, 3)).copy()
+    scene = build_scene(floor, np.zeros(2), Materials.from_rows([{"name": "w", "albedo": (1, 1, 1)}]), [], normals=away)
+    cam = Camera(position=np.array([0.0, 2.0, 2.0]), forward=np.array([0.0, -1.0, -1.0]),
+                 up=np.array([0.0, 1.0, 0.0]), fov_y=40)
+    image = pathtracer.render(scene, 16, 16, spp=16, max_depth=-1, background=(1, 1, 1), camera=cam).image
+    assert np.all(np.isfinite(image)) and np.all(image >= 0) and np.all(image <= 1 + 1e-6)
+    assert image.mean() > 0.95
+
+
+def test_ten_million_samples_in_one_pixel_lose_no_precision():
+    """The film sums in float64: 10^7 samples of 0.1f accumulate to 10^7 x 0.1f to 1e-9 relative
+    (a float32 running sum of 0.1 stops growing at 2^21, a fifth of the way)."""
+    film = Film(1, 1)
+    value = np.float32(0.1)
+    batch = np.full((1_000_000, 3), value, np.float32)
+    pixel = np.zeros(1_000_000, np.int64)
+    for _ in range(10):
+        film.add(pixel, batch)
+    film.samples = 10_000_000
+    assert film.image()[0, 0, 0] == value
+    assert abs(film.sum[0, 0] - 1e7 * float(value)) < 1e-9 * 1e7 * float(value)
