@@ -47,12 +47,15 @@ def _ggx_d64(hz, alpha):
     return np.where(hz > 0, a2 / (np.pi * t * t), 0.0)
 
 
-def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, entering: np.ndarray) -> np.ndarray:
-    """float64 estimator weight f |cos| / p_sa of the sampled directions, from closed forms."""
+def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, entering: np.ndarray,
+                     P: dict | None = None) -> np.ndarray:
+    """float64 estimator weight f |cos| / p_sa of the sampled directions, from closed forms
+    (P: the per-lane parameters, for lobes benchmarked with random albedos)."""
     wo, wi = wo.astype(np.float64), wi.astype(np.float64)
     m = len(wo)
     if name == "lambertian":
-        return np.where((wi[:, 2] > 0)[:, None], np.asarray(values["albedo"], float)[None, :], 0.0) * np.ones((m, 1))
+        albedo = P["albedo"].astype(np.float64) if P is not None else np.asarray(values["albedo"], float)[None, :]
+        return np.where((wi[:, 2] > 0)[:, None], albedo, 0.0) * np.ones((m, 1))
     if name == "mirror":
         return np.tile(np.asarray(values["specular"], float), (m, 1))
     if name == "dielectric":
@@ -143,13 +146,15 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
             wo, u = _inputs(case, n, rng, np.float32)
             entering = np.ones(n, bool)
             P = _params(lobe, values, n, np.float32)
+            if name == "lambertian":  # every float32 albedo in [0, 1), not one lucky value
+                P["albedo"] = rng.random((n, 3), dtype=np.float32)
             for conv in CONVENTIONS:
                 times = []
                 for _ in range(repeats if case == "uniform" else 1):
                     start = time.perf_counter()
                     wi, weight, density, delta = lobe.sample(P, wo, u, conv, entering)
                     times.append(time.perf_counter() - start)
-                reference = reference_weight(name, values, wo, wi, entering)
+                reference = reference_weight(name, values, wo, wi, entering, P)
                 kept = reference.max(axis=1) > 0
                 ulps = _ulps(weight[kept], reference[kept])
                 row = {"lobe": name, "inputs": case, "convention": conv.value,
@@ -160,7 +165,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
                        "nan": int(np.isnan(weight).sum()), "inf": int(np.isinf(weight).sum()),
                        "negative": int((weight < 0).sum())}
                 if case == "uniform":
-                    P64 = _params(lobe, values, n, np.float64)
+                    P64 = {k: v.astype(np.float64) for k, v in P.items()}
                     wo64, u64 = wo.astype(np.float64), u.astype(np.float64)
                     t64 = []
                     for _ in range(repeats):
@@ -299,8 +304,12 @@ def write_report(out: str, kernels: list, renders: dict, meta: dict) -> str:
     lines = ["# pdf-convention benchmark", "",
              f"Machine: {meta['machine']}; {meta['date']}; pathtracer {meta['version']}.", "",
              "## Sampling kernels (10^6 samples, float32)", "",
-             "Time: median of repeated runs, microseconds per million samples would read oddly: the",
-             "column is seconds per 10^6 samples. Errors: float32 weight against the float64 closed form.", "",
+             "Seconds per 10^6 samples (direction + weight + density), median of repeated runs, float32",
+             "inputs and float64 inputs (lobes keep float32 constants, so the latter is mixed precision).",
+             "Errors: the float32 weight against the float64 closed form (reference_weight): exact = equal",
+             "to the reference rounded to float32; ulps of the float32 reference; hard inputs: u at 0 and",
+             "1 - 2^-24, wo within 1e-4 of the horizon or at 89.9 and 89.99 degrees. The Lambertian lobe",
+             "uses a random albedo per sample.", "",
              "| lobe | convention | s / 10^6 (f32) | s / 10^6 (f64 inputs) | exact | max ulps | mean ulps | hard: exact | hard: max ulps | hard: NaN/Inf/neg |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     by = {(r["lobe"], r["inputs"], r["convention"]): r for r in kernels}
