@@ -277,6 +277,7 @@ def _plot(results: dict, path: str) -> bool:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker
     except ImportError:
         return False
     names = list(results)
@@ -287,6 +288,7 @@ def _plot(results: dict, path: str) -> bool:
             ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, label=conv.value, markersize=4)
         ax.set_title(name)
         ax.set_xlabel("wall time (s)")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("relative MSE")
     np.atleast_1d(axes)[0].legend()
