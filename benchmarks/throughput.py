@@ -2,27 +2,32 @@
 
     python benchmarks/throughput.py [--spp 16] [--runs 5] [--threads N]
 
-Renders scenes/cornell-box/cornell-box.gltf at 256x256, max depth 8, projected convention,
-`--runs` times per thread count, and prints medians. The Embree share is the time spent inside
+Renders scenes/cornell-box/cornell-box.obj (Lambertian, the measured Cornell box) from its original
+camera at 256x256, max depth 8, projected convention, `--runs` times per thread count, and prints
+medians. The Embree share is the time spent inside
 embreex calls summed over threads, divided by (wall time x threads).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
 
 import pathtracer
+from pathtracer.camera import look_at
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCENE = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.gltf")
+SCENE = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")
+# the original Cornell camera (278, 273, -800) looking +z, in the bundled scene's rotated frame
+CAMERA = look_at((-278.0, 273.0, 800.0), (-278.0, 273.0, 0.0), (0.0, 1.0, 0.0), 2 * math.degrees(math.atan(12.5 / 35)))
 
 
 def measure(scene, threads: int, spp: int, runs: int):
     rows = []
     for run in range(runs):
-        r = pathtracer.render(scene, 256, 256, spp=spp, max_depth=8, seed=run, threads=threads)
+        r = pathtracer.render(scene, 256, 256, spp=spp, max_depth=8, seed=run, threads=threads, camera=CAMERA)
         rows.append((r.seconds, r.rays, r.embree_seconds))
     seconds = statistics.median(s for s, _, _ in rows)
     rays = statistics.median(n / s for s, n, _ in rows)
@@ -37,7 +42,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=os.cpu_count())
     args = parser.parse_args()
     scene = pathtracer.load_scene(SCENE)
-    pathtracer.render(scene, 32, 32, spp=1)  # warm-up: imports, BVH, caches
+    pathtracer.render(scene, 32, 32, spp=1, camera=CAMERA)  # warm-up: imports, BVH, caches
     print(f"# Cornell box 256x256, max depth 8, {args.spp} spp, median of {args.runs} runs")
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, pathtracer {pathtracer.__version__}")
