@@ -218,7 +218,7 @@ def load_gltf(path: str):
                       if slot in r})
     uvs = {k: [] for k in uv_sets}
     default_slot = None
-    corners, face_material, cameras, normals = [], [], [], []
+    corners, face_material, cameras, normals, tangents = [], [], [], [], []
     lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
               "cos_outer": [], "light_range": [], "names": []}
     nodes = header.get("nodes", [])
@@ -250,6 +250,18 @@ def load_gltf(path: str):
             if np.linalg.det(world[:3, :3]) < 0:
                 faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
             corners.append(placed[faces])
+            if "normal_tex" in (rows[material_index] if material_index is not None and 0 <= material_index < len(rows) else {}):
+                accessor = primitive.get("attributes", {}).get("TANGENT")
+                tan = data.accessor(accessor) if accessor is not None else None
+                if tan is not None and len(tan) == len(vertices) and tan.shape[1] == 4:
+                    linear = world[:3, :3]
+                    xyz = tan[:, :3] @ linear.T
+                    w = tan[:, 3:4] * np.sign(np.linalg.det(linear))  # a mirror flips handedness
+                    tangents.append(np.concatenate([xyz, w], axis=1)[faces])
+                else:
+                    tangents.append(np.full((len(faces), 3, 4), np.nan))
+            else:
+                tangents.append(np.full((len(faces), 3, 4), np.nan))
             for k in uv_sets:
                 accessor = primitive.get("attributes", {}).get(f"TEXCOORD_{k}")
                 uv = data.accessor(accessor)[:, :2] if accessor is not None else None
@@ -282,7 +294,8 @@ def load_gltf(path: str):
     shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
                        Materials.from_rows(rows), cameras, source=path, normals=shading, lights=lights,
-                       uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures)
+                       uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures,
+                       tangents=np.concatenate(tangents) if any(np.isfinite(t).any() for t in tangents) else None)
 
 
 def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict, path: str) -> None:

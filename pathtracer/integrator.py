@@ -317,8 +317,9 @@ class PathIntegrator:
 
     def _apply_normal_map(self, n, mat, prim, bu, bv):
         """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times normalTexture.scale;
-        T, B: the triangle's dP/du and -dP/dv (glTF's v runs down; normal maps are +Y up),
-        made orthonormal to n, B keeping the handedness of the uv mapping."""
+        T, B: the file's TANGENT (B = w n x T) where it has one, else the triangle's dP/du and
+        -dP/dv (glTF's v runs down; normal maps are +Y up), made orthonormal to n, B keeping the
+        handedness."""
         values = shading.slot_values(self.scene, "normal_tex", mat, prim, bu, bv)
         if values is None:
             return n
@@ -332,6 +333,15 @@ class PathIntegrator:
             if table is not None:
                 tb[rows] = take(table, prim[lanes[rows]])
         nl = n[lanes]
+        if self.scene.tangent is not None:  # the file's tangents (glTF TANGENT) where it has them
+            corners = take(self.scene.tangent, prim[lanes])
+            has = np.flatnonzero(corners[:, 3] != 0)
+            if len(has):
+                c = corners[has]
+                a, b = bu[lanes[has]][:, None], bv[lanes[has]][:, None]
+                t_file = (F32_1 - a - b) * c[:, 0:3] + a * c[:, 4:7] + b * c[:, 8:11]
+                tb[has, 0:3] = t_file
+                tb[has, 3:6] = np.cross(nl[has], t_file) * np.copysign(F32_1, c[:, 3])[:, None]  # B = w (n x T)
         t = tb[:, 0:3] - dot(tb[:, 0:3], nl)[:, None] * nl
         t_len = np.sqrt(dot(t, t))
         ok = t_len > 0

@@ -167,6 +167,7 @@ class Scene:
     lights: object = None  # lights.PunctualLights in scene coordinates, or None
     textures: list = field(default_factory=list)  # textures.Texture, indexed by TextureSlot.index
     uv: dict = field(default_factory=dict)  # uv set -> (n, 6) float32 corner coordinates u0 v0 u1 v1 u2 v2
+    tangent: np.ndarray | None = None  # (n, 12) float32 glTF TANGENT corners (xyz, w) x 3; w = 0: none
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
 
     @property
@@ -197,7 +198,8 @@ class Scene:
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
                 cameras: list, source: str = "", normals: np.ndarray | None = None,
-                lights: dict | None = None, uvs: dict | None = None, textures: list | None = None) -> Scene:
+                lights: dict | None = None, uvs: dict | None = None, textures: list | None = None,
+                tangents: np.ndarray | None = None) -> Scene:
     """Validate and pack triangles.
 
     corners : (n, 3, 3) float64 world-space triangle corners
@@ -218,6 +220,8 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     if normals is not None:
         normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3, 3)[finite]
     uvs = {k: np.asarray(v, dtype=np.float64).reshape(-1, 3, 2)[finite] for k, v in (uvs or {}).items()}
+    if tangents is not None:
+        tangents = np.asarray(tangents, dtype=np.float64).reshape(-1, 3, 4)[finite]
     if len(corners) == 0:
         raise SceneError(f"{source}: every triangle has a non-finite vertex")
 
@@ -265,6 +269,9 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
             shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
     uv = {k: np.ascontiguousarray(np.nan_to_num(v[good], nan=0.0).reshape(-1, 6), dtype=np.float32)
           for k, v in uvs.items()}
+    tangent = None
+    if tangents is not None:  # rows without file tangents: all zero (w = 0 marks them)
+        tangent = np.ascontiguousarray(np.nan_to_num(tangents[good], nan=0.0).reshape(-1, 12), dtype=np.float32)
     punctual = None
     if lights and len(lights["kind"]):
         from .lights import PunctualLights
@@ -274,6 +281,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     return Scene(
         lights=punctual,
         uv=uv,
+        tangent=tangent,
         textures=list(textures or []),
         v0=np.ascontiguousarray(v0),
         e1=np.ascontiguousarray(e1),

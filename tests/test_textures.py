@@ -65,13 +65,16 @@ def test_decode_png_keeps_8bit_values():
     np.testing.assert_array_equal(np.round(out * 255), rgba)
 
 
-def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1), material=None):
+def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1), material=None,
+                        tangent=None):
     """A unit quad (z = 0, facing +z) with uv (0,0) at its top-left, emissive with a texture
     (or with the given material, whose textures refer to texture 0)."""
     pos = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
     uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
     idx = np.array([0, 1, 2, 0, 2, 3], np.uint16)
     blob = pos.tobytes() + uv.tobytes() + idx.tobytes()
+    if tangent is not None:
+        blob += b"\0" * 4 + np.tile(np.float32(tangent), (4, 1)).tobytes()  # at offset 96
     doc = {
         "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}]}],
@@ -88,6 +91,12 @@ def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor
                         {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
         "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
     }
+    if tangent is not None:
+        doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = 3
+        doc["accessors"].append({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC4"})
+        doc["bufferViews"].append({"buffer": 0, "byteOffset": 96, "byteLength": 64})
+        doc["buffers"][0]["byteLength"] = len(blob)
+        doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
     path = tmp_path / "quad.gltf"
     path.write_text(json.dumps(doc))
     return str(path)
@@ -125,9 +134,11 @@ def test_texture_transform_offset_and_scale(tmp_path):
     assert image[:, :, 1].min() > 0.5 and image[:, :, 0].max() == 0
 
 
-def test_normal_map_tilts_the_shading_normal(tmp_path):
-    """A constant normal map encoding n = (sin t, 0, cos t) in tangent space (T = +x, B = +y here):
-    a directional light along that tilted normal gives the full albedo/pi E, not E cos t."""
+@pytest.mark.parametrize("tangent, axis", [(None, 0), ((0.0, 1.0, 0.0, 1.0), 1)], ids=["uv-derivatives", "file-TANGENT"])
+def test_normal_map_tilts_the_shading_normal(tmp_path, tangent, axis):
+    """A constant normal map encoding n = (sin t, 0, cos t) in tangent space: a directional light
+    along the tilted normal gives the full albedo/pi E, not E cos t. T = +x from the uvs, or +y
+    from a TANGENT attribute (0, 1, 0, 1), which then wins."""
     from pathtracer.integrator import PathIntegrator, TraceSettings
     from pathtracer.lights import DIRECTIONAL, PunctualLights
     t = np.radians(35)
@@ -136,9 +147,11 @@ def test_normal_map_tilts_the_shading_normal(tmp_path):
     material = {"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1], "metallicFactor": 0.0,
                                          "roughnessFactor": 1.0},
                 "normalTexture": {"index": 0}}
-    scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, material=material))
+    scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, material=material, tangent=tangent))
     decoded = (texel / 255.0) * 2 - 1
     decoded /= np.linalg.norm(decoded)
+    if axis == 1:  # tangent space x is world +y
+        decoded = decoded[[1, 0, 2]]
     results = []
     for direction in (-decoded, np.array([0, 0, -1.0])):
         scene.lights = PunctualLights([DIRECTIONAL], [[0, 0, 0]], [direction], [[1.0, 1.0, 1.0]], [1.0], [0.7], [np.inf])
