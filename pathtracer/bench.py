@@ -92,6 +92,7 @@ def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, en
     return np.where(((cos_i > 0) & (cos_o > 0) & np.isfinite(w).all(axis=1))[:, None], w, 0.0)
 
 
+SPEC = {"spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}  # no KHR_materials_specular
 LOBES = [
     ("lambertian", Diffuse, {"albedo": (0.8, 0.6, 0.4)}),
     ("mirror", Mirror, {"specular": (0.9, 0.8, 0.7)}),
@@ -99,10 +100,10 @@ LOBES = [
     ("phong n=10", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 10.0}),
     ("phong n=100", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 100.0}),
     ("phong n=1000", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 1000.0}),
-    ("ggx r=0.1", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.1, "ior": 1.5}),
-    ("ggx r=0.3", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.3, "ior": 1.5}),
-    ("ggx r=0.7", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.7, "ior": 1.5}),
-    ("gltf mixture", GltfPBR, {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.5, "ior": 1.5}),
+    ("ggx r=0.1", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.1, "ior": 1.5, **SPEC}),
+    ("ggx r=0.3", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.3, "ior": 1.5, **SPEC}),
+    ("ggx r=0.7", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.7, "ior": 1.5, **SPEC}),
+    ("gltf mixture", GltfPBR, {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.5, "ior": 1.5, **SPEC}),
 ]
 
 

@@ -31,6 +31,20 @@ def _luminance(rgb: np.ndarray) -> np.ndarray:
     return rgb[:, 0] * LUMINANCE[0] + rgb[:, 1] * LUMINANCE[1] + rgb[:, 2] * LUMINANCE[2]
 
 
+def dielectric_fresnel(P, cos):
+    """The glTF dielectric Fresnel with KHR_materials_specular (weight s, colour c; 1, 1 without):
+    fr = f0 + (1 - f0)(1 - cos)^5 with f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel; the
+    specular layer gets s fr (m, 3), the layer below it 1 - s max(fr) (m,)."""
+    f0 = ior_to_f0(P["ior"])
+    if "spec_color" in P:
+        f0 = np.minimum(f0[:, None] * P["spec_color"], F1_)
+        fr = schlick(f0, cos)
+        weight = P["spec_weight"]
+        return weight[:, None] * fr, (F1_ - weight * np.max(fr, axis=1)).astype(np.float32)
+    fr = schlick(f0, cos)
+    return np.repeat(fr[:, None], 3, axis=1), (F1_ - fr).astype(np.float32)
+
+
 def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
     """p_proj -> the convention's density (for the reciprocal: 1/p_proj, 0 where p_proj = 0)."""
     if convention is Convention.RECIPROCAL:
@@ -132,7 +146,8 @@ class GltfPBR:
     F_m = Schlick(f0 = baseColor), both at wo.h. Sampled by choosing the GGX lobe (visible normals)
     with probability p_spec, else cosine-weighted diffuse; the density is the mixture's."""
 
-    kind, columns, smooth, needs_wo = KIND_GLTF, ("albedo", "metallic", "roughness", "ior"), True, True
+    kind, columns, smooth, needs_wo = KIND_GLTF, ("albedo", "metallic", "roughness", "ior", "spec_weight",
+                                                  "spec_color"), True, True
 
     @staticmethod
     def _alpha(P):
@@ -143,10 +158,9 @@ class GltfPBR:
     def spec_probability(P, wo):
         """p_spec from the lobes' approximate albedos at wo (Schlick at the normal)."""
         metallic, base = P["metallic"], P["albedo"]
-        f0_d = ior_to_f0(P["ior"])
-        f0 = (F1_ - metallic) * f0_d + metallic * _luminance(base)
-        w_spec = schlick(f0, wo[:, 2])
-        w_diff = (F1_ - metallic) * _luminance(base) * (F1_ - schlick(f0_d, wo[:, 2]))
+        layer, below = dielectric_fresnel(P, wo[:, 2])
+        w_spec = (F1_ - metallic) * _luminance(layer) + metallic * schlick(_luminance(base), wo[:, 2])
+        w_diff = (F1_ - metallic) * _luminance(base) * below
         total = w_spec + w_diff
         return np.where(total > 0, w_spec / np.where(total > 0, total, F1_), F1_).astype(np.float32)
 
@@ -179,9 +193,9 @@ class GltfPBR:
         with np.errstate(divide="ignore", invalid="ignore"):
             spec = ggx_d(h[:, 2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
         spec = np.where(valid & np.isfinite(spec), spec, F0_)
-        f_d = schlick(ior_to_f0(P["ior"]), v_dot_h)
+        layer, below = dielectric_fresnel(P, v_dot_h)
         f_m = schlick(base, v_dot_h)
-        dielectric = ((F1_ - f_d) * INV_PI)[:, None] * base + (f_d * spec)[:, None]
+        dielectric = (below * INV_PI)[:, None] * base + layer * spec[:, None]
         f = (F1_ - metallic)[:, None] * dielectric + (metallic * spec)[:, None] * f_m
         return np.where(valid[:, None], f, F0_).astype(np.float32)
 
@@ -292,17 +306,18 @@ class GltfTransmission:
     Three sampled components: GGX reflection, cosine diffuse, GGX transmission."""
 
     kind, columns, smooth, needs_wo = KIND_GLTF_TRANSMISSION, ("albedo", "metallic", "roughness", "ior",
-                                                              "transmission", "thin"), True, True
+                                                              "spec_weight", "spec_color", "transmission",
+                                                              "thin"), True, True
     transmits = True
 
     @staticmethod
     def _probabilities(P, wo):
         """(p_spec, p_diff, p_trans) from the components' approximate albedos at wo."""
         m, t, base = P["metallic"], P["transmission"], P["albedo"]
-        f0_d = ior_to_f0(P["ior"])
         lum = _luminance(base)
-        w_spec = schlick((F1_ - m) * f0_d + m * lum, wo[:, 2])
-        rest = (F1_ - m) * lum * (F1_ - schlick(f0_d, wo[:, 2]))
+        layer, below = dielectric_fresnel(P, wo[:, 2])
+        w_spec = (F1_ - m) * _luminance(layer) + m * schlick(lum, wo[:, 2])
+        rest = (F1_ - m) * lum * below
         w_diff, w_trans = rest * (F1_ - t), rest * t
         total = w_spec + w_diff + w_trans
         safe = np.where(total > 0, total, F1_)
@@ -361,8 +376,8 @@ class GltfTransmission:
         up = wi[:, 2] > 0
         h = wo + wi
         h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
-        f_d = schlick(ior_to_f0(P["ior"]), np.clip(dot(wo, h), 0, 1))
-        f = f - (((F1_ - m) * (F1_ - f_d) * t * INV_PI)[:, None] * base) * up[:, None]
+        _, below = dielectric_fresnel(P, np.clip(dot(wo, h), 0, 1))
+        f = f - (((F1_ - m) * below * t * INV_PI)[:, None] * base) * up[:, None]
         down = np.flatnonzero(wi[:, 2] < 0)
         if len(down):
             f[down] = GltfTransmission._btdf(wo[down], wi[down], {k: v[down] for k, v in P.items()},
@@ -378,7 +393,7 @@ class GltfTransmission:
         h = GltfTransmission._transmission_half(wo, wi, eta, thin)
         cos_o, cos_i = wo[:, 2], -wi[:, 2]
         o_h, i_h = dot(wo, h), dot(wi, h)
-        f_d = schlick(ior_to_f0(P["ior"]), np.clip(o_h, 0, 1))
+        _, below = dielectric_fresnel(P, np.clip(o_h, 0, 1))
         mirrored = wi * np.float32([1, 1, -1])
         with np.errstate(divide="ignore", invalid="ignore"):
             d = ggx_d(h[:, 2], alpha)
@@ -389,7 +404,7 @@ class GltfTransmission:
         valid = (cos_o > 0) & (cos_i > 0) & (o_h > 0) & (thin | (i_h < 0))
         value = np.where(thin, thin_t, vol_t)
         value = np.where(valid & np.isfinite(value), value, F0_)
-        return ((F1_ - m) * t * (F1_ - f_d) * value)[:, None] * base
+        return ((F1_ - m) * t * below * value)[:, None] * base
 
     @staticmethod
     def _density(P, wo, wi, convention, entering, alpha, probabilities):

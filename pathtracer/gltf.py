@@ -91,8 +91,12 @@ def _material_rows(header: dict) -> list:
             ignored.add("occlusionTexture (ambient occlusion is not light transport)")
         for key in extensions:
             if key not in ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission",
-                           "KHR_materials_volume"):
+                           "KHR_materials_volume", "KHR_materials_specular"):
                 ignored.add(key)
+        specular = extensions.get("KHR_materials_specular", {})
+        for key in ("specularTexture", "specularColorTexture"):
+            if key in specular:
+                ignored.add(f"KHR_materials_specular {key}")
         row = {
             "name": material.get("name", f"material{index}"),
             "kind": KIND_GLTF,
@@ -100,6 +104,8 @@ def _material_rows(header: dict) -> list:
             "metallic": float(pbr.get("metallicFactor", 1.0)),
             "roughness": float(pbr.get("roughnessFactor", 1.0)),
             "ior": ior if ior >= 1.0 else 1.5,
+            "spec_weight": float(specular.get("specularFactor", 1.0)),
+            "spec_color": tuple(float(c) for c in specular.get("specularColorFactor", (1.0, 1.0, 1.0))),
             "emission": tuple(float(c) for c in emissive * float(strength)),
         }
         for slot, info, srgb in (("base_tex", pbr.get("baseColorTexture"), True),

@@ -38,6 +38,8 @@ COLUMNS = {
     "roughness": (1.0, 1),                  # glTF perceptual roughness; alpha = roughness^2
     "ior": (1.5, 1),
     "exponent": (0.0, 1),                   # Phong exponent Ns
+    "spec_weight": (1.0, 1),                # KHR_materials_specular specularFactor
+    "spec_color": ((1.0, 1.0, 1.0), 3),     # KHR_materials_specular specularColorFactor
     "transmission": (0.0, 1),               # KHR_materials_transmission factor
     "thin": (1.0, 1),                       # 1: thin-walled (no KHR_materials_volume), 0: refracting volume
     "alpha": (1.0, 1),                      # coverage: glTF baseColorFactor alpha (times texture alpha)
@@ -81,6 +83,8 @@ class Materials:
     roughness: np.ndarray
     ior: np.ndarray
     exponent: np.ndarray
+    spec_weight: np.ndarray = None
+    spec_color: np.ndarray = None
     transmission: np.ndarray = None
     thin: np.ndarray = None
     alpha: np.ndarray = None

@@ -16,7 +16,8 @@ ANGLES = [0.0, 30.0, 60.0, 89.0]
 
 def _params(lobe, m, **values):
     defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
-                "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0}
+                "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0,
+                "spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}
     values = {k: v for k, v in values.items() if not k.startswith("_")}
     defaults.update(values)
     P = {}
@@ -58,13 +59,14 @@ CASES = [
     (Diffuse, {}),
     (GltfPBR, {"roughness": 0.3}), (GltfPBR, {"roughness": 0.7, "metallic": 1.0}),
     (GltfPBR, {"roughness": 1.0, "metallic": 0.5}), (GltfPBR, {"roughness": 0.5, "ior": 2.5}),
+    (GltfPBR, {"roughness": 0.4, "spec_weight": 0.5, "spec_color": (1.0, 0.5, 0.2)}),
     (Phong, {"exponent": 2.0}), (Phong, {"exponent": 30.0, "specular": (0.6, 0.6, 0.6), "albedo": (0.1, 0.1, 0.1)}),
     (GltfTransmission, {"roughness": 0.4, "transmission": 1.0, "thin": 1.0}),
     (GltfTransmission, {"roughness": 0.5, "transmission": 0.6, "thin": 0.0}),
     (GltfTransmission, {"roughness": 0.5, "transmission": 1.0, "thin": 0.0, "_entering": False}),
 ]
 # Sidak correction: a 1% chance that any of the chi-square tests below fails by chance
-SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 10))
+SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 11))
 IDS = [f"{lobe.__name__}-{'-'.join(f'{k}{v}' for k, v in p.items())}" for lobe, p in CASES]
 
 

@@ -110,3 +110,22 @@ def test_shared_scenes_load_and_render_finite(relative):
     result = pathtracer.render(scene, 24, 16, spp=2, max_depth=3, background=(0.5, 0.5, 0.5))
     assert np.all(np.isfinite(result.image)) and np.all(result.image >= 0)
     assert result.image.max() > 0
+
+
+def test_khr_materials_specular_factors():
+    path = shared_scene("SpecularTest/SpecularTest.glb")
+    header = read_header(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = pathtracer.load_scene(path)
+    checked = 0
+    for material in header["materials"]:
+        spec = material.get("extensions", {}).get("KHR_materials_specular")
+        if spec is None:
+            continue
+        row = scene.materials.names.index(material["name"])
+        assert scene.materials.spec_weight[row] == np.float32(spec.get("specularFactor", 1.0))
+        np.testing.assert_array_equal(scene.materials.spec_color[row],
+                                      np.float32(spec.get("specularColorFactor", [1, 1, 1])))
+        checked += 1
+    assert checked >= 10
