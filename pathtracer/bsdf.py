@@ -62,6 +62,7 @@ class Diffuse:
     """Lambertian reflection f = albedo / pi, sampled cosine-weighted (p_perp = 1/pi)."""
 
     kind, columns, smooth, needs_wo = KIND_DIFFUSE, ("albedo",), True, False
+    natural = Convention.PROJECTED  # p_perp = 1/pi: the measure its sampling is exact in
 
     @staticmethod
     def sample(P, wo, u, convention, entering=None):
@@ -94,6 +95,7 @@ class Mirror:
     """Perfect specular reflection, weight = tint (delta; density = discrete probability 1)."""
 
     kind, columns, smooth, needs_wo = KIND_MIRROR, ("specular",), False, True
+    natural = Convention.PROJECTED  # delta: the density is a discrete probability in every convention
 
     @staticmethod
     def sample(P, wo, u, convention, entering=None):
@@ -116,6 +118,7 @@ class Dielectric:
     radiance is not invariant across an interface, pbrt-v4's TransportMode::Radiance."""
 
     kind, columns, smooth, needs_wo = KIND_DIELECTRIC, ("specular", "ior"), False, True
+    natural = Convention.PROJECTED  # delta: the density is a discrete probability in every convention
     transmits = True
 
     @staticmethod
@@ -148,6 +151,7 @@ class GltfPBR:
 
     kind, columns, smooth, needs_wo = KIND_GLTF, ("albedo", "metallic", "roughness", "ior", "spec_weight",
                                                   "spec_color"), True, True
+    natural = Convention.SOLID_ANGLE  # visible-normal sampling: p_sa = G1 D / (4 cos_o)
 
     @staticmethod
     def _alpha(P):
@@ -226,6 +230,7 @@ class Phong:
     chosen with probability lum(Ks) / (lum(Kd) + lum(Ks))."""
 
     kind, columns, smooth, needs_wo = KIND_PHONG, ("albedo", "specular", "exponent"), True, True
+    natural = Convention.SOLID_ANGLE  # the lobe's p_sa = (n + 1)/(2 pi) cos^n
 
     @staticmethod
     def _p_spec(P):
@@ -308,6 +313,7 @@ class GltfTransmission:
     kind, columns, smooth, needs_wo = KIND_GLTF_TRANSMISSION, ("albedo", "metallic", "roughness", "ior",
                                                               "spec_weight", "spec_color", "transmission",
                                                               "thin"), True, True
+    natural = Convention.SOLID_ANGLE
     transmits = True
 
     @staticmethod

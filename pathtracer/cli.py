@@ -13,7 +13,7 @@ import numpy as np
 from . import __version__
 from .errors import PathtracerError
 
-CONVENTIONS = ["projected", "solid-angle", "reciprocal"]
+CONVENTIONS = ["projected", "solid-angle", "reciprocal", "flagged"]
 
 
 def _triple(name: str):
@@ -75,8 +75,9 @@ def main():
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
 @click.option("--pdf-convention", type=click.Choice(CONVENTIONS), default="projected", show_default=True,
               help="Measure sampling routines report densities in: per projected solid angle (weight "
-                   "f/p_proj), per solid angle (f|cos|/p_sa) or the reciprocal (f * 1/p_proj). "
-                   "All give the same expected image.")
+                   "f/p_proj), per solid angle (f|cos|/p_sa), the reciprocal (f * 1/p_proj), or "
+                   "flagged (each lobe its own measure, converted for MIS). All give the same "
+                   "expected image.")
 @click.option("--background", callback=_triple("colour"), default=None, metavar="R,G,B",
               help="Constant environment radiance seen by escaping paths [default: black].")
 @click.option("--environment", type=click.Path(dir_okay=False), default=None, metavar="FILE.exr",

@@ -23,7 +23,8 @@ from .accel import Accelerator
 from . import shading
 from .bsdf import LOBES
 from .lights import EmitterTable
-from .measures import Convention, estimator_weight, light_density, power_heuristic, solid_angle_density
+from .measures import Convention, estimator_weight, flagged_estimator_weight, flagged_light_density, light_density, \
+    power_heuristic, solid_angle_density
 from .sampling import dot, max3, orthonormal_basis, take
 from .scene import ALPHA_MASK
 
@@ -83,8 +84,11 @@ class PathIntegrator:
         self.all_smooth = all(lobe.smooth for lobe in lobes)
         self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
         self.smooth_kind = np.zeros(max(LOBES) + 1, dtype=bool)
+        self.kind_solid_angle = np.zeros(max(LOBES) + 1, dtype=bool)  # FLAGGED: lobe reports p_sa
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
+            self.kind_solid_angle[kind] = lobe.natural is Convention.SOLID_ANGLE
+        self.flagged = settings.convention is Convention.FLAGGED
         self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
         # NEE chooses a light source by power: the area emitters (one entry, then a triangle by
         # power), the environment map (one entry) and each punctual light
@@ -156,7 +160,8 @@ class PathIntegrator:
             k = np.flatnonzero(ok)
             lanes.append(area[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
             scale_parts.append(take(le, k))
-            density_parts.append(light_density(pdf_area_y[k], dist2[k], cos_x[k], cos_y[k], conv))
+            density_parts.append((pdf_area_y[k], dist2[k], cos_x[k], cos_y[k]) if self.flagged else
+                                 light_density(pdf_area_y[k], dist2[k], cos_x[k], cos_y[k], conv))
             end = take(y, k) + take(ny_eps, k)
             seg = end - take(origin, area[k])
             length = np.sqrt(dot(seg, seg))
@@ -171,7 +176,10 @@ class PathIntegrator:
             k = np.flatnonzero(ok)
             lanes.append(env[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
             scale_parts.append(take(radiance, k))
-            density_parts.append(solid_angle_density(pdf_sa[k] * self.source_prob[1], cos_x[k], conv))
+            # as an "area" density with d^2 / cos_y = 1: p_sa directly
+            density_parts.append((pdf_sa[k] * self.source_prob[1], np.ones(len(k), np.float32), cos_x[k],
+                                  np.ones(len(k), np.float32)) if self.flagged else
+                                 solid_angle_density(pdf_sa[k] * self.source_prob[1], cos_x[k], conv))
             length_parts.append(np.full(len(k), 1e30, dtype=np.float32))
         n_area = sum(len(part) for part in lanes)  # lanes with a light density (MIS), before punctual
         if len(punct):
@@ -193,14 +201,20 @@ class PathIntegrator:
         cos_x = np.concatenate(cos_parts)
         scale = np.concatenate(scale_parts)
         length = np.concatenate(length_parts)
+        if self.flagged and density_parts:  # in each lane's BSDF measure: p_sa or p_proj
+            pdf_a, d2, cx, cy = (np.concatenate([part[j] for part in density_parts]) for j in range(4))
+            lane_sa = self.kind_solid_angle[materials.kind[mat[ok[:n_area]]]]
+            density_all = flagged_light_density(pdf_a, d2, cx, cy, lane_sa)
+        else:
+            density_all = np.concatenate(density_parts) if density_parts else None
         if not self.all_smooth:  # delta lobes receive nothing from NEE
             keep = np.flatnonzero(self.smooth_kind[materials.kind[mat[ok]]])
             ok, wi_world, cos_x, scale, length = ok[keep], take(wi_world, keep), cos_x[keep], take(scale, keep), length[keep]
             is_area = keep < n_area
-            density_light = np.concatenate(density_parts)[keep[is_area]] if density_parts else None
+            density_light = density_all[keep[is_area]] if density_parts else None
         else:
             is_area = np.arange(len(ok)) < n_area
-            density_light = np.concatenate(density_parts) if density_parts else None
+            density_light = density_all
 
         if self.needs_wo:
             wi_local = np.stack([dot(wi_world, take(tangent, ok)), dot(wi_world, take(bitangent, ok)), cos_x], axis=1)
@@ -219,13 +233,17 @@ class PathIntegrator:
             P = self._params(lobe, hit_info, lanes_k)
             wo_k = take(wo_local, lanes_k) if wo_local is not None else None
             f[rows] = lobe.eval(P, wo_k, wi_local[rows], entering[lanes_k])
-            density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], conv, entering[lanes_k])
+            density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], self._conv(lobe), entering[lanes_k])
 
         contrib = np.empty_like(f)
         a = np.flatnonzero(is_area)
         if len(a):
             w = power_heuristic(density_light, density_bsdf[a], conv)
-            contrib[a] = estimator_weight(take(f, a), cos_x[a], density_light, conv) * w[:, None]
+            if self.flagged:
+                lane_sa = self.kind_solid_angle[materials.kind[mat[ok[a]]]]
+                contrib[a] = flagged_estimator_weight(take(f, a), cos_x[a], density_light, lane_sa) * w[:, None]
+            else:
+                contrib[a] = estimator_weight(take(f, a), cos_x[a], density_light, conv) * w[:, None]
         d = np.flatnonzero(~is_area)
         if len(d):
             contrib[d] = take(f, d) * cos_x[d][:, None]
@@ -357,6 +375,10 @@ class PathIntegrator:
         out[lanes[good]] = bent[good] / length[good][:, None]
         return out
 
+    def _conv(self, lobe) -> Convention:
+        """The measure a lobe reports in: the run's convention, or the lobe's own when FLAGGED."""
+        return lobe.natural if self.flagged else self.settings.convention
+
     def _params(self, lobe, hit, idx) -> dict:
         """The material parameters a lobe reads, textures applied, for the lanes idx (a slice: all)."""
         mat, prim, bu, bv = hit if isinstance(idx, slice) else (a[idx] for a in hit)
@@ -391,6 +413,7 @@ class PathIntegrator:
         prev_density = np.zeros(n, dtype=np.float32)
         prev_cos = np.ones(n, dtype=np.float32)
         prev_specular = np.ones(n, dtype=bool)
+        prev_sa = np.zeros(n, dtype=bool)  # FLAGGED: prev_density is p_sa (else p_proj)
 
         depth = 1
         while len(lane):
@@ -410,13 +433,17 @@ class PathIntegrator:
                     ns = np.flatnonzero(~prev_specular[miss])
                     if len(ns):  # MIS against NEE's sampling of the map
                         mn = miss[ns]
-                        density_env = solid_angle_density(self.environment.pdf_sa(take(d, ns)) * self.source_prob[1],
-                                                          prev_cos[mn], conv)
+                        pdf_env = self.environment.pdf_sa(take(d, ns)) * self.source_prob[1]
+                        if self.flagged:
+                            density_env = np.where(prev_sa[mn], pdf_env, solid_angle_density(pdf_env, prev_cos[mn], Convention.PROJECTED))
+                        else:
+                            density_env = solid_angle_density(pdf_env, prev_cos[mn], conv)
                         weight[ns] = power_heuristic(prev_density[mn], density_env, conv)
                     result[lane[miss]] += take(beta, miss) * self.environment.lookup(d) * weight[:, None]
                 lane, direction, beta = lane[hit], take(direction, hit), take(beta, hit)
                 t, prim, bu, bv = t[hit], prim[hit], bu[hit], bv[hit]
                 prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]
+                prev_sa = prev_sa[hit]
             m = len(lane)
             if not m:
                 break
@@ -436,7 +463,10 @@ class PathIntegrator:
                     ns = ~prev_specular[e]
                     if ns.any():
                         en = e[ns]
-                        density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
+                        if self.flagged:
+                            density_light = flagged_light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], prev_sa[en])
+                        else:
+                            density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
                         weight[ns] = power_heuristic(prev_density[en], density_light, conv)
                     result[lane[e]] += take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight[:, None]
 
@@ -471,7 +501,7 @@ class PathIntegrator:
             u = rng.random((4, m), dtype=np.float32)
             if kind_of_lane is None:
                 lobe, _, P = groups[0]
-                wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], conv, entering)
+                wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], self._conv(lobe), entering)
             else:
                 wi_local = np.empty((m, 3), dtype=np.float32)
                 weight = np.empty((m, 3), dtype=np.float32)
@@ -480,7 +510,7 @@ class PathIntegrator:
                 for lobe, idx, P in groups:
                     wo_k = wo_local[idx] if wo_local is not None else None
                     wi_local[idx], weight[idx], density[idx], delta[idx] = lobe.sample(
-                        P, wo_k, u[:3, idx], conv, entering[idx])
+                        P, wo_k, u[:3, idx], self._conv(lobe), entering[idx])
             # unit to float32 rounding: the local direction is unit and the frame orthonormal
             direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
                          + wi_local[:, 2:3] * shade)
@@ -489,6 +519,8 @@ class PathIntegrator:
                 weight[leak] = 0
             beta = beta * weight
             prev_density, prev_cos, prev_specular = density, np.abs(wi_local[:, 2]), delta
+            if self.flagged:
+                prev_sa = self.kind_solid_angle[materials.kind[mat]]
             if self.transmits:  # refracted rays leave from the other side
                 # NEE samples lights on the wo side only, so light reached through a surface is
                 # counted by BSDF sampling alone: full MIS weight, like a delta sample
@@ -511,4 +543,5 @@ class PathIntegrator:
             if len(alive) < m:
                 lane, origin, direction, beta = lane[alive], take(origin, alive), take(direction, alive), take(beta, alive)
                 prev_density, prev_cos, prev_specular = prev_density[alive], prev_cos[alive], prev_specular[alive]
+                prev_sa = prev_sa[alive]
         return result

@@ -31,6 +31,14 @@ class Convention(enum.Enum):
     SOLID_ANGLE = "solid-angle"
     PROJECTED = "projected"
     RECIPROCAL = "reciprocal"
+    # each lobe reports its density in its natural measure (Lambertian: projected, glossy lobes:
+    # solid angle, delta lobes: discrete) with a flag, and MIS converts where measures differ
+    FLAGGED = "flagged"
+
+    @staticmethod
+    def measures() -> list:
+        """The three measures a density can be reported in (FLAGGED mixes them per lobe)."""
+        return [Convention.PROJECTED, Convention.SOLID_ANGLE, Convention.RECIPROCAL]
 
     @staticmethod
     def parse(name) -> "Convention":
@@ -53,6 +61,7 @@ def light_density(pdf_area: np.ndarray, dist2: np.ndarray, cos_x: np.ndarray,
     pdf_area, dist2, cos_x, cos_y : (n,) float32; cos_x at the shading point,
     cos_y at the sampled point (absolute values are taken here).
     """
+    assert convention is not Convention.FLAGGED, "FLAGGED converts per lane: flagged_light_density"
     ax, ay = np.abs(cos_x), np.abs(cos_y)
     if convention is Convention.SOLID_ANGLE:
         return _safe_div(pdf_area * dist2, ay)           # p_sa = p_A d^2 / |cos y|
@@ -64,6 +73,7 @@ def light_density(pdf_area: np.ndarray, dist2: np.ndarray, cos_x: np.ndarray,
 def solid_angle_density(pdf_sa: np.ndarray, cos_x: np.ndarray, convention: Convention) -> np.ndarray:
     """A per-solid-angle density (e.g. of an environment map) in the convention's measure:
     p_sa, p_proj = p_sa / |cos x| or 1/p_proj = |cos x| / p_sa."""
+    assert convention is not Convention.FLAGGED
     ax = np.abs(cos_x)
     if convention is Convention.SOLID_ANGLE:
         return pdf_sa.astype(np.float32)
@@ -79,6 +89,7 @@ def estimator_weight(f: np.ndarray, cos_x: np.ndarray, density: np.ndarray,
     f : (n, 3) float32 BSDF value (no cosine); cos_x, density : (n,) float32.
     Zero where the density is zero.
     """
+    assert convention is not Convention.FLAGGED, "FLAGGED weighs per lane: flagged_estimator_weight"
     if convention is Convention.SOLID_ANGLE:
         return f * _safe_div(np.abs(cos_x), density)[:, None]
     if convention is Convention.PROJECTED:
@@ -91,6 +102,18 @@ def _safe_div_rows(f: np.ndarray, density: np.ndarray) -> np.ndarray:
     out = np.zeros_like(f)
     np.divide(f, density[:, None], out=out, where=density[:, None] != 0)
     return out
+
+
+def flagged_light_density(pdf_area, dist2, cos_x, cos_y, solid_angle: np.ndarray) -> np.ndarray:
+    """light_density in the measure each lane's BSDF reported (solid_angle (m,) bool: p_sa, else
+    p_proj): the FLAGGED convention's conversion, one select per lane."""
+    sa = light_density(pdf_area, dist2, cos_x, cos_y, Convention.SOLID_ANGLE)
+    return np.where(solid_angle, sa, _safe_div(sa, np.abs(cos_x))).astype(np.float32)
+
+
+def flagged_estimator_weight(f, cos_x, density, solid_angle: np.ndarray) -> np.ndarray:
+    """f |cos| / p_sa on solid-angle lanes, f / p_proj on projected ones."""
+    return f * _safe_div(np.where(solid_angle, np.abs(cos_x), np.float32(1.0)), density)[:, None]
 
 
 def power_heuristic(density_a: np.ndarray, density_b: np.ndarray, convention: Convention) -> np.ndarray:

@@ -106,14 +106,14 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
     u = rng.random((3, m), dtype=np.float32)
     results = {}
-    for conv in Convention:
+    for conv in Convention.measures():
         wi, weight, density, _ = lobe.sample(P, wo, u, conv, np.ones(m, bool))
         results[conv] = (wi, weight, density)
     wi = results[Convention.PROJECTED][0]
-    for conv in Convention:
+    for conv in Convention.measures():
         assert np.array_equal(results[conv][0], wi)  # the direction does not depend on the convention
     ok = (wi[:, 2] > 1e-3) & (results[Convention.PROJECTED][2] > 0)
-    sa, proj, rec = (results[c][2][ok].astype(np.float64) for c in Convention)
+    sa, proj, rec = (results[c][2][ok].astype(np.float64) for c in (Convention.SOLID_ANGLE, Convention.PROJECTED, Convention.RECIPROCAL))
     np.testing.assert_allclose(proj, sa / wi[ok, 2], rtol=2e-4)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=2e-5)
     f = lobe.eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
@@ -123,12 +123,12 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     kept = results[Convention.PROJECTED][1][ok].max(axis=1) > 0
     if not getattr(lobe, "transmits", False):
         assert kept.all()
-    for conv in Convention:
+    for conv in Convention.measures():
         w = results[conv][1][ok]
         np.testing.assert_allclose(w[kept], (f * wi[ok, 2:3] / sa[:, None])[kept], rtol=5e-4, atol=1e-7)
         assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
     # density() reports what sample() reported
-    for conv in Convention:
+    for conv in Convention.measures():
         np.testing.assert_allclose(lobe.density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
 
 

@@ -34,16 +34,17 @@ def test_interrupted_render_keeps_whole_passes(cornell):
 
 
 def test_conventions_agree_on_the_cornell_box(cornell):
-    """Block means (8x8 pixels) of the three conventions agree within 4.5 sigma (Sidak-style bound
-    for 48 blocks x 3 channels x 2 pairs at 1%)."""
+    """Block means (8x8 pixels) of the four conventions agree within 4.5 sigma (Sidak-style bound
+    for 48 blocks x 3 channels x 3 pairs at 1%). The glTF box is metallic-roughness (GGX): its
+    lobes report p_sa under FLAGGED, so MIS converts."""
     images = {}
-    for convention in ("projected", "solid-angle", "reciprocal"):
+    for convention in ("projected", "solid-angle", "reciprocal", "flagged"):
         images[convention] = pathtracer.render(cornell, 48, 64, spp=48, seed=hash(convention) % 1000,
                                                pdf_convention=convention)
     def blocks(a):
         return a.reshape(8, 8, 6, 8, 3).mean(axis=(1, 3))
     base = images["projected"]
-    for other in ("solid-angle", "reciprocal"):
+    for other in ("solid-angle", "reciprocal", "flagged"):
         r = images[other]
         diff = blocks(base.image) - blocks(r.image)
         sigma = np.sqrt((blocks(base.variance) + blocks(r.variance)) / 64)

@@ -15,7 +15,7 @@ from conftest import make_scene, quad
 CONVENTIONS = list(Convention)
 
 
-@pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
+@pytest.mark.parametrize("convention", Convention.measures(), ids=lambda c: c.value)
 def test_cosine_samples_at_and_just_below_the_horizon(convention):
     """u1 = 1 gives z = 0 exactly (and 1 - 2^-24 just above it): weights stay finite, >= 0,
     and equal the albedo where the sample is above the horizon."""
