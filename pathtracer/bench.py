@@ -25,6 +25,7 @@ from .bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
 from .measures import Convention
 
 CONVENTIONS = [Convention.PROJECTED, Convention.SOLID_ANGLE, Convention.RECIPROCAL]
+RENDER_CONVENTIONS = CONVENTIONS + [Convention.FLAGGED]
 LUM = np.array([0.2126, 0.7152, 0.0722])
 
 # ------------------------------------------------------------------------------ references
@@ -178,6 +179,33 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
     return rows
 
 
+def mis_benchmark(n: int = 1_000_000, repeats: int = 7, seed: int = 0) -> list:
+    """Cost of what MIS needs per lane, in each convention: the light's density converted from per
+    area to the BSDF's measure, and the power-heuristic weight. FLAGGED is timed with all lanes in
+    one measure and with a 50/50 mix (its per-lane select and both conversions)."""
+    from .measures import flagged_light_density, light_density, power_heuristic
+    rng = np.random.default_rng(seed)
+    pdf_a = rng.random(n, dtype=np.float32) + np.float32(0.1)
+    d2 = rng.random(n, dtype=np.float32) * 10 + np.float32(0.1)
+    cx, cy = rng.random(n, dtype=np.float32), rng.random(n, dtype=np.float32)
+    p_bsdf = rng.random(n, dtype=np.float32)
+    cases = [(conv.value, lambda conv=conv: power_heuristic(light_density(pdf_a, d2, cx, cy, conv), p_bsdf, conv))
+             for conv in CONVENTIONS]
+    for label, fraction in (("flagged (all p_proj)", 0.0), ("flagged (half p_sa)", 0.5)):
+        lane_sa = rng.random(n) < fraction
+        cases.append((label, lambda lane_sa=lane_sa: power_heuristic(
+            flagged_light_density(pdf_a, d2, cx, cy, lane_sa), p_bsdf, Convention.PROJECTED)))
+    rows = []
+    for label, fn in cases:
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        rows.append({"case": label, "seconds_per_million": statistics.median(times) * 1e6 / n})
+    return rows
+
+
 # ------------------------------------------------------------------------------ renders
 
 
@@ -240,7 +268,7 @@ def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), re
             np.save(cache, reference)
         ref_lum = reference @ LUM
         rows = []
-        for conv in CONVENTIONS:
+        for conv in RENDER_CONVENTIONS:
             for spp in spps:
                 runs = [render(scene, size, size, spp=spp, seed=rep + 1, camera=camera, pdf_convention=conv,
                                threads=threads) for rep in range(repeats)]
@@ -262,7 +290,7 @@ def equal_time(rows: list) -> dict:
     at its largest spp."""
     target = max(r["seconds"] for r in rows if r["convention"] == "projected")
     out = {}
-    for conv in CONVENTIONS:
+    for conv in RENDER_CONVENTIONS:
         pts = sorted((r["seconds"], r["relmse"]) for r in rows if r["convention"] == conv.value)
         t = np.log([p[0] for p in pts])
         e = np.log([max(p[1], 1e-300) for p in pts])
@@ -284,7 +312,7 @@ def _plot(results: dict, path: str) -> bool:
     names = list(results)
     fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.6))
     for ax, name in zip(np.atleast_1d(axes), names):
-        for conv, style in zip(CONVENTIONS, ("-o", "--s", ":^")):
+        for conv, style in zip(RENDER_CONVENTIONS, ("-o", "--s", ":^", "-.d")):
             pts = sorted((r["seconds"], r["relmse"]) for r in results[name] if r["convention"] == conv.value)
             ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, label=conv.value, markersize=4)
         ax.set_title(name)
@@ -303,7 +331,7 @@ def _fmt(v, spec):
     return "—" if v is None else format(v, spec)
 
 
-def write_report(out: str, kernels: list, renders: dict, meta: dict) -> str:
+def write_report(out: str, kernels: list, renders: dict, meta: dict, mis: list | None = None) -> str:
     lines = ["# pdf-convention benchmark", "",
              f"Machine: {meta['machine']}; {meta['date']}; pathtracer {meta['version']}.", "",
              "## Sampling kernels (10^6 samples, float32)", "",
@@ -323,6 +351,12 @@ def write_report(out: str, kernels: list, renders: dict, meta: dict) -> str:
                          f"{_fmt(u.get('seconds_per_million_f64_inputs'), '.4f')} | {_fmt(u['exact_rate'], '.4f')} | "
                          f"{_fmt(u['max_ulps'], '.3g')} | {_fmt(u['mean_ulps'], '.3g')} | {_fmt(h['exact_rate'], '.4f')} | "
                          f"{_fmt(h['max_ulps'], '.3g')} | {h['nan']}/{h['inf']}/{h['negative']} |")
+    if mis:
+        lines += ["", "## What MIS costs per convention", "",
+                  "Light density (per area -> the BSDF's measure) and power-heuristic weight for 10^6 lanes,",
+                  "median of repeated runs. `flagged` lobes report their natural measure; MIS converts per lane.", "",
+                  "| case | s / 10^6 lanes |", "|---|---:|"]
+        lines += [f"| {r['case']} | {r['seconds_per_million']:.4f} |" for r in mis]
     lines += ["", "## Whole renders", "",
               "relMSE = mean((I - R)^2 / (R^2 + 0.01)) against a high-spp reference; median of runs.", ""]
     for name, rows in renders.items():
@@ -348,6 +382,7 @@ def run(out: str, quick: bool = False, threads=None) -> str:
     os.makedirs(out, exist_ok=True)
     n = 100_000 if quick else 1_000_000
     kernels = kernel_benchmark(n=n, repeats=2 if quick else 5)
+    mis = mis_benchmark(n=n, repeats=3 if quick else 7)
     renders = render_benchmark(out, size=24 if quick else 64, spps=(1, 2, 4) if quick else (1, 2, 4, 8, 16, 32, 64),
                                reference_spp=256 if quick else 4096, repeats=1 if quick else 3, threads=threads)
     meta = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
@@ -355,6 +390,6 @@ def run(out: str, quick: bool = False, threads=None) -> str:
             "date": time.strftime("%Y-%m-%d %H:%M"), "version": __version__, "quick": quick}
     meta["plot"] = _plot(renders, os.path.join(out, "error_vs_time.png"))
     with open(os.path.join(out, "results.json"), "w") as handle:
-        json.dump({"meta": meta, "kernels": kernels, "renders": renders,
+        json.dump({"meta": meta, "kernels": kernels, "mis": mis, "renders": renders,
                    "equal_time": {k: equal_time(v) for k, v in renders.items()}}, handle, indent=1)
-    return write_report(out, kernels, renders, meta)
+    return write_report(out, kernels, renders, meta, mis)
