@@ -78,23 +78,29 @@ def test_tiny_light_gives_the_same_far_irradiance_as_a_large_one(convention):
 
 @pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
 def test_camera_and_light_grazing_a_plane(convention):
-    """The floor lit by a directional-like distant quad 89.9 degrees from the normal and seen at
-    89.9 degrees: finite, non-negative, and L = albedo/pi E with E from the (thin) solid angle."""
+    """A camera 0.01 above the floor looking 89.9 degrees from its normal, and a 2 x 0.2 light 100
+    away, 89.9 degrees from the normal (all of it above the floor): finite, non-negative pixels
+    equal to albedo/pi E(x), E from Lambert's polygon formula at the view's floor point (to 2%)."""
+    from test_analytic import polygon_irradiance
     t = np.radians(89.9)
-    d = 100.0
-    center = np.array([0.0, d * np.cos(t), -d * np.sin(t)])  # towards -z, almost on the horizon
-    s = 1.0
-    light = quad(tuple(center + [-s, -s * np.sin(t) * 0, 0]), tuple(center + [s, 0, 0]),
-                 tuple(center + [s, s * np.sin(t), s * np.cos(t)]), tuple(center + [-s, s * np.sin(t), s * np.cos(t)]))
-    # orient to face the origin
-    n = np.cross(np.subtract(light[0][1], light[0][0]), np.subtract(light[0][2], light[0][0]))
-    if n @ (-center) < 0:
-        light = [[t_[0], t_[2], t_[1]] for t_ in light]
-    scene = _plane_and_light(light, (1e3, 1e3, 1e3))
-    cam = Camera(position=np.array([0.0, 0.01, 0.0]), forward=np.array([0.0, -np.cos(t), np.sin(t)]),
-                 up=np.array([0.0, 1.0, 0.0]), fov_y=0.02)
-    image = pathtracer.render(scene, 8, 8, spp=64, max_depth=2, camera=cam, pdf_convention=convention).image
-    assert np.all(np.isfinite(image)) and np.all(image >= 0) and image.max() > 0
+    center = np.array([0.0, 100 * np.cos(t), -100 * np.sin(t)])
+    facing = -center / np.linalg.norm(center)                      # the light faces the origin
+    side = np.array([1.0, 0.0, 0.0])
+    up = np.cross(facing, side)
+    corners = [center - side - 0.1 * up, center + side - 0.1 * up, center + side + 0.1 * up, center - side + 0.1 * up]
+    assert min(c[1] for c in corners) > 0
+    light = quad(*map(tuple, corners))
+    if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ facing < 0:
+        light = [[tr[0], tr[2], tr[1]] for tr in light]
+    le, albedo = 1e3, 0.5
+    scene = _plane_and_light(light, (le,) * 3, albedo)
+    position, forward = np.array([0.0, 0.01, 0.0]), np.array([0.0, -np.cos(t), -np.sin(t)])
+    cam = Camera(position=position, forward=forward, up=np.array([0.0, 1.0, 0.0]), fov_y=0.01)
+    image = pathtracer.render(scene, 4, 4, spp=256, max_depth=2, camera=cam, pdf_convention=convention).image
+    assert np.all(np.isfinite(image)) and np.all(image >= 0)
+    hit = position + forward * (position[1] / -forward[1])          # the view's centre on the floor
+    expected = albedo / np.pi * polygon_irradiance(hit, np.array([0.0, 1.0, 0.0]), np.array(corners), le)
+    assert image[:, :, 0].mean() == pytest.approx(expected, rel=0.02), (image[:, :, 0].mean(), expected)
 
 
 def test_shading_normals_facing_away_from_the_geometric_normal():
@@ -107,7 +113,7 @@ def test_shading_normals_facing_away_from_the_geometric_normal():
                  up=np.array([0.0, 1.0, 0.0]), fov_y=40)
     image = pathtracer.render(scene, 16, 16, spp=16, max_depth=-1, background=(1, 1, 1), camera=cam).image
     assert np.all(np.isfinite(image)) and np.all(image >= 0) and np.all(image <= 1 + 1e-6)
-    assert image.mean() > 0.95
+    assert image.mean() > 0.95  # measured 0.972: the energy lost is that of samples discarded as leaks
 
 
 def test_ten_million_samples_in_one_pixel_lose_no_precision():
