@@ -52,6 +52,11 @@ def sphere_scene_corners(n_triangles: int):
     return corners, ids, rows
 
 
+def render_seconds(fn, repeats):
+    """Median RenderResult.seconds: the passes only (the BVH build is measured separately)."""
+    return statistics.median(fn().seconds for _ in range(repeats))
+
+
 def timed(fn, repeats):
     times = []
     for _ in range(repeats):
@@ -76,7 +81,7 @@ def main() -> None:
     spps = (1, 4) if args.quick else (1, 4, 16)
     for size in sizes:
         for spp in spps:
-            seconds, _ = timed(lambda: pathtracer.render(cornell, size, size, spp=spp, camera=CORNELL_CAMERA), repeats)
+            seconds = render_seconds(lambda: pathtracer.render(cornell, size, size, spp=spp, camera=CORNELL_CAMERA), repeats)
             results["pixels_spp"].append({"pixels": size * size, "spp": spp, "samples": size * size * spp, "seconds": seconds})
 
     counts = (100, 10_000) if args.quick else (100, 1_000, 10_000, 100_000, 1_000_000)
@@ -85,7 +90,7 @@ def main() -> None:
         corners, ids, rows = sphere_scene_corners(n)
         build_s, scene = timed(lambda: build_scene(corners, ids, Materials.from_rows(rows), [], source="sphere"), repeats)
         bvh_s, _ = timed(lambda: Accelerator(scene.corners()), repeats)
-        render_s, _ = timed(lambda: pathtracer.render(scene, 128, 128, spp=4, camera=camera), repeats)
+        render_s = render_seconds(lambda: pathtracer.render(scene, 128, 128, spp=4, camera=camera), repeats)
         results["triangles"].append({"scene": "sphere", "triangles": scene.n_triangles, "build_seconds": build_s,
                                      "bvh_seconds": bvh_s, "render_seconds": render_s})
     if os.path.exists(SHARED_1M) and not args.quick:
@@ -93,7 +98,7 @@ def main() -> None:
             warnings.simplefilter("ignore")
             load_s, scene = timed(lambda: pathtracer.load_scene(SHARED_1M), 1)
             bvh_s, _ = timed(lambda: Accelerator(scene.corners()), 1)
-            render_s, _ = timed(lambda: pathtracer.render(scene, 128, 128, spp=4, background=(0.8, 0.8, 0.8)), repeats)
+            render_s = render_seconds(lambda: pathtracer.render(scene, 128, 128, spp=4, background=(0.8, 0.8, 0.8)), repeats)
         results["triangles"].append({"scene": "MetalRoughSpheresNoTextures.glb", "triangles": scene.n_triangles,
                                      "build_seconds": load_s, "bvh_seconds": bvh_s, "render_seconds": render_s})
 
