@@ -29,9 +29,9 @@ from .sampling import dot, max3, orthonormal_basis, take
 from .scene import ALPHA_MASK
 
 # Ray origins move off the surface along the geometric normal n by
-#   |n| . ERR_REL (|v0| + |u e1| + |v e2|)   the float32 error bound of p = v0 + u e1 + v e2 (8 ulps
-#                                            of each term, projected on the normal: 0 for a plane
-#                                            through exact coordinates, whatever its size)
+#   |n| . ERR_REL (|v0| + |e1| + |e2|)       the float32 error bound of p = v0 + u e1 + v e2 (8 ulps
+#                                            of each term for any u, v <= 1, projected on the normal:
+#                                            0 for a plane through exact coordinates, whatever its size)
 # + EPS_REL max|p|                           16 ulps of the point itself, for Embree's hit test
 # + EPS_ABS x scene diagonal                 a floor for points at the origin.
 ERR_REL = np.float32(2.0 ** -21)
@@ -113,17 +113,17 @@ class PathIntegrator:
         self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
         self.shading = scene.shading_normal is not None or self.normal_maps
         self.has_alpha = bool(np.any(scene.materials.alpha_mode[np.unique(scene.material)] > 0))
-        # One gather per hit instead of four: rows [v0 | e1 | e2 | normal], (n, 12) float32.
+        # One gather per hit instead of five: rows [v0 | e1 | e2 | normal | err], (n, 13) float32,
+        # err = ERR_REL |n| . (|v0| + |e1| + |e2|), the hit-point error bound for any u, v <= 1.
+        err = ERR_REL * np.sum(np.abs(scene.normal) * (np.abs(scene.v0) + np.abs(scene.e1) + np.abs(scene.e2)), axis=1)
         self.triangles = np.ascontiguousarray(np.concatenate(
-            [scene.v0, scene.e1, scene.e2, scene.normal], axis=1), dtype=np.float32)
+            [scene.v0, scene.e1, scene.e2, scene.normal, err[:, None]], axis=1), dtype=np.float32)
 
     # ------------------------------------------------------------------ helpers
-    def offset(self, p: np.ndarray, tri: np.ndarray, bu: np.ndarray, bv: np.ndarray) -> np.ndarray:
+    def offset(self, p: np.ndarray, tri: np.ndarray, bu: np.ndarray = None, bv: np.ndarray = None) -> np.ndarray:
         """(m,) float32 distance to move origins at p = v0 + bu e1 + bv e2 off their triangle
-        (tri: the gathered rows [v0 | e1 | e2 | normal])."""
-        err = (np.abs(tri[:, 0:3]) + np.abs(bu)[:, None] * np.abs(tri[:, 3:6])
-               + np.abs(bv)[:, None] * np.abs(tri[:, 6:9]))
-        return ERR_REL * dot(err, np.abs(tri[:, 9:12])) + EPS_REL * max3(np.abs(p)) + self.eps_abs
+        (tri: the gathered rows of self.triangles; its last column bounds the hit-point error)."""
+        return tri[:, 12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, beta, hit_info, eps):
