@@ -138,11 +138,15 @@ class PathIntegrator:
         conv, materials = self.settings.convention, self.scene.materials
         m = len(p)
         u = rng.random((3, m), dtype=np.float32)
-        source = np.minimum(np.searchsorted(self.source_cdf, u[0], side="right"), len(self.source_cdf) - 1)
-        area, env = np.flatnonzero(source == 0), np.flatnonzero(source == 1)
-        punct = np.flatnonzero(source >= 2)
-        light_index = source[punct] - 2
-        u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
+        if self.source_prob[0] == 1:  # only area emitters: no choice of source to make
+            area, env, punct = np.arange(m), np.zeros(0, np.int64), np.zeros(0, np.int64)
+            u_area = u[0]
+        else:
+            source = np.minimum(np.searchsorted(self.source_cdf, u[0], side="right"), len(self.source_cdf) - 1)
+            area, env = np.flatnonzero(source == 0), np.flatnonzero(source == 1)
+            punct = np.flatnonzero(source >= 2)
+            light_index = source[punct] - 2
+            u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
 
         lanes, wi_parts, cos_parts, scale_parts, density_parts, end_parts, length_parts = [], [], [], [], [], [], []
         if len(area):
