@@ -377,7 +377,7 @@ class GltfTransmission:
     def eval(P, wo, wi, entering):
         alpha = GltfPBR._alpha(P)
         m, t, base = P["metallic"], P["transmission"], P["albedo"]
-        f = GltfPBR.eval(P, wo, wi) * np.float32(1.0)
+        f = GltfPBR.eval(P, wo, wi)
         # the diffuse part keeps only (1 - t) of itself on the reflection side
         up = wi[:, 2] > 0
         h = wo + wi

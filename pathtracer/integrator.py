@@ -120,9 +120,9 @@ class PathIntegrator:
             [scene.v0, scene.e1, scene.e2, scene.normal, err[:, None]], axis=1), dtype=np.float32)
 
     # ------------------------------------------------------------------ helpers
-    def offset(self, p: np.ndarray, tri: np.ndarray, bu: np.ndarray = None, bv: np.ndarray = None) -> np.ndarray:
-        """(m,) float32 distance to move origins at p = v0 + bu e1 + bv e2 off their triangle
-        (tri: the gathered rows of self.triangles; its last column bounds the hit-point error)."""
+    def offset(self, p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+        """(m,) float32 distance to move origins at p off their triangle (tri: its gathered rows
+        of self.triangles, whose last column bounds the error of p = v0 + u e1 + v e2)."""
         return tri[:, 12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
@@ -299,7 +299,7 @@ class PathIntegrator:
             d = take(direction, lanes)
             # restart on the far side of the surface the ray passes through
             through = np.copysign(F32_1, dot(d, tri[:, 9:12]))
-            o = p + (self.offset(p, tri, bu[lanes], bv[lanes]) * through)[:, None] * tri[:, 9:12]
+            o = p + (self.offset(p, tri) * through)[:, None] * tri[:, 9:12]
             remaining = None if t_max is None else np.maximum(t_max[lanes] - t[lanes], F32_0)
             t2, prim2, bu2, bv2 = self.accel.intersect(o, d, remaining)
             t[lanes] = t[lanes] + np.where(prim2 >= 0, t2, np.float32(1e30))
@@ -489,7 +489,7 @@ class PathIntegrator:
             wo_local = None
             if self.needs_wo:
                 wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), dot(direction, shade)], axis=1)
-            eps = self.offset(p, tri, bu, bv)
+            eps = self.offset(p, tri)
             origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
             # ---- next-event estimation (smooth lobes only) ---------------------------

@@ -187,10 +187,6 @@ class Scene:
         """(n, 3, 3) float32 triangle corners in scene coordinates."""
         return np.stack([self.v0, self.v0 + self.e1, self.v0 + self.e2], axis=1)
 
-    def to_scene(self, point_world) -> np.ndarray:
-        """World point (3,) -> scene coordinates, float64."""
-        return np.asarray(point_world, dtype=np.float64) - self.center
-
     def emissive_triangles(self) -> np.ndarray:
         """Indices of triangles whose material emits."""
         emits = np.any(self.materials.emission > 0, axis=1)

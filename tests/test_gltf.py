@@ -12,12 +12,15 @@ from pathtracer.gltf import read_header
 from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
 
 
-def test_emissive_strength_multiplies_emissive_factor():
-    path = shared_scene("EmissiveStrengthTest/EmissiveStrengthTest.glb")
-    header = read_header(path)
+def _load_quiet(path):
+    """A shared scene with its 'not rendered yet' warnings silenced: (JSON header, Scene)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scene = pathtracer.load_scene(path)
+        return read_header(path), pathtracer.load_scene(path)
+
+
+def test_emissive_strength_multiplies_emissive_factor():
+    header, scene = _load_quiet(shared_scene("EmissiveStrengthTest/EmissiveStrengthTest.glb"))
     checked = 0
     for material in header["materials"]:
         strength = material.get("extensions", {}).get("KHR_materials_emissive_strength", {}).get(
@@ -30,11 +33,7 @@ def test_emissive_strength_multiplies_emissive_factor():
 
 
 def test_perspective_camera_keeps_vertical_fov_and_aspect():
-    path = shared_scene("TransmissionTest/TransmissionTest.glb")
-    header = read_header(path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scene = pathtracer.load_scene(path)
+    header, scene = _load_quiet(shared_scene("TransmissionTest/TransmissionTest.glb"))
     persp = header["cameras"][0]["perspective"]
     assert len(scene.cameras) == 1
     assert scene.cameras[0].fov_y == pytest.approx(math.degrees(persp["yfov"]))
@@ -113,11 +112,7 @@ def test_shared_scenes_load_and_render_finite(relative):
 
 
 def test_khr_materials_specular_factors():
-    path = shared_scene("SpecularTest/SpecularTest.glb")
-    header = read_header(path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scene = pathtracer.load_scene(path)
+    header, scene = _load_quiet(shared_scene("SpecularTest/SpecularTest.glb"))
     checked = 0
     for material in header["materials"]:
         spec = material.get("extensions", {}).get("KHR_materials_specular")
