@@ -148,7 +148,7 @@ def _texture_ref(info: dict, srgb: bool) -> tuple:
 
 def _resolve_textures(header: dict, data, rows: list, path: str) -> list:
     """Decode the images the material rows use; rewrite their refs to (index, uv set, transform)."""
-    from .textures import REPEAT, Texture, decode_image, srgb_to_linear
+    from .textures import REPEAT, Texture, decode_image
     textures, cache = [], {}
     for row in rows:
         for slot in ("base_tex", "mr_tex", "emissive_tex", "normal_tex"):
@@ -166,11 +166,9 @@ def _resolve_textures(header: dict, data, rows: list, path: str) -> list:
                     tex = gl_textures[tex_index]
                     sampler = header.get("samplers", [])[tex["sampler"]] if "sampler" in tex else {}
                     rgba = decode_image(data.image_bytes(tex["source"]), f"{path}: image {tex['source']}")
-                    if srgb:
-                        rgba[..., :3] = srgb_to_linear(rgba[..., :3])
                     cache[key] = len(textures)
                     textures.append(Texture(rgba, sampler.get("wrapS", REPEAT), sampler.get("wrapT", REPEAT),
-                                            name=f"texture{tex_index}"))
+                                            name=f"texture{tex_index}", srgb=srgb))
             if cache[key] is None:
                 row.pop(slot)
             else:

@@ -300,7 +300,7 @@ def _load_maps(rows: list, path: str) -> list:
     """Decode map_Kd images (sRGB) into textures; rows get base_tex slots. OBJ texture
     coordinates have v up from the bottom-left: the slot's transform flips them to image rows,
     with the map's -s scale and -o offset: (u, v) -> (s_u u + o_u, 1 - (s_v v + o_v))."""
-    from .textures import REPEAT, Texture, decode_image, srgb_to_linear
+    from .textures import REPEAT, Texture, decode_image
     textures, cache = [], {}
     for row in rows:
         spec = row.pop("map_Kd", None)
@@ -315,9 +315,8 @@ def _load_maps(rows: list, path: str) -> list:
                 warnings.warn(f"{path}: texture {file} not found; {row['name']} uses its Kd", stacklevel=3)
                 cache[file] = None
                 continue
-            rgba[..., :3] = srgb_to_linear(rgba[..., :3])
             cache[file] = len(textures)
-            textures.append(Texture(rgba, REPEAT, REPEAT, name=os.path.basename(file)))
+            textures.append(Texture(rgba, REPEAT, REPEAT, name=os.path.basename(file), srgb=True))
         if cache[file] is None:
             continue
         (su, sv), (ou, ov) = spec["scale"], spec["offset"]

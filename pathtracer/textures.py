@@ -22,7 +22,9 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
 
 
 def decode_image(data: bytes, what: str) -> np.ndarray:
-    """(H, W, 4) float32 in [0, 1] from PNG/JPEG/... bytes (alpha 1 when the image has none)."""
+    """(H, W, 4) RGBA from PNG/JPEG/... bytes (alpha 1 when the image has none): uint8 codes for
+    8-bit images (kept as codes: 4x less memory than floats, decoded at lookup), float32 in
+    [0, 1] for 16-bit ones."""
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - Pillow is a dependency
@@ -32,12 +34,10 @@ def decode_image(data: bytes, what: str) -> np.ndarray:
             image.load()
             if image.mode in ("I;16", "I;16B", "I"):  # 16-bit greyscale
                 grey = np.asarray(image, dtype=np.float64) / 65535.0
-                rgba = np.stack([grey, grey, grey, np.ones_like(grey)], axis=-1)
-            else:
-                rgba = np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
+                return np.stack([grey, grey, grey, np.ones_like(grey)], axis=-1).astype(np.float32)
+            return np.ascontiguousarray(np.asarray(image.convert("RGBA"), dtype=np.uint8))
     except Exception as exc:  # Pillow raises many kinds for broken data
         raise SceneError(f"{what}: cannot decode image ({exc})") from None
-    return rgba.astype(np.float32)
 
 
 def _wrap(i: np.ndarray, n: int, mode: int) -> np.ndarray:
@@ -50,10 +50,24 @@ def _wrap(i: np.ndarray, n: int, mode: int) -> np.ndarray:
 
 
 class Texture:
-    """texels : (H, W, C) float32 linear values; wrap_s, wrap_t : sampler modes."""
+    """texels : (H, W, C) float32 linear values, or uint8 codes decoded at lookup through a
+    per-channel table (sRGB for the colour channels when srgb, code / 255 otherwise);
+    wrap_s, wrap_t : sampler modes. Bilinear blending happens on the decoded, linear values."""
 
-    def __init__(self, texels: np.ndarray, wrap_s: int = REPEAT, wrap_t: int = REPEAT, name: str = ""):
-        self.texels = np.ascontiguousarray(texels, dtype=np.float32)
+    def __init__(self, texels: np.ndarray, wrap_s: int = REPEAT, wrap_t: int = REPEAT, name: str = "",
+                 srgb: bool = False):
+        texels = np.asarray(texels)
+        if texels.dtype == np.uint8:
+            self.texels = np.ascontiguousarray(texels)
+            codes = np.arange(256) / 255.0
+            channels = self.texels.shape[2]
+            self.lut = np.stack([srgb_to_linear(codes) if srgb and c < 3 else codes for c in range(channels)]).astype(np.float32)
+        else:
+            texels = np.ascontiguousarray(texels, dtype=np.float32)
+            if srgb:
+                texels = texels.copy()
+                texels[..., :3] = srgb_to_linear(texels[..., :3])
+            self.texels, self.lut = texels, None
         self.height, self.width = self.texels.shape[:2]
         self.wrap_s, self.wrap_t = wrap_s, wrap_t
         self.name = name
@@ -72,15 +86,22 @@ class Texture:
         x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
         xa, xb = _wrap(x0, self.width, self.wrap_s), _wrap(x0 + 1, self.width, self.wrap_s)
         ya, yb = _wrap(y0, self.height, self.wrap_t), _wrap(y0 + 1, self.height, self.wrap_t)
-        flat = self.texels.reshape(-1, self.texels.shape[2])
+        channels = self.texels.shape[2]
+        flat = self.texels.reshape(-1, channels)
         w = self.width
+        lut, chan = self.lut, np.arange(channels)[None, :]
 
         def texel(yy, xx):
-            return np.take(flat, yy * w + xx, axis=0)
+            values = np.take(flat, yy * w + xx, axis=0)
+            return values if lut is None else lut[chan, values]
 
         top = texel(ya, xa) * (1 - fx) + texel(ya, xb) * fx
         bottom = texel(yb, xa) * (1 - fx) + texel(yb, xb) * fx
         return (top * (1 - fy) + bottom * fy).astype(np.float32)
 
     def mean(self) -> np.ndarray:
-        return self.texels.reshape(-1, self.texels.shape[2]).mean(axis=0)
+        """Mean linear value per channel."""
+        flat = self.texels.reshape(-1, self.texels.shape[2])
+        if self.lut is None:
+            return flat.mean(axis=0)
+        return np.array([self.lut[c][flat[:, c]].mean() for c in range(flat.shape[1])])

@@ -60,9 +60,15 @@ def _png(rgba):
 
 
 def test_decode_png_keeps_8bit_values():
+    """8-bit images stay 8-bit codes; lookups decode them (sRGB colour, linear alpha) exactly."""
     rgba = np.array([[[255, 0, 128, 255], [1, 2, 3, 4]]], np.uint8)
     out = decode_image(_png(rgba), "test")
-    np.testing.assert_array_equal(np.round(out * 255), rgba)
+    assert out.dtype == np.uint8
+    np.testing.assert_array_equal(out, rgba)
+    tex = Texture(out, CLAMP, CLAMP, srgb=True)
+    got = tex.lookup(np.array([[0.25, 0.5], [0.75, 0.5]], np.float32))
+    expected = np.concatenate([srgb_to_linear(rgba[0, :, :3] / 255.0), rgba[0, :, 3:] / 255.0], axis=1)
+    np.testing.assert_allclose(got, expected, rtol=1e-6)
 
 
 def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor=(1, 1, 1, 1), material=None,
