@@ -23,7 +23,8 @@ import numpy as np
 
 from .errors import SceneError
 from .gltf_data import GltfData
-from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_GLTF, KIND_GLTF_TRANSMISSION, Materials, build_scene
+from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_GLTF, KIND_GLTF_TRANSMISSION, TEXTURE_SLOTS, Materials, \
+    build_scene
 
 _GL_TRIANGLES, _GL_STRIP = 4, 5
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
@@ -94,9 +95,6 @@ def _material_rows(header: dict) -> list:
                            "KHR_materials_volume", "KHR_materials_specular"):
                 ignored.add(key)
         specular = extensions.get("KHR_materials_specular", {})
-        for key in ("specularTexture", "specularColorTexture"):
-            if key in specular:
-                ignored.add(f"KHR_materials_specular {key}")
         row = {
             "name": material.get("name", f"material{index}"),
             "kind": KIND_GLTF,
@@ -114,6 +112,12 @@ def _material_rows(header: dict) -> list:
                                  ("normal_tex", material.get("normalTexture"), False)):
             if info is not None and "index" in info:
                 row[slot] = _texture_ref(info, srgb)
+        transmission_info = extensions.get("KHR_materials_transmission", {})
+        for slot, info, srgb in (("transmission_tex", transmission_info.get("transmissionTexture"), False),
+                                 ("specular_tex", specular.get("specularTexture"), False),
+                                 ("specular_color_tex", specular.get("specularColorTexture"), True)):
+            if info is not None and "index" in info:
+                row[slot] = _texture_ref(info, srgb)
         row["normal_scale"] = float(material.get("normalTexture", {}).get("scale", 1.0))
         mode = material.get("alphaMode", "OPAQUE")
         if mode in ("MASK", "BLEND"):
@@ -124,8 +128,6 @@ def _material_rows(header: dict) -> list:
             volume = extensions.get("KHR_materials_volume", {})
             row.update(kind=KIND_GLTF_TRANSMISSION, transmission=min(transmission, 1.0),
                        thin=0.0 if float(volume.get("thicknessFactor", 0.0)) > 0 else 1.0)
-            if "transmissionTexture" in extensions.get("KHR_materials_transmission", {}):
-                ignored.add("transmissionTexture")
             if "attenuationDistance" in volume or "attenuationColor" in volume:
                 ignored.add("KHR_materials_volume attenuation")
         rows.append(row)
@@ -151,7 +153,7 @@ def _resolve_textures(header: dict, data, rows: list, path: str) -> list:
     from .textures import REPEAT, Texture, decode_image
     textures, cache = [], {}
     for row in rows:
-        for slot in ("base_tex", "mr_tex", "emissive_tex", "normal_tex"):
+        for slot in TEXTURE_SLOTS:
             ref = row.get(slot)
             if ref is None:
                 continue
@@ -218,7 +220,7 @@ def load_gltf(path: str):
     rows = _material_rows(header)
     data = GltfData(path, header)
     textures = _resolve_textures(header, data, rows, path)
-    uv_sets = sorted({r[slot][1] for r in rows for slot in ("base_tex", "mr_tex", "emissive_tex", "normal_tex")
+    uv_sets = sorted({r[slot][1] for r in rows for slot in TEXTURE_SLOTS
                       if slot in r})
     uvs = {k: [] for k in uv_sets}
     default_slot = None

@@ -54,7 +54,11 @@ ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 #   mr_tex       glTF metallicRoughnessTexture: G multiplies roughness, B metallic
 #   emissive_tex RGB, multiplies emission
 #   normal_tex   tangent-space normal map (glTF normalTexture), strength `normal_scale`
-TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex")
+#   transmission_tex      R multiplies transmission (KHR_materials_transmission)
+#   specular_tex          A multiplies spec_weight (KHR_materials_specular specularTexture)
+#   specular_color_tex    RGB multiplies spec_color (specularColorTexture, sRGB)
+TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex", "transmission_tex", "specular_tex",
+                 "specular_color_tex")
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 

@@ -65,6 +65,13 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
                 P["roughness"] = P["roughness"] * mr[:, 1]
             if "metallic" in P:
                 P["metallic"] = P["metallic"] * mr[:, 2]
+    # extension textures: transmission x R, specular weight x A, specular colour x RGB
+    for column, slot, channels in (("transmission", "transmission_tex", 0), ("spec_weight", "specular_tex", 3),
+                                   ("spec_color", "specular_color_tex", slice(0, 3))):
+        if column in P and slot in materials.slots:
+            values = slot_values(scene, slot, mat, prim, bu, bv)
+            if values is not None:
+                P[column] = P[column] * values[:, channels]
     return P
 
 

@@ -210,3 +210,21 @@ def _render_emission_scene(scene, spp=16):
     cam = Camera(position=np.array([0.5, 0.5, 2.0]), forward=np.array([0, 0, -1.0]),
                  up=np.array([0, 1.0, 0]), fov_y=2 * np.degrees(np.arctan(0.25)))
     return pathtracer.render(scene, 4, 4, spp=spp, max_depth=1, camera=cam).image
+
+
+def test_extension_textures_scale_transmission_and_specular(tmp_path):
+    """transmissionTexture R x transmissionFactor; specularTexture A x specularFactor;
+    specularColorTexture RGB (sRGB) x specularColorFactor."""
+    from pathtracer import shading
+    rgba = np.full((1, 1, 4), (128, 64, 255, 51), np.uint8)
+    ext = {"KHR_materials_transmission": {"transmissionFactor": 0.8, "transmissionTexture": {"index": 0}},
+           "KHR_materials_specular": {"specularFactor": 0.5, "specularTexture": {"index": 0},
+                                      "specularColorFactor": [1, 1, 1], "specularColorTexture": {"index": 0}}}
+    material = {"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}, "extensions": ext}
+    scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, material=material))
+    one = np.array([0])
+    P = shading.params(scene, ("transmission", "spec_weight", "spec_color"), one, one,
+                       np.float32([0.3]), np.float32([0.3]))
+    assert P["transmission"][0] == pytest.approx(0.8 * 128 / 255, rel=1e-6)
+    assert P["spec_weight"][0] == pytest.approx(0.5 * 51 / 255, rel=1e-6)
+    np.testing.assert_allclose(P["spec_color"][0], srgb_to_linear(np.array([128, 64, 255]) / 255.0), rtol=1e-6)
