@@ -1,4 +1,4 @@
-"""Pinhole perspective camera: primary rays for pixel samples.
+"""Pinhole perspective and orthographic cameras: primary rays for pixel samples.
 
 Pixel (0, 0) is the top-left of the image; a sample at continuous image
 position (x + u, y + v) with (u, v) uniform in the pixel (box filter) maps to
@@ -46,12 +46,14 @@ class RayGenerator:
     """Primary rays of one camera for an image of width x height pixels, in scene coordinates."""
 
     def __init__(self, camera: Camera, width: int, height: int, center) -> None:
-        if not 0 < camera.fov_y < 180:
+        self.ortho = camera.ortho_height is not None
+        if not self.ortho and not 0 < camera.fov_y < 180:
             raise PathtracerError(f"field of view {camera.fov_y} degrees is not in (0, 180)")
         forward = _unit(np.asarray(camera.forward, dtype=np.float64))
         right = _unit(np.cross(forward, camera.up))
         up = np.cross(right, forward)
-        tan_half = np.tan(np.radians(camera.fov_y) / 2)
+        # perspective: image-plane half-extent at distance 1; orthographic: the view's half-height
+        tan_half = camera.ortho_height if self.ortho else np.tan(np.radians(camera.fov_y) / 2)
         aspect = width / height
         self.width, self.height = width, height
         # float64 set-up, float32 per-ray arithmetic
@@ -69,6 +71,9 @@ class RayGenerator:
         py = (pixel // self.width).astype(np.float32) + v
         sx = np.float32(2.0 / self.width) * px - np.float32(1.0)
         sy = np.float32(1.0) - np.float32(2.0 / self.height) * py
+        if self.ortho:  # parallel rays from points of the view rectangle
+            origins = self.origin[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
+            return origins.astype(np.float32), np.broadcast_to(self.forward, origins.shape).astype(np.float32)
         d = self.forward[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
         d /= np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])[:, None]
         origins = np.broadcast_to(self.origin, d.shape)

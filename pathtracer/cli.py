@@ -244,7 +244,9 @@ def info(scene_path):
     for i, cam in enumerate(scene.cameras):
         pos = ", ".join(f"{c:.4g}" for c in cam.position)
         aspect = f", aspect {cam.aspect:.4g}" if cam.aspect else ""
-        click.echo(f"  [{i}] {cam.name}: perspective, fov_y {cam.fov_y:.4g} deg{aspect}, at ({pos})")
+        kind = (f"orthographic, half-height {cam.ortho_height:.4g}" if cam.ortho_height is not None
+                else f"perspective, fov_y {cam.fov_y:.4g} deg")
+        click.echo(f"  [{i}] {cam.name}: {kind}{aspect}, at ({pos})")
     lo = ", ".join(f"{c:.6g}" for c in scene.bbox_min)
     hi = ", ".join(f"{c:.6g}" for c in scene.bbox_max)
     click.echo(f"bounds     ({lo}) .. ({hi})")

@@ -235,7 +235,7 @@ def load_gltf(path: str):
         children = {c for node in nodes for c in node.get("children", [])}
         roots = [i for i in range(len(nodes)) if i not in children]
 
-    stack = [(index, np.eye(4)) for index in roots]
+    stack = [(index, np.eye(4)) for index in reversed(roots)]  # depth-first, in file order
     visited = 0
     while stack:
         index, parent = stack.pop()
@@ -244,7 +244,7 @@ def load_gltf(path: str):
             raise SceneError(f"{path}: the node hierarchy has a cycle")
         node = nodes[index]
         world = parent @ _node_matrix(node)
-        for child in node.get("children", []):
+        for child in reversed(node.get("children", [])):
             stack.append((child, world))
         for geom, primitive in primitives.get(node.get("mesh", -1), []):
             material_index = primitive.get("material")
@@ -328,14 +328,20 @@ def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict, p
 
 
 def _camera(header: dict, index: int, world: np.ndarray, path: str):
-    """A perspective camera node; glTF cameras look down their local -z with +y up."""
+    """A perspective or orthographic camera node; glTF cameras look down their local -z, +y up."""
     cameras = header.get("cameras", [])
     if not 0 <= index < len(cameras):
         raise SceneError(f"{path}: a node refers to camera {index}, which does not exist")
     camera = cameras[index]
+    if camera.get("type") == "orthographic":
+        ortho = camera.get("orthographic", {})
+        xmag, ymag = float(ortho.get("xmag", 1.0)), float(ortho.get("ymag", 1.0))
+        if not (xmag > 0 and ymag > 0):
+            raise SceneError(f"{path}: orthographic camera {index} has a non-positive xmag/ymag")
+        return Camera(position=world[:3, 3].copy(), forward=-world[:3, 2], up=world[:3, 1].copy(), fov_y=0.0,
+                      aspect=xmag / ymag, name=camera.get("name", f"camera{index}"), ortho_height=ymag)
     if camera.get("type") != "perspective":
-        warnings.warn(f"{path}: {camera.get('type')} camera {index} skipped (only perspective "
-                      "cameras are supported)", stacklevel=3)
+        warnings.warn(f"{path}: {camera.get('type')} camera {index} skipped (unknown type)", stacklevel=3)
         return None
     perspective = camera.get("perspective", {})
     aspect = perspective.get("aspectRatio")

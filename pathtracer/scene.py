@@ -133,8 +133,9 @@ class Camera:
     """A pinhole camera in world coordinates (float64).
 
     position, forward, up : (3,) float64; forward and up need not be unit or orthogonal.
-    fov_y : vertical field of view in degrees.
+    fov_y : vertical field of view in degrees (perspective).
     aspect : width / height the camera was authored for, or None (use the image's).
+    ortho_height : for an orthographic camera, the half-height of the view (glTF ymag), else None.
     """
 
     position: np.ndarray
@@ -143,6 +144,7 @@ class Camera:
     fov_y: float
     aspect: float | None = None
     name: str = ""
+    ortho_height: float | None = None
 
 
 @dataclass

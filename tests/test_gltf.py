@@ -40,14 +40,25 @@ def test_perspective_camera_keeps_vertical_fov_and_aspect():
     assert scene.cameras[0].aspect == pytest.approx(persp["aspectRatio"])
 
 
-def test_camera_node_transform_and_orthographic_skipped():
+def test_camera_nodes_perspective_and_orthographic():
+    """Cameras in node order, with their node transforms; the orthographic one keeps ymag, and
+    renders parallel rays (every pixel of a plane facing it at the same depth)."""
     path = shared_scene("Cameras/glTF/Cameras.gltf")
-    header = read_header(path)
-    with pytest.warns(UserWarning, match="orthographic"):
-        scene = pathtracer.load_scene(path)
-    assert len(scene.cameras) == 1
-    node = next(n for n in header["nodes"] if n.get("camera") == 0)
-    np.testing.assert_allclose(scene.cameras[0].position, node["translation"])
+    header, scene = _load_quiet(path)
+    assert len(scene.cameras) == 2
+    for camera, node in zip(scene.cameras, [n for n in header["nodes"] if "camera" in n]):
+        np.testing.assert_allclose(camera.position, node["translation"])
+        gl = header["cameras"][node["camera"]]
+        if gl["type"] == "orthographic":
+            assert camera.ortho_height == pytest.approx(gl["orthographic"]["ymag"])
+        else:
+            assert camera.ortho_height is None
+            assert camera.fov_y == pytest.approx(math.degrees(gl["perspective"]["yfov"]))
+    ortho = next(c for c in scene.cameras if c.ortho_height is not None)
+    from pathtracer.camera import RayGenerator
+    rays = RayGenerator(ortho, 8, 8, scene.center)
+    origins, directions = rays.generate(np.arange(64), np.full(64, 0.5, np.float32), np.full(64, 0.5, np.float32))
+    assert np.allclose(directions, directions[0]) and np.ptp(origins[:, 0]) == pytest.approx(2 * ortho.ortho_height * 7 / 8, rel=1e-5)
 
 
 def test_cornell_gltf_matches_obj():
