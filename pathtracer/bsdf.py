@@ -54,6 +54,11 @@ def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
     return pdf_proj
 
 
+def _normalized(v):
+    """v / |v| per row (0 stays 0): half vectors."""
+    return v / np.maximum(np.sqrt(dot(v, v)), np.float32(1e-30))[:, None]
+
+
 def _stack(x, y, z):
     return np.stack([x, y, z], axis=1)
 
@@ -191,8 +196,7 @@ class GltfPBR:
         base, metallic = P["albedo"], P["metallic"]
         cos_o, cos_i = wo[:, 2], wi[:, 2]
         valid = (cos_o > 0) & (cos_i > 0)
-        h = wo + wi
-        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        h = _normalized(wo + wi)
         v_dot_h = np.clip(dot(wo, h), 0, 1)
         with np.errstate(divide="ignore", invalid="ignore"):
             spec = ggx_d(h[:, 2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
@@ -207,8 +211,7 @@ class GltfPBR:
     def _density(P, wo, wi, convention, alpha, p_spec):
         cos_o, cos_i = wo[:, 2], wi[:, 2]
         valid = (cos_o > 0) & (cos_i > 0)
-        h = wo + wi
-        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        h = _normalized(wo + wi)
         with np.errstate(divide="ignore", invalid="ignore"):
             vis = ggx_g1(wo, alpha) * ggx_d(h[:, 2], alpha) / (np.float32(4.0) * cos_o)  # p_sa of GGX
             if convention is Convention.SOLID_ANGLE:
@@ -369,8 +372,7 @@ class GltfTransmission:
         mirrored = wi * np.float32([1, 1, -1])
         h_thin = wo + mirrored
         h_vol = wo + eta[:, None] * wi
-        h = np.where(thin[:, None], h_thin, h_vol)
-        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        h = _normalized(np.where(thin[:, None], h_thin, h_vol))
         return h * np.copysign(F1_, h[:, 2])[:, None]
 
     @staticmethod
@@ -380,8 +382,7 @@ class GltfTransmission:
         f = GltfPBR.eval(P, wo, wi)
         # the diffuse part keeps only (1 - t) of itself on the reflection side
         up = wi[:, 2] > 0
-        h = wo + wi
-        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        h = _normalized(wo + wi)
         _, below = dielectric_fresnel(P, np.clip(dot(wo, h), 0, 1))
         f = f - (((F1_ - m) * below * t * INV_PI)[:, None] * base) * up[:, None]
         down = np.flatnonzero(wi[:, 2] < 0)
@@ -417,8 +418,7 @@ class GltfTransmission:
         p_spec, p_diff, p_trans = probabilities
         cos_o, cos_i = wo[:, 2], wi[:, 2]
         up = cos_i > 0
-        h = wo + wi
-        h /= np.maximum(np.sqrt(dot(h, h)), np.float32(1e-30))[:, None]
+        h = _normalized(wo + wi)
         thin = P["thin"] > 0
         eta = GltfTransmission._eta(P, entering)
         ht = GltfTransmission._transmission_half(wo, wi, eta, thin)

@@ -24,9 +24,6 @@ import enum
 
 import numpy as np
 
-F0 = np.float32(0.0)
-
-
 class Convention(enum.Enum):
     SOLID_ANGLE = "solid-angle"
     PROJECTED = "projected"

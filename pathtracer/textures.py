@@ -98,10 +98,3 @@ class Texture:
         top = texel(ya, xa) * (1 - fx) + texel(ya, xb) * fx
         bottom = texel(yb, xa) * (1 - fx) + texel(yb, xb) * fx
         return (top * (1 - fy) + bottom * fy).astype(np.float32)
-
-    def mean(self) -> np.ndarray:
-        """Mean linear value per channel."""
-        flat = self.texels.reshape(-1, self.texels.shape[2])
-        if self.lut is None:
-            return flat.mean(axis=0)
-        return np.array([self.lut[c][flat[:, c]].mean() for c in range(flat.shape[1])])
