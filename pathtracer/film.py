@@ -27,6 +27,20 @@ class Film:
         self.sum.ravel()[:] += np.bincount(slot, weights=v, minlength=n)
         self.sum_sq.ravel()[:] += np.bincount(slot, weights=v * v, minlength=n)
 
+    def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray) -> None:
+        """Add the samples of lanes [lo, hi) of a pixel-major pass with `count` samples per pixel
+        (lane l belongs to pixel l // count): value (hi - lo, 3) float32. Touches only those pixels."""
+        p0, p1 = lo // count, (hi - 1) // count + 1
+        v = np.zeros(((p1 - p0) * count, 3), dtype=np.float64)
+        v[lo - p0 * count:hi - p0 * count] = value
+        v = v.reshape(p1 - p0, count, 3)
+        if count == 1:
+            self.sum[p0:p1] += v[:, 0]
+            self.sum_sq[p0:p1] += v[:, 0] * v[:, 0]
+        else:
+            self.sum[p0:p1] += v.sum(axis=1)
+            self.sum_sq[p0:p1] += (v * v).sum(axis=1)
+
     def image(self) -> np.ndarray:
         """(H, W, 3) float32 mean radiance."""
         mean = self.sum / max(self.samples, 1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -134,33 +135,50 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         pixel = np.arange(lo, hi, dtype=np.int64) // count
         jitter = rng.random((2, hi - lo), dtype=np.float32)
         origin, direction = rays.generate(pixel, jitter[0], jitter[1])
-        return pixel, integrator.trace(origin, direction, rng)
+        return integrator.trace(origin, direction, rng)
 
     start = time.perf_counter()
     interrupted = False
     stopped_by = "spp"
     pass_index = 0
+    submitted = 0  # samples per pixel of the passes handed to the pool
+    pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
+
+    def stop_reason():
+        if should_stop is not None and should_stop():
+            return "interrupt"
+        if time_limit is not None and film.samples and time.perf_counter() - start >= time_limit:
+            return "time-limit"
+        if target_error is not None and film.samples >= 2 and \
+                relative_error(film.image(), film.variance_of_mean()) <= target_error:
+            return "target-error"
+        return None
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        while film.samples < spp:
-            if should_stop is not None and should_stop():
-                interrupted, stopped_by = True, "interrupt"
+        # Two passes in flight: the pool starts the next pass while this thread adds the last one
+        # to the film, and a pass's slowest batch does not leave the other threads idle.
+        stopping = False
+        while True:
+            while not stopping and submitted < spp and len(pending) < 2:
+                count = min(spp_per_pass, spp - submitted)
+                jobs = [(lo, hi, pool.submit(run_batch, pass_index, b, count, lo, hi))
+                        for b, (lo, hi) in enumerate(batches(count))]
+                pending.append((count, jobs))
+                submitted += count
+                pass_index += 1
+            if not pending:
                 break
-            if time_limit is not None and film.samples and time.perf_counter() - start >= time_limit:
-                stopped_by = "time-limit"
-                break
-            if target_error is not None and film.samples >= 2 and \
-                    relative_error(film.image(), film.variance_of_mean()) <= target_error:
-                stopped_by = "target-error"
-                break
-            count = min(spp_per_pass, spp - film.samples)
-            jobs = [pool.submit(run_batch, pass_index, b, count, lo, hi)
-                    for b, (lo, hi) in enumerate(batches(count))]
-            for job in jobs:  # accumulate in batch order: deterministic sums
-                film.add(*job.result())
+            count, jobs = pending.popleft()
+            for lo, hi, job in jobs:  # accumulate in batch order: deterministic sums
+                film.add_lanes(lo, hi, count, job.result())
             film.samples += count
-            pass_index += 1
             if progress is not None:
                 progress(film.samples, spp)
+            if not stopping and film.samples < spp:
+                reason = stop_reason()
+                if reason is not None:  # the pass already in flight is kept, no new one starts
+                    stopping, stopped_by = True, reason
+                    interrupted = reason == "interrupt"
     seconds = time.perf_counter() - start
     return RenderResult(
         image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,

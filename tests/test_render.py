@@ -29,8 +29,9 @@ def test_interrupted_render_keeps_whole_passes(cornell):
     result = pathtracer.render(cornell, 16, 16, spp=40, batch_size=16 * 16 * 4,
                                should_stop=lambda: len(calls) >= 2,
                                progress=lambda done, total: calls.append(done))
-    assert result.interrupted and result.spp == 8 and result.settings["spp"] == 8
-    assert calls == [4, 8]
+    # the stop is seen after pass 2; pass 3 was already in flight (two passes are) and is kept
+    assert result.interrupted and result.spp == 12 and result.settings["spp"] == 12
+    assert calls == [4, 8, 12]
 
 
 def test_conventions_agree_on_the_cornell_box(cornell):
