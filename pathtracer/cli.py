@@ -65,11 +65,17 @@ def main():
 @click.option("--time-limit", type=float, default=None, metavar="SECONDS",
               help="Render passes until this much time is spent, then write the image.")
 @click.option("--target-error", type=float, default=None, metavar="REL",
-              help="Render passes until the estimated relative RMS error of the image is this small.")
+              help="Render passes until the estimated relative RMS error of the image is this small "
+                   "(estimated as if samples were independent: with --sampler sobol the actual error "
+                   "is usually smaller).")
 @click.option("--aov", type=click.Choice(["variance"]), multiple=True,
               help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Random seed: the same seed gives a bit-identical image.")
+@click.option("--sampler", type=click.Choice(["sobol", "independent"]), default="sobol", show_default=True,
+              help="sobol: pixel positions, and the light point and BSDF direction of the first "
+                   "bounce, from shuffled Owen-scrambled Sobol (0,2)-sequences (lower error at equal "
+                   "spp, unbiased); independent: pseudo-random numbers throughout.")
 @click.option("--max-depth", type=int, default=8, show_default=True,
               help="Longest path, counted as in Mitsuba 3: 1 = emitters seen directly, "
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
@@ -97,7 +103,7 @@ def main():
               help="Also write an 8-bit sRGB PNG preview here.")
 @click.option("--threads", type=int, default=None, help="Worker threads [default: every core].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
-def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, max_depth,
+def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, sampler, max_depth,
            pdf_convention, background,
            environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, quiet):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
@@ -181,7 +187,7 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
                                     threads=threads, allow_dark=True, environment=env_map,
                                     progress=lambda done, total: bar.update(done - bar.pos),
                                     should_stop=lambda: stop["requested"],
-                                    time_limit=time_limit, target_error=target_error)
+                                    time_limit=time_limit, target_error=target_error, sampler=sampler)
         finally:
             signal.signal(signal.SIGINT, previous)
 

@@ -43,6 +43,7 @@ SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading 
 MAX_ALPHA_SKIPS = 64  # transparent (alpha) surfaces a ray may pass through before it stops
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
+LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low-discrepancy sampler
 
 
 def uv_tangents(scene, uv_set: int) -> np.ndarray:
@@ -125,10 +126,11 @@ class PathIntegrator:
         of self.triangles, whose last column bounds the error of p = v0 + u e1 + v e2)."""
         return tri[:, 12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
-    def _next_event(self, rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
+    def _next_event(self, u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, beta, hit_info, eps):
         """One light sample per lane, by power among the area emitters (one entry) and the
-        punctual lights. Returns the lanes that receive light if unoccluded, their contributions
+        punctual lights, from u (3, m) float32: u[0] picks the source (and the triangle), u[1], u[2]
+        the point on it. Returns the lanes that receive light if unoccluded, their contributions
         (k, 3), and the shadow rays (start (k, 3), unit direction (k, 3), length (k,)).
 
         Area emitters: contrib = beta * estimator_weight(f, cos_x, p_light) * w_mis * Le, the
@@ -137,7 +139,6 @@ class PathIntegrator:
         """
         conv, materials = self.settings.convention, self.scene.materials
         m = len(p)
-        u = rng.random((3, m), dtype=np.float32)
         if self.source_prob[0] == 1:  # only area emitters: no choice of source to make
             area, env, punct = np.arange(m), np.zeros(0, np.int64), np.zeros(0, np.int64)
             u_area = u[0]
@@ -399,10 +400,14 @@ class PathIntegrator:
                 yield LOBES[kind], idx
 
     # --------------------------------------------------------------------- trace
-    def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
+              sampler=None) -> np.ndarray:
         """Radiance along each primary ray: (n, 3) float32.
 
         origin, direction : (n, 3) float32 in scene coordinates, unit directions.
+        sampler : a sampler.SobolSampler for the n lanes (pair 0 is the camera's), or None. It gives
+        the point on the light and the BSDF direction of the first LD_BOUNCES bounces (pairs
+        2d - 1 and 2d at depth d), where stratification pays; every other number comes from rng.
         """
         scene, emitters, conv = self.scene, self.emitters, self.settings.convention
         max_depth, rr_depth = self.settings.max_depth, self.settings.rr_depth
@@ -493,9 +498,13 @@ class PathIntegrator:
             origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
 
             # ---- next-event estimation (smooth lobes only) ---------------------------
+            low_discrepancy = sampler is not None and depth <= LD_BOUNCES
             if self.has_lights and self.any_smooth:
+                u = rng.random((3, m), dtype=np.float32)
+                if low_discrepancy:
+                    u[1], u[2] = sampler.pair(2 * depth - 1, lane)
                 ok, contrib, start, wi, length = self._next_event(
-                    rng, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
+                    u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, beta, hit_info, eps)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
@@ -503,6 +512,8 @@ class PathIntegrator:
 
             # ---- BSDF sampling, per material kind -------------------------------
             u = rng.random((4, m), dtype=np.float32)
+            if low_discrepancy:
+                u[0], u[1] = sampler.pair(2 * depth, lane)
             if kind_of_lane is None:
                 lobe, _, P = groups[0]
                 wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], self._conv(lobe), entering)

@@ -20,7 +20,9 @@ from .errors import PathtracerError
 from .film import Film
 from .integrator import PathIntegrator, TraceSettings
 from .measures import Convention
+from .sampler import SobolSampler
 
+SAMPLERS = ("sobol", "independent")
 DEFAULT_BATCH = 1 << 15  # paths per batch: amortises Python overhead, bounded memory, >1 batch per pass for threads
 
 
@@ -82,7 +84,8 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
            max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
            camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
            progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True,
-           environment=None, time_limit: float | None = None, target_error: float | None = None) -> RenderResult:
+           environment=None, time_limit: float | None = None, target_error: float | None = None,
+           sampler: str = "sobol") -> RenderResult:
     """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
     progress(done_spp, total_spp) is called after each pass; should_stop() is
@@ -90,6 +93,8 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     environment: an equirectangular EXR path or an environment.EnvironmentMap (not with background).
     time_limit (seconds) and target_error (relative RMS error, see RenderResult.relative_error)
     stop the render early, after the pass that reached them; spp is then the maximum.
+    sampler: "sobol" (pixel position, and light point and BSDF direction of the first bounces from
+    shuffled Owen-scrambled Sobol pairs, see sampler.py) or "independent" (all pseudo-random).
     """
     if width <= 0 or height <= 0:
         raise PathtracerError(f"image size {width}x{height} must be positive")
@@ -105,6 +110,8 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
         raise PathtracerError("--background must be three finite non-negative numbers")
     convention = Convention.parse(pdf_convention)
+    if sampler not in SAMPLERS:
+        raise PathtracerError(f"unknown sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
     if isinstance(environment, (str, bytes)) or hasattr(environment, "__fspath__"):
         from .environment import EnvironmentMap
         from .exr import read_exr
@@ -130,12 +137,15 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         k = -(-lanes // batch_size)
         return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
-    def run_batch(pass_index: int, batch_index: int, count: int, lo: int, hi: int):
+    def run_batch(pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
+        """Lanes [lo, hi) of a pass whose samples are numbers first .. first + count - 1 of each pixel."""
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([seed, pass_index, batch_index])))
-        pixel = np.arange(lo, hi, dtype=np.int64) // count
-        jitter = rng.random((2, hi - lo), dtype=np.float32)
+        lanes = np.arange(lo, hi, dtype=np.int64)
+        pixel = lanes // count
+        ld = SobolSampler(pixel, first + lanes % count, seed) if sampler == "sobol" else None
+        jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = rays.generate(pixel, jitter[0], jitter[1])
-        return integrator.trace(origin, direction, rng)
+        return integrator.trace(origin, direction, rng, ld)
 
     start = time.perf_counter()
     interrupted = False
@@ -161,7 +171,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         while True:
             while not stopping and submitted < spp and len(pending) < 2:
                 count = min(spp_per_pass, spp - submitted)
-                jobs = [(lo, hi, pool.submit(run_batch, pass_index, b, count, lo, hi))
+                jobs = [(lo, hi, pool.submit(run_batch, pass_index, b, count, submitted, lo, hi))
                         for b, (lo, hi) in enumerate(batches(count))]
                 pending.append((count, jobs))
                 submitted += count
@@ -185,7 +195,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         embree_seconds=integrator.accel.timer.seconds, rays=integrator.accel.timer.rays,
         interrupted=interrupted, stopped_by=stopped_by,
         settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
-                  "pdf_convention": convention.value, "width": width, "height": height,
+                  "pdf_convention": convention.value, "sampler": sampler, "width": width, "height": height,
                   "background": background, "camera": cam.name,
                   "environment": getattr(environment, "name", "") or "none"},
     )

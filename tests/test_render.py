@@ -95,11 +95,25 @@ def test_png_preview_is_valid():
 
 
 def test_relative_error_estimate_matches_the_actual_error(cornell):
-    """The variance-based estimate of the relative RMS error agrees (within 25%) with the error
-    measured against an independent high-spp render."""
+    """With independent samples the variance-based estimate of the relative RMS error agrees
+    (within 25%) with the error measured against an independent high-spp render."""
     from pathtracer.render import relative_error
     reference = pathtracer.render(cornell, 16, 16, spp=2048, seed=100).image.astype(np.float64)
-    low = pathtracer.render(cornell, 16, 16, spp=32, seed=1)
+    low = pathtracer.render(cornell, 16, 16, spp=32, seed=1, sampler="independent")
     actual = np.sqrt(np.sum((low.image - reference) ** 2) / np.sum(reference ** 2))
     assert low.relative_error == pytest.approx(actual, rel=0.25)
     assert relative_error(np.zeros((2, 2, 3)), np.zeros((2, 2, 3))) == 0.0
+
+
+def test_sobol_sampler_beats_independent_and_the_estimate_is_conservative(cornell):
+    """Stratified pixel, light and BSDF samples lower the actual error at equal spp (median of 3
+    seeds), and the iid variance estimate then overstates it."""
+    reference = pathtracer.render(cornell, 16, 16, spp=2048, seed=100).image.astype(np.float64)
+
+    def error(result):
+        return np.sqrt(np.sum((result.image - reference) ** 2) / np.sum(reference ** 2))
+    runs = {s: [pathtracer.render(cornell, 16, 16, spp=32, seed=k, sampler=s) for k in range(3)]
+            for s in ("independent", "sobol")}
+    iid, ld = (np.median([error(r) for r in runs[s]]) for s in ("independent", "sobol"))
+    assert ld < 0.8 * iid, (ld, iid)
+    assert all(error(r) < r.relative_error for r in runs["sobol"])

@@ -114,3 +114,68 @@ def test_emitter_point_sampling_chi2():
     assert dof > 150
     assert p > SIGNIFICANCE, p
     assert np.all(prim != 3)
+
+
+# ---- low-discrepancy sampler ------------------------------------------------------------------
+from pathtracer.sampler import SobolSampler, reverse_bits, sobol1_reversed  # noqa: E402
+
+
+def _sobol1_reference(i: int) -> int:
+    """Second Sobol dimension from its direction numbers v_0 = 2^31, v_j = v_(j-1) ^ (v_(j-1) >> 1)."""
+    v, acc = 1 << 31, 0
+    for bit in range(32):
+        if i >> bit & 1:
+            acc ^= v
+        v ^= v >> 1
+    return acc
+
+
+def test_bit_reversal_and_second_sobol_dimension_are_exact():
+    rng = np.random.default_rng(0)
+    idx = np.concatenate([np.arange(256), rng.integers(0, 2 ** 32, 2000)]).astype(np.uint32)
+    assert [int(r) for r in reverse_bits(idx)] == [int(f"{int(i):032b}"[::-1], 2) for i in idx]
+    assert [int(x) for x in reverse_bits(sobol1_reversed(idx))] == [_sobol1_reference(int(i)) for i in idx]
+
+
+def _is_net(u0, u1) -> bool:
+    """Every elementary interval of area 1/n (n = len, a power of two) holds exactly one point."""
+    n = len(u0)
+    m = n.bit_length() - 1
+    for a in range(m + 1):
+        cols, rows = 2 ** a, n // 2 ** a
+        cells = np.floor(u0 * cols).astype(np.int64) * rows + np.floor(u1 * rows).astype(np.int64)
+        if len(np.unique(cells)) != n:
+            return False
+    return True
+
+
+def test_sobol_pairs_are_nets_in_every_aligned_block():
+    """Samples 0-63 of a pixel, and 16-31 of it (progressive), are (0,m,2)-nets in every pair."""
+    for pixel in (0, 7, 123456):
+        s = SobolSampler(np.full(64, pixel), np.arange(64), seed=5)
+        for d in range(5):
+            u0, u1 = s.pair(d)
+            assert u0.dtype == np.float32 and 0 <= u0.min() and u0.max() < 1 and u1.max() < 1
+            assert _is_net(u0, u1) and _is_net(u0[16:32], u1[16:32]) and _is_net(u0[:4], u1[:4])
+
+
+def test_sobol_pairs_are_uniform_and_independent_across_pixels_and_pairs_chi2():
+    """One sample of 2^16 pixels: each pair uniform on the square (16x16 cells), and the first
+    coordinates of two different pairs jointly uniform (no correlation between dimensions)."""
+    n = 1 << 16
+    s = SobolSampler(np.arange(n), np.full(n, 3), seed=11)
+    expected = np.full(256, n / 256)
+    for d in (0, 1, 4):
+        u0, u1 = s.pair(d)
+        observed, _, _ = np.histogram2d(u0, u1, bins=16, range=[[0, 1], [0, 1]])
+        p, _ = chi2_test(observed.ravel(), expected)
+        assert p > 1e-3, (d, p)
+    a, b = s.pair(1)[0], s.pair(2)[0]
+    observed, _, _ = np.histogram2d(a, b, bins=16, range=[[0, 1], [0, 1]])
+    p, _ = chi2_test(observed.ravel(), expected)
+    assert p > 1e-3, p
+    # and within one pixel, across its samples: pairs 1 and 2 of 4096 samples
+    s = SobolSampler(np.full(4096, 9), np.arange(4096), seed=11)
+    observed, _, _ = np.histogram2d(s.pair(1)[0], s.pair(2)[0], bins=8, range=[[0, 1], [0, 1]])
+    p, _ = chi2_test(observed.ravel(), np.full(64, 4096 / 64))
+    assert p > 1e-3, p
