@@ -6,7 +6,8 @@
 
 Both renderers get the same triangles and materials (scenes/cornell-box/cornell-box.obj, written
 to PLY files for Mitsuba), the original Cornell camera, 256x256, max depth 8, box filter, all cores.
-First the images must agree: the mean of every 16x16 block within 5 sigma of the other renderer's
+Each renderer runs with pseudo-random samples ("independent") and with a stratified sampler (this
+project's default "sobol", Mitsuba's "multijitter"). First the images must agree: the mean of every 16x16 block within 5 sigma of the other renderer's
 (sigma from this project's per-pixel variance, doubled for the two independent estimates). Then,
 for several spp, the median render time of repeated runs (scene loading and BVH build excluded),
 the relative MSE against one high-spp reference, and efficiency = 1 / (relMSE x seconds), whose
@@ -48,14 +49,14 @@ def _write_ply(path: str, v: np.ndarray) -> None:
         handle.write(header + v.astype("<f4").tobytes() + faces.tobytes())
 
 
-def mitsuba_scene_dict(mi, scene, size: int, tmp: str) -> dict:
+def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independent") -> dict:
     corners = scene.corners().astype(np.float64) + scene.center
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": 8},
          "sensor": {"type": "perspective", "fov": FOV, "fov_axis": "y",
                     "to_world": mi.ScalarTransform4f().look_at(origin=list(EYE), target=list(TARGET), up=[0, 1, 0]),
                     "film": {"type": "hdrfilm", "width": size, "height": size, "rfilter": {"type": "box"},
                              "pixel_format": "rgb"},
-                    "sampler": {"type": "independent", "sample_count": 1}}}
+                    "sampler": {"type": sampler, "sample_count": 4}}}
     for m in np.unique(scene.material):
         sel = np.flatnonzero(scene.material == m)
         path = os.path.join(tmp, f"m{m}.ply")
@@ -108,29 +109,33 @@ def main() -> None:
         print("llvm_ad_rgb skipped: install Debian's libllvm19 and set DRJIT_LIBLLVM_PATH to libLLVM-19.so",
               file=sys.stderr)
 
-    def ours(spp, seed):
-        r = pathtracer.render(scene, size, size, spp=spp, seed=seed, max_depth=8, camera=camera)
+    def ours(spp, seed, sampler="sobol"):
+        r = pathtracer.render(scene, size, size, spp=spp, seed=seed, max_depth=8, camera=camera, sampler=sampler)
         return r.image, r.seconds, r.variance
 
-    renderers = {"pathtracer": ours}
+    # each renderer with pseudo-random samples and with its stratified sampler: this project's
+    # default "sobol", Mitsuba's "multijitter" (the lowest error of its samplers here at 16-64 spp)
+    renderers = {"pathtracer sobol": ours,
+                 "pathtracer independent": lambda spp, seed: ours(spp, seed, "independent")}
     for variant in variants:
         mi.set_variant(variant)
-        mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp))
-        np.asarray(mi.render(mscene, spp=1))  # JIT warm-up and BVH
+        for sampler in ("independent", "multijitter"):
+            mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp, sampler))
+            np.asarray(mi.render(mscene, spp=1))  # JIT warm-up and BVH
 
-        def mitsuba(spp, seed, mscene=mscene, variant=variant):
-            mi.set_variant(variant)
-            start = time.perf_counter()
-            image = np.asarray(mi.render(mscene, spp=spp, seed=seed))
-            return image.astype(np.float32), time.perf_counter() - start, None
-        renderers[f"mitsuba {variant}"] = mitsuba
+            def mitsuba(spp, seed, mscene=mscene, variant=variant):
+                mi.set_variant(variant)
+                start = time.perf_counter()
+                image = np.asarray(mi.render(mscene, spp=spp, seed=seed))
+                return image.astype(np.float32), time.perf_counter() - start, None
+            renderers[f"mitsuba {variant} {sampler}"] = mitsuba
 
     ref_spp = 256 if args.quick else 1024
     cache = os.path.join(args.out, f"reference-{size}-{ref_spp}.npy")
     if os.path.exists(cache):
         reference = np.load(cache)
     else:  # the average of this project and the fastest Mitsuba variant, independent seeds
-        other = renderers[f"mitsuba {variants[-1]}"]
+        other = renderers[f"mitsuba {variants[-1]} independent"]
         reference = 0.5 * (ours(ref_spp, 777)[0].astype(np.float64) + other(ref_spp, 778)[0].astype(np.float64))
         np.save(cache, reference)
 
@@ -140,7 +145,7 @@ def main() -> None:
     ours_blocks, sigma = block_means(image), np.sqrt(block_means(variance) / 256.0 * 2.0)
     agreement = {}
     for name, fn in renderers.items():
-        if name == "pathtracer":
+        if name == "pathtracer sobol":
             continue
         z = np.abs(block_means(fn(check_spp, 6)[0]) - ours_blocks) / np.maximum(sigma, 1e-12)
         agreement[name] = float(z.max())
@@ -161,7 +166,7 @@ def main() -> None:
     subprocess.run([sys.executable, "-m", "pathtracer.cli", "render", SCENE, "-o", out_exr, "--width", "64",
                     "--spp", "4", "-q", "--look-from", ",".join(map(str, EYE)), "--look-at", ",".join(map(str, TARGET)),
                     "--fov", str(FOV)], check=True)
-    process = {"pathtracer": time.perf_counter() - start}
+    process = {"pathtracer": time.perf_counter() - start}  # default sampler (sobol)
     for variant in variants:
         code = (f"import mitsuba as mi, sys; mi.set_variant('{variant}'); sys.path.insert(0, {ROOT!r}); "
                 f"sys.path.insert(0, {os.path.join(ROOT, 'benchmarks')!r}); import vs_mitsuba as v, pathtracer; "
@@ -181,11 +186,19 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['renderer']} | {r['spp']} | {r['seconds']:.3f} | {r['samples_per_second']:,.0f} | "
                      f"{r['relmse']:.4g} | {r['efficiency']:.4g} |")
-    base = {r["spp"]: r["efficiency"] for r in rows if r["renderer"] == "pathtracer"}
-    lines += ["", "Efficiency ratio (pathtracer / other, same spp): " + "; ".join(
-        f"{name}: " + ", ".join(f"{spp} spp {base[spp] / r['efficiency']:.2f}x" for r in rows
-                                if r["renderer"] == name for spp in [r["spp"]])
-        for name in renderers if name != "pathtracer"), "",
+    eff = {(r["renderer"], r["spp"]): r["efficiency"] for r in rows}
+
+    def ratios(ours_name, other):
+        return ", ".join(f"{spp} spp {eff[ours_name, spp] / eff[other, spp]:.2f}x" for spp in spps)
+    lines += ["", "Efficiency ratio (this project / Mitsuba at equal spp; > 1: this project reaches equal error sooner):", ""]
+    for variant in variants:
+        lines.append(f"- best sampler each (pathtracer sobol / mitsuba {variant} multijitter): "
+                     + ratios("pathtracer sobol", f"mitsuba {variant} multijitter"))
+        lines.append(f"- pseudo-random both (pathtracer independent / mitsuba {variant} independent): "
+                     + ratios("pathtracer independent", f"mitsuba {variant} independent"))
+        lines.append(f"- defaults (pathtracer sobol / mitsuba {variant} independent): "
+                     + ratios("pathtracer sobol", f"mitsuba {variant} independent"))
+    lines += ["",
         "Whole process, 64x64 x 4 spp (start-up, load, BVH, render): " +
         ", ".join(f"{k} {v:.2f} s" for k, v in process.items())]
     text = "\n".join(lines) + "\n"

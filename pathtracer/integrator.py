@@ -25,7 +25,7 @@ from .bsdf import LOBES
 from .lights import EmitterTable
 from .measures import Convention, estimator_weight, flagged_estimator_weight, flagged_light_density, light_density, \
     power_heuristic, solid_angle_density
-from .sampling import dot, max3, orthonormal_basis, take
+from .sampling import add_rows, dot, max3, orthonormal_basis, take
 from .scene import ALPHA_MASK
 
 # Ray origins move off the surface along the geometric normal n by
@@ -240,23 +240,30 @@ class PathIntegrator:
             f[rows] = lobe.eval(P, wo_k, wi_local[rows], entering[lanes_k])
             density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], self._conv(lobe), entering[lanes_k])
 
-        contrib = np.empty_like(f)
-        a = np.flatnonzero(is_area)
-        if len(a):
-            w = power_heuristic(density_light, density_bsdf[a], conv)
-            if self.flagged:
-                lane_sa = self.kind_solid_angle[materials.kind[mat[ok[a]]]]
-                contrib[a] = flagged_estimator_weight(take(f, a), cos_x[a], density_light, lane_sa) * w[:, None]
-            else:
-                contrib[a] = estimator_weight(take(f, a), cos_x[a], density_light, conv) * w[:, None]
-        d = np.flatnonzero(~is_area)
-        if len(d):
+        n_mis = int(np.count_nonzero(is_area))
+        if n_mis == len(ok):  # area lights and the environment only: every lane is MIS-weighted
+            contrib = self._mis_contribution(f, cos_x, density_light, density_bsdf, mat[ok])
+        else:
+            contrib = np.empty_like(f)
+            a = np.flatnonzero(is_area)
+            if len(a):
+                contrib[a] = self._mis_contribution(take(f, a), cos_x[a], density_light, density_bsdf[a], mat[ok[a]])
+            d = np.flatnonzero(~is_area)
             contrib[d] = take(f, d) * cos_x[d][:, None]
         contrib *= take(beta, ok) * scale
         live = np.flatnonzero(max3(contrib) > 0)
         return ok[live], take(contrib, live), take(origin, ok[live]), take(wi_world, live), length[live]
 
     # ---------------------------------------------------------- alpha coverage
+    def _mis_contribution(self, f, cos_x, density_light, density_bsdf, mat):
+        """estimator_weight(f, cos_x, p_light) times the power-heuristic weight against the BSDF."""
+        conv = self.settings.convention
+        w = power_heuristic(density_light, density_bsdf, conv)
+        if self.flagged:
+            lane_sa = self.kind_solid_angle[self.scene.materials.kind[mat]]
+            return flagged_estimator_weight(f, cos_x, density_light, lane_sa) * w[:, None]
+        return estimator_weight(f, cos_x, density_light, conv) * w[:, None]
+
     def _transparent(self, prim, bu, bv, rng) -> np.ndarray:
         """(m,) bool: hits a ray passes through. glTF alphaMode MASK: coverage < alphaCutoff;
         BLEND: transparent with probability 1 - coverage (stochastic, unbiased on average).
@@ -434,7 +441,7 @@ class PathIntegrator:
             if len(hit) < len(lane):
                 if self.has_background:
                     miss = np.flatnonzero(prim < 0)
-                    result[lane[miss]] += take(beta, miss) * self.background
+                    add_rows(result, lane[miss], take(beta, miss) * self.background)
                 if self.environment is not None:
                     miss = np.flatnonzero(prim < 0)
                     d = take(direction, miss)
@@ -448,7 +455,7 @@ class PathIntegrator:
                         else:
                             density_env = solid_angle_density(pdf_env, prev_cos[mn], conv)
                         weight[ns] = power_heuristic(prev_density[mn], density_env, conv)
-                    result[lane[miss]] += take(beta, miss) * self.environment.lookup(d) * weight[:, None]
+                    add_rows(result, lane[miss], take(beta, miss) * self.environment.lookup(d) * weight[:, None])
                 lane, direction, beta = lane[hit], take(direction, hit), take(beta, hit)
                 t, prim, bu, bv = t[hit], prim[hit], bu[hit], bv[hit]
                 prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]
@@ -477,7 +484,7 @@ class PathIntegrator:
                         else:
                             density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
                         weight[ns] = power_heuristic(prev_density[en], density_light, conv)
-                    result[lane[e]] += take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight[:, None]
+                    add_rows(result, lane[e], take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight[:, None])
 
             if 0 <= max_depth <= depth:
                 break
@@ -508,7 +515,7 @@ class PathIntegrator:
                     kind_of_lane, groups, beta, hit_info, eps)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
-                    result[lane[ok[free]]] += take(contrib, free)
+                    add_rows(result, lane[ok[free]], take(contrib, free))
 
             # ---- BSDF sampling, per material kind -------------------------------
             u = rng.random((4, m), dtype=np.float32)

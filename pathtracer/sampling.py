@@ -71,3 +71,12 @@ def max3(a: np.ndarray) -> np.ndarray:
 def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     """a[index] along the first axis; np.take is ~3x faster than fancy indexing on 2-D arrays."""
     return np.take(a, index, axis=0)
+
+
+def add_rows(a: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    """a[index] += values for unique row indices of a C-contiguous (n, k) array, the rows
+    written back as single k-element items (3x faster than a[index] += values)."""
+    rows = np.take(a, index, axis=0)
+    rows += values
+    item = np.dtype((np.void, a.itemsize * a.shape[1]))
+    a.view(item).reshape(-1)[index] = rows.view(item).reshape(-1)
