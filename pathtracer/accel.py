@@ -19,17 +19,26 @@ NO_HIT = -1
 
 
 class EmbreeTimer:
-    """Wall time spent inside Embree calls, summed over threads (seconds)."""
+    """Wall time spent inside Embree calls (seconds) and rays cast: totals over all threads, and
+    per-thread totals (thread_totals) from which a caller takes the difference over its own work."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
+        self._local = threading.local()
         self.seconds = 0.0
         self.rays = 0
 
     def add(self, seconds: float, rays: int) -> None:
+        local = self._local
+        local.seconds = getattr(local, "seconds", 0.0) + seconds
+        local.rays = getattr(local, "rays", 0) + rays
         with self._lock:
             self.seconds += seconds
             self.rays += rays
+
+    def thread_totals(self) -> tuple:
+        """(seconds, rays) added by the calling thread so far."""
+        return getattr(self._local, "seconds", 0.0), getattr(self._local, "rays", 0)
 
 
 class Accelerator:

@@ -101,11 +101,14 @@ def main():
 @click.option("--fov", type=float, default=None, help="Vertical field of view in degrees [default: 40].")
 @click.option("--preview", type=click.Path(dir_okay=False), default=None,
               help="Also write an 8-bit sRGB PNG preview here.")
-@click.option("--threads", type=int, default=None, help="Worker threads [default: every core].")
+@click.option("--threads", type=int, default=None, help="Workers [default: every core].")
+@click.option("--parallel", type=click.Choice(["auto", "threads", "processes"]), default="auto", show_default=True,
+              help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
+                   "(processes for renders of 2^18 samples or more). The image is the same either way.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, sampler, max_depth,
            pdf_convention, background,
-           environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, quiet):
+           environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, parallel, quiet):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
@@ -187,7 +190,8 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
                                     threads=threads, allow_dark=True, environment=env_map,
                                     progress=lambda done, total: bar.update(done - bar.pos),
                                     should_stop=lambda: stop["requested"],
-                                    time_limit=time_limit, target_error=target_error, sampler=sampler)
+                                    time_limit=time_limit, target_error=target_error, sampler=sampler,
+                                    parallel=parallel)
         finally:
             signal.signal(signal.SIGINT, previous)
 

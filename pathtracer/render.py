@@ -8,7 +8,10 @@ image is bit-identical for a seed whatever the number of threads.
 from __future__ import annotations
 
 import os
+import signal
+import sys
 import time
+import warnings
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -23,6 +26,11 @@ from .measures import Convention
 from .sampler import SobolSampler
 
 SAMPLERS = ("sobol", "independent")
+# Forked worker processes share the scene and BVH copy-on-write and run without a common GIL
+# (2 cores: ~1.2-1.3x the throughput of two threads). Linux only: fork is unsafe on macOS and
+# absent on Windows. Below PROCESS_MIN_SAMPLES the pool's start-up (~20 ms) is not worth it.
+FORK_OK = sys.platform.startswith("linux")
+PROCESS_MIN_SAMPLES = 1 << 18
 DEFAULT_BATCH = 1 << 15  # paths per batch: amortises Python overhead, bounded memory, >1 batch per pass for threads
 
 
@@ -80,12 +88,69 @@ def check_lighting(scene, background, allow_dark: bool = False, environment=None
                               "image would be black (pass --allow-dark to render it anyway)")
 
 
+class _BatchJob:
+    """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
+    count - 1 of each pixel. Returns (radiance (hi - lo, 3) float32, Embree seconds, rays)."""
+
+    def __init__(self, integrator, rays, seed: int, sampler: str) -> None:
+        self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
+
+    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
+        timer = self.integrator.accel.timer
+        before = timer.thread_totals()
+        rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([self.seed, pass_index, batch_index])))
+        lanes = np.arange(lo, hi, dtype=np.int64)
+        pixel = lanes // count
+        ld = SobolSampler(pixel, first + lanes % count, self.seed) if self.sampler == "sobol" else None
+        jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
+        origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
+        value = self.integrator.trace(origin, direction, rng, ld)
+        after = timer.thread_totals()
+        return value, after[0] - before[0], after[1] - before[1]
+
+
+_JOBS = {}  # the jobs forked workers inherit, by key
+
+
+def _run_forked(key, args):
+    return _JOBS[key](*args)
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+
+
+class _ProcessPool:
+    """Forked workers that inherit `job` (scene, BVH, integrator), with a submit() like an executor's."""
+
+    def __init__(self, job, workers: int) -> None:
+        import multiprocessing
+        self.key = id(job)
+        _JOBS[self.key] = job
+        with warnings.catch_warnings():  # 3.12+ warns about fork with threads (BLAS pools): the children only trace
+            warnings.simplefilter("ignore", DeprecationWarning)
+            self.pool = multiprocessing.get_context("fork").Pool(workers, initializer=_ignore_sigint)
+
+    def submit(self, fn, *args):
+        result = self.pool.apply_async(_run_forked, (self.key, args))
+        result.result = result.get
+        return result
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.pool.terminate()
+        self.pool.join()
+        _JOBS.pop(self.key, None)
+
+
 def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int = 0,
            max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
            camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
            progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True,
            environment=None, time_limit: float | None = None, target_error: float | None = None,
-           sampler: str = "sobol") -> RenderResult:
+           sampler: str = "sobol", parallel: str = "auto") -> RenderResult:
     """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
     progress(done_spp, total_spp) is called after each pass; should_stop() is
@@ -95,6 +160,9 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     stop the render early, after the pass that reached them; spp is then the maximum.
     sampler: "sobol" (pixel position, and light point and BSDF direction of the first bounces from
     shuffled Owen-scrambled Sobol pairs, see sampler.py) or "independent" (all pseudo-random).
+    parallel: "threads", "processes" (forked workers: no GIL between them; Linux) or "auto"
+    (processes for renders of at least PROCESS_MIN_SAMPLES samples with more than one worker).
+    The image is the same bit for bit whichever is used.
     """
     if width <= 0 or height <= 0:
         raise PathtracerError(f"image size {width}x{height} must be positive")
@@ -110,6 +178,10 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
         raise PathtracerError("--background must be three finite non-negative numbers")
     convention = Convention.parse(pdf_convention)
+    if parallel not in ("auto", "threads", "processes"):
+        raise PathtracerError(f"unknown parallel mode {parallel!r}: choose auto, threads or processes")
+    if parallel == "processes" and not FORK_OK:
+        raise PathtracerError("parallel='processes' needs fork (Linux); use 'threads'")
     if sampler not in SAMPLERS:
         raise PathtracerError(f"unknown sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
     if isinstance(environment, (str, bytes)) or hasattr(environment, "__fspath__"):
@@ -137,16 +209,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         k = -(-lanes // batch_size)
         return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
-    def run_batch(pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
-        """Lanes [lo, hi) of a pass whose samples are numbers first .. first + count - 1 of each pixel."""
-        rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([seed, pass_index, batch_index])))
-        lanes = np.arange(lo, hi, dtype=np.int64)
-        pixel = lanes // count
-        ld = SobolSampler(pixel, first + lanes % count, seed) if sampler == "sobol" else None
-        jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
-        origin, direction = rays.generate(pixel, jitter[0], jitter[1])
-        return integrator.trace(origin, direction, rng, ld)
-
+    job = _BatchJob(integrator, rays, seed, sampler)
     start = time.perf_counter()
     interrupted = False
     stopped_by = "spp"
@@ -164,14 +227,17 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
             return "target-error"
         return None
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
+    use_processes = parallel == "processes" or (
+        parallel == "auto" and threads > 1 and FORK_OK and n_pixels * spp >= PROCESS_MIN_SAMPLES)
+    embree_seconds, rays_cast = 0.0, 0
+    with (_ProcessPool(job, threads) if use_processes else ThreadPoolExecutor(max_workers=threads)) as pool:
         # Two passes in flight: the pool starts the next pass while this thread adds the last one
-        # to the film, and a pass's slowest batch does not leave the other threads idle.
+        # to the film, and a pass's slowest batch does not leave the other workers idle.
         stopping = False
         while True:
             while not stopping and submitted < spp and len(pending) < 2:
                 count = min(spp_per_pass, spp - submitted)
-                jobs = [(lo, hi, pool.submit(run_batch, pass_index, b, count, submitted, lo, hi))
+                jobs = [(lo, hi, pool.submit(job, pass_index, b, count, submitted, lo, hi))
                         for b, (lo, hi) in enumerate(batches(count))]
                 pending.append((count, jobs))
                 submitted += count
@@ -179,8 +245,11 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
             if not pending:
                 break
             count, jobs = pending.popleft()
-            for lo, hi, job in jobs:  # accumulate in batch order: deterministic sums
-                film.add_lanes(lo, hi, count, job.result())
+            for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
+                value, batch_embree, batch_rays = future.result()
+                film.add_lanes(lo, hi, count, value)
+                embree_seconds += batch_embree
+                rays_cast += batch_rays
             film.samples += count
             if progress is not None:
                 progress(film.samples, spp)
@@ -192,7 +261,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     seconds = time.perf_counter() - start
     return RenderResult(
         image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,
-        embree_seconds=integrator.accel.timer.seconds, rays=integrator.accel.timer.rays,
+        embree_seconds=embree_seconds, rays=rays_cast,
         interrupted=interrupted, stopped_by=stopped_by,
         settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
                   "pdf_convention": convention.value, "sampler": sampler, "width": width, "height": height,

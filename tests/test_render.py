@@ -16,6 +16,14 @@ def cornell():
     return pathtracer.load_scene(CORNELL_GLTF)
 
 
+def test_forked_workers_give_the_same_image_as_threads(cornell):
+    kw = dict(spp=5, seed=3, threads=2, batch_size=700)
+    a = pathtracer.render(cornell, 40, 30, parallel="threads", **kw)
+    b = pathtracer.render(cornell, 40, 30, parallel="processes", **kw)
+    assert np.array_equal(a.image, b.image) and np.array_equal(a.variance, b.variance)
+    assert a.rays == b.rays and b.embree_seconds > 0
+
+
 def test_same_seed_same_image_whatever_the_threads(cornell):
     a = pathtracer.render(cornell, 40, 30, spp=6, seed=11, threads=1, batch_size=1000)
     b = pathtracer.render(cornell, 40, 30, spp=6, seed=11, threads=2, batch_size=1000)
