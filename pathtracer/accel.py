@@ -18,6 +18,15 @@ from embreex.mesh_construction import TriangleMesh
 NO_HIT = -1
 
 
+def _rows(v: np.ndarray) -> np.ndarray:
+    """The (n, 3) float32 view Embree reads of a (3, n) array (a copy only for broadcast or
+    non-float32 input)."""
+    v = np.asarray(v, dtype=np.float32)
+    if not v.flags.writeable or 0 in v.strides:
+        v = np.array(v)
+    return v.T
+
+
 class EmbreeTimer:
     """Wall time spent inside Embree calls (seconds) and rays cast: totals over all threads, and
     per-thread totals (thread_totals) from which a caller takes the difference over its own work."""
@@ -60,33 +69,32 @@ class Accelerator:
     def intersect(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray | None = None):
         """Closest hits, on (0, t_max) if given.
 
-        origins, directions : (n, 3) float32 (directions need not be unit).
+        origins, directions : (3, n) float32 component-major (directions need not be unit); Embree
+        reads them through the transposed (n, 3) views, strided, without a copy.
         Returns (t (n,) float32, prim (n,) int32 with NO_HIT for a miss,
         u (n,) float32, v (n,) float32): the hit point is
         v0 + u * (v1 - v0) + v * (v2 - v0).
         """
         start = time.perf_counter()
         out = self._scene.run(
-            np.ascontiguousarray(origins, dtype=np.float32),
-            np.ascontiguousarray(directions, dtype=np.float32),
+            _rows(origins), _rows(directions),
             dists=None if t_max is None else np.array(t_max, dtype=np.float32, copy=True),
             output=1,
         )
-        self.timer.add(time.perf_counter() - start, len(origins))
+        self.timer.add(time.perf_counter() - start, origins.shape[1])
         return out["tfar"], out["primID"], out["u"], out["v"]
 
     def occluded(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray) -> np.ndarray:
-        """Any-hit visibility test on the open segment (0, t_max).
+        """Any-hit visibility test on the open segment (0, t_max); origins, directions (3, n).
 
         Returns (n,) bool, True where something blocks the segment.
         """
         start = time.perf_counter()
         # embreex overwrites the distance array it is given: pass a copy.
         hit = self._scene.run(
-            np.ascontiguousarray(origins, dtype=np.float32),
-            np.ascontiguousarray(directions, dtype=np.float32),
+            _rows(origins), _rows(directions),
             dists=np.array(t_max, dtype=np.float32, copy=True),
             query="OCCLUDED",
         )
-        self.timer.add(time.perf_counter() - start, len(origins))
+        self.timer.add(time.perf_counter() - start, origins.shape[1])
         return hit != NO_HIT

@@ -109,12 +109,13 @@ LOBES = [
 
 
 def _params(lobe, values, m, dtype):
-    return {k: np.broadcast_to(np.asarray(values[k], dtype=dtype), (m,) + np.shape(values[k])).copy()
-            for k in lobe.columns}
+    """Per-lane columns as the lobes take them: (m,) scalars, (3, m) colours."""
+    return {k: np.broadcast_to(np.asarray(values[k], dtype=dtype).reshape(np.shape(values[k]) + (1,)),
+                               np.shape(values[k]) + (m,)).copy() for k in lobe.columns}
 
 
 def _inputs(kind: str, m: int, rng, dtype):
-    """(wo (m, 3), u (3, m)): 'uniform' random, or 'hard' cases: u at 0 and 1 - 2^-24, outgoing
+    """(wo (3, m), u (3, m)): 'uniform' random, or 'hard' cases: u at 0 and 1 - 2^-24, outgoing
     directions within 1e-4 of the horizon and at 89.9 / 89.99 degrees."""
     if kind == "uniform":
         theta = np.arccos(rng.random(m))  # wo uniform in cos theta
@@ -129,7 +130,7 @@ def _inputs(kind: str, m: int, rng, dtype):
                      np.cos(np.radians(np.where(rng.random(m) < 0.5, 89.9, 89.99))))
         theta = np.arccos(z)
     phi = rng.random(m) * 2 * np.pi
-    wo = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+    wo = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=0)
     return wo.astype(dtype), np.minimum(u, 1 - 2.0 ** -24).astype(dtype)
 
 
@@ -149,14 +150,17 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
             entering = np.ones(n, bool)
             P = _params(lobe, values, n, np.float32)
             if name == "lambertian":  # every float32 albedo in [0, 1), not one lucky value
-                P["albedo"] = rng.random((n, 3), dtype=np.float32)
+                P["albedo"] = rng.random((3, n), dtype=np.float32)
             for conv in CONVENTIONS:
                 times = []
                 for _ in range(repeats if case == "uniform" else 1):
                     start = time.perf_counter()
                     wi, weight, density, delta = lobe.sample(P, wo, u, conv, entering)
                     times.append(time.perf_counter() - start)
-                reference = reference_weight(name, values, wo, wi, entering, P)
+                # the float64 references work on (m, 3) rows
+                weight = weight.T
+                reference = reference_weight(name, values, wo.T, wi.T, entering,
+                                             {k: v.T for k, v in P.items()})
                 kept = reference.max(axis=1) > 0
                 ulps = _ulps(weight[kept], reference[kept])
                 row = {"lobe": name, "inputs": case, "convention": conv.value,

@@ -1,13 +1,13 @@
 """BSDF lobes, one class per material kind, vectorised over lanes.
 
 Every lobe works in a local frame whose +z is the shading normal turned towards the outgoing
-direction wo (so wo_z >= 0); ``entering`` (m,) bool says whether wo is on the front (outside)
-side of the surface, which dielectrics need. ``P`` is a dict of per-lane material columns.
+direction wo (so wo_z >= 0), directions and colours (3, m) component-major; ``entering`` (m,) bool says whether wo is on the front (outside)
+side of the surface, which dielectrics need. ``P`` is a dict of per-lane material columns ((m,) or (3, m)).
 
-- ``sample(P, wo, u, convention, entering)`` -> (wi (m, 3), weight (m, 3), density (m,), delta (m,))
+- ``sample(P, wo, u, convention, entering)`` -> (wi (3, m), weight (3, m), density (m,), delta (m,))
   weight is the estimator weight f |cos| / p_sa = f / p_proj; density is in the convention's
   measure (p_sa, p_proj or 1/p_proj), or the discrete probability of the chosen delta component.
-- ``eval(P, wo, wi, entering)`` -> f (m, 3), *without* the cosine (0 for delta components).
+- ``eval(P, wo, wi, entering)`` -> f (3, m), *without* the cosine (0 for delta components).
 - ``density(P, wo, wi, convention, entering)`` -> (m,), what ``sample`` reports for wi.
 Lobes with ``smooth = False`` are purely delta: next-event estimation skips them.
 """
@@ -19,7 +19,7 @@ from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, estimator_weight
 from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal
 from .sampling import INV_PI, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
-    dot, orthonormal_basis, square_to_cosine_hemisphere
+    dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
 
 F0_ = np.float32(0.0)
@@ -28,21 +28,21 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)  # linear sRGB 
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
-    return rgb[:, 0] * LUMINANCE[0] + rgb[:, 1] * LUMINANCE[1] + rgb[:, 2] * LUMINANCE[2]
+    return rgb[0] * LUMINANCE[0] + rgb[1] * LUMINANCE[1] + rgb[2] * LUMINANCE[2]
 
 
 def dielectric_fresnel(P, cos):
     """The glTF dielectric Fresnel with KHR_materials_specular (weight s, colour c; 1, 1 without):
     fr = f0 + (1 - f0)(1 - cos)^5 with f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel; the
-    specular layer gets s fr (m, 3), the layer below it 1 - s max(fr) (m,)."""
+    specular layer gets s fr (3, m), the layer below it 1 - s max(fr) (m,)."""
     f0 = ior_to_f0(P["ior"])
     if "spec_color" in P:
-        f0 = np.minimum(f0[:, None] * P["spec_color"], F1_)
+        f0 = np.minimum(f0 * P["spec_color"], F1_)
         fr = schlick(f0, cos)
         weight = P["spec_weight"]
-        return weight[:, None] * fr, (F1_ - weight * np.max(fr, axis=1)).astype(np.float32)
+        return weight * fr, (F1_ - weight * max3(fr)).astype(np.float32)
     fr = schlick(f0, cos)
-    return np.repeat(fr[:, None], 3, axis=1), (F1_ - fr).astype(np.float32)
+    return np.broadcast_to(fr, (3, len(fr))).copy(), (F1_ - fr).astype(np.float32)
 
 
 def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
@@ -56,11 +56,11 @@ def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
 
 def _normalized(v):
     """v / |v| per row (0 stays 0): half vectors."""
-    return v / np.maximum(np.sqrt(dot(v, v)), np.float32(1e-30))[:, None]
+    return v / np.maximum(np.sqrt(dot(v, v)), np.float32(1e-30))
 
 
-def _stack(x, y, z):
-    return np.stack([x, y, z], axis=1)
+_stack = stack3
+MIRROR_Z = np.float32([1, 1, -1])[:, None]  # w -> (w_x, w_y, -w_z): reflection through the surface
 
 
 class Diffuse:
@@ -84,11 +84,11 @@ class Diffuse:
     @staticmethod
     def eval(P, wo, wi, entering=None):
         """f = albedo/pi for wi above the surface, 0 below (no cosine)."""
-        return np.where((wi[:, 2] > 0)[:, None], P["albedo"] * INV_PI, F0_).astype(np.float32)
+        return np.where((wi[2] > 0), P["albedo"] * INV_PI, F0_).astype(np.float32)
 
     @staticmethod
     def density(P, wo, wi, convention, entering=None):
-        cos_i = wi[:, 2]
+        cos_i = wi[2]
         if convention is Convention.SOLID_ANGLE:
             return cosine_hemisphere_pdf_sa(cos_i)                       # cos/pi
         if convention is Convention.PROJECTED:
@@ -104,17 +104,17 @@ class Mirror:
 
     @staticmethod
     def sample(P, wo, u, convention, entering=None):
-        wi = _stack(-wo[:, 0], -wo[:, 1], wo[:, 2])
-        m = len(wo)
+        wi = _stack(-wo[0], -wo[1], wo[2])
+        m = wo.shape[1]
         return wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool)
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
-        return np.zeros((len(wo), 3), np.float32)
+        return np.zeros((3, wo.shape[1]), np.float32)
 
     @staticmethod
     def density(P, wo, wi, convention, entering=None):
-        return np.zeros(len(wo), np.float32)
+        return np.zeros(wo.shape[1], np.float32)
 
 
 class Dielectric:
@@ -130,18 +130,18 @@ class Dielectric:
     def sample(P, wo, u, convention, entering):
         ior = P["ior"]
         eta = np.where(entering, ior, F1_ / ior).astype(np.float32)
-        f, cos_t = fresnel_dielectric(wo[:, 2], eta)
+        f, cos_t = fresnel_dielectric(wo[2], eta)
         refl = u[2] < f
         inv_eta = F1_ / eta
-        wi = np.where(refl[:, None], _stack(-wo[:, 0], -wo[:, 1], wo[:, 2]),
-                      _stack(-wo[:, 0] * inv_eta, -wo[:, 1] * inv_eta, -cos_t)).astype(np.float32)
+        wi = np.where(refl, _stack(-wo[0], -wo[1], wo[2]),
+                      _stack(-wo[0] * inv_eta, -wo[1] * inv_eta, -cos_t)).astype(np.float32)
         # 1/eta^2 straight from the index (ior^2 or 1/ior^2), not as (1/(1/ior))^2: then going in
         # and out again multiplies to exactly 1 in float32 for common indices such as 1.5
         ior2 = ior * ior
         scale = np.where(refl, F1_, np.where(entering, F1_ / ior2, ior2))
-        weight = P["specular"] * scale[:, None]
+        weight = P["specular"] * scale
         density = np.where(refl, f, F1_ - f).astype(np.float32)
-        return wi, weight.astype(np.float32), density, np.ones(len(wo), bool)
+        return wi, weight.astype(np.float32), density, np.ones(wo.shape[1], bool)
 
     eval = staticmethod(Mirror.eval)
     density = staticmethod(Mirror.density)
@@ -167,8 +167,8 @@ class GltfPBR:
     def spec_probability(P, wo):
         """p_spec from the lobes' approximate albedos at wo (Schlick at the normal)."""
         metallic, base = P["metallic"], P["albedo"]
-        layer, below = dielectric_fresnel(P, wo[:, 2])
-        w_spec = (F1_ - metallic) * _luminance(layer) + metallic * schlick(_luminance(base), wo[:, 2])
+        layer, below = dielectric_fresnel(P, wo[2])
+        w_spec = (F1_ - metallic) * _luminance(layer) + metallic * schlick(_luminance(base), wo[2])
         w_diff = (F1_ - metallic) * _luminance(base) * below
         total = w_spec + w_diff
         return np.where(total > 0, w_spec / np.where(total > 0, total, F1_), F1_).astype(np.float32)
@@ -182,38 +182,39 @@ class GltfPBR:
         wi = _stack(x, y, z)
         s = np.flatnonzero(spec)
         if len(s):
-            h = sample_visible_normal(wo[s], alpha[s], u[0][s], u[1][s])
-            wi[s] = reflect(wo[s], h)
+            wo_s = wo[:, s]
+            h = sample_visible_normal(wo_s, alpha[s], u[0][s], u[1][s])
+            wi[:, s] = reflect(wo_s, h)
         f = GltfPBR.eval(P, wo, wi)
         density = GltfPBR._density(P, wo, wi, convention, alpha, p_spec)
-        weight = estimator_weight(f, wi[:, 2], density, convention)
-        weight[wi[:, 2] <= 0] = 0
-        return wi, weight, density, np.zeros(len(wo), bool)
+        weight = estimator_weight(f, wi[2], density, convention)
+        weight[:, wi[2] <= 0] = 0
+        return wi, weight, density, np.zeros(wo.shape[1], bool)
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
         alpha = GltfPBR._alpha(P)
         base, metallic = P["albedo"], P["metallic"]
-        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        cos_o, cos_i = wo[2], wi[2]
         valid = (cos_o > 0) & (cos_i > 0)
         h = _normalized(wo + wi)
         v_dot_h = np.clip(dot(wo, h), 0, 1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            spec = ggx_d(h[:, 2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
+            spec = ggx_d(h[2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
         spec = np.where(valid & np.isfinite(spec), spec, F0_)
         layer, below = dielectric_fresnel(P, v_dot_h)
         f_m = schlick(base, v_dot_h)
-        dielectric = (below * INV_PI)[:, None] * base + layer * spec[:, None]
-        f = (F1_ - metallic)[:, None] * dielectric + (metallic * spec)[:, None] * f_m
-        return np.where(valid[:, None], f, F0_).astype(np.float32)
+        dielectric = (below * INV_PI) * base + layer * spec
+        f = (F1_ - metallic) * dielectric + (metallic * spec) * f_m
+        return np.where(valid, f, F0_).astype(np.float32)
 
     @staticmethod
     def _density(P, wo, wi, convention, alpha, p_spec):
-        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        cos_o, cos_i = wo[2], wi[2]
         valid = (cos_o > 0) & (cos_i > 0)
         h = _normalized(wo + wi)
         with np.errstate(divide="ignore", invalid="ignore"):
-            vis = ggx_g1(wo, alpha) * ggx_d(h[:, 2], alpha) / (np.float32(4.0) * cos_o)  # p_sa of GGX
+            vis = ggx_g1(wo, alpha) * ggx_d(h[2], alpha) / (np.float32(4.0) * cos_o)  # p_sa of GGX
             if convention is Convention.SOLID_ANGLE:
                 d = p_spec * vis + (F1_ - p_spec) * cos_i * INV_PI
             else:
@@ -250,35 +251,35 @@ class Phong:
         wi = _stack(x, y, z)
         s = np.flatnonzero(spec)
         if len(s):
-            r = _stack(-wo[s, 0], -wo[s, 1], wo[s, 2])
+            r = _stack(-wo[0, s], -wo[1, s], wo[2, s])
             cos_a = np.power(u[0][s], F1_ / (n[s] + F1_))
             sin_a = np.sqrt(np.maximum(F1_ - cos_a * cos_a, F0_))
             phi = TWO_PI * u[1][s]
             t, b = orthonormal_basis(r)
-            wi[s] = ((sin_a * np.cos(phi))[:, None] * t + (sin_a * np.sin(phi))[:, None] * b
-                     + cos_a[:, None] * r)
+            wi[:, s] = ((sin_a * np.cos(phi)) * t + (sin_a * np.sin(phi)) * b
+                     + cos_a * r)
         f = Phong.eval(P, wo, wi)
         density = Phong._density(P, wo, wi, convention, p_spec)
-        weight = estimator_weight(f, wi[:, 2], density, convention)
-        weight[wi[:, 2] <= 0] = 0
-        return wi, weight, density, np.zeros(len(wo), bool)
+        weight = estimator_weight(f, wi[2], density, convention)
+        weight[:, wi[2] <= 0] = 0
+        return wi, weight, density, np.zeros(wo.shape[1], bool)
 
     @staticmethod
     def _cos_alpha(wo, wi):
-        return np.maximum(-wo[:, 0] * wi[:, 0] - wo[:, 1] * wi[:, 1] + wo[:, 2] * wi[:, 2], F0_)
+        return np.maximum(-wo[0] * wi[0] - wo[1] * wi[1] + wo[2] * wi[2], F0_)
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
         n = P["exponent"]
         lobe = (n + np.float32(2.0)) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
-        f = P["albedo"] * INV_PI + P["specular"] * lobe[:, None]
-        valid = (wo[:, 2] > 0) & (wi[:, 2] > 0)
-        return np.where(valid[:, None], f, F0_).astype(np.float32)
+        f = P["albedo"] * INV_PI + P["specular"] * lobe
+        valid = (wo[2] > 0) & (wi[2] > 0)
+        return np.where(valid, f, F0_).astype(np.float32)
 
     @staticmethod
     def _density(P, wo, wi, convention, p_spec):
         n = P["exponent"]
-        cos_i = wi[:, 2]
+        cos_i = wi[2]
         lobe_sa = (n + F1_) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
         if convention is Convention.SOLID_ANGLE:
             d = p_spec * lobe_sa + (F1_ - p_spec) * cos_i * INV_PI
@@ -300,7 +301,7 @@ def _refract(wo, h, eta):
     sin2_t = (F1_ - c * c) / (eta * eta)
     valid = (sin2_t < F1_) & (c > 0)
     cos_t = np.sqrt(np.maximum(F1_ - sin2_t, F0_))
-    wi = -wo / eta[:, None] + ((c / eta) - cos_t)[:, None] * h
+    wi = -wo / eta + ((c / eta) - cos_t) * h
     return wi.astype(np.float32), valid
 
 
@@ -324,8 +325,8 @@ class GltfTransmission:
         """(p_spec, p_diff, p_trans) from the components' approximate albedos at wo."""
         m, t, base = P["metallic"], P["transmission"], P["albedo"]
         lum = _luminance(base)
-        layer, below = dielectric_fresnel(P, wo[:, 2])
-        w_spec = (F1_ - m) * _luminance(layer) + m * schlick(lum, wo[:, 2])
+        layer, below = dielectric_fresnel(P, wo[2])
+        w_spec = (F1_ - m) * _luminance(layer) + m * schlick(lum, wo[2])
         rest = (F1_ - m) * lum * below
         w_diff, w_trans = rest * (F1_ - t), rest * t
         total = w_spec + w_diff + w_trans
@@ -347,33 +348,34 @@ class GltfTransmission:
         choice = np.where(u[2] < p_spec, 0, np.where(u[2] < p_spec + p_diff, 1, 2))
         micro = np.flatnonzero(choice != 1)
         if len(micro):
-            h = sample_visible_normal(wo[micro], alpha[micro], u[0][micro], u[1][micro])
-            refl = reflect(wo[micro], h)
-            wi[micro] = refl
+            wo_m = wo[:, micro]
+            h = sample_visible_normal(wo_m, alpha[micro], u[0][micro], u[1][micro])
+            refl = reflect(wo_m, h)
+            wi[:, micro] = refl
             tr = np.flatnonzero(choice[micro] == 2)
             if len(tr):
                 lanes = micro[tr]
                 thin = P["thin"][lanes] > 0
-                mirrored = refl[tr] * np.float32([1, 1, -1])
-                refracted, ok = _refract(wo[lanes], h[tr], GltfTransmission._eta(P, entering)[lanes])
-                wi[lanes] = np.where(thin[:, None], mirrored, refracted)
+                mirrored = refl[:, tr] * MIRROR_Z
+                refracted, ok = _refract(wo[:, lanes], h[:, tr], GltfTransmission._eta(P, entering)[lanes])
+                wi[:, lanes] = np.where(thin, mirrored, refracted)
                 bad = lanes[~thin & ~ok]
-                wi[bad] = 0  # total internal reflection on this microfacet: no transmitted sample
+                wi[:, bad] = 0  # total internal reflection on this microfacet: no transmitted sample
         f = GltfTransmission.eval(P, wo, wi, entering)
         density = GltfTransmission._density(P, wo, wi, convention, entering, alpha, (p_spec, p_diff, p_trans))
-        weight = estimator_weight(f, wi[:, 2], density, convention)
-        weight[(wi[:, 2] == 0) | ((choice == 2) & (wi[:, 2] >= 0)) | ((choice != 2) & (wi[:, 2] <= 0))] = 0
-        return wi, weight, density, np.zeros(len(wo), bool)
+        weight = estimator_weight(f, wi[2], density, convention)
+        weight[:, (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))] = 0
+        return wi, weight, density, np.zeros(wo.shape[1], bool)
 
     @staticmethod
     def _transmission_half(wo, wi, eta, thin):
         """Half vector of a transmitted pair: thin -> that of wo and mirror(wi); volume ->
         the generalised half vector normalize(wo + eta wi), turned to +z."""
-        mirrored = wi * np.float32([1, 1, -1])
+        mirrored = wi * MIRROR_Z
         h_thin = wo + mirrored
-        h_vol = wo + eta[:, None] * wi
-        h = _normalized(np.where(thin[:, None], h_thin, h_vol))
-        return h * np.copysign(F1_, h[:, 2])[:, None]
+        h_vol = wo + eta * wi
+        h = _normalized(np.where(thin, h_thin, h_vol))
+        return h * np.copysign(F1_, h[2])
 
     @staticmethod
     def eval(P, wo, wi, entering):
@@ -381,13 +383,13 @@ class GltfTransmission:
         m, t, base = P["metallic"], P["transmission"], P["albedo"]
         f = GltfPBR.eval(P, wo, wi)
         # the diffuse part keeps only (1 - t) of itself on the reflection side
-        up = wi[:, 2] > 0
+        up = wi[2] > 0
         h = _normalized(wo + wi)
         _, below = dielectric_fresnel(P, np.clip(dot(wo, h), 0, 1))
-        f = f - (((F1_ - m) * below * t * INV_PI)[:, None] * base) * up[:, None]
-        down = np.flatnonzero(wi[:, 2] < 0)
+        f = f - (((F1_ - m) * below * t * INV_PI) * base) * up
+        down = np.flatnonzero(wi[2] < 0)
         if len(down):
-            f[down] = GltfTransmission._btdf(wo[down], wi[down], {k: v[down] for k, v in P.items()},
+            f[:, down] = GltfTransmission._btdf(wo[:, down], wi[:, down], {k: v[..., down] for k, v in P.items()},
                                              entering[down], alpha[down])
         return np.maximum(f, F0_).astype(np.float32)
 
@@ -398,12 +400,12 @@ class GltfTransmission:
         thin = P["thin"] > 0
         eta = GltfTransmission._eta(P, entering)
         h = GltfTransmission._transmission_half(wo, wi, eta, thin)
-        cos_o, cos_i = wo[:, 2], -wi[:, 2]
+        cos_o, cos_i = wo[2], -wi[2]
         o_h, i_h = dot(wo, h), dot(wi, h)
         _, below = dielectric_fresnel(P, np.clip(o_h, 0, 1))
-        mirrored = wi * np.float32([1, 1, -1])
+        mirrored = wi * MIRROR_Z
         with np.errstate(divide="ignore", invalid="ignore"):
-            d = ggx_d(h[:, 2], alpha)
+            d = ggx_d(h[2], alpha)
             thin_t = d * ggx_g2(wo, mirrored, alpha) / (np.float32(4.0) * cos_o * cos_i)
             denom = i_h + o_h / eta
             vol_t = (d * ggx_g2(wo, mirrored, alpha) * np.abs(i_h * o_h) / (cos_o * cos_i * denom * denom)
@@ -411,23 +413,23 @@ class GltfTransmission:
         valid = (cos_o > 0) & (cos_i > 0) & (o_h > 0) & (thin | (i_h < 0))
         value = np.where(thin, thin_t, vol_t)
         value = np.where(valid & np.isfinite(value), value, F0_)
-        return ((F1_ - m) * t * below * value)[:, None] * base
+        return ((F1_ - m) * t * below * value) * base
 
     @staticmethod
     def _density(P, wo, wi, convention, entering, alpha, probabilities):
         p_spec, p_diff, p_trans = probabilities
-        cos_o, cos_i = wo[:, 2], wi[:, 2]
+        cos_o, cos_i = wo[2], wi[2]
         up = cos_i > 0
         h = _normalized(wo + wi)
         thin = P["thin"] > 0
         eta = GltfTransmission._eta(P, entering)
         ht = GltfTransmission._transmission_half(wo, wi, eta, thin)
-        mirrored = wi * np.float32([1, 1, -1])
+        mirrored = wi * MIRROR_Z
         with np.errstate(divide="ignore", invalid="ignore"):
             g1 = ggx_g1(wo, alpha)
-            spec_sa = g1 * ggx_d(h[:, 2], alpha) / (np.float32(4.0) * cos_o)   # reflection by VNDF
+            spec_sa = g1 * ggx_d(h[2], alpha) / (np.float32(4.0) * cos_o)   # reflection by VNDF
             o_h, i_h = dot(wo, ht), dot(wi, ht)
-            d_t = ggx_d(ht[:, 2], alpha)
+            d_t = ggx_d(ht[2], alpha)
             thin_sa = g1 * d_t / (np.float32(4.0) * cos_o)                     # mirrored reflection
             denom = i_h + o_h / eta
             vol_sa = g1 * np.maximum(o_h, F0_) * d_t / cos_o * np.abs(i_h) / (denom * denom)

@@ -65,16 +65,17 @@ class RayGenerator:
     def generate(self, pixel: np.ndarray, u: np.ndarray, v: np.ndarray):
         """pixel : (n,) int64 flat index y * W + x; u, v : (n,) float32 in [0, 1).
 
-        Returns origins (n, 3) float32 and unit directions (n, 3) float32.
+        Returns origins (3, n) float32 and unit directions (3, n) float32 (component-major).
         """
         px = (pixel % self.width).astype(np.float32) + u
         py = (pixel // self.width).astype(np.float32) + v
         sx = np.float32(2.0 / self.width) * px - np.float32(1.0)
         sy = np.float32(1.0) - np.float32(2.0 / self.height) * py
+        right, up = self.right[:, None], self.up[:, None]
         if self.ortho:  # parallel rays from points of the view rectangle
-            origins = self.origin[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
-            return origins.astype(np.float32), np.broadcast_to(self.forward, origins.shape).astype(np.float32)
-        d = self.forward[None, :] + sx[:, None] * self.right[None, :] + sy[:, None] * self.up[None, :]
-        d /= np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])[:, None]
-        origins = np.broadcast_to(self.origin, d.shape)
+            origins = self.origin[:, None] + sx * right + sy * up
+            return origins.astype(np.float32), np.repeat(self.forward[:, None], len(px), axis=1)
+        d = self.forward[:, None] + sx * right + sy * up
+        d /= np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        origins = np.broadcast_to(self.origin[:, None], d.shape)
         return origins, d.astype(np.float32, copy=False)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import PathtracerError
+from .sampling import stack3, take
 
 INV_2PI = 1.0 / (2.0 * np.pi)
 
@@ -28,6 +29,7 @@ class EnvironmentMap:
         if not np.all(np.isfinite(radiance)) or radiance.min() < 0:
             raise PathtracerError(f"{name}: the environment map has negative or non-finite pixels")
         self.radiance = np.ascontiguousarray(radiance)
+        self.radiance_cm = np.ascontiguousarray(radiance.reshape(-1, 3).T)  # (3, H W) for per-lane gathers
         self.name = name
         h, w = radiance.shape[:2]
         self.height, self.width = h, w
@@ -50,13 +52,13 @@ class EnvironmentMap:
         self.mean_luminance = float(self.total / (4 * np.pi))
 
     def lookup(self, d: np.ndarray) -> np.ndarray:
-        """Radiance (m, 3) arriving from directions d (m, 3) (unit), nearest pixel."""
+        """Radiance (3, m) arriving from directions d (3, m) (unit), nearest pixel."""
         i, j = self._pixel(d)
-        return self.radiance[i, j]
+        return take(self.radiance_cm, i * self.width + j)
 
     def _pixel(self, d):
-        u = 0.5 + np.arctan2(d[:, 0], -d[:, 2]) * INV_2PI
-        v = np.arccos(np.clip(d[:, 1], -1, 1)) / np.pi
+        u = 0.5 + np.arctan2(d[0], -d[2]) * INV_2PI
+        v = np.arccos(np.clip(d[1], -1, 1)) / np.pi
         j = np.clip((u * self.width).astype(np.int64), 0, self.width - 1)
         i = np.clip((v * self.height).astype(np.int64), 0, self.height - 1)
         return i, j
@@ -67,7 +69,7 @@ class EnvironmentMap:
         return (self.pixel_prob[i, j] / self.omega[i]).astype(np.float32)
 
     def sample(self, u1: np.ndarray, u2: np.ndarray):
-        """Directions (m, 3) float32, their radiance (m, 3) and p_sa (m,) float32."""
+        """Directions (3, m) float32, their radiance (3, m) and p_sa (m,) float32."""
         i = np.minimum(np.searchsorted(self.row_cdf, u1, side="right"), self.height - 1)
         lo = np.where(i > 0, self.row_cdf[np.maximum(i - 1, 0)], 0.0)
         width = self.row_cdf[i] - lo
@@ -81,6 +83,6 @@ class EnvironmentMap:
         phi = ((j + u_in) / self.width - 0.5) * 2 * np.pi
         cos_t = self.cos_edges[i] - v_in * (self.cos_edges[i] - self.cos_edges[i + 1])
         s = np.sqrt(np.maximum(1 - cos_t * cos_t, 0))
-        d = np.stack([s * np.sin(phi), cos_t, -s * np.cos(phi)], axis=1).astype(np.float32)
+        d = stack3(s * np.sin(phi), cos_t, -s * np.cos(phi))
         pdf = (self.pixel_prob[i, j] / self.omega[i]).astype(np.float32)
-        return d, self.radiance[i, j], pdf
+        return d, take(self.radiance_cm, i * self.width + j), pdf

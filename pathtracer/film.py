@@ -29,10 +29,11 @@ class Film:
 
     def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray) -> None:
         """Add the samples of lanes [lo, hi) of a pixel-major pass with `count` samples per pixel
-        (lane l belongs to pixel l // count): value (hi - lo, 3) float32. Touches only those pixels."""
+        (lane l belongs to pixel l // count): value (3, hi - lo) float32, component-major. Touches
+        only those pixels."""
         p0, p1 = lo // count, (hi - 1) // count + 1
         v = np.zeros(((p1 - p0) * count, 3), dtype=np.float64)
-        v[lo - p0 * count:hi - p0 * count] = value
+        v[lo - p0 * count:hi - p0 * count] = value.T
         v = v.reshape(p1 - p0, count, 3)
         if count == 1:
             self.sum[p0:p1] += v[:, 0]

@@ -26,11 +26,9 @@ def fresnel_dielectric(cos_i: np.ndarray, eta: np.ndarray):
 
 
 def schlick(f0: np.ndarray, cos: np.ndarray) -> np.ndarray:
-    """f0 (m,) or (m, 3), cos (m,) -> same shape as f0."""
+    """f0 (m,) or (3, m), cos (m,) -> same shape as f0."""
     m = np.clip(F32_1 - cos, 0, 1)
     m5 = (m * m) * (m * m) * m
-    if f0.ndim == 2:
-        m5 = m5[:, None]
     return (f0 + (F32_1 - f0) * m5).astype(np.float32)
 
 

@@ -5,10 +5,10 @@ emission of hit emitters (MIS-weighted against next-event estimation); stop at
 the maximum depth; next-event estimation with shadow rays; BSDF sampling per
 material kind; Russian roulette; compaction of the paths still alive.
 
-All per-path state is struct-of-arrays with the lane first:
-    lane          (m,) int64    which row of the batch result the path adds to
-    origin, dir   (m, 3) float32 the ray to trace next (dir unit length)
-    beta          (m, 3) float32 path throughput: product of estimator weights
+All per-path state is struct-of-arrays, vectors and colours component-major (see sampling.py):
+    lane          (m,) int64    which column of the batch result the path adds to
+    origin, dir   (3, m) float32 the ray to trace next (dir unit length)
+    beta          (3, m) float32 path throughput: product of estimator weights
     prev_density  (m,) float32  density of the last BSDF sample, in the convention
     prev_cos      (m,) float32  cos theta of that sample at its vertex (for p_area -> p_proj)
     prev_specular (m,) bool     True for the camera ray (emission seen with weight 1)
@@ -25,7 +25,7 @@ from .bsdf import LOBES
 from .lights import EmitterTable
 from .measures import Convention, estimator_weight, flagged_estimator_weight, flagged_light_density, light_density, \
     power_heuristic, solid_angle_density
-from .sampling import add_rows, dot, max3, orthonormal_basis, take
+from .sampling import add_columns, dot, max3, orthonormal_basis, stack3, take
 from .scene import ALPHA_MASK
 
 # Ray origins move off the surface along the geometric normal n by
@@ -47,7 +47,7 @@ LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low
 
 
 def uv_tangents(scene, uv_set: int) -> np.ndarray:
-    """(n, 6) float32 per-triangle T = dP/du and B = -dP/dv of a uv set (zero where the mapping
+    """(6, n) float32 per-triangle T = dP/du and B = -dP/dv of a uv set (zero where the mapping
     is degenerate), from e1 = du1 T' + dv1 B', e2 = du2 T' + dv2 B' solved for T', B'."""
     uv = scene.uv[uv_set].astype(np.float64)
     du1, dv1 = uv[:, 2] - uv[:, 0], uv[:, 3] - uv[:, 1]
@@ -58,7 +58,7 @@ def uv_tangents(scene, uv_set: int) -> np.ndarray:
     e1, e2 = scene.e1.astype(np.float64), scene.e2.astype(np.float64)
     t = (e1 * dv2[:, None] - e2 * dv1[:, None]) * r
     b = -(e2 * du1[:, None] - e1 * du2[:, None]) * r
-    return np.ascontiguousarray(np.concatenate([t, b], axis=1), dtype=np.float32)
+    return np.ascontiguousarray(np.concatenate([t, b], axis=1).T, dtype=np.float32)
 
 
 @dataclass
@@ -114,64 +114,76 @@ class PathIntegrator:
         self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
         self.shading = scene.shading_normal is not None or self.normal_maps
         self.has_alpha = bool(np.any(scene.materials.alpha_mode[np.unique(scene.material)] > 0))
-        # One gather per hit instead of five: rows [v0 | e1 | e2 | normal | err], (n, 13) float32,
-        # err = ERR_REL |n| . (|v0| + |e1| + |e2|), the hit-point error bound for any u, v <= 1.
+        # One gather per hit instead of five: rows [v0 | e1 | e2 | normal | err] of a component-major
+        # (13, n) float32 table, err = ERR_REL |n| . (|v0| + |e1| + |e2|), the hit-point error
+        # bound for any u, v <= 1.
         err = ERR_REL * np.sum(np.abs(scene.normal) * (np.abs(scene.v0) + np.abs(scene.e1) + np.abs(scene.e2)), axis=1)
         self.triangles = np.ascontiguousarray(np.concatenate(
-            [scene.v0, scene.e1, scene.e2, scene.normal, err[:, None]], axis=1), dtype=np.float32)
+            [scene.v0, scene.e1, scene.e2, scene.normal, err[:, None]], axis=1).T, dtype=np.float32)
+        # per-corner shading normals (9, n) and glTF tangents (12, n), component-major
+        self.corner_normals = None if scene.shading_normal is None else \
+            np.ascontiguousarray(scene.shading_normal.T, dtype=np.float32)
+        self.corner_tangents = None if scene.tangent is None else np.ascontiguousarray(scene.tangent.T, dtype=np.float32)
 
     # ------------------------------------------------------------------ helpers
     def offset(self, p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-        """(m,) float32 distance to move origins at p off their triangle (tri: its gathered rows
-        of self.triangles, whose last column bounds the error of p = v0 + u e1 + v e2)."""
-        return tri[:, 12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
+        """(m,) float32 distance to move origins at p (3, m) off their triangle (tri: its gathered
+        columns of self.triangles, whose last row bounds the error of p = v0 + u e1 + v e2)."""
+        return tri[12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, beta, hit_info, eps):
         """One light sample per lane, by power among the area emitters (one entry) and the
         punctual lights, from u (3, m) float32: u[0] picks the source (and the triangle), u[1], u[2]
         the point on it. Returns the lanes that receive light if unoccluded, their contributions
-        (k, 3), and the shadow rays (start (k, 3), unit direction (k, 3), length (k,)).
+        (3, k), and the shadow rays (start (3, k), unit direction (3, k), length (k,)).
 
         Area emitters: contrib = beta * estimator_weight(f, cos_x, p_light) * w_mis * Le, the
         light density in the convention's measure and MIS against the BSDF.
         Delta lights: contrib = beta * f * cos_x * E / P(light), no MIS (BSDFs cannot hit them).
         """
         conv, materials = self.settings.convention, self.scene.materials
-        m = len(p)
+        m = p.shape[1]
         if self.source_prob[0] == 1:  # only area emitters: no choice of source to make
-            area, env, punct = np.arange(m), np.zeros(0, np.int64), np.zeros(0, np.int64)
-            u_area = u[0]
+            area, env, punct = None, np.zeros(0, np.int64), np.zeros(0, np.int64)
+            u_area, u1, u2 = u[0], u[1], u[2]
         else:
             source = np.minimum(np.searchsorted(self.source_cdf, u[0], side="right"), len(self.source_cdf) - 1)
             area, env = np.flatnonzero(source == 0), np.flatnonzero(source == 1)
             punct = np.flatnonzero(source >= 2)
             light_index = source[punct] - 2
             u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
+            u1, u2 = u[1][area], u[2][area]
 
-        lanes, wi_parts, cos_parts, scale_parts, density_parts, end_parts, length_parts = [], [], [], [], [], [], []
-        if len(area):
-            y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u[1][area], u[2][area])
+        def lanes_of(index):  # the per-lane arrays restricted to a source's lanes (None: all)
+            return (lambda a: a) if index is None else (lambda a: take(a, index))
+
+        lanes, wi_parts, cos_parts, scale_parts, density_parts, length_parts = [], [], [], [], [], []
+        if area is None or len(area):
+            sub = lanes_of(area)
+            y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u1, u2)
             if self.emitters.textured:
                 le = shading.emission(self.scene, self.scene.material[lprim], lprim, b1, b2)
-            to_light = y - take(p, area)
+            to_light = y - sub(p)
             dist2 = dot(to_light, to_light)
             inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
-            wi = to_light * inv_dist[:, None]
-            cos_x, cos_y = dot(wi, take(shade, area)), -dot(wi, ny)
+            wi = to_light * inv_dist
+            cos_x, cos_y = dot(wi, sub(shade)), -dot(wi, ny)
             ok = (cos_x > 0) & (cos_y > 0) & (dist2 > 0)
             if shade is not normal:  # the light must also be above the actual surface
-                ok &= dot(wi, take(normal, area)) > 0
+                ok &= dot(wi, sub(normal)) > 0
             k = np.flatnonzero(ok)
-            lanes.append(area[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
+            lanes.append(k if area is None else area[k]); cos_parts.append(cos_x[k])
             scale_parts.append(take(le, k))
             density_parts.append((pdf_area_y[k], dist2[k], cos_x[k], cos_y[k]) if self.flagged else
                                  light_density(pdf_area_y[k], dist2[k], cos_x[k], cos_y[k], conv))
-            end = take(y, k) + take(ny_eps, k)
-            seg = end - take(origin, area[k])
+            seg = take(y, k)
+            seg += take(ny_eps, k)
+            seg -= take(origin, lanes[-1])
             length = np.sqrt(dot(seg, seg))
-            wi_parts[-1] = seg / length[:, None]  # aim the shadow ray between the offset end points
-            end_parts.append(None); length_parts.append(length)
+            seg /= length  # aim the shadow ray between the offset end points
+            wi_parts.append(seg)
+            length_parts.append(length)
         if len(env):
             wi, radiance, pdf_sa = self.environment.sample(u[1][env], u[2][env])
             cos_x = dot(wi, take(shade, env))
@@ -195,37 +207,37 @@ class PathIntegrator:
                 ok &= dot(wi, take(normal, punct)) > 0
             k = np.flatnonzero(ok)
             lanes.append(punct[k]); wi_parts.append(take(wi, k)); cos_parts.append(cos_x[k])
-            scale_parts.append(take(incident, k) / self.source_prob[2 + light_index[k]][:, None])
+            scale_parts.append(take(incident, k) / self.source_prob[2 + light_index[k]])
             # a point light sits in free space: the segment ends at it; directional: far away
             length_parts.append(np.where(np.isfinite(dist[k]), dist[k] - eps[punct[k]],
                                          np.float32(1e30)).astype(np.float32))
         if not lanes:
             return np.zeros(0, dtype=np.int64), None, None, None, None
-        ok = np.concatenate(lanes)
-        wi_world = np.concatenate(wi_parts)
-        cos_x = np.concatenate(cos_parts)
-        scale = np.concatenate(scale_parts)
-        length = np.concatenate(length_parts)
+
+        def join(parts, axis=-1):
+            return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
+        ok, wi_world, cos_x, scale, length = (join(lanes), join(wi_parts), join(cos_parts), join(scale_parts),
+                                              join(length_parts))
         if self.flagged and density_parts:  # in each lane's BSDF measure: p_sa or p_proj
-            pdf_a, d2, cx, cy = (np.concatenate([part[j] for part in density_parts]) for j in range(4))
+            pdf_a, d2, cx, cy = (join([part[j] for part in density_parts]) for j in range(4))
             lane_sa = self.kind_solid_angle[materials.kind[mat[ok[:n_area]]]]
             density_all = flagged_light_density(pdf_a, d2, cx, cy, lane_sa)
         else:
-            density_all = np.concatenate(density_parts) if density_parts else None
+            density_all = join(density_parts) if density_parts else None
         if not self.all_smooth:  # delta lobes receive nothing from NEE
             keep = np.flatnonzero(self.smooth_kind[materials.kind[mat[ok]]])
             ok, wi_world, cos_x, scale, length = ok[keep], take(wi_world, keep), cos_x[keep], take(scale, keep), length[keep]
-            is_area = keep < n_area
-            density_light = density_all[keep[is_area]] if density_parts else None
+            n_mis = int(np.count_nonzero(keep < n_area))  # keep is increasing: MIS lanes come first
+            density_light = density_all[keep[:n_mis]] if density_parts else None
         else:
-            is_area = np.arange(len(ok)) < n_area
+            n_mis = n_area
             density_light = density_all
 
         if self.needs_wo:
-            wi_local = np.stack([dot(wi_world, take(tangent, ok)), dot(wi_world, take(bitangent, ok)), cos_x], axis=1)
+            wi_local = stack3(dot(wi_world, take(tangent, ok)), dot(wi_world, take(bitangent, ok)), cos_x)
         else:
-            wi_local = np.stack([cos_x, cos_x, cos_x], axis=1)  # diffuse reads only z
-        f = np.zeros((len(ok), 3), dtype=np.float32)
+            wi_local = np.broadcast_to(cos_x, (3, len(ok)))  # diffuse reads only z
+        f = np.zeros((3, len(ok)), dtype=np.float32)
         density_bsdf = np.zeros(len(ok), dtype=np.float32)
         sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
         for lobe, _, _ in groups:
@@ -237,32 +249,31 @@ class PathIntegrator:
                 continue
             P = self._params(lobe, hit_info, lanes_k)
             wo_k = take(wo_local, lanes_k) if wo_local is not None else None
-            f[rows] = lobe.eval(P, wo_k, wi_local[rows], entering[lanes_k])
-            density_bsdf[rows] = lobe.density(P, wo_k, wi_local[rows], self._conv(lobe), entering[lanes_k])
+            wi_k = wi_local[:, rows]
+            f[:, rows] = lobe.eval(P, wo_k, wi_k, entering[lanes_k])
+            density_bsdf[rows] = lobe.density(P, wo_k, wi_k, self._conv(lobe), entering[lanes_k])
 
-        n_mis = int(np.count_nonzero(is_area))
         if n_mis == len(ok):  # area lights and the environment only: every lane is MIS-weighted
             contrib = self._mis_contribution(f, cos_x, density_light, density_bsdf, mat[ok])
-        else:
+        else:  # the MIS lanes first, then the punctual ones
             contrib = np.empty_like(f)
-            a = np.flatnonzero(is_area)
-            if len(a):
-                contrib[a] = self._mis_contribution(take(f, a), cos_x[a], density_light, density_bsdf[a], mat[ok[a]])
-            d = np.flatnonzero(~is_area)
-            contrib[d] = take(f, d) * cos_x[d][:, None]
-        contrib *= take(beta, ok) * scale
+            if n_mis:
+                contrib[:, :n_mis] = self._mis_contribution(f[:, :n_mis], cos_x[:n_mis], density_light,
+                                                            density_bsdf[:n_mis], mat[ok[:n_mis]])
+            contrib[:, n_mis:] = f[:, n_mis:] * cos_x[n_mis:]
+        contrib *= take(beta, ok)
+        contrib *= scale
         live = np.flatnonzero(max3(contrib) > 0)
         return ok[live], take(contrib, live), take(origin, ok[live]), take(wi_world, live), length[live]
 
-    # ---------------------------------------------------------- alpha coverage
     def _mis_contribution(self, f, cos_x, density_light, density_bsdf, mat):
         """estimator_weight(f, cos_x, p_light) times the power-heuristic weight against the BSDF."""
         conv = self.settings.convention
         w = power_heuristic(density_light, density_bsdf, conv)
         if self.flagged:
             lane_sa = self.kind_solid_angle[self.scene.materials.kind[mat]]
-            return flagged_estimator_weight(f, cos_x, density_light, lane_sa) * w[:, None]
-        return estimator_weight(f, cos_x, density_light, conv) * w[:, None]
+            return flagged_estimator_weight(f, cos_x, density_light, lane_sa) * w
+        return estimator_weight(f, cos_x, density_light, conv) * w
 
     def _transparent(self, prim, bu, bv, rng) -> np.ndarray:
         """(m,) bool: hits a ray passes through. glTF alphaMode MASK: coverage < alphaCutoff;
@@ -278,7 +289,7 @@ class PathIntegrator:
         coverage = materials.alpha[mc]
         tex = shading.slot_values(self.scene, "base_tex", mc, prim[cand], bu[cand], bv[cand])
         if tex is not None:
-            coverage = coverage * tex[:, 3]
+            coverage = coverage * tex[3]
         mode = materials.alpha_mode[mc]
         u = rng.random(len(cand), dtype=np.float32)
         out[cand] = np.where(mode == ALPHA_MASK, coverage < materials.alpha_cutoff[mc], u >= coverage)
@@ -303,11 +314,11 @@ class PathIntegrator:
             if not len(lanes):
                 break
             tri = take(self.triangles, prim[lanes])
-            p = tri[:, 0:3] + bu[lanes, None] * tri[:, 3:6] + bv[lanes, None] * tri[:, 6:9]
+            p = tri[0:3] + bu[lanes] * tri[3:6] + bv[lanes] * tri[6:9]
             d = take(direction, lanes)
             # restart on the far side of the surface the ray passes through
-            through = np.copysign(F32_1, dot(d, tri[:, 9:12]))
-            o = p + (self.offset(p, tri) * through)[:, None] * tri[:, 9:12]
+            through = np.copysign(F32_1, dot(d, tri[9:12]))
+            o = p + (self.offset(p, tri) * through) * tri[9:12]
             remaining = None if t_max is None else np.maximum(t_max[lanes] - t[lanes], F32_0)
             t2, prim2, bu2, bv2 = self.accel.intersect(o, d, remaining)
             t[lanes] = t[lanes] + np.where(prim2 >= 0, t2, np.float32(1e30))
@@ -326,23 +337,21 @@ class PathIntegrator:
         material's normal map, turned to the side of `normal` (the geometric normal facing wo)
         and bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
         a shading normal facing away from the viewer would otherwise give black pixels."""
-        scene = self.scene
-        if scene.shading_normal is not None:
-            corners = take(scene.shading_normal, prim)
-            w0 = F32_1 - bu - bv
-            n = w0[:, None] * corners[:, 0:3] + bu[:, None] * corners[:, 3:6] + bv[:, None] * corners[:, 6:9]
-            n /= np.sqrt(dot(n, n))[:, None]
+        if self.corner_normals is not None:
+            corners = take(self.corner_normals, prim)
+            n = (F32_1 - bu - bv) * corners[0:3] + bu * corners[3:6] + bv * corners[6:9]
+            n /= np.sqrt(dot(n, n))
         else:
-            n = take(scene.normal, prim)
+            n = take(self.triangles[9:12], prim)
         if self.normal_maps:
             n = self._apply_normal_map(n, mat, prim, bu, bv)
-        n *= side[:, None]
+        n *= side
         wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
         low = np.flatnonzero(wo_n < SHADE_MIN_COS)
         if len(low):  # n + t g with wo.(n + t g) = SHADE_MIN_COS, then normalised
             t = (SHADE_MIN_COS - wo_n[low]) / np.maximum(wo_g[low], np.float32(1e-6))
-            bent = n[low] + t[:, None] * normal[low]
-            n[low] = bent / np.sqrt(dot(bent, bent))[:, None]
+            bent = n[:, low] + t * normal[:, low]
+            n[:, low] = bent / np.sqrt(dot(bent, bent))
         return n
 
     def _apply_normal_map(self, n, mat, prim, bu, bv):
@@ -356,35 +365,35 @@ class PathIntegrator:
         slot = self.scene.materials.slots["normal_tex"]
         lanes = np.flatnonzero(slot.index[mat] >= 0)
         uv_set = slot.uv_set[mat[lanes]]
-        tb = np.zeros((len(lanes), 6), dtype=np.float32)
+        tb = np.zeros((6, len(lanes)), dtype=np.float32)
         for k in np.unique(uv_set):
             rows = np.flatnonzero(uv_set == k)
             table = self.tangents.get(int(k))
             if table is not None:
-                tb[rows] = take(table, prim[lanes[rows]])
-        nl = n[lanes]
-        if self.scene.tangent is not None:  # the file's tangents (glTF TANGENT) where it has them
-            corners = take(self.scene.tangent, prim[lanes])
-            has = np.flatnonzero(corners[:, 3] != 0)
+                tb[:, rows] = take(table, prim[lanes[rows]])
+        nl = n[:, lanes]
+        if self.corner_tangents is not None:  # the file's tangents (glTF TANGENT) where it has them
+            corners = take(self.corner_tangents, prim[lanes])
+            has = np.flatnonzero(corners[3] != 0)
             if len(has):
-                c = corners[has]
-                a, b = bu[lanes[has]][:, None], bv[lanes[has]][:, None]
-                t_file = (F32_1 - a - b) * c[:, 0:3] + a * c[:, 4:7] + b * c[:, 8:11]
-                tb[has, 0:3] = t_file
-                tb[has, 3:6] = np.cross(nl[has], t_file) * np.copysign(F32_1, c[:, 3])[:, None]  # B = w (n x T)
-        t = tb[:, 0:3] - dot(tb[:, 0:3], nl)[:, None] * nl
+                c = corners[:, has]
+                a, b = bu[lanes[has]], bv[lanes[has]]
+                t_file = (F32_1 - a - b) * c[0:3] + a * c[4:7] + b * c[8:11]
+                tb[0:3, has] = t_file
+                tb[3:6, has] = np.cross(nl[:, has], t_file, axis=0) * np.copysign(F32_1, c[3])  # B = w (n x T)
+        t = tb[0:3] - dot(tb[0:3], nl) * nl
         t_len = np.sqrt(dot(t, t))
         ok = t_len > 0
-        t = t / np.where(ok, t_len, F32_1)[:, None]
-        handed = np.copysign(F32_1, dot(np.cross(nl, t), tb[:, 3:6]))
-        b = np.cross(nl, t) * handed[:, None]
-        xyz = np.float32(2.0) * values[lanes, :3] - F32_1
+        t = t / np.where(ok, t_len, F32_1)
+        n_x_t = np.cross(nl, t, axis=0)
+        b = n_x_t * np.copysign(F32_1, dot(n_x_t, tb[3:6]))
+        xyz = np.float32(2.0) * values[:3, lanes] - F32_1
         scale = self.scene.materials.normal_scale[mat[lanes]]
-        bent = (xyz[:, 0] * scale)[:, None] * t + (xyz[:, 1] * scale)[:, None] * b + xyz[:, 2:3] * nl
+        bent = (xyz[0] * scale) * t + (xyz[1] * scale) * b + xyz[2] * nl
         length = np.sqrt(dot(bent, bent))
         good = ok & (length > 0)
         out = n.copy()
-        out[lanes[good]] = bent[good] / length[good][:, None]
+        out[:, lanes[good]] = bent[:, good] / length[good]
         return out
 
     def _conv(self, lobe) -> Convention:
@@ -409,9 +418,9 @@ class PathIntegrator:
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
               sampler=None) -> np.ndarray:
-        """Radiance along each primary ray: (n, 3) float32.
+        """Radiance along each primary ray: (3, n) float32, component-major.
 
-        origin, direction : (n, 3) float32 in scene coordinates, unit directions.
+        origin, direction : (3, n) float32 in scene coordinates, unit directions.
         sampler : a sampler.SobolSampler for the n lanes (pair 0 is the camera's), or None. It gives
         the point on the light and the BSDF direction of the first LD_BOUNCES bounces (pairs
         2d - 1 and 2d at depth d), where stratification pays; every other number comes from rng.
@@ -419,13 +428,13 @@ class PathIntegrator:
         scene, emitters, conv = self.scene, self.emitters, self.settings.convention
         max_depth, rr_depth = self.settings.max_depth, self.settings.rr_depth
         materials = scene.materials
-        n = len(direction)
-        result = np.zeros((n, 3), dtype=np.float32)
+        n = direction.shape[1]
+        result = np.zeros((3, n), dtype=np.float32)
 
         lane = np.arange(n)
-        origin = np.ascontiguousarray(origin, dtype=np.float32)
+        origin = np.asarray(origin, dtype=np.float32)
         direction = np.ascontiguousarray(direction, dtype=np.float32)
-        beta = np.ones((n, 3), dtype=np.float32)
+        beta = np.ones((3, n), dtype=np.float32)
         prev_density = np.zeros(n, dtype=np.float32)
         prev_cos = np.ones(n, dtype=np.float32)
         prev_specular = np.ones(n, dtype=bool)
@@ -441,7 +450,7 @@ class PathIntegrator:
             if len(hit) < len(lane):
                 if self.has_background:
                     miss = np.flatnonzero(prim < 0)
-                    add_rows(result, lane[miss], take(beta, miss) * self.background)
+                    add_columns(result, lane[miss], take(beta, miss) * self.background[:, None])
                 if self.environment is not None:
                     miss = np.flatnonzero(prim < 0)
                     d = take(direction, miss)
@@ -455,7 +464,7 @@ class PathIntegrator:
                         else:
                             density_env = solid_angle_density(pdf_env, prev_cos[mn], conv)
                         weight[ns] = power_heuristic(prev_density[mn], density_env, conv)
-                    add_rows(result, lane[miss], take(beta, miss) * self.environment.lookup(d) * weight[:, None])
+                    add_columns(result, lane[miss], take(beta, miss) * self.environment.lookup(d) * weight)
                 lane, direction, beta = lane[hit], take(direction, hit), take(beta, hit)
                 t, prim, bu, bv = t[hit], prim[hit], bu[hit], bv[hit]
                 prev_density, prev_cos, prev_specular = prev_density[hit], prev_cos[hit], prev_specular[hit]
@@ -465,8 +474,10 @@ class PathIntegrator:
                 break
 
             tri = take(self.triangles, prim)
-            ng = tri[:, 9:12]
-            p = tri[:, 0:3] + bu[:, None] * tri[:, 3:6] + bv[:, None] * tri[:, 6:9]
+            ng = tri[9:12]
+            p = tri[3:6] * bu  # v0 + bu e1 + bv e2, summed in that order
+            p += tri[0:3]
+            p += bv * tri[6:9]
             cos_o = -dot(direction, ng)  # > 0 when the ray hits the front face
             mat = scene.material[prim]
 
@@ -484,14 +495,14 @@ class PathIntegrator:
                         else:
                             density_light = light_density(pdf_area[en], t[en] * t[en], prev_cos[en], cos_o[en], conv)
                         weight[ns] = power_heuristic(prev_density[en], density_light, conv)
-                    add_rows(result, lane[e], take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight[:, None])
+                    add_columns(result, lane[e], take(beta, e) * shading.emission(scene, mat[e], prim[e], bu[e], bv[e]) * weight)
 
             if 0 <= max_depth <= depth:
                 break
 
             # shading frame: geometric normal turned towards the incoming side (two-sided)
             side = np.copysign(F32_1, cos_o)
-            normal = ng * side[:, None]
+            normal = ng * side
             entering = side > 0  # wo on the front face: outside a dielectric
             shade = normal if not self.shading else self._shading_normal(prim, bu, bv, side, normal, direction, mat)
             tangent, bitangent = orthonormal_basis(shade)
@@ -500,9 +511,10 @@ class PathIntegrator:
             groups = [(lobe, idx, self._params(lobe, hit_info, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
             wo_local = None
             if self.needs_wo:
-                wo_local = -np.stack([dot(direction, tangent), dot(direction, bitangent), dot(direction, shade)], axis=1)
+                wo_local = stack3(-dot(direction, tangent), -dot(direction, bitangent), -dot(direction, shade))
             eps = self.offset(p, tri)
-            origin = p + eps[:, None] * normal  # leaves on the wo side: reflection and shadow rays
+            origin = eps * normal  # p + eps n: leaves on the wo side (reflection and shadow rays)
+            origin += p
 
             # ---- next-event estimation (smooth lobes only) ---------------------------
             low_discrepancy = sampler is not None and depth <= LD_BOUNCES
@@ -515,7 +527,7 @@ class PathIntegrator:
                     kind_of_lane, groups, beta, hit_info, eps)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
-                    add_rows(result, lane[ok[free]], take(contrib, free))
+                    add_columns(result, lane[ok[free]], take(contrib, free))
 
             # ---- BSDF sampling, per material kind -------------------------------
             u = rng.random((4, m), dtype=np.float32)
@@ -525,30 +537,31 @@ class PathIntegrator:
                 lobe, _, P = groups[0]
                 wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], self._conv(lobe), entering)
             else:
-                wi_local = np.empty((m, 3), dtype=np.float32)
-                weight = np.empty((m, 3), dtype=np.float32)
+                wi_local = np.empty((3, m), dtype=np.float32)
+                weight = np.empty((3, m), dtype=np.float32)
                 density = np.empty(m, dtype=np.float32)
                 delta = np.empty(m, dtype=bool)
                 for lobe, idx, P in groups:
-                    wo_k = wo_local[idx] if wo_local is not None else None
-                    wi_local[idx], weight[idx], density[idx], delta[idx] = lobe.sample(
+                    wo_k = wo_local[:, idx] if wo_local is not None else None
+                    wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = lobe.sample(
                         P, wo_k, u[:3, idx], self._conv(lobe), entering[idx])
             # unit to float32 rounding: the local direction is unit and the frame orthonormal
-            direction = (wi_local[:, 0:1] * tangent + wi_local[:, 1:2] * bitangent
-                         + wi_local[:, 2:3] * shade)
+            direction = tangent * wi_local[0]
+            direction += bitangent * wi_local[1]
+            direction += shade * wi_local[2]
             if shade is not normal:  # no leaks: wi must be on the side of the actual surface it claims
-                leak = (dot(direction, normal) > 0) != (wi_local[:, 2] > 0)
-                weight[leak] = 0
+                leak = (dot(direction, normal) > 0) != (wi_local[2] > 0)
+                weight[:, leak] = 0
             beta = beta * weight
-            prev_density, prev_cos, prev_specular = density, np.abs(wi_local[:, 2]), delta
+            prev_density, prev_cos, prev_specular = density, np.abs(wi_local[2]), delta
             if self.flagged:
                 prev_sa = self.kind_solid_angle[materials.kind[mat]]
             if self.transmits:  # refracted rays leave from the other side
                 # NEE samples lights on the wo side only, so light reached through a surface is
                 # counted by BSDF sampling alone: full MIS weight, like a delta sample
-                prev_specular = delta | (wi_local[:, 2] < 0)
-                below = np.flatnonzero(wi_local[:, 2] < 0)
-                origin[below] = p[below] - eps[below, None] * normal[below]
+                prev_specular = delta | (wi_local[2] < 0)
+                below = np.flatnonzero(wi_local[2] < 0)
+                origin[:, below] = p[:, below] - eps[below] * normal[:, below]
             depth += 1
 
             # ---- Russian roulette (unbiased: survivors are divided by q) ------------
@@ -556,7 +569,7 @@ class PathIntegrator:
             if depth > rr_depth:
                 q = np.minimum(beta_max, RR_MAX)
                 survive = u[3] < q
-                beta /= np.where(survive, q, F32_1)[:, None]
+                beta /= np.where(survive, q, F32_1)
                 alive = np.flatnonzero(survive & (beta_max > 0))
             else:
                 alive = np.flatnonzero(beta_max > 0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import SceneError
-from .sampling import dot, square_to_uniform_triangle
+from .sampling import dot, square_to_uniform_triangle, take
 
 
 class EmitterTable:
@@ -57,13 +57,13 @@ class EmitterTable:
         corner_max = np.max(np.abs(np.stack([v0, v0 + e1, v0 + e2])), axis=(0, 2))
         err = np.sum((np.abs(v0) + np.abs(e1) + np.abs(e2)) * np.abs(scene.normal[self.index]), axis=1)
         eps = offset_err * err + offset_abs + offset_rel * corner_max
-        # separate contiguous (k, 3) tables: gathers from them and arithmetic on the gathered
-        # rows are ~30% faster than on column views of one packed (k, 19) table
-        self.v0, self.e1, self.e2 = v0, e1, e2
-        self.normal = np.ascontiguousarray(scene.normal[self.index])
-        self.le = np.ascontiguousarray(le, dtype=np.float32)
+        # component-major (3, k) tables: gathers give (3, m) per-lane arrays directly
+        cm = lambda a: np.ascontiguousarray(np.asarray(a, dtype=np.float32).T)  # noqa: E731
+        self.v0, self.e1, self.e2 = cm(v0), cm(e1), cm(e2)
+        self.normal = cm(scene.normal[self.index])
+        self.le = cm(le)
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
-        self.normal_eps = np.ascontiguousarray(eps[:, None] * self.normal, dtype=np.float32)
+        self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
 
     def _mean_emission(self, scene) -> np.ndarray:
@@ -78,14 +78,14 @@ class EmitterTable:
         b1, b2 = square_to_uniform_triangle(s.ravel().astype(np.float32), t.ravel().astype(np.float32))
         k, q = len(self.index), len(b1)
         prim = np.repeat(self.index, q)
-        values = emission(scene, scene.material[prim], prim, np.tile(b1, k), np.tile(b2, k))
-        return values.reshape(k, q, 3).mean(axis=1)
+        values = emission(scene, scene.material[prim], prim, np.tile(b1, k), np.tile(b2, k))  # (3, k q)
+        return values.reshape(3, k, q).mean(axis=2).T
 
     def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
         """Points on emitters.
 
-        Returns (point (n, 3) float32, normal (n, 3) float32, pdf_area (n,) float32,
-        emitted radiance Le (n, 3) float32, offset (n, 3) float32 along the normal,
+        Returns (point (3, n) float32, normal (3, n) float32, pdf_area (n,) float32,
+        emitted radiance Le (3, n) float32, offset (3, n) float32 along the normal,
         (prim (n,), b1 (n,), b2 (n,)): the triangle and barycentrics of the point).
         For textured emitters the Le column holds the triangle's mean; callers evaluate the
         texture at (prim, b1, b2).
@@ -93,10 +93,12 @@ class EmitterTable:
         slot = np.searchsorted(self.cdf32, u_select, side="right")
         np.minimum(slot, self.count - 1, out=slot)
         b1, b2 = square_to_uniform_triangle(u1, u2)
-        point = (np.take(self.v0, slot, axis=0) + b1[:, None] * np.take(self.e1, slot, axis=0)
-                 + b2[:, None] * np.take(self.e2, slot, axis=0))
-        return (point, np.take(self.normal, slot, axis=0), self.pdf_area[slot], np.take(self.le, slot, axis=0),
-                np.take(self.normal_eps, slot, axis=0), (self.index[slot], b1, b2))
+        point = take(self.e1, slot)
+        point *= b1
+        point += take(self.v0, slot)
+        point += b2 * take(self.e2, slot)
+        return (point, take(self.normal, slot), self.pdf_area[slot], take(self.le, slot),
+                take(self.normal_eps, slot), (self.index[slot], b1, b2))
 
     def sample_prim(self, u_select: np.ndarray) -> np.ndarray:
         """The triangle ids that sample() picks for u_select (for tests)."""
@@ -141,37 +143,37 @@ class PunctualLights:
         return np.where(self.kind == DIRECTIONAL, np.pi * scene_radius ** 2, solid) * lum
 
     def illuminate(self, index: np.ndarray, p: np.ndarray):
-        """Light `index` (m,) seen from points p (m, 3).
+        """Light `index` (m,) seen from points p (3, m).
 
-        Returns (wi (m, 3) unit towards the light, dist (m,) float32 (inf for directional lights),
-        incident (m, 3) float32: the irradiance on a surface facing the light, I att / d^2 or E).
+        Returns (wi (3, m) unit towards the light, dist (m,) float32 (inf for directional lights),
+        incident (3, m) float32: the irradiance on a surface facing the light, I att / d^2 or E).
         Spot attenuation and the range window follow the KHR_lights_punctual specification:
         att = clamp((cos - cos_outer) / (cos_inner - cos_outer), 0, 1)^2, window = clamp(1 - (d/range)^4, 0, 1).
         """
         kind = self.kind[index]
-        to_light = np.take(self.position, index, axis=0) - p
+        to_light = take(np.ascontiguousarray(self.position.T), index) - p
         dist2 = dot(to_light, to_light)
         dist = np.sqrt(dist2)
         with np.errstate(divide="ignore", invalid="ignore"):
-            wi = to_light / dist[:, None]
-        intensity = np.take(self.intensity, index, axis=0)
-        direction = np.take(self.direction, index, axis=0)
+            wi = to_light / dist
+        intensity = take(np.ascontiguousarray(self.intensity.T), index)
+        direction = take(np.ascontiguousarray(self.direction.T), index)
         with np.errstate(divide="ignore", invalid="ignore"):
-            incident = intensity / dist2[:, None]
+            incident = intensity / dist2
         spot = kind == SPOT
         if spot.any():
             cos = -dot(wi, direction)
             ci, co = self.cos_inner[index], self.cos_outer[index]
             att = np.clip((cos - co) / np.maximum(ci - co, np.float32(1e-3)), 0, 1)
-            incident *= np.where(spot, att * att, np.float32(1.0))[:, None]
+            incident *= np.where(spot, att * att, np.float32(1.0))
         window = np.clip(1 - (dist / self.range[index]) ** 4, 0, 1)
-        incident *= np.where(np.isfinite(self.range[index]), window, np.float32(1.0))[:, None]
+        incident *= np.where(np.isfinite(self.range[index]), window, np.float32(1.0))
         directional = kind == DIRECTIONAL
         if directional.any():
-            wi[directional] = -direction[directional]
+            wi[:, directional] = -direction[:, directional]
             dist[directional] = np.inf
-            incident[directional] = intensity[directional]
-        good = np.isfinite(incident).all(axis=1) & (dist > 0)
-        incident[~good] = 0
-        wi[~good] = 0
+            incident[:, directional] = intensity[:, directional]
+        good = np.isfinite(incident).all(axis=0) & (dist > 0)
+        incident[:, ~good] = 0
+        wi[:, ~good] = 0
         return wi.astype(np.float32), dist.astype(np.float32), incident.astype(np.float32)

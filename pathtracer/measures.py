@@ -85,20 +85,20 @@ def estimator_weight(f: np.ndarray, cos_x: np.ndarray, density: np.ndarray,
                      convention: Convention) -> np.ndarray:
     """Monte Carlo weight of a sampled direction: f |cos|/p_sa, f/p_proj or f * (1/p_proj).
 
-    f : (n, 3) float32 BSDF value (no cosine); cos_x, density : (n,) float32.
+    f : (3, n) float32 BSDF value (no cosine); cos_x, density : (n,) float32.
     Zero where the density is zero.
     """
     assert convention is not Convention.FLAGGED, "FLAGGED weighs per lane: flagged_estimator_weight"
     if convention is Convention.SOLID_ANGLE:
-        return f * _safe_div(np.abs(cos_x), density)[:, None]
+        return f * _safe_div(np.abs(cos_x), density)
     if convention is Convention.PROJECTED:
         return _safe_div_rows(f, density)
-    return f * density[:, None]
+    return f * density
 
 
 def _safe_div_rows(f: np.ndarray, density: np.ndarray) -> np.ndarray:
     """f / density per row, 0 where density is 0."""
-    return f / np.where(density != 0, density, INF32)[:, None]  # 2.5x faster than a masked divide
+    return f / np.where(density != 0, density, INF32)  # 2.5x faster than a masked divide
 
 
 def flagged_light_density(pdf_area, dist2, cos_x, cos_y, solid_angle: np.ndarray) -> np.ndarray:
@@ -110,7 +110,7 @@ def flagged_light_density(pdf_area, dist2, cos_x, cos_y, solid_angle: np.ndarray
 
 def flagged_estimator_weight(f, cos_x, density, solid_angle: np.ndarray) -> np.ndarray:
     """f |cos| / p_sa on solid-angle lanes, f / p_proj on projected ones."""
-    return f * _safe_div(np.where(solid_angle, np.abs(cos_x), np.float32(1.0)), density)[:, None]
+    return f * _safe_div(np.where(solid_angle, np.abs(cos_x), np.float32(1.0)), density)
 
 
 def power_heuristic(density_a: np.ndarray, density_b: np.ndarray, convention: Convention) -> np.ndarray:

@@ -90,7 +90,7 @@ def check_lighting(scene, background, allow_dark: bool = False, environment=None
 
 class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
-    count - 1 of each pixel. Returns (radiance (hi - lo, 3) float32, Embree seconds, rays)."""
+    count - 1 of each pixel. Returns (radiance (3, hi - lo) float32, Embree seconds, rays)."""
 
     def __init__(self, integrator, rays, seed: int, sampler: str) -> None:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler

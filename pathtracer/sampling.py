@@ -2,7 +2,12 @@
 
 Every warp states the measure of its density in the name: ``_pdf_proj`` per
 unit projected solid angle, ``_pdf_sa`` per unit solid angle, ``_pdf_area``
-per unit area. All arrays are float32 with the lane as the first axis.
+per unit area.
+
+Layout: per-lane vectors and colours are component-major, (3, m) float32 with contiguous rows
+v[0], v[1], v[2] (arithmetic on them is 2-8x faster than on the columns of (m, 3) rows, and a
+per-lane scalar (m,) broadcasts against them without reshaping); per-lane scalars are (m,).
+Gathers index the last axis (``take``), so tables are stored component-major as well.
 """
 from __future__ import annotations
 
@@ -45,38 +50,48 @@ def square_to_uniform_triangle(u1: np.ndarray, u2: np.ndarray):
 
 
 def orthonormal_basis(n: np.ndarray):
-    """Tangents (t, b) with (t, b, n) right-handed, for unit normals n (m, 3).
+    """Tangents (t, b) (3, m) with (t, b, n) right-handed, for unit normals n (3, m).
 
     Duff et al. 2017, "Building an orthonormal basis, revisited": no branch on n.
     """
-    x, y, z = n[:, 0], n[:, 1], n[:, 2]
-    sign = np.copysign(np.float32(1.0), z)  # 4x faster than np.where on a strided column
+    x, y, z = n
+    sign = np.copysign(np.float32(1.0), z)
     a = np.float32(-1.0) / (sign + z)
     b = x * y * a
-    t = np.stack([np.float32(1.0) + sign * x * x * a, sign * b, -sign * x], axis=1)
-    bt = np.stack([b, sign + y * y * a, -y], axis=1)
+    t = np.empty_like(n)
+    bt = np.empty_like(n)
+    t[0] = np.float32(1.0) + sign * x * x * a
+    t[1] = sign * b
+    t[2] = -sign * x
+    bt[0] = b
+    bt[1] = sign + y * y * a
+    bt[2] = -y
     return t, bt
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot product of (n, 3) arrays (written out: 2x faster than einsum, 8x than sum)."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+    """Per-lane dot product of (3, m) arrays (written out: faster than einsum or sum)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def max3(a: np.ndarray) -> np.ndarray:
-    """Row-wise maximum of an (n, 3) array (np.max(axis=1) is ~50x slower on a length-3 axis)."""
-    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+    """Per-lane maximum of the three components of a (3, m) array."""
+    return np.maximum(np.maximum(a[0], a[1]), a[2])
 
 
 def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """a[index] along the first axis; np.take is ~3x faster than fancy indexing on 2-D arrays."""
-    return np.take(a, index, axis=0)
+    """a[..., index]: the lanes `index` of a per-lane array, (m,) or (k, m) component-major."""
+    return np.take(a, index, axis=-1)
 
 
-def add_rows(a: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
-    """a[index] += values for unique row indices of a C-contiguous (n, k) array, the rows
-    written back as single k-element items (3x faster than a[index] += values)."""
-    rows = np.take(a, index, axis=0)
-    rows += values
-    item = np.dtype((np.void, a.itemsize * a.shape[1]))
-    a.view(item).reshape(-1)[index] = rows.view(item).reshape(-1)
+def stack3(x, y, z) -> np.ndarray:
+    """(3, m) float32 from three (m,) components."""
+    out = np.empty((3, len(x)), dtype=np.float32)
+    out[0], out[1], out[2] = x, y, z
+    return out
+
+
+def add_columns(a: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    """a[:, index] += values for unique lane indices of a (k, n) array, row by row."""
+    for row, v in zip(a, values):
+        row[index] += v

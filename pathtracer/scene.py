@@ -122,6 +122,15 @@ class Materials:
     def __len__(self) -> int:
         return len(self.names)
 
+    def gather(self, name: str, mat: np.ndarray) -> np.ndarray:
+        """Column `name` for per-lane material indices: (m,) for scalars, (3, m) component-major
+        for colours (from a transposed copy made on first use)."""
+        cache = self.__dict__.setdefault("_component_major", {})
+        table = cache.get(name)
+        if table is None:
+            table = cache[name] = np.ascontiguousarray(getattr(self, name).T)
+        return np.take(table, mat, axis=-1)
+
 
 def default_material_row(name: str = "default") -> dict:
     """The grey diffuse used where a file names no (or an unknown) material."""

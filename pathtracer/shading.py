@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import take
-
 F32_1 = np.float32(1.0)
 
 
 def slot_values(scene, name: str, mat, prim, bu, bv):
-    """Texture values of slot `name` at the hits: ((m, 4) float32 with 1 where a material has no
+    """Texture values of slot `name` at the hits: ((4, m) float32 with 1 where a material has no
     such texture, or None when no lane has one)."""
     slot = scene.materials.slots.get(name)
     if slot is None:
@@ -23,7 +21,7 @@ def slot_values(scene, name: str, mat, prim, bu, bv):
     has = np.flatnonzero(tex >= 0)
     if not len(has):
         return None
-    out = np.ones((len(mat), 4), dtype=np.float32)
+    out = np.ones((4, len(mat)), dtype=np.float32)
     uv = np.empty((len(has), 2), dtype=np.float32)
     sets = slot.uv_set[mat[has]]
     for uv_set in np.unique(sets):
@@ -33,50 +31,50 @@ def slot_values(scene, name: str, mat, prim, bu, bv):
         if corners is None:  # the file names a uv set its meshes do not have
             uv[rows] = 0
             continue
-        c = take(corners, prim[lanes])
+        c = np.take(corners, prim[lanes], axis=0)
         a, b = bu[lanes][:, None], bv[lanes][:, None]
         uv[rows] = (F32_1 - a - b) * c[:, 0:2] + a * c[:, 2:4] + b * c[:, 4:6]
-    xf = take(slot.transform, mat[has])
+    xf = np.take(slot.transform, mat[has], axis=0)
     uv = np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
                    xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
     ids = tex[has]
     for t in np.unique(ids):
         rows = np.flatnonzero(ids == t)
         texels = scene.textures[int(t)].lookup(uv[rows])
-        out[has[rows], :texels.shape[1]] = texels
+        out[:texels.shape[1], has[rows]] = texels.T
     return out
 
 
 def params(scene, columns, mat, prim, bu, bv) -> dict:
-    """The columns a lobe reads, as per-lane arrays, textures applied:
+    """The columns a lobe reads, as per-lane arrays ((m,) or (3, m)), textures applied:
     albedo x base_tex.rgb, roughness x mr_tex.g, metallic x mr_tex.b (glTF channel layout)."""
     materials = scene.materials
-    P = {name: take(getattr(materials, name), mat) for name in columns}
+    P = {name: materials.gather(name, mat) for name in columns}
     if not materials.slots:
         return P
     if "albedo" in P:
         base = slot_values(scene, "base_tex", mat, prim, bu, bv)
         if base is not None:
-            P["albedo"] = P["albedo"] * base[:, :3]
+            P["albedo"] = P["albedo"] * base[:3]
     if "roughness" in P or "metallic" in P:
         mr = slot_values(scene, "mr_tex", mat, prim, bu, bv)
         if mr is not None:
             if "roughness" in P:
-                P["roughness"] = P["roughness"] * mr[:, 1]
+                P["roughness"] = P["roughness"] * mr[1]
             if "metallic" in P:
-                P["metallic"] = P["metallic"] * mr[:, 2]
+                P["metallic"] = P["metallic"] * mr[2]
     # extension textures: transmission x R, specular weight x A, specular colour x RGB
     for column, slot, channels in (("transmission", "transmission_tex", 0), ("spec_weight", "specular_tex", 3),
                                    ("spec_color", "specular_color_tex", slice(0, 3))):
         if column in P and slot in materials.slots:
             values = slot_values(scene, slot, mat, prim, bu, bv)
             if values is not None:
-                P[column] = P[column] * values[:, channels]
+                P[column] = P[column] * values[channels]
     return P
 
 
 def emission(scene, mat, prim, bu, bv) -> np.ndarray:
-    """(m, 3) emitted radiance at the hits: emission factor x emissive_tex.rgb."""
-    le = take(scene.materials.emission, mat)
+    """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb."""
+    le = scene.materials.gather("emission", mat)
     tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv)
-    return le if tex is None else le * tex[:, :3]
+    return le if tex is None else le * tex[:3]

@@ -93,3 +93,35 @@ def chi2_test(observed: np.ndarray, expected: np.ndarray, min_expected: float = 
         stat += (pool_o - pool_e) ** 2 / pool_e
         dof += 1
     return chi2_pvalue(stat, dof), dof
+
+
+class RowLobe:
+    """A BSDF lobe called with (m, 3) rows, as the tests write directions and colours: transposes
+    to and from the lobes' component-major (3, m) arrays and changes nothing else."""
+
+    def __init__(self, lobe) -> None:
+        self.lobe = lobe
+
+    def __getattr__(self, name):
+        return getattr(self.lobe, name)
+
+    @staticmethod
+    def _cm(x):
+        return None if x is None else np.ascontiguousarray(np.asarray(x).T)
+
+    def _params(self, P):
+        return {k: (self._cm(v) if np.ndim(v) == 2 else v) for k, v in P.items()}
+
+    def sample(self, P, wo, u, convention, entering=None):
+        wi, weight, density, delta = self.lobe.sample(self._params(P), self._cm(wo), u, convention, entering)
+        return wi.T, weight.T, density, delta
+
+    def eval(self, P, wo, wi, entering=None):
+        return self.lobe.eval(self._params(P), self._cm(wo), self._cm(wi), entering).T
+
+    def density(self, P, wo, wi, convention, entering=None):
+        return self.lobe.density(self._params(P), self._cm(wo), self._cm(wi), convention, entering)
+
+
+def rows(lobe) -> RowLobe:
+    return RowLobe(lobe)

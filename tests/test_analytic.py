@@ -77,7 +77,7 @@ def test_direct_lighting_matches_polygon_irradiance(convention):
     rng = np.random.default_rng(7)
     origin = np.repeat(points + [0, 0.5, 0], samples, axis=0) - scene.center
     direction = np.tile(np.array([[0.0, -1.0, 0.0]], np.float32), (len(origin), 1))
-    radiance = integrator.trace(origin.astype(np.float32), direction, rng)[:, 0].reshape(len(points), samples)
+    radiance = integrator.trace(origin.astype(np.float32).T, direction.T, rng)[0].reshape(len(points), samples)
     for k, x in enumerate(points):
         expected = albedo / np.pi * polygon_irradiance(x, np.array([0, 1.0, 0]), light, le)
         mean = radiance[k].mean()
@@ -144,7 +144,7 @@ def _lit_plane_radiance(lights, points, convention=Convention.PROJECTED, albedo=
     integrator = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
     origin = np.repeat(np.asarray(points, float) + [0, 0.25, 0], samples, axis=0) - scene.center
     direction = np.tile(np.float32([[0, -1, 0]]), (len(origin), 1))
-    out = integrator.trace(origin.astype(np.float32), direction, np.random.default_rng(2))
+    out = integrator.trace(origin.astype(np.float32).T, direction.T, np.random.default_rng(2)).T
     return out.reshape(len(points), samples, 3).astype(np.float64).mean(axis=1)
 
 

@@ -7,6 +7,7 @@ from click.testing import CliRunner
 from pathtracer.bench import LOBES, reference_weight
 from pathtracer.cli import main
 from pathtracer.measures import Convention
+from conftest import rows
 
 
 def test_bench_conventions_quick(tmp_path):
@@ -18,8 +19,8 @@ def test_bench_conventions_quick(tmp_path):
     assert {r["lobe"] for r in data["kernels"]} == {name for name, _, _ in LOBES}
     lambert = [r for r in data["kernels"] if r["lobe"] == "lambertian" and r["convention"] == "projected"]
     assert all(r["exact_rate"] == 1.0 for r in lambert)  # weight == albedo, hard cases included
-    for rows in data["renders"].values():
-        assert all(r["non_finite"] == 0 and r["negative"] == 0 for r in rows)
+    for render_rows in data["renders"].values():
+        assert all(r["non_finite"] == 0 and r["negative"] == 0 for r in render_rows)
 
 
 def test_references_agree_with_the_lobes():
@@ -32,7 +33,7 @@ def test_references_agree_with_the_lobes():
         theta = rng.uniform(0, 80, m)
         wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
         u = rng.random((3, m), dtype=np.float32)
-        wi, weight, _, _ = lobe.sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
+        wi, weight, _, _ = rows(lobe).sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
         ref = reference_weight(name, values, wo, wi, np.ones(m, bool))
         keep = (ref.max(axis=1) > 0) & (weight.max(axis=1) > 0)
         np.testing.assert_allclose(weight[keep], ref[keep], rtol=1e-4, err_msg=name)

@@ -8,7 +8,7 @@ from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirr
 from pathtracer.fresnel import fresnel_dielectric, schlick
 from pathtracer.measures import Convention
 
-from conftest import chi2_test
+from conftest import chi2_test, rows
 
 N = 400_000
 ANGLES = [0.0, 30.0, 60.0, 89.0]
@@ -49,7 +49,7 @@ def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_
     s = np.sqrt(1 - zz ** 2)
     dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
     P = _params(lobe, len(dirs), **values)
-    pdf = lobe.density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.full(len(dirs), entering))
+    pdf = rows(lobe).density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.full(len(dirs), entering))
     pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
     weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
     return (pdf * weights).sum(axis=(1, 3))
@@ -78,7 +78,7 @@ def test_chi2_sampling_matches_density(lobe, values, theta):
     wo = _wo(theta, N)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
+    wi, weight, density, delta = rows(lobe).sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
     assert not delta.any()
     z_min = -1.0 if getattr(lobe, "transmits", False) else 0.0
     valid = (weight.max(axis=1) > 0) & (wi[:, 2] != 0)
@@ -107,7 +107,7 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     u = rng.random((3, m), dtype=np.float32)
     results = {}
     for conv in Convention.measures():
-        wi, weight, density, _ = lobe.sample(P, wo, u, conv, np.ones(m, bool))
+        wi, weight, density, _ = rows(lobe).sample(P, wo, u, conv, np.ones(m, bool))
         results[conv] = (wi, weight, density)
     wi = results[Convention.PROJECTED][0]
     for conv in Convention.measures():
@@ -116,7 +116,7 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     sa, proj, rec = (results[c][2][ok].astype(np.float64) for c in (Convention.SOLID_ANGLE, Convention.PROJECTED, Convention.RECIPROCAL))
     np.testing.assert_allclose(proj, sa / wi[ok, 2], rtol=2e-4)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=2e-5)
-    f = lobe.eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
+    f = rows(lobe).eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
     # a component may produce a direction on the side it does not serve (a transmission sample
     # mirrored above the surface): such samples are discarded with weight 0, and the mixture
     # density leaves them out, so only kept samples must satisfy weight = f |cos| / p_sa
@@ -129,7 +129,7 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
         assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
     # density() reports what sample() reported
     for conv in Convention.measures():
-        np.testing.assert_allclose(lobe.density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
+        np.testing.assert_allclose(rows(lobe).density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
 
 
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
@@ -143,7 +143,7 @@ def test_reciprocity(lobe, values):
     a /= np.linalg.norm(a, axis=1, keepdims=True)
     b /= np.linalg.norm(b, axis=1, keepdims=True)
     e = np.ones(m, bool)
-    np.testing.assert_allclose(lobe.eval(P, a, b, e), lobe.eval(P, b, a, e), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(rows(lobe).eval(P, a, b, e), rows(lobe).eval(P, b, a, e), rtol=1e-4, atol=1e-6)
 
 
 def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
@@ -158,7 +158,7 @@ def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
     w = (np.sin(tt) * (top / n) * (np.pi / n)).reshape(-1)
     dirs = dirs.astype(np.float32)
     P = {k: np.broadcast_to(v[:1], (len(dirs),) + v.shape[1:]).copy() for k, v in P1.items()}
-    f = lobe.eval(P, _wo(theta, len(dirs)), dirs, np.full(len(dirs), entering)).astype(np.float64)
+    f = rows(lobe).eval(P, _wo(theta, len(dirs)), dirs, np.full(len(dirs), entering)).astype(np.float64)
     return (f * (np.abs(dirs[:, 2:3]) * w[:, None])).sum(axis=0)
 
 
@@ -177,7 +177,7 @@ def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     P = _params(lobe, N, **white)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
+    _, weight, _, _ = rows(lobe).sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
     weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
     mean, err = weight.mean(axis=0), weight.std(axis=0) / np.sqrt(N)
     quadrature = _albedo_quadrature(lobe, P, theta, entering=entering)
@@ -212,7 +212,7 @@ def test_smooth_dielectric_splits_energy_by_fresnel(entering):
     rng = np.random.default_rng(6)
     P = _params(Dielectric, m, specular=(1, 1, 1), ior=1.5)
     wo = _wo(40.0, m)
-    wi, weight, density, delta = Dielectric.sample(P, wo, rng.random((3, m), dtype=np.float32),
+    wi, weight, density, delta = rows(Dielectric).sample(P, wo, rng.random((3, m), dtype=np.float32),
                                                    Convention.PROJECTED, np.full(m, entering))
     assert delta.all()
     eta = 1.5 if entering else 1 / 1.5
@@ -230,7 +230,7 @@ def test_mirror_reflects():
     m = 10
     P = _params(Mirror, m, specular=(0.9, 0.8, 0.7))
     wo = _wo(30.0, m)
-    wi, weight, density, delta = Mirror.sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
+    wi, weight, density, delta = rows(Mirror).sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
     np.testing.assert_allclose(wi, wo * [-1, -1, 1])
     np.testing.assert_allclose(weight, np.float32([[0.9, 0.8, 0.7]] * m))
     assert delta.all()

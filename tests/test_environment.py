@@ -17,7 +17,7 @@ def test_sampling_matches_pixel_probabilities_and_density():
     n = 1_000_000
     u = rng.random((2, n))
     d, radiance, pdf = env.sample(u[0], u[1])
-    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=0), 1, atol=1e-6)
     i, j = env._pixel(d)
     p, dof = chi2_test(np.bincount(i * 32 + j, minlength=16 * 32), env.pixel_prob.ravel() * n)
     assert p > 0.01 and dof > 400

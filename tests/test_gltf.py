@@ -58,7 +58,7 @@ def test_camera_nodes_perspective_and_orthographic():
     from pathtracer.camera import RayGenerator
     rays = RayGenerator(ortho, 8, 8, scene.center)
     origins, directions = rays.generate(np.arange(64), np.full(64, 0.5, np.float32), np.full(64, 0.5, np.float32))
-    assert np.allclose(directions, directions[0]) and np.ptp(origins[:, 0]) == pytest.approx(2 * ortho.ortho_height * 7 / 8, rel=1e-5)
+    assert np.allclose(directions, directions[:, :1]) and np.ptp(origins[0]) == pytest.approx(2 * ortho.ortho_height * 7 / 8, rel=1e-5)
 
 
 def test_cornell_gltf_matches_obj():

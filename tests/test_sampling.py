@@ -6,7 +6,7 @@ from pathtracer.lights import EmitterTable
 from pathtracer.measures import Convention
 from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere
 
-from conftest import chi2_test, make_scene
+from conftest import chi2_test, make_scene, rows
 
 N = 1_000_000
 SIGNIFICANCE = 0.01
@@ -43,9 +43,9 @@ def test_diffuse_densities_agree_across_conventions():
     """p_proj = p_sa / cos and reciprocal = 1 / p_proj for the Lambertian lobe."""
     cos = np.linspace(0.01, 1, 100, dtype=np.float32)
     wi = np.stack([np.sqrt(1 - cos * cos), 0 * cos, cos], axis=1)
-    sa = Diffuse.density({}, None, wi, Convention.SOLID_ANGLE)
-    proj = Diffuse.density({}, None, wi, Convention.PROJECTED)
-    rec = Diffuse.density({}, None, wi, Convention.RECIPROCAL)
+    sa = rows(Diffuse).density({}, None, wi, Convention.SOLID_ANGLE)
+    proj = rows(Diffuse).density({}, None, wi, Convention.PROJECTED)
+    rec = rows(Diffuse).density({}, None, wi, Convention.RECIPROCAL)
     np.testing.assert_allclose(proj, sa / cos, rtol=1e-6)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=1e-6)
     assert np.all(proj == INV_PI)
@@ -55,10 +55,10 @@ def test_diffuse_projected_weight_is_exactly_the_albedo():
     rng = np.random.default_rng(3)
     albedo = rng.random((10_000, 3), dtype=np.float32)
     u = rng.random((2, 10_000), dtype=np.float32)
-    _, weight, density, delta = Diffuse.sample({"albedo": albedo}, None, u, Convention.PROJECTED)
+    _, weight, density, delta = rows(Diffuse).sample({"albedo": albedo}, None, u, Convention.PROJECTED)
     assert np.array_equal(weight, albedo) and not delta.any()
     for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
-        _, weight, _, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
+        _, weight, _, _ = rows(Diffuse).sample({"albedo": albedo}, None, u, convention)
         np.testing.assert_allclose(weight, albedo, rtol=2e-6)
 
 
@@ -68,7 +68,7 @@ def test_orthonormal_basis():
     n[:5] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [0, 0, -0.0]]
     n[4] = [1e-8, 0, -1]
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    t, b = orthonormal_basis(n)
+    t, b = (a.T for a in orthonormal_basis(np.ascontiguousarray(n.T)))  # component-major in and out
     for a, c in ((t, b), (t, n), (b, n)):
         np.testing.assert_allclose(np.sum(a * c, axis=1), 0, atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-6)
@@ -89,6 +89,7 @@ def test_emitter_point_sampling_chi2():
     rng = np.random.default_rng(5)
     u = rng.random((3, N), dtype=np.float32)
     point, normal, pdf_area, le, _, _ = table.sample(u[0], u[1], u[2])
+    point = point.T  # (3, N) component-major -> rows
     prim = table.sample_prim(u[0])
     grid = 8
     observed = np.zeros((table.count, grid * grid))

@@ -21,12 +21,12 @@ def test_cosine_samples_at_and_just_below_the_horizon(convention):
     and equal the albedo where the sample is above the horizon."""
     u1 = np.float32([1.0, 1.0 - 2 ** -24, 1.0 - 2 ** -23, 0.0])
     u = np.stack([u1, np.float32([0.3, 0.7, 0.0, 0.5]), np.zeros(4, np.float32)])
-    albedo = np.full((4, 3), 0.8, np.float32)
+    albedo = np.full((3, 4), 0.8, np.float32)
     wi, weight, density, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
     assert np.all(np.isfinite(weight)) and np.all(weight >= 0) and np.all(np.isfinite(density))
-    above = wi[:, 2] > 0
-    np.testing.assert_allclose(weight[above], 0.8, rtol=1e-6)
-    assert wi[0, 2] == 0 and above[1:].all()
+    above = wi[2] > 0
+    np.testing.assert_allclose(weight[:, above], 0.8, rtol=1e-6)
+    assert wi[2, 0] == 0 and above[1:].all()
 
 
 def _plane_and_light(light_corners, emission, albedo=0.5):
@@ -38,7 +38,7 @@ def _radiance_at(scene, point, convention, samples=20000, max_depth=2, height=0.
     integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention))
     origin = np.tile(np.float32(point) + np.float32([0, height, 0]) - scene.center.astype(np.float32), (samples, 1))
     direction = np.tile(np.float32([[0, -1, 0]]), (samples, 1))
-    out = integrator.trace(origin, direction, np.random.default_rng(1)).astype(np.float64)
+    out = integrator.trace(origin.T, direction.T, np.random.default_rng(1)).T.astype(np.float64)
     return out[:, 0].mean(), out[:, 0].std() / np.sqrt(samples), out
 
 

@@ -164,7 +164,7 @@ def test_normal_map_tilts_the_shading_normal(tmp_path, tangent, axis):
         integrator = PathIntegrator(scene, TraceSettings(max_depth=2))
         origin = np.tile(np.float32([[0.5, 0.5, 1.0]]) - scene.center.astype(np.float32), (4000, 1))
         direction_in = np.tile(np.float32([[0, 0, -1]]), (4000, 1))
-        results.append(integrator.trace(origin, direction_in, np.random.default_rng(0)).astype(np.float64).mean(axis=0))
+        results.append(integrator.trace(origin.T, direction_in.T, np.random.default_rng(0)).T.astype(np.float64).mean(axis=0))
     along_normal, along_geometric = results
     # the glTF BRDF with roughness 1 is not exactly Lambertian: compare the ratio, which is
     # cos(tilt) for a diffuse response (the specular part is small at roughness 1, F0 0.04)
@@ -227,4 +227,4 @@ def test_extension_textures_scale_transmission_and_specular(tmp_path):
                        np.float32([0.3]), np.float32([0.3]))
     assert P["transmission"][0] == pytest.approx(0.8 * 128 / 255, rel=1e-6)
     assert P["spec_weight"][0] == pytest.approx(0.5 * 51 / 255, rel=1e-6)
-    np.testing.assert_allclose(P["spec_color"][0], srgb_to_linear(np.array([128, 64, 255]) / 255.0), rtol=1e-6)
+    np.testing.assert_allclose(P["spec_color"][:, 0], srgb_to_linear(np.array([128, 64, 255]) / 255.0), rtol=1e-6)
