@@ -68,16 +68,31 @@ class EnvironmentMap:
         i, j = self._pixel(d)
         return (self.pixel_prob[i, j] / self.omega[i]).astype(np.float32)
 
+    def _column(self, i: np.ndarray, u2: np.ndarray) -> np.ndarray:
+        """Per lane, the first column j of row i with col_cdf[i, j] >= u2 (at most W - 1): a
+        binary search on each lane's own row, ceil(log2 W) gathers (not an (m, W) comparison)."""
+        flat = self.col_cdf.ravel()
+        base = i * self.width
+        lo = np.zeros(len(i), dtype=np.intp)
+        hi = np.full(len(i), self.width - 1, dtype=np.intp)
+        for _ in range(int(np.ceil(np.log2(max(self.width, 2))))):
+            mid = (lo + hi) >> 1
+            below = flat[base + mid] < u2
+            lo = np.where(below, mid + 1, lo)
+            hi = np.where(below, hi, mid)
+        return lo
+
     def sample(self, u1: np.ndarray, u2: np.ndarray):
         """Directions (3, m) float32, their radiance (3, m) and p_sa (m,) float32."""
         i = np.minimum(np.searchsorted(self.row_cdf, u1, side="right"), self.height - 1)
         lo = np.where(i > 0, self.row_cdf[np.maximum(i - 1, 0)], 0.0)
         width = self.row_cdf[i] - lo
         v_in = np.clip((u1 - lo) / np.where(width > 0, width, 1.0), 0, 1 - 1e-7)  # reuse u1 inside the row
-        cdf = self.col_cdf[i]
-        j = np.minimum((cdf < u2[:, None]).sum(axis=1), self.width - 1)
-        clo = np.where(j > 0, cdf[np.arange(len(j)), np.maximum(j - 1, 0)], 0.0)
-        cw = cdf[np.arange(len(j)), j] - clo
+        j = self._column(i, u2)
+        flat = self.col_cdf.ravel()
+        at = i * self.width + j
+        clo = np.where(j > 0, flat[np.maximum(at - 1, 0)], 0.0)
+        cw = flat[at] - clo
         u_in = np.clip((u2 - clo) / np.where(cw > 0, cw, 1.0), 0, 1 - 1e-7)
         # uniform in (phi, cos theta) inside the pixel: uniform per solid angle
         phi = ((j + u_in) / self.width - 0.5) * 2 * np.pi

@@ -132,7 +132,7 @@ class PathIntegrator:
         return tri[12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta, hit_info, eps):
+                    kind_of_lane, groups, position_in_group, beta, eps):
         """One light sample per lane, by power among the area emitters (one entry) and the
         punctual lights, from u (3, m) float32: u[0] picks the source (and the triangle), u[1], u[2]
         the point on it. Returns the lanes that receive light if unoccluded, their contributions
@@ -240,14 +240,17 @@ class PathIntegrator:
         f = np.zeros((3, len(ok)), dtype=np.float32)
         density_bsdf = np.zeros(len(ok), dtype=np.float32)
         sub_kind = kind_of_lane[ok] if kind_of_lane is not None else None
-        for lobe, _, _ in groups:
+        for lobe, idx, P_group in groups:
             if not lobe.smooth:
                 continue
             rows = slice(None) if sub_kind is None else np.flatnonzero(sub_kind == lobe.kind)
             lanes_k = ok[rows]
             if not len(lanes_k):
                 continue
-            P = self._params(lobe, hit_info, lanes_k)
+            # the group's parameters (textures already applied) at these lanes: P_group holds
+            # the lanes idx of the kind in order, so lane l sits at position_in_group[l]
+            at = lanes_k if isinstance(idx, slice) else position_in_group[lanes_k]
+            P = {name: take(v, at) for name, v in P_group.items()}
             wo_k = take(wo_local, lanes_k) if wo_local is not None else None
             wi_k = wi_local[:, rows]
             f[:, rows] = lobe.eval(P, wo_k, wi_k, entering[lanes_k])
@@ -509,6 +512,11 @@ class PathIntegrator:
             kind_of_lane = materials.kind[mat] if len(self.kinds) > 1 else None
             hit_info = (mat, prim, bu, bv)
             groups = [(lobe, idx, self._params(lobe, hit_info, idx)) for lobe, idx in self._by_kind(kind_of_lane)]
+            position_in_group = None
+            if kind_of_lane is not None:  # each lane's index within its kind's group
+                position_in_group = np.empty(m, dtype=np.intp)
+                for _, idx, _ in groups:
+                    position_in_group[idx] = np.arange(len(idx))
             wo_local = None
             if self.needs_wo:
                 wo_local = stack3(-dot(direction, tangent), -dot(direction, bitangent), -dot(direction, shade))
@@ -524,7 +532,7 @@ class PathIntegrator:
                     u[1], u[2] = sampler.pair(2 * depth - 1, lane)
                 ok, contrib, start, wi, length = self._next_event(
                     u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, beta, hit_info, eps)
+                    kind_of_lane, groups, position_in_group, beta, eps)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
                     add_columns(result, lane[ok[free]], take(contrib, free))

@@ -12,6 +12,10 @@ from .errors import SceneError
 from .sampling import dot, square_to_uniform_triangle, take
 
 
+SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
+GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
+
+
 class EmitterTable:
     """Discrete distribution over emissive triangles, proportional to area * mean(Le).
 
@@ -65,6 +69,7 @@ class EmitterTable:
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
+        self._guide = None
 
     def _mean_emission(self, scene) -> np.ndarray:
         """(k, 3) mean emitted radiance of each emissive triangle: the factor, times the mean of
@@ -90,8 +95,7 @@ class EmitterTable:
         For textured emitters the Le column holds the triangle's mean; callers evaluate the
         texture at (prim, b1, b2).
         """
-        slot = np.searchsorted(self.cdf32, u_select, side="right")
-        np.minimum(slot, self.count - 1, out=slot)
+        slot = self._slot(u_select)
         b1, b2 = square_to_uniform_triangle(u1, u2)
         point = take(self.e1, slot)
         point *= b1
@@ -100,10 +104,35 @@ class EmitterTable:
         return (point, take(self.normal, slot), self.pdf_area[slot], take(self.le, slot),
                 take(self.normal_eps, slot), (self.index[slot], b1, b2))
 
+    def _slot(self, u_select: np.ndarray) -> np.ndarray:
+        """Table rows picked by u_select: the number of cdf entries <= u (the last entry is 1 > u),
+        exactly what np.searchsorted(cdf, u, "right") gives, but faster: up to SMALL_TABLE
+        emitters by comparisons (3-7x), else from a guide table, the first row of each of G
+        equal cells of [0, 1), stepped forward at most GUIDE_STEPS times (a binary search of 32k
+        random lanes in 1000 rows costs ~2 ms, cache misses)."""
+        cdf = self.cdf32
+        if self.count <= SMALL_TABLE:
+            slot = np.zeros(len(u_select), dtype=np.intp)
+            for c in cdf[:-1]:
+                slot += u_select >= c
+            return slot
+        if self._guide is None:  # G a power of two: u G and g / G are exact in float64
+            g = 1 << int(np.ceil(np.log2(2 * self.count)))
+            self._guide = np.searchsorted(cdf, np.arange(g) / g, side="right").astype(np.intp)
+        g = len(self._guide)
+        slot = self._guide[(u_select.astype(np.float64) * g).astype(np.intp)]
+        lanes = np.arange(len(slot))
+        for _ in range(GUIDE_STEPS):
+            lanes = lanes[cdf[slot[lanes]] <= u_select[lanes]]
+            if not len(lanes):
+                return slot
+            slot[lanes] += 1
+        slot[lanes] = np.searchsorted(cdf, u_select[lanes], side="right")
+        return np.minimum(slot, self.count - 1, out=slot)
+
     def sample_prim(self, u_select: np.ndarray) -> np.ndarray:
         """The triangle ids that sample() picks for u_select (for tests)."""
-        slot = np.minimum(np.searchsorted(self.cdf32, u_select, side="right"), self.count - 1)
-        return self.index[slot]
+        return self.index[self._slot(u_select)]
 
 
 POINT, SPOT, DIRECTIONAL = 0, 1, 2

@@ -52,3 +52,17 @@ def test_environment_and_background_are_exclusive(tmp_path):
     scene = make_scene([(box_triangles((-1, -1, -1), (1, 1, 1), inward=False), {})])
     with pytest.raises(pathtracer.PathtracerError, match="cannot be used together"):
         pathtracer.render(scene, 4, 4, spp=1, environment=path, background=(1, 1, 1))
+
+
+def test_column_search_matches_counting_the_row_cdf():
+    rng = np.random.default_rng(3)
+    for shape in ((16, 32), (7, 1), (5, 3), (9, 257)):
+        image = (rng.random(shape + (3,)) ** 4 * 10).astype(np.float32)
+        image[:, : shape[1] // 3] = 0  # zero-probability columns: runs of equal cdf values
+        image[0, 0] = 1.0
+        env = EnvironmentMap(image)
+        rows = rng.integers(0, shape[0], 20_000)
+        u2 = rng.random(20_000).astype(np.float32)
+        u2[:3] = [0.0, 1 - 2 ** -24, 0.5]
+        expected = np.minimum((env.col_cdf[rows] < u2[:, None]).sum(axis=1), env.width - 1)
+        assert np.array_equal(env._column(rows, u2), expected)

@@ -180,3 +180,25 @@ def test_sobol_pairs_are_uniform_and_independent_across_pixels_and_pairs_chi2():
     observed, _, _ = np.histogram2d(s.pair(1)[0], s.pair(2)[0], bins=8, range=[[0, 1], [0, 1]])
     p, _ = chi2_test(observed.ravel(), np.full(64, 4096 / 64))
     assert p > 1e-3, p
+
+
+def test_emitter_choice_is_the_inverse_cdf_for_small_large_and_skewed_tables():
+    """The comparison count (<= 8 emitters) and the guide table pick exactly the rows a binary
+    search of the float32 cdf picks, at u = 0, just below 1 and in between."""
+    rng = np.random.default_rng(8)
+    u = rng.random(50_000, dtype=np.float32)
+    u[:3] = [0.0, 1 - 2 ** -24, 0.5]
+    for weights in (rng.random(1), rng.random(5), rng.random(300), rng.random(70_000),
+                    np.r_[1e6, np.full(20_000, 1e-3)], rng.random(3000) ** 30):
+        tris = [[[i, 0, 0], [i + 1, 0, 0], [i, 1, 0]] for i in range(len(weights))]
+        groups = [([t], {"emission": (w, w, w)}) for t, w in zip(tris, weights)] if len(weights) < 400 else None
+        if groups is None:  # large tables: set the cdf directly, the choice only reads it
+            table = EmitterTable.__new__(EmitterTable)
+            cdf = np.cumsum(weights) / weights.sum()
+            cdf[-1] = 1.0
+            table.count, table.cdf, table.cdf32, table._guide = len(weights), cdf, cdf.astype(np.float32), None
+            table.index = np.arange(len(weights))
+        else:
+            table = EmitterTable(make_scene(groups))
+        expected = np.minimum(np.searchsorted(table.cdf32, u, side="right"), table.count - 1)
+        assert np.array_equal(table.sample_prim(u), table.index[expected])
