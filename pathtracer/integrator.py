@@ -527,9 +527,12 @@ class PathIntegrator:
             # ---- next-event estimation (smooth lobes only) ---------------------------
             low_discrepancy = sampler is not None and depth <= LD_BOUNCES
             if self.has_lights and self.any_smooth:
-                u = rng.random((3, m), dtype=np.float32)
                 if low_discrepancy:
+                    u = np.empty((3, m), dtype=np.float32)
+                    u[0] = rng.random(m, dtype=np.float32)
                     u[1], u[2] = sampler.pair(2 * depth - 1, lane)
+                else:
+                    u = rng.random((3, m), dtype=np.float32)
                 ok, contrib, start, wi, length = self._next_event(
                     u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
                     kind_of_lane, groups, position_in_group, beta, eps)
@@ -538,12 +541,15 @@ class PathIntegrator:
                     add_columns(result, lane[ok[free]], take(contrib, free))
 
             # ---- BSDF sampling, per material kind -------------------------------
-            u = rng.random((4, m), dtype=np.float32)
             if low_discrepancy:
+                u = np.empty((3, m), dtype=np.float32)
                 u[0], u[1] = sampler.pair(2 * depth, lane)
+                u[2] = rng.random(m, dtype=np.float32)
+            else:
+                u = rng.random((3, m), dtype=np.float32)
             if kind_of_lane is None:
                 lobe, _, P = groups[0]
-                wi_local, weight, density, delta = lobe.sample(P, wo_local, u[:3], self._conv(lobe), entering)
+                wi_local, weight, density, delta = lobe.sample(P, wo_local, u, self._conv(lobe), entering)
             else:
                 wi_local = np.empty((3, m), dtype=np.float32)
                 weight = np.empty((3, m), dtype=np.float32)
@@ -552,7 +558,7 @@ class PathIntegrator:
                 for lobe, idx, P in groups:
                     wo_k = wo_local[:, idx] if wo_local is not None else None
                     wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = lobe.sample(
-                        P, wo_k, u[:3, idx], self._conv(lobe), entering[idx])
+                        P, wo_k, u[:, idx], self._conv(lobe), entering[idx])
             # unit to float32 rounding: the local direction is unit and the frame orthonormal
             direction = tangent * wi_local[0]
             direction += bitangent * wi_local[1]
@@ -576,7 +582,7 @@ class PathIntegrator:
             beta_max = max3(beta)
             if depth > rr_depth:
                 q = np.minimum(beta_max, RR_MAX)
-                survive = u[3] < q
+                survive = rng.random(m, dtype=np.float32) < q
                 beta /= np.where(survive, q, F32_1)
                 alive = np.flatnonzero(survive & (beta_max > 0))
             else:
