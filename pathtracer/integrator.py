@@ -132,10 +132,11 @@ class PathIntegrator:
         return tri[12] + EPS_REL * max3(np.abs(p)) + self.eps_abs
 
     def _next_event(self, u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, position_in_group, beta, eps):
+                    kind_of_lane, groups, position_in_group, beta, eps, stratified=False):
         """One light sample per lane, by power among the area emitters (one entry) and the
         punctual lights, from u (3, m) float32: u[0] picks the source (and the triangle), u[1], u[2]
-        the point on it. Returns the lanes that receive light if unoccluded, their contributions
+        the point on it; when `stratified` ((u[1], u[2]) a low-discrepancy pair), u[1] picks the
+        triangle and its remainder places the point, keeping the pair stratified over the light. Returns the lanes that receive light if unoccluded, their contributions
         (3, k), and the shadow rays (start (3, k), unit direction (3, k), length (k,)).
 
         Area emitters: contrib = beta * estimator_weight(f, cos_x, p_light) * w_mis * Le, the
@@ -154,6 +155,10 @@ class PathIntegrator:
             light_index = source[punct] - 2
             u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
             u1, u2 = u[1][area], u[2][area]
+        if stratified:  # (u1, u2) stratified: u1 picks the triangle and, reused, the point on it
+            u_area, u1, reuse = u1, None, u_area
+        else:
+            reuse = None
 
         def lanes_of(index):  # the per-lane arrays restricted to a source's lanes (None: all)
             return (lambda a: a) if index is None else (lambda a: take(a, index))
@@ -161,7 +166,7 @@ class PathIntegrator:
         lanes, wi_parts, cos_parts, scale_parts, density_parts, length_parts = [], [], [], [], [], []
         if area is None or len(area):
             sub = lanes_of(area)
-            y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u1, u2)
+            y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u1, u2, reuse)
             if self.emitters.textured:
                 le = shading.emission(self.scene, self.scene.material[lprim], lprim, b1, b2)
             to_light = y - sub(p)
@@ -535,7 +540,7 @@ class PathIntegrator:
                     u = rng.random((3, m), dtype=np.float32)
                 ok, contrib, start, wi, length = self._next_event(
                     u, p, shade, normal, origin, tangent, bitangent, wo_local, entering, mat,
-                    kind_of_lane, groups, position_in_group, beta, eps)
+                    kind_of_lane, groups, position_in_group, beta, eps, low_discrepancy)
                 if len(ok):
                     free = np.flatnonzero(~self._occluded(start, wi, length, rng))
                     add_columns(result, lane[ok[free]], take(contrib, free))

@@ -13,6 +13,7 @@ from .sampling import dot, square_to_uniform_triangle, take
 
 
 SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
+REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
 
 
@@ -86,8 +87,11 @@ class EmitterTable:
         values = emission(scene, scene.material[prim], prim, np.tile(b1, k), np.tile(b2, k))  # (3, k q)
         return values.reshape(3, k, q).mean(axis=2).T
 
-    def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray):
-        """Points on emitters.
+    def sample(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray, reuse: np.ndarray | None = None):
+        """Points on emitters. With `reuse` (a fallback u1), u1 is replaced by the remainder of
+        u_select inside the chosen row's cdf interval, (u - cdf_lo) / p, so that stratified
+        (u_select, u2) pairs stay stratified over the whole emitter set; where p < REUSE_MIN_P
+        (fewer than 16 bits would remain) the fallback is used instead.
 
         Returns (point (3, n) float32, normal (3, n) float32, pdf_area (n,) float32,
         emitted radiance Le (3, n) float32, offset (3, n) float32 along the normal,
@@ -96,6 +100,11 @@ class EmitterTable:
         texture at (prim, b1, b2).
         """
         slot = self._slot(u_select)
+        if reuse is not None:
+            lo = np.where(slot > 0, self.cdf[np.maximum(slot - 1, 0)], 0.0)
+            p = self.cdf[slot] - lo
+            rest = np.minimum((u_select - lo) / np.where(p > 0, p, 1.0), 1.0 - 2.0 ** -24)
+            u1 = np.where(p >= REUSE_MIN_P, np.maximum(rest, 0.0), reuse).astype(np.float32)
         b1, b2 = square_to_uniform_triangle(u1, u2)
         point = take(self.e1, slot)
         point *= b1

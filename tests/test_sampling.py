@@ -1,5 +1,6 @@
 """Chi-square tests of every sampling routine against the density it reports."""
 import numpy as np
+import pytest
 
 from pathtracer.bsdf import Diffuse
 from pathtracer.lights import EmitterTable
@@ -75,8 +76,10 @@ def test_orthonormal_basis():
     np.testing.assert_allclose(np.cross(t, b), n, atol=1e-5)
 
 
-def test_emitter_point_sampling_chi2():
-    """Triangles are picked in proportion to area * Le, points uniformly on each."""
+@pytest.mark.parametrize("reuse", [False, True], ids=["independent", "reused-remainder"])
+def test_emitter_point_sampling_chi2(reuse):
+    """Triangles are picked in proportion to area * Le, points uniformly on each: also when the
+    point's first number is the remainder of the choice (stratified pairs)."""
     tris = [
         [[0, 0, 0], [2, 0, 0], [0, 1, 0]],     # area 1, Le 1
         [[5, 0, 0], [6, 0, 0], [5, 3, 0]],     # area 1.5, Le 2
@@ -88,7 +91,7 @@ def test_emitter_point_sampling_chi2():
     table = EmitterTable(scene)
     rng = np.random.default_rng(5)
     u = rng.random((3, N), dtype=np.float32)
-    point, normal, pdf_area, le, _, _ = table.sample(u[0], u[1], u[2])
+    point, normal, pdf_area, le, _, _ = table.sample(u[0], u[1], u[2], u[1] if reuse else None)
     point = point.T  # (3, N) component-major -> rows
     prim = table.sample_prim(u[0])
     grid = 8
