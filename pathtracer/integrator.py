@@ -237,6 +237,8 @@ class PathIntegrator:
         else:
             n_mis = n_area
             density_light = density_all
+        if not len(ok):  # no lane has a light above its surface
+            return ok, None, None, None, None
 
         if self.needs_wo:
             wi_local = stack3(dot(wi_world, take(tangent, ok)), dot(wi_world, take(bitangent, ok)), cos_x)

@@ -175,6 +175,9 @@ def test_point_spot_and_directional_light_irradiance(convention):
     att = np.clip((cos - np.cos(outer)) / (np.cos(inner) - np.cos(outer)), 0, 1) ** 2
     np.testing.assert_allclose(got, expected * att[:, None], rtol=1e-5, atol=1e-7)
     assert att[0] == 1 and 0 < att[1] < 1 and att[2] == 0
+    # a light below the floor: no lane gets a shadow ray, the floor stays black
+    got = _lit_plane_radiance(_light(POINT, (0, -h, 0), (0, 1, 0), I), pts, convention)
+    assert np.all(got == 0)
 
 
 def test_smooth_glass_in_a_white_furnace_returns_exactly_the_background():
