@@ -8,6 +8,10 @@
    render seconds against triangles (should be sub-linear), and scene build + BVH build seconds;
    the 1.04M-triangle MetalRoughSpheresNoTextures.glb from ../shared/scenes is one more point
    (file load included).
+3. Peak memory of whole 1920x1080 renders from the command line (the Cornell box at 1 and 8 spp,
+   the 1M-triangle glTF at 1 spp): the sum of the peak resident sizes (VmHWM) of the process and
+   its forked workers, read from /proc every 50 ms (Linux; skipped elsewhere). Pages the workers
+   share with the parent count once per process, so this is an upper bound.
 Writes DIR/report.md, DIR/results.json and DIR/scaling.png (matplotlib, the `bench` extra).
 """
 from __future__ import annotations
@@ -17,6 +21,9 @@ import json
 import math
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 
@@ -66,6 +73,41 @@ def timed(fn, repeats):
     return statistics.median(times), value
 
 
+def _tree_peak_rss_mb(root: int) -> float:
+    """Sum of the peak resident sizes (VmHWM, MB) of process `root` and its descendants."""
+    children = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as handle:
+                    parent = int(handle.read().rsplit(")", 1)[1].split()[1])
+                children.setdefault(parent, []).append(int(entry))
+            except (OSError, ValueError, IndexError):
+                pass
+    total, todo = 0.0, [root]
+    while todo:
+        pid = todo.pop()
+        todo += children.get(pid, [])
+        try:
+            with open(f"/proc/{pid}/status") as handle:
+                total += next(int(line.split()[1]) for line in handle if line.startswith("VmHWM:")) / 1024
+        except (OSError, StopIteration):
+            pass
+    return total
+
+
+def peak_memory_mb(args: list) -> float:
+    """Run `python -m pathtracer.cli render ARGS` and return the largest sum of peak resident sizes."""
+    process = subprocess.Popen([sys.executable, "-m", "pathtracer.cli", "render", *args, "-q"])
+    peak = 0.0
+    while process.poll() is None:
+        peak = max(peak, _tree_peak_rss_mb(process.pid))
+        time.sleep(0.05)
+    if process.returncode:
+        raise RuntimeError(f"render {args} failed")
+    return peak
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True)
@@ -102,6 +144,17 @@ def main() -> None:
         results["triangles"].append({"scene": "MetalRoughSpheresNoTextures.glb", "triangles": scene.n_triangles,
                                      "build_seconds": load_s, "bvh_seconds": bvh_s, "render_seconds": render_s})
 
+    if os.path.exists("/proc/self/status"):
+        results["memory"] = []
+        out = os.path.join(tempfile.mkdtemp(), "m.exr")
+        view = ["--look-from", "-278,273,800", "--look-at", "-278,273,0", "--fov", f"{2 * math.degrees(math.atan(12.5 / 35))}"]
+        jobs = [("cornell-box.obj", CORNELL, 1, view), ("cornell-box.obj", CORNELL, 8, view)]
+        if os.path.exists(SHARED_1M):
+            jobs.append(("MetalRoughSpheresNoTextures.glb", SHARED_1M, 1, ["--background", "0.8,0.8,0.8"]))
+        for name, path, spp, extra in (jobs[:1] if args.quick else jobs):
+            peak = peak_memory_mb([path, "-o", out, "--width", "1920", "--height", "1080", "--spp", str(spp), *extra])
+            results["memory"].append({"scene": name, "spp": spp, "peak_mb": peak})
+
     ps = results["pixels_spp"]
     slope = float(np.polyfit(np.log([r["samples"] for r in ps]), np.log([r["seconds"] for r in ps]), 1)[0])
     tri = [r for r in results["triangles"] if r["scene"] == "sphere"]
@@ -115,6 +168,9 @@ def main() -> None:
     lines += ["", "| scene | triangles | load / build s | BVH s | render s (128² x 4 spp) |", "|---|---:|---:|---:|---:|"]
     lines += [f"| {r['scene']} | {r['triangles']:,} | {r['build_seconds']:.3f} | {r['bvh_seconds']:.3f} | {r['render_seconds']:.3f} |"
               for r in results["triangles"]]
+    if results.get("memory"):
+        lines += ["", "| 1920x1080 render | spp | peak memory (sum of process and worker peak RSS) |", "|---|---:|---:|"]
+        lines += [f"| {r['scene']} | {r['spp']} | {r['peak_mb']:,.0f} MB |" for r in results["memory"]]
     text = "\n".join(lines) + "\n"
     try:
         import matplotlib
