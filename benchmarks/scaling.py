@@ -9,9 +9,10 @@
    the 1.04M-triangle MetalRoughSpheresNoTextures.glb from ../shared/scenes is one more point
    (file load included).
 3. Peak memory of whole 1920x1080 renders from the command line (the Cornell box at 1 and 8 spp,
-   the 1M-triangle glTF at 1 spp): the sum of the peak resident sizes (VmHWM) of the process and
-   its forked workers, read from /proc every 50 ms (Linux; skipped elsewhere). Pages the workers
-   share with the parent count once per process, so this is an upper bound.
+   the 1M-triangle glTF at 1 spp) with their forked workers, polled from /proc every 50 ms (Linux;
+   skipped elsewhere): the largest total PSS (shared pages split between the processes) and the
+   largest sum of peak resident sizes (VmHWM, shared pages counted in every process: an upper
+   bound).
 Writes DIR/report.md, DIR/results.json and DIR/scaling.png (matplotlib, the `bench` extra).
 """
 from __future__ import annotations
@@ -73,8 +74,9 @@ def timed(fn, repeats):
     return statistics.median(times), value
 
 
-def _tree_peak_rss_mb(root: int) -> float:
-    """Sum of the peak resident sizes (VmHWM, MB) of process `root` and its descendants."""
+def _tree_memory_mb(root: int):
+    """(sum of PSS, sum of peak RSS) in MB of process `root` and its descendants: PSS splits
+    shared pages among the processes mapping them; VmHWM counts them in each."""
     children = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -84,28 +86,35 @@ def _tree_peak_rss_mb(root: int) -> float:
                 children.setdefault(parent, []).append(int(entry))
             except (OSError, ValueError, IndexError):
                 pass
-    total, todo = 0.0, [root]
+    pss = hwm = 0.0
+    todo = [root]
     while todo:
         pid = todo.pop()
         todo += children.get(pid, [])
-        try:
-            with open(f"/proc/{pid}/status") as handle:
-                total += next(int(line.split()[1]) for line in handle if line.startswith("VmHWM:")) / 1024
-        except (OSError, StopIteration):
-            pass
-    return total
+        for name, key in ((f"/proc/{pid}/smaps_rollup", "Pss:"), (f"/proc/{pid}/status", "VmHWM:")):
+            try:
+                with open(name) as handle:
+                    value = next(int(line.split()[1]) for line in handle if line.startswith(key)) / 1024
+            except (OSError, StopIteration):
+                continue
+            if key == "Pss:":
+                pss += value
+            else:
+                hwm += value
+    return pss, hwm
 
 
-def peak_memory_mb(args: list) -> float:
-    """Run `python -m pathtracer.cli render ARGS` and return the largest sum of peak resident sizes."""
+def peak_memory_mb(args: list):
+    """Run `python -m pathtracer.cli render ARGS`: (largest total PSS seen, largest sum of peak RSS)."""
     process = subprocess.Popen([sys.executable, "-m", "pathtracer.cli", "render", *args, "-q"])
-    peak = 0.0
+    peak_pss = peak_hwm = 0.0
     while process.poll() is None:
-        peak = max(peak, _tree_peak_rss_mb(process.pid))
+        pss, hwm = _tree_memory_mb(process.pid)
+        peak_pss, peak_hwm = max(peak_pss, pss), max(peak_hwm, hwm)
         time.sleep(0.05)
     if process.returncode:
         raise RuntimeError(f"render {args} failed")
-    return peak
+    return peak_pss, peak_hwm
 
 
 def main() -> None:
@@ -148,12 +157,13 @@ def main() -> None:
         results["memory"] = []
         out = os.path.join(tempfile.mkdtemp(), "m.exr")
         view = ["--look-from", "-278,273,800", "--look-at", "-278,273,0", "--fov", f"{2 * math.degrees(math.atan(12.5 / 35))}"]
-        jobs = [("cornell-box.obj", CORNELL, 1, view), ("cornell-box.obj", CORNELL, 8, view)]
+        jobs = [("cornell-box.obj", CORNELL, 1, view), ("cornell-box.obj", CORNELL, 8, view),
+                ("cornell-box.obj", CORNELL, 32, view)]
         if os.path.exists(SHARED_1M):
             jobs.append(("MetalRoughSpheresNoTextures.glb", SHARED_1M, 1, ["--background", "0.8,0.8,0.8"]))
         for name, path, spp, extra in (jobs[:1] if args.quick else jobs):
-            peak = peak_memory_mb([path, "-o", out, "--width", "1920", "--height", "1080", "--spp", str(spp), *extra])
-            results["memory"].append({"scene": name, "spp": spp, "peak_mb": peak})
+            pss, hwm = peak_memory_mb([path, "-o", out, "--width", "1920", "--height", "1080", "--spp", str(spp), *extra])
+            results["memory"].append({"scene": name, "spp": spp, "peak_pss_mb": pss, "peak_rss_sum_mb": hwm})
 
     ps = results["pixels_spp"]
     slope = float(np.polyfit(np.log([r["samples"] for r in ps]), np.log([r["seconds"] for r in ps]), 1)[0])
@@ -169,8 +179,10 @@ def main() -> None:
     lines += [f"| {r['scene']} | {r['triangles']:,} | {r['build_seconds']:.3f} | {r['bvh_seconds']:.3f} | {r['render_seconds']:.3f} |"
               for r in results["triangles"]]
     if results.get("memory"):
-        lines += ["", "| 1920x1080 render | spp | peak memory (sum of process and worker peak RSS) |", "|---|---:|---:|"]
-        lines += [f"| {r['scene']} | {r['spp']} | {r['peak_mb']:,.0f} MB |" for r in results["memory"]]
+        lines += ["", "| 1920x1080 render | spp | peak total PSS (process + workers) | sum of peak RSS (upper bound) |",
+                  "|---|---:|---:|---:|"]
+        lines += [f"| {r['scene']} | {r['spp']} | {r['peak_pss_mb']:,.0f} MB | {r['peak_rss_sum_mb']:,.0f} MB |"
+                  for r in results["memory"]]
     text = "\n".join(lines) + "\n"
     try:
         import matplotlib

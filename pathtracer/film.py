@@ -19,14 +19,6 @@ class Film:
         self.sum_sq = np.zeros((n, 3), dtype=np.float64)
         self.samples = 0
 
-    def add(self, pixel: np.ndarray, value: np.ndarray) -> None:
-        """Add samples: pixel (k,) int64 flat indices, value (k, 3) float32."""
-        n = 3 * self.width * self.height
-        v = value.astype(np.float64).ravel()
-        slot = (3 * pixel[:, None] + np.arange(3)).ravel()  # flat (pixel, channel) index
-        self.sum.ravel()[:] += np.bincount(slot, weights=v, minlength=n)
-        self.sum_sq.ravel()[:] += np.bincount(slot, weights=v * v, minlength=n)
-
     def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray) -> None:
         """Add the samples of lanes [lo, hi) of a pixel-major pass with `count` samples per pixel
         (lane l belongs to pixel l // count): value (3, hi - lo) float32, component-major. Touches

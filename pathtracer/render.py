@@ -120,6 +120,19 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
 
 
+class _Pending:
+    """An AsyncResult seen as a future (result()); a plain wrapper, no reference cycle that would
+    keep finished batches alive until the cyclic garbage collector runs."""
+
+    __slots__ = ("_async",)
+
+    def __init__(self, async_result) -> None:
+        self._async = async_result
+
+    def result(self):
+        return self._async.get()
+
+
 class _ProcessPool:
     """Forked workers that inherit `job` (scene, BVH, integrator), with a submit() like an executor's."""
 
@@ -132,9 +145,7 @@ class _ProcessPool:
             self.pool = multiprocessing.get_context("fork").Pool(workers, initializer=_ignore_sigint)
 
     def submit(self, fn, *args):
-        result = self.pool.apply_async(_run_forked, (self.key, args))
-        result.result = result.get
-        return result
+        return _Pending(self.pool.apply_async(_run_forked, (self.key, args)))
 
     def __enter__(self):
         return self

@@ -63,12 +63,18 @@ def test_conventions_agree_on_the_cornell_box(cornell):
 
 def test_film_accumulates_in_float64():
     film = Film(1, 1)
-    one = np.ones((1, 3), np.float32)
-    pixel = np.zeros(1, np.int64)
-    film.add(pixel, one * np.float32(2.0 ** 24))
+    one = np.ones((3, 1), np.float32)
+    film.add_lanes(0, 1, 1, one * np.float32(2.0 ** 24))
     for _ in range(4):
-        film.add(pixel, one)  # a float32 sum would stay at 2^24
+        film.add_lanes(0, 1, 1, one)  # a float32 sum would stay at 2^24
     assert film.sum[0, 0] == 2.0 ** 24 + 4
+    # lanes of two samples per pixel, cut mid-pixel: each pixel gets the sum of its own lanes
+    film = Film(3, 1)
+    values = np.arange(6, dtype=np.float32)[None, :].repeat(3, axis=0)
+    film.add_lanes(0, 3, 2, values[:, :3])
+    film.add_lanes(3, 6, 2, values[:, 3:])
+    np.testing.assert_array_equal(film.sum[:, 0], [0 + 1, 2 + 3, 4 + 5])
+    np.testing.assert_array_equal(film.sum_sq[:, 0], [0 + 1, 4 + 9, 16 + 25])
 
 
 def test_exr_round_trip_with_header(tmp_path):
@@ -125,3 +131,22 @@ def test_sobol_sampler_beats_independent_and_the_estimate_is_conservative(cornel
     iid, ld = (np.median([error(r) for r in runs[s]]) for s in ("independent", "sobol"))
     assert ld < 0.8 * iid, (ld, iid)
     assert all(error(r) < r.relative_error for r in runs["sobol"])
+
+
+@pytest.mark.parametrize("parallel", ["threads", "processes"])
+def test_memory_does_not_grow_with_passes(cornell, parallel):
+    """Finished batches are freed when added to the film, not left to the cyclic garbage
+    collector (disabled here, so any reference cycle holding results would show as growth)."""
+    import gc
+    import tracemalloc
+    seen = []
+    gc.disable()
+    tracemalloc.start()
+    try:
+        pathtracer.render(cornell, 96, 96, spp=40, batch_size=4096, threads=2, parallel=parallel,
+                          progress=lambda done, total: seen.append(tracemalloc.get_traced_memory()[0]))
+    finally:
+        tracemalloc.stop()
+        gc.enable()
+    # 30 passes of results would be 30 x 96^2 x 12 bytes = 3.3 MB if they were kept
+    assert seen[-1] - seen[9] < 2 ** 20, (seen[9], seen[-1])
