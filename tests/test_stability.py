@@ -121,10 +121,9 @@ def test_ten_million_samples_in_one_pixel_lose_no_precision():
     (a float32 running sum of 0.1 stops growing at 2^21, a fifth of the way)."""
     film = Film(1, 1)
     value = np.float32(0.1)
-    batch = np.full((1_000_000, 3), value, np.float32)
-    pixel = np.zeros(1_000_000, np.int64)
+    batch = np.full((3, 1_000_000), value, np.float32)  # a pass of 10^6 samples in the one pixel
     for _ in range(10):
-        film.add(pixel, batch)
+        film.add_lanes(0, 1_000_000, 1_000_000, batch)
     film.samples = 10_000_000
     assert film.image()[0, 0, 0] == value
     assert abs(film.sum[0, 0] - 1e7 * float(value)) < 1e-9 * 1e7 * float(value)
