@@ -66,8 +66,8 @@ def main():
               help="Render passes until this much time is spent, then write the image.")
 @click.option("--target-error", type=float, default=None, metavar="REL",
               help="Render passes until the estimated relative RMS error of the image is this small "
-                   "(estimated as if samples were independent: with --sampler sobol the actual error "
-                   "is usually smaller).")
+                   "(with --sampler sobol, two independently scrambled sequences per pixel, so that "
+                   "the spread of their means gives an unbiased estimate).")
 @click.option("--aov", type=click.Choice(["variance"]), multiple=True,
               help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
 @click.option("--seed", type=int, default=0, show_default=True,

@@ -12,17 +12,19 @@ import numpy as np
 class Film:
     """sum, sum_sq : (H*W, 3) float64; samples : int, per pixel (every pixel gets the same)."""
 
-    def __init__(self, width: int, height: int) -> None:
+    def __init__(self, width: int, height: int, paired: bool = False) -> None:
+        """paired: also sum the samples with odd sample numbers (for paired_error_variance)."""
         self.width, self.height = width, height
         n = width * height
         self.sum = np.zeros((n, 3), dtype=np.float64)
         self.sum_sq = np.zeros((n, 3), dtype=np.float64)
+        self.sum_odd = np.zeros((n, 3), dtype=np.float64) if paired else None
         self.samples = 0
 
-    def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray) -> None:
+    def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray, first: int = 0) -> None:
         """Add the samples of lanes [lo, hi) of a pixel-major pass with `count` samples per pixel
-        (lane l belongs to pixel l // count): value (3, hi - lo) float32, component-major. Touches
-        only those pixels."""
+        (lane l belongs to pixel l // count and is sample number first + l % count of it):
+        value (3, hi - lo) float32, component-major. Touches only those pixels."""
         p0, p1 = lo // count, (hi - 1) // count + 1
         v = np.zeros(((p1 - p0) * count, 3), dtype=np.float64)
         v[lo - p0 * count:hi - p0 * count] = value.T
@@ -30,14 +32,30 @@ class Film:
         if count == 1:
             self.sum[p0:p1] += v[:, 0]
             self.sum_sq[p0:p1] += v[:, 0] * v[:, 0]
+            if self.sum_odd is not None and first % 2:
+                self.sum_odd[p0:p1] += v[:, 0]
         else:
             self.sum[p0:p1] += v.sum(axis=1)
             self.sum_sq[p0:p1] += (v * v).sum(axis=1)
+            if self.sum_odd is not None:
+                self.sum_odd[p0:p1] += v[:, (1 - first % 2)::2].sum(axis=1)
 
     def image(self) -> np.ndarray:
         """(H, W, 3) float32 mean radiance."""
         mean = self.sum / max(self.samples, 1)
         return mean.reshape(self.height, self.width, 3).astype(np.float32)
+
+    def paired_error_variance(self) -> np.ndarray:
+        """(H, W, 3) float32 ((m_even - m_odd) / 2)^2, m the means of the samples with even and
+        with odd sample numbers: an estimate of the variance of each pixel mean that stays valid
+        when the samples are not independent (stratified ones), one degree of freedom per pixel,
+        so only for sums over many pixels. inf with fewer than 2 samples."""
+        k = self.samples
+        if k < 2:
+            return np.full((self.height, self.width, 3), np.inf, dtype=np.float32)
+        odd, even = k // 2, k - k // 2
+        d = (self.sum - self.sum_odd) / even - self.sum_odd / odd
+        return (0.25 * d * d).reshape(self.height, self.width, 3).astype(np.float32)
 
     def variance_of_mean(self) -> np.ndarray:
         """(H, W, 3) float32 unbiased estimate of the variance of each pixel mean."""

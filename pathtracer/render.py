@@ -47,12 +47,16 @@ class RenderResult:
     interrupted: bool = False
     settings: dict = field(default_factory=dict)
     stopped_by: str = "spp"  # what ended the render: spp, time-limit, target-error or interrupt
+    paired_variance: np.ndarray | None = None  # Film.paired_error_variance: for stratified samples
 
     @property
     def relative_error(self) -> float:
-        """Estimated relative RMS error of the image, sqrt(sum var(mean) / sum mean^2), from the
-        per-pixel sample variance (inf with fewer than 2 samples)."""
-        return relative_error(self.image, self.variance)
+        """Estimated relative RMS error of the image, sqrt(sum var(mean) / sum mean^2) (inf with
+        fewer than 2 samples): var from the per-pixel sample variance, exact for independent
+        samples and an overestimate for the Sobol sampler's (3-6x on the Cornell box); with
+        paired_variance (Sobol renders with a target error) from the spread of two independent
+        sequences per pixel instead."""
+        return relative_error(self.image, self.variance if self.paired_variance is None else self.paired_variance)
 
 
 def relative_error(image: np.ndarray, variance: np.ndarray) -> float:
@@ -92,8 +96,9 @@ class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
     count - 1 of each pixel. Returns (radiance (3, hi - lo) float32, Embree seconds, rays)."""
 
-    def __init__(self, integrator, rays, seed: int, sampler: str) -> None:
+    def __init__(self, integrator, rays, seed: int, sampler: str, replicates: int = 1) -> None:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
+        self.replicates = replicates
 
     def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
         timer = self.integrator.accel.timer
@@ -101,7 +106,7 @@ class _BatchJob:
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([self.seed, pass_index, batch_index])))
         lanes = np.arange(lo, hi, dtype=np.int64)
         pixel = lanes // count
-        ld = SobolSampler(pixel, first + lanes % count, self.seed) if self.sampler == "sobol" else None
+        ld = SobolSampler(pixel, first + lanes % count, self.seed, self.replicates) if self.sampler == "sobol" else None
         jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
         value = self.integrator.trace(origin, direction, rng, ld)
@@ -209,7 +214,6 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention,
                                                      background=background, rr_depth=rr_depth,
                                                      environment=environment))
-    film = Film(width, height)
 
     n_pixels = width * height
     spp_per_pass = int(max(1, min(spp, batch_size // n_pixels)))
@@ -220,7 +224,12 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
         k = -(-lanes // batch_size)
         return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
-    job = _BatchJob(integrator, rays, seed, sampler)
+    # Sobol samples are not independent, so their sample variance overstates the error (3-6x on
+    # the Cornell box): to stop at a target error, two independently scrambled sequences per
+    # pixel (even and odd sample numbers) give an unbiased estimate from the spread of their means.
+    paired = sampler == "sobol" and target_error is not None
+    job = _BatchJob(integrator, rays, seed, sampler, 2 if paired else 1)
+    film = Film(width, height, paired)
     start = time.perf_counter()
     interrupted = False
     stopped_by = "spp"
@@ -233,8 +242,8 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
             return "interrupt"
         if time_limit is not None and film.samples and time.perf_counter() - start >= time_limit:
             return "time-limit"
-        if target_error is not None and film.samples >= 2 and \
-                relative_error(film.image(), film.variance_of_mean()) <= target_error:
+        if target_error is not None and film.samples >= 2 and relative_error(
+                film.image(), film.paired_error_variance() if paired else film.variance_of_mean()) <= target_error:
             return "target-error"
         return None
 
@@ -258,7 +267,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
             count, jobs = pending.popleft()
             for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
                 value, batch_embree, batch_rays = future.result()
-                film.add_lanes(lo, hi, count, value)
+                film.add_lanes(lo, hi, count, value, film.samples)
                 embree_seconds += batch_embree
                 rays_cast += batch_rays
             film.samples += count
@@ -272,6 +281,7 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     seconds = time.perf_counter() - start
     return RenderResult(
         image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,
+        paired_variance=film.paired_error_variance() if paired else None,
         embree_seconds=embree_seconds, rays=rays_cast,
         interrupted=interrupted, stopped_by=stopped_by,
         settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,

@@ -78,13 +78,20 @@ class SobolSampler:
 
     pixel : (n,) int flat pixel indices; sample_index : (n,) int, the sample's number within its
     pixel; seed : the render seed. pair(d, lanes) gives dimension pair d for the lanes (indices
-    into the batch, None for all).
+    into the batch, None for all). replicates R > 1: R independently scrambled sequences per
+    pixel, sample i being number i // R of sequence i % R, so that the R sequence means are
+    independent and their spread estimates the error of the pixel mean (Film.paired_error_variance
+    for R = 2); each sequence then has 1/R of the samples, which costs some of the stratification.
     """
 
-    def __init__(self, pixel: np.ndarray, sample_index: np.ndarray, seed: int) -> None:
+    def __init__(self, pixel: np.ndarray, sample_index: np.ndarray, seed: int, replicates: int = 1) -> None:
         base = hash_u32(np.array([seed & 0xFFFFFFFF], dtype=U32))[0]
+        sample_index = np.asarray(sample_index, dtype=np.int64)
         self.pixel_hash = hash_u32(np.asarray(pixel, dtype=np.int64).astype(U32) ^ base)
-        self.index = np.asarray(sample_index, dtype=np.int64).astype(U32)
+        if replicates > 1:  # sample i is number i // R of replicate i % R, scrambled on its own
+            self.pixel_hash = hash_u32(self.pixel_hash ^ hash_u32((sample_index % replicates).astype(U32) + U32(1)))
+            sample_index = sample_index // replicates
+        self.index = sample_index.astype(U32)
 
     def pair(self, d: int, lanes: np.ndarray | None = None):
         ph = self.pixel_hash if lanes is None else self.pixel_hash[lanes]

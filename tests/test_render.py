@@ -150,3 +150,18 @@ def test_memory_does_not_grow_with_passes(cornell, parallel):
         gc.enable()
     # 30 passes of results would be 30 x 96^2 x 12 bytes = 3.3 MB if they were kept
     assert seen[-1] - seen[9] < 2 ** 20, (seen[9], seen[-1])
+
+
+def test_sobol_target_error_estimate_tracks_the_actual_error(cornell):
+    """With a target error the Sobol sampler runs two independently scrambled sequences per pixel
+    and estimates the error from their spread: over 6 seeds its RMS matches the actual RMS error
+    (against an 8192-spp reference) within 25%, where the iid estimate overstates it ~3x."""
+    reference = pathtracer.render(cornell, 16, 16, spp=8192, seed=100, sampler="independent").image.astype(np.float64)
+    actual, estimated = [], []
+    for seed in range(6):
+        r = pathtracer.render(cornell, 16, 16, spp=32, seed=seed, target_error=1e-9)  # never reached: all 32 spp
+        assert r.spp == 32 and r.paired_variance is not None
+        actual.append(np.sqrt(np.sum((r.image - reference) ** 2) / np.sum(reference ** 2)))
+        estimated.append(r.relative_error)
+    rms_actual, rms_estimated = np.sqrt(np.mean(np.square(actual))), np.sqrt(np.mean(np.square(estimated)))
+    assert rms_estimated == pytest.approx(rms_actual, rel=0.25), (actual, estimated)
