@@ -205,3 +205,13 @@ def test_emitter_choice_is_the_inverse_cdf_for_small_large_and_skewed_tables():
             table = EmitterTable(make_scene(groups))
         expected = np.minimum(np.searchsorted(table.cdf32, u, side="right"), table.count - 1)
         assert np.array_equal(table.sample_prim(u), table.index[expected])
+
+
+def test_sobol_replicates_are_nets_each_and_differ():
+    """With two replicates, the even- and the odd-numbered samples of a pixel are each a
+    (0,m,2)-net (their own scrambled sequence), and the two sequences are not the same points."""
+    s = SobolSampler(np.full(64, 17), np.arange(64), seed=4, replicates=2)
+    for d in range(3):
+        u0, u1 = s.pair(d)
+        assert _is_net(u0[0::2], u1[0::2]) and _is_net(u0[1::2], u1[1::2])
+        assert not np.array_equal(np.sort(u0[0::2]), np.sort(u0[1::2]))
