@@ -11,9 +11,21 @@ import numpy as np
 F32_1 = np.float32(1.0)
 
 
-def slot_values(scene, name: str, mat, prim, bu, bv):
+def _uv(scene, uv_set: int, prim, bu, bv) -> np.ndarray:
+    """(m, 2) float32 texture coordinates of uv set `uv_set` at the hits (0 where the meshes have
+    no such set): (1 - bu - bv) uv0 + bu uv1 + bv uv2."""
+    corners = scene.uv.get(int(uv_set))
+    if corners is None:  # the file names a uv set its meshes do not have
+        return np.zeros((len(prim), 2), dtype=np.float32)
+    c = np.take(corners, prim, axis=0)
+    a, b = bu[:, None], bv[:, None]
+    return (F32_1 - a - b) * c[:, 0:2] + a * c[:, 2:4] + b * c[:, 4:6]
+
+
+def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = None):
     """Texture values of slot `name` at the hits: ((4, m) float32 with 1 where a material has no
-    such texture, or None when no lane has one)."""
+    such texture, or None when no lane has one). uv_cache (uv set -> coordinates of all m lanes)
+    lets several slots of one batch of hits share the interpolation."""
     slot = scene.materials.slots.get(name)
     if slot is None:
         return None
@@ -27,21 +39,20 @@ def slot_values(scene, name: str, mat, prim, bu, bv):
     for uv_set in np.unique(sets):
         rows = np.flatnonzero(sets == uv_set)
         lanes = has[rows]
-        corners = scene.uv.get(int(uv_set))
-        if corners is None:  # the file names a uv set its meshes do not have
-            uv[rows] = 0
-            continue
-        c = np.take(corners, prim[lanes], axis=0)
-        a, b = bu[lanes][:, None], bv[lanes][:, None]
-        uv[rows] = (F32_1 - a - b) * c[:, 0:2] + a * c[:, 2:4] + b * c[:, 4:6]
+        if uv_cache is None:
+            uv[rows] = _uv(scene, uv_set, prim[lanes], bu[lanes], bv[lanes])
+        else:
+            if int(uv_set) not in uv_cache:
+                uv_cache[int(uv_set)] = _uv(scene, uv_set, prim, bu, bv)
+            uv[rows] = uv_cache[int(uv_set)][lanes]
     xf = np.take(slot.transform, mat[has], axis=0)
     uv = np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
                    xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
     ids = tex[has]
     for t in np.unique(ids):
         rows = np.flatnonzero(ids == t)
-        texels = scene.textures[int(t)].lookup(uv[rows])
-        out[:texels.shape[1], has[rows]] = texels.T
+        texels = scene.textures[int(t)].lookup_cm(uv[rows])
+        out[:len(texels), has[rows]] = texels
     return out
 
 
@@ -52,12 +63,13 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
     P = {name: materials.gather(name, mat) for name in columns}
     if not materials.slots:
         return P
+    cache = {}
     if "albedo" in P:
-        base = slot_values(scene, "base_tex", mat, prim, bu, bv)
+        base = slot_values(scene, "base_tex", mat, prim, bu, bv, cache)
         if base is not None:
             P["albedo"] = P["albedo"] * base[:3]
     if "roughness" in P or "metallic" in P:
-        mr = slot_values(scene, "mr_tex", mat, prim, bu, bv)
+        mr = slot_values(scene, "mr_tex", mat, prim, bu, bv, cache)
         if mr is not None:
             if "roughness" in P:
                 P["roughness"] = P["roughness"] * mr[1]
@@ -67,7 +79,7 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
     for column, slot, channels in (("transmission", "transmission_tex", 0), ("spec_weight", "specular_tex", 3),
                                    ("spec_color", "specular_color_tex", slice(0, 3))):
         if column in P and slot in materials.slots:
-            values = slot_values(scene, slot, mat, prim, bu, bv)
+            values = slot_values(scene, slot, mat, prim, bu, bv, cache)
             if values is not None:
                 P[column] = P[column] * values[channels]
     return P
