@@ -297,7 +297,7 @@ class PathIntegrator:
             return out
         mc = mat[cand]
         coverage = materials.alpha[mc]
-        tex = shading.slot_values(self.scene, "base_tex", mc, prim[cand], bu[cand], bv[cand])
+        tex = shading.slot_values(self.scene, "base_tex", mc, prim[cand], bu[cand], bv[cand], channels=(3,))
         if tex is not None:
             coverage = coverage * tex[3]
         mode = materials.alpha_mode[mc]
@@ -369,7 +369,7 @@ class PathIntegrator:
         T, B: the file's TANGENT (B = w n x T) where it has one, else the triangle's dP/du and
         -dP/dv (glTF's v runs down; normal maps are +Y up), made orthonormal to n, B keeping the
         handedness."""
-        values = shading.slot_values(self.scene, "normal_tex", mat, prim, bu, bv)
+        values = shading.slot_values(self.scene, "normal_tex", mat, prim, bu, bv, channels=(0, 1, 2))
         if values is None:
             return n
         slot = self.scene.materials.slots["normal_tex"]

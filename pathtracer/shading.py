@@ -22,10 +22,11 @@ def _uv(scene, uv_set: int, prim, bu, bv) -> np.ndarray:
     return (F32_1 - a - b) * c[:, 0:2] + a * c[:, 2:4] + b * c[:, 4:6]
 
 
-def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = None):
+def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = None, channels=(0, 1, 2, 3)):
     """Texture values of slot `name` at the hits: ((4, m) float32 with 1 where a material has no
-    such texture, or None when no lane has one). uv_cache (uv set -> coordinates of all m lanes)
-    lets several slots of one batch of hits share the interpolation."""
+    such texture, or None when no lane has one). Only the rows of `channels` are looked up (the
+    others stay 1). uv_cache (uv set -> coordinates of all m lanes) lets several slots of one
+    batch of hits share the interpolation."""
     slot = scene.materials.slots.get(name)
     if slot is None:
         return None
@@ -51,8 +52,9 @@ def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = Non
     ids = tex[has]
     for t in np.unique(ids):
         rows = np.flatnonzero(ids == t)
-        texels = scene.textures[int(t)].lookup_cm(uv[rows])
-        out[:len(texels), has[rows]] = texels
+        texture = scene.textures[int(t)]
+        wanted = [c for c in channels if c < texture.texels.shape[2]]
+        out[np.ix_(wanted, has[rows])] = texture.lookup_cm(uv[rows], wanted)
     return out
 
 
@@ -65,28 +67,28 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
         return P
     cache = {}
     if "albedo" in P:
-        base = slot_values(scene, "base_tex", mat, prim, bu, bv, cache)
+        base = slot_values(scene, "base_tex", mat, prim, bu, bv, cache, (0, 1, 2))
         if base is not None:
             P["albedo"] = P["albedo"] * base[:3]
     if "roughness" in P or "metallic" in P:
-        mr = slot_values(scene, "mr_tex", mat, prim, bu, bv, cache)
+        mr = slot_values(scene, "mr_tex", mat, prim, bu, bv, cache, (1, 2))
         if mr is not None:
             if "roughness" in P:
                 P["roughness"] = P["roughness"] * mr[1]
             if "metallic" in P:
                 P["metallic"] = P["metallic"] * mr[2]
     # extension textures: transmission x R, specular weight x A, specular colour x RGB
-    for column, slot, channels in (("transmission", "transmission_tex", 0), ("spec_weight", "specular_tex", 3),
-                                   ("spec_color", "specular_color_tex", slice(0, 3))):
+    for column, slot, channels in (("transmission", "transmission_tex", (0,)), ("spec_weight", "specular_tex", (3,)),
+                                   ("spec_color", "specular_color_tex", (0, 1, 2))):
         if column in P and slot in materials.slots:
-            values = slot_values(scene, slot, mat, prim, bu, bv, cache)
+            values = slot_values(scene, slot, mat, prim, bu, bv, cache, channels)
             if values is not None:
-                P[column] = P[column] * values[channels]
+                P[column] = P[column] * (values[channels[0]] if len(channels) == 1 else values[:3])
     return P
 
 
 def emission(scene, mat, prim, bu, bv) -> np.ndarray:
     """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb."""
     le = scene.materials.gather("emission", mat)
-    tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv)
+    tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv, channels=(0, 1, 2))
     return le if tex is None else le * tex[:3]

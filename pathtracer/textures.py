@@ -76,10 +76,11 @@ class Texture:
         """Bilinear lookup: uv (m, 2) float32 -> (m, C) float32."""
         return self.lookup_cm(uv).T
 
-    def lookup_cm(self, uv: np.ndarray) -> np.ndarray:
-        """Bilinear lookup, component-major: uv (m, 2) float32 -> (C, m) float32. The four
-        texels of every lane are gathered at once (RGBA codes as single 4-byte items) and
-        decoded per channel, 2x faster than four (m, C) gathers."""
+    def lookup_cm(self, uv: np.ndarray, channels=None) -> np.ndarray:
+        """Bilinear lookup, component-major: uv (m, 2) float32 -> (C, m) float32, or only the
+        rows of `channels` (a sequence of channel indices). The four texels of every lane are
+        gathered at once (RGBA codes as single 4-byte items) and decoded per channel, 2x faster
+        than four (m, C) gathers."""
         x = uv[:, 0].astype(np.float64) * self.width - 0.5
         y = uv[:, 1].astype(np.float64) * self.height - 0.5
         # float32 uv cannot hit a texel centre exactly: within 1e-4 texel, snap to it so that
@@ -95,15 +96,16 @@ class Texture:
         yb = _wrap(y0 + 1, self.height, self.wrap_t) * self.width
         m = len(x)
         index = np.concatenate([ya + xa, ya + xb, yb + xa, yb + xb])
-        channels = self.texels.shape[2]
-        if self.lut is not None and channels == 4:
+        n_channels = self.texels.shape[2]
+        if self.lut is not None and n_channels == 4:
             codes = np.take(self.texels.reshape(-1).view(np.uint32), index).view(np.uint8).reshape(-1, 4)
         else:
-            codes = np.take(self.texels.reshape(-1, channels), index, axis=0)
-        t = np.empty((channels, 4 * m), dtype=np.float32)
-        for c in range(channels):
-            t[c] = codes[:, c] if self.lut is None else np.take(self.lut[c], codes[:, c])
-        t = t.reshape(channels, 4, m)
+            codes = np.take(self.texels.reshape(-1, n_channels), index, axis=0)
+        wanted = range(n_channels) if channels is None else channels
+        t = np.empty((len(wanted), 4 * m), dtype=np.float32)
+        for row, c in enumerate(wanted):
+            t[row] = codes[:, c] if self.lut is None else np.take(self.lut[c], codes[:, c])
+        t = t.reshape(len(wanted), 4, m)
         gx = 1 - fx
         top = t[:, 0] * gx + t[:, 1] * fx
         bottom = t[:, 2] * gx + t[:, 3] * fx
