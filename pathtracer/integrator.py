@@ -167,8 +167,6 @@ class PathIntegrator:
         if area is None or len(area):
             sub = lanes_of(area)
             y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(u_area, u1, u2, reuse)
-            if self.emitters.textured:
-                le = shading.emission(self.scene, self.scene.material[lprim], lprim, b1, b2)
             to_light = y - sub(p)
             dist2 = dot(to_light, to_light)
             inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -179,7 +177,11 @@ class PathIntegrator:
                 ok &= dot(wi, sub(normal)) > 0
             k = np.flatnonzero(ok)
             lanes.append(k if area is None else area[k]); cos_parts.append(cos_x[k])
-            scale_parts.append(take(le, k))
+            if self.emitters.textured:  # the texture only where the sample can light the point
+                lk = lprim[k]
+                scale_parts.append(shading.emission(self.scene, self.scene.material[lk], lk, b1[k], b2[k]))
+            else:
+                scale_parts.append(take(le, k))
             density_parts.append((pdf_area_y[k], dist2[k], cos_x[k], cos_y[k]) if self.flagged else
                                  light_density(pdf_area_y[k], dist2[k], cos_x[k], cos_y[k], conv))
             seg = take(y, k)
