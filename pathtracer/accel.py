@@ -28,22 +28,16 @@ def _rows(v: np.ndarray) -> np.ndarray:
 
 
 class EmbreeTimer:
-    """Wall time spent inside Embree calls (seconds) and rays cast: totals over all threads, and
-    per-thread totals (thread_totals) from which a caller takes the difference over its own work."""
+    """Wall time spent inside Embree calls (seconds) and rays cast, per thread: a caller takes
+    the difference of thread_totals() over its own work (threads of one process share the timer)."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
         self._local = threading.local()
-        self.seconds = 0.0
-        self.rays = 0
 
     def add(self, seconds: float, rays: int) -> None:
         local = self._local
         local.seconds = getattr(local, "seconds", 0.0) + seconds
         local.rays = getattr(local, "rays", 0) + rays
-        with self._lock:
-            self.seconds += seconds
-            self.rays += rays
 
     def thread_totals(self) -> tuple:
         """(seconds, rays) added by the calling thread so far."""

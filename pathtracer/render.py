@@ -150,6 +150,8 @@ class _ProcessPool:
             self.pool = multiprocessing.get_context("fork").Pool(workers, initializer=_ignore_sigint)
 
     def submit(self, fn, *args):
+        """fn(*args) in a worker; fn must be the pool's job (the workers hold it, not a pickle)."""
+        assert fn is _JOBS[self.key]
         return _Pending(self.pool.apply_async(_run_forked, (self.key, args)))
 
     def __enter__(self):
