@@ -1,7 +1,7 @@
 """Batched ray casts through Embree: the only module that imports embreex.
 
 Embree starts every ray at t = 0 (embreex sets tnear = 0), so callers offset
-ray origins off the surface they leave (see ``integrator.offset_origin``).
+ray origins off the surface they leave (see ``PathIntegrator.offset``).
 embreex releases the GIL inside ``run``, so batches cast from several threads
 run in parallel.
 """

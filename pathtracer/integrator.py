@@ -96,7 +96,8 @@ class PathIntegrator:
         lum = np.array([0.2126, 0.7152, 0.0722])
         radius = 0.5 * scene.extent
         self.environment = settings.environment
-        area_power = EmitterTable(scene).total_power @ lum
+        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, offset_err=ERR_REL)
+        area_power = self.emitters.total_power @ lum
         env_power = np.pi ** 2 * radius ** 2 * self.environment.mean_luminance if self.environment else 0.0
         punctual_power = scene.lights.power(radius) if scene.lights is not None else np.zeros(0)
         power = np.concatenate([[area_power, env_power], punctual_power])
@@ -106,7 +107,7 @@ class PathIntegrator:
         if self.has_lights:
             self.source_cdf[np.flatnonzero(prob > 0)[-1]:] = 1.0
         self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
-        self.emitters = EmitterTable(scene, self.eps_abs, EPS_REL, scale=float(prob[0]), offset_err=ERR_REL)
+        self.emitters.rescale(float(prob[0]))  # the area emitters' share of NEE samples
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         # Normal maps need per-triangle tangents dP/du, -dP/dv for the uv sets they use.

@@ -53,7 +53,8 @@ class EmitterTable:
         self.cdf = np.cumsum(weight) / total
         self.cdf[-1] = 1.0
         # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
-        self.pdf_area_of_triangle[self.index] = (scale * le.mean(axis=1) / total).astype(np.float32)
+        self._pdf_area64 = le.mean(axis=1) / total
+        self.pdf_area_of_triangle[self.index] = (scale * self._pdf_area64).astype(np.float32)
         # Per-emitter tables (k rows): sampling gathers from these, not from the whole scene.
         # normal_eps pushes shadow-ray end points off the emitter by the integrator's offset
         # rule bounded over the triangle (error of v0 + b1 e1 + b2 e2 with b1, b2 <= 1, and the
@@ -68,9 +69,19 @@ class EmitterTable:
         self.normal = cm(scene.normal[self.index])
         self.le = cm(le)
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
+        self._scale = scale
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
         self._guide = None
+
+    def rescale(self, scale: float) -> None:
+        """Set the probability of choosing the area emitters at all (it multiplies every pdf_area),
+        once the other light sources' powers are known; exactly as if built with this scale."""
+        if self.count == 0 or scale == self._scale:
+            return
+        self.pdf_area_of_triangle[self.index] = (scale * self._pdf_area64).astype(np.float32)
+        self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
+        self._scale = scale
 
     def _mean_emission(self, scene) -> np.ndarray:
         """(k, 3) mean emitted radiance of each emissive triangle: the factor, times the mean of
