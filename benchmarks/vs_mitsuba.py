@@ -117,6 +117,8 @@ def main() -> None:
     # default "sobol", Mitsuba's "multijitter" (the lowest error of its samplers here at 16-64 spp)
     renderers = {"pathtracer sobol": ours,
                  "pathtracer independent": lambda spp, seed: ours(spp, seed, "independent")}
+    for warm in renderers.values():  # warm-up, as for Mitsuba below: first-call costs out of the timings
+        warm(4, 0)
     for variant in variants:
         mi.set_variant(variant)
         for sampler in ("independent", "multijitter"):
