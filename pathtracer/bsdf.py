@@ -55,11 +55,10 @@ def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
 
 
 def _normalized(v):
-    """v / |v| per row (0 stays 0): half vectors."""
+    """v / |v| per lane (0 stays 0): half vectors."""
     return v / np.maximum(np.sqrt(dot(v, v)), np.float32(1e-30))
 
 
-_stack = stack3
 MIRROR_Z = np.float32([1, 1, -1])[:, None]  # w -> (w_x, w_y, -w_z): reflection through the surface
 
 
@@ -73,7 +72,7 @@ class Diffuse:
     def sample(P, wo, u, convention, entering=None):
         albedo = P["albedo"]
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = _stack(x, y, z)
+        wi = stack3(x, y, z)
         delta = np.zeros(len(z), dtype=bool)
         if convention is Convention.PROJECTED:
             # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
@@ -104,7 +103,7 @@ class Mirror:
 
     @staticmethod
     def sample(P, wo, u, convention, entering=None):
-        wi = _stack(-wo[0], -wo[1], wo[2])
+        wi = stack3(-wo[0], -wo[1], wo[2])
         m = wo.shape[1]
         return wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool)
 
@@ -133,8 +132,8 @@ class Dielectric:
         f, cos_t = fresnel_dielectric(wo[2], eta)
         refl = u[2] < f
         inv_eta = F1_ / eta
-        wi = np.where(refl, _stack(-wo[0], -wo[1], wo[2]),
-                      _stack(-wo[0] * inv_eta, -wo[1] * inv_eta, -cos_t)).astype(np.float32)
+        wi = np.where(refl, stack3(-wo[0], -wo[1], wo[2]),
+                      stack3(-wo[0] * inv_eta, -wo[1] * inv_eta, -cos_t)).astype(np.float32)
         # 1/eta^2 straight from the index (ior^2 or 1/ior^2), not as (1/(1/ior))^2: then going in
         # and out again multiplies to exactly 1 in float32 for common indices such as 1.5
         ior2 = ior * ior
@@ -179,7 +178,7 @@ class GltfPBR:
         p_spec = GltfPBR.spec_probability(P, wo)
         spec = u[2] < p_spec
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = _stack(x, y, z)
+        wi = stack3(x, y, z)
         s = np.flatnonzero(spec)
         if len(s):
             wo_s = wo[:, s]
@@ -248,10 +247,10 @@ class Phong:
         p_spec = Phong._p_spec(P)
         spec = u[2] < p_spec
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = _stack(x, y, z)
+        wi = stack3(x, y, z)
         s = np.flatnonzero(spec)
         if len(s):
-            r = _stack(-wo[0, s], -wo[1, s], wo[2, s])
+            r = stack3(-wo[0, s], -wo[1, s], wo[2, s])
             cos_a = np.power(u[0][s], F1_ / (n[s] + F1_))
             sin_a = np.sqrt(np.maximum(F1_ - cos_a * cos_a, F0_))
             phi = TWO_PI * u[1][s]
@@ -344,7 +343,7 @@ class GltfTransmission:
         alpha = GltfPBR._alpha(P)
         p_spec, p_diff, p_trans = GltfTransmission._probabilities(P, wo)
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = _stack(x, y, z)
+        wi = stack3(x, y, z)
         choice = np.where(u[2] < p_spec, 0, np.where(u[2] < p_spec + p_diff, 1, 2))
         micro = np.flatnonzero(choice != 1)
         if len(micro):
