@@ -213,13 +213,31 @@ def mis_benchmark(n: int = 1_000_000, repeats: int = 7, seed: int = 0) -> list:
 # ------------------------------------------------------------------------------ renders
 
 
+BUNDLED = ("cornell-box.obj", "cornell-box.mtl", "cornell-box.gltf")  # what pyproject.toml ships
+
+
+def bundled_scene(name: str) -> str:
+    """Path of a bundled scene file, scenes/cornell-box/NAME (one of BUNDLED): in an installed package
+    pathtracer/scenes/cornell-box/ (pyproject.toml ships it from the top-level scenes/), else the
+    source checkout's scenes/cornell-box/ (editable install, or run from the tree)."""
+    package = os.path.dirname(os.path.abspath(__file__))
+    candidates = [os.path.join(package, "scenes", "cornell-box"),
+                  os.path.join(os.path.dirname(package), "scenes", "cornell-box")]
+    for folder in candidates:
+        if all(os.path.isfile(os.path.join(folder, f)) for f in BUNDLED):
+            return os.path.join(folder, name)
+    from .errors import SceneError
+    raise SceneError(f"the benchmark's bundled scenes ({', '.join(BUNDLED)}) are not in "
+                     f"{' or '.join(candidates)}: this pathtracer installation is incomplete; "
+                     "reinstall it from a complete source tree")
+
+
 def _scenes():
     """name -> (scene, camera) for the whole-render comparison."""
     from .camera import look_at
     from .loader import load_scene
     from .scene import KIND_GLTF, Materials, build_scene
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    cornell = load_scene(os.path.join(here, "scenes", "cornell-box", "cornell-box.obj"))
+    cornell = load_scene(bundled_scene("cornell-box.obj"))
     scenes = {"cornell": (cornell, None)}
 
     def quad(a, b, c, d):
@@ -244,7 +262,7 @@ def _scenes():
     tiny = quad((-s / 2, h, -s / 2), (s / 2, h, -s / 2), (s / 2, h, s / 2), (-s / 2, h, s / 2))
     scenes["tiny-light"] = (build([(plane, {"albedo": (0.7, 0.7, 0.7)}), (tiny, {"albedo": (0, 0, 0), "emission": (1e6 * 0.5,) * 3})]),
                             look_at((0, 0.02, 0.02), (0, 0, 0), (0, 1, 0), 60))
-    glossy = load_scene(os.path.join(here, "scenes", "cornell-box", "cornell-box.gltf"))
+    glossy = load_scene(bundled_scene("cornell-box.gltf"))
     m = glossy.materials
     emitting = np.any(m.emission > 0, axis=1)
     m.kind[~emitting] = KIND_GLTF
@@ -383,6 +401,7 @@ def write_report(out: str, kernels: list, renders: dict, meta: dict, mis: list |
 
 def run(out: str, quick: bool = False, threads=None) -> str:
     from . import __version__
+    bundled_scene(BUNDLED[0])  # a broken install fails here, not after the kernel benchmark
     os.makedirs(out, exist_ok=True)
     n = 100_000 if quick else 1_000_000
     kernels = kernel_benchmark(n=n, repeats=2 if quick else 5)

@@ -49,8 +49,18 @@ class RayGenerator:
         self.ortho = camera.ortho_height is not None
         if not self.ortho and not 0 < camera.fov_y < 180:
             raise PathtracerError(f"field of view {camera.fov_y} degrees is not in (0, 180)")
-        forward = _unit(np.asarray(camera.forward, dtype=np.float64))
-        right = _unit(np.cross(forward, camera.up))
+        forward = np.asarray(camera.forward, dtype=np.float64)
+        right = np.cross(forward, np.asarray(camera.up, dtype=np.float64))
+        # a camera node with a zero or singular scale, or up along the view: no frame to render in
+        if not (np.all(np.isfinite(right)) and np.linalg.norm(right) > 1e-12 * np.linalg.norm(forward)
+                * np.linalg.norm(camera.up) and np.linalg.norm(forward) > 0):
+            raise PathtracerError(f"camera {camera.name!r} has no valid orientation (a zero view or up "
+                                  "direction, or the two parallel)")
+        if self.ortho and not (np.isfinite(camera.ortho_height) and camera.ortho_height > 0):
+            raise PathtracerError(f"camera {camera.name!r}: orthographic half-height must be positive")
+        if not np.all(np.isfinite(camera.position)):
+            raise PathtracerError(f"camera {camera.name!r} has a non-finite position")
+        forward, right = _unit(forward), _unit(right)
         up = np.cross(right, forward)
         # perspective: image-plane half-extent at distance 1; orthographic: the view's half-height
         tan_half = camera.ortho_height if self.ortho else np.tan(np.radians(camera.fov_y) / 2)

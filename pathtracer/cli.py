@@ -1,10 +1,12 @@
 """Command-line interface: parses options and calls the library, nothing more."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
 import time
+import traceback
 import warnings
 
 import click
@@ -12,8 +14,12 @@ import numpy as np
 
 from . import __version__
 from .errors import PathtracerError
+from .scene import POWER_LIMIT
 
 CONVENTIONS = ["projected", "solid-angle", "reciprocal", "flagged"]
+
+
+EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
 
 
 def _triple(name: str):
@@ -27,56 +33,157 @@ def _triple(name: str):
         if len(parts) == 1 and name == "colour":
             parts = parts * 3
         if len(parts) != 3 or not all(np.isfinite(parts)):
-            raise click.BadParameter(f"expected three numbers X,Y,Z, got {value!r}")
+            raise click.BadParameter(f"expected three finite numbers X,Y,Z, got {value!r}")
+        if name == "colour" and not (min(parts) >= 0 and max(parts) < POWER_LIMIT):
+            raise click.BadParameter(f"a radiance must be non-negative and below {POWER_LIMIT:.3g}, got {value!r}")
         return tuple(parts)
     return convert
+
+
+class _Number(click.ParamType):
+    """A finite float, optionally > low (or >= low), < high."""
+
+    def __init__(self, low=None, high=None, low_open=True):
+        self.low, self.high, self.low_open = low, high, low_open
+        self.name = "number"
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not np.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        below = self.low is not None and (number <= self.low if self.low_open else number < self.low)
+        if below or (self.high is not None and number >= self.high):
+            bounds = ("(" if self.low_open else "[") + f"{self.low}, {self.high if self.high is not None else 'inf'})"
+            self.fail(f"{value} is not in {bounds}", param, ctx)
+        return number
+
+
+class _Size(click.ParamType):
+    name = "bytes"
+
+    def convert(self, value, param, ctx):
+        from .files import parse_size
+        try:
+            size = parse_size(value)
+        except ValueError as exc:
+            self.fail(str(exc), param, ctx)
+        if size <= 0:
+            self.fail("must be positive", param, ctx)
+        return size
+
+
+def _max_depth(ctx, param, value):
+    if value == 0 or value < -1:
+        raise click.BadParameter(f"{value}: use -1 (unlimited) or a depth of at least 1")
+    return value
 
 
 def _warning_line(message, category, filename, lineno, file=None, line=None):
     click.echo(f"warning: {message}", err=True)
 
 
+def _error_line(message: str) -> None:
+    """One 'error:' line on stderr, whatever the message holds."""
+    click.echo("error: " + " ".join(str(message).split()), err=True)
+
+
 def _fail(message: str) -> None:
-    click.echo(f"error: {message}", err=True)
-    sys.exit(1)
+    _error_line(message)
+    sys.exit(EXIT_INPUT)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Main(click.Group):
+    """click's group, with every error as one 'error:' line: a bad command line (click's usage
+    errors and ours) exits EXIT_USAGE, bad input files EXIT_INPUT (see _fail)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as exc:
+            where = getattr(getattr(exc, "ctx", None), "command_path", None)
+            hint = f" (see '{where} --help')" if where and isinstance(exc, click.UsageError) else ""
+            _error_line(f"{exc.format_message()}{hint}")
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            _error_line("aborted")
+            sys.exit(EXIT_ABORTED)
+        except Exception as exc:  # a bug, not bad input: say so on one line (the traceback on request)
+            if os.environ.get("PATHTRACER_DEBUG"):
+                traceback.print_exc()
+            _error_line(f"internal error ({type(exc).__name__}: {exc}); this is a bug in pathtracer "
+                        "(set PATHTRACER_DEBUG=1 for the traceback and report it with the input)")
+            sys.exit(EXIT_INPUT)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _input_options(command):
+    """Options on what the scene loaders may read (render and info)."""
+    from .files import DEFAULT_MAX_FILE_BYTES, DEFAULT_MAX_IMAGE_PIXELS
+    for option in reversed([
+        click.option("--allow-outside-files", is_flag=True,
+                     help="Let the scene read files (textures, buffers, MTL libraries) outside its own "
+                          "folder; by default anything that resolves outside it (.., absolute paths, "
+                          "symlinks) is refused."),
+        click.option("--max-file-bytes", type=_Size(), default=str(DEFAULT_MAX_FILE_BYTES), show_default=True,
+                     help="Largest file a scene may read, in bytes (suffixes K, M, G)."),
+        click.option("--max-image-pixels", type=click.IntRange(min=1), default=DEFAULT_MAX_IMAGE_PIXELS,
+                     show_default=True, help="Largest texture or environment image, in pixels, checked "
+                                             "before decoding."),
+    ]):
+        command = option(command)
+    return command
+
+
+def _limits(allow_outside_files, max_file_bytes, max_image_pixels):
+    from .files import InputLimits
+    return InputLimits(allow_outside=allow_outside_files, max_file_bytes=max_file_bytes,
+                       max_image_pixels=max_image_pixels)
+
+
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="pathtracer")
 def main():
     """Render OBJ/MTL and glTF 2.0 scenes to OpenEXR with a NumPy wavefront path tracer.
 
     Run 'pathtracer render --help' for the renderer's options and
     'pathtracer info SCENE' to see what a scene file contains.
+
+    Exit status: 0 done; 1 a file is missing, unreadable, malformed or unsafe (or the render
+    failed); 2 the command line is wrong; 130 aborted by a second Ctrl-C.
     """
     warnings.showwarning = _warning_line
 
 
 @main.command()
-@click.argument("scene_path", metavar="SCENE", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+@click.argument("scene_path", metavar="SCENE")
+@click.option("-o", "--output", default=None, metavar="OUT.exr",
               help="Output EXR file (linear RGB float32). Default: SCENE's name with .exr, here.")
-@click.option("--width", type=int, default=None, help="Image width in pixels [default: 512].")
-@click.option("--height", type=int, default=None,
+@click.option("--width", type=click.IntRange(min=1), default=None, help="Image width in pixels [default: 512].")
+@click.option("--height", type=click.IntRange(min=1), default=None,
               help="Image height in pixels [default: from the camera's aspect ratio, else the width].")
-@click.option("--spp", type=int, default=None,
+@click.option("--spp", type=click.IntRange(1, (1 << 31) - 1), default=None,
               help="Samples per pixel [default: 64; with --time-limit or --target-error, the maximum, "
                    "unlimited by default].")
-@click.option("--time-limit", type=float, default=None, metavar="SECONDS",
+@click.option("--time-limit", type=_Number(0), default=None, metavar="SECONDS",
               help="Render passes until this much time is spent, then write the image.")
-@click.option("--target-error", type=float, default=None, metavar="REL",
+@click.option("--target-error", type=_Number(0), default=None, metavar="REL",
               help="Render passes until the estimated relative RMS error of the image is this small "
                    "(with --sampler sobol, two independently scrambled sequences per pixel, so that "
                    "the spread of their means gives an unbiased estimate).")
 @click.option("--aov", type=click.Choice(["variance"]), multiple=True,
               help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Random seed: the same seed gives a bit-identical image.")
+@click.option("--seed", type=click.IntRange(0, (1 << 63) - 1), default=0, show_default=True,
+              help="Random seed (a non-negative integer): the same seed gives a bit-identical image.")
 @click.option("--sampler", type=click.Choice(["sobol", "independent"]), default="sobol", show_default=True,
               help="sobol: pixel positions, and the light point and BSDF direction of the first "
                    "bounce, from shuffled Owen-scrambled Sobol (0,2)-sequences (lower error at equal "
                    "spp, unbiased); independent: pseudo-random numbers throughout.")
-@click.option("--max-depth", type=int, default=8, show_default=True,
+@click.option("--max-depth", type=int, default=8, show_default=True, callback=_max_depth,
               help="Longest path, counted as in Mitsuba 3: 1 = emitters seen directly, "
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
 @click.option("--pdf-convention", type=click.Choice(CONVENTIONS), default="projected", show_default=True,
@@ -86,11 +193,11 @@ def main():
                    "expected image.")
 @click.option("--background", callback=_triple("colour"), default=None, metavar="R,G,B",
               help="Constant environment radiance seen by escaping paths [default: black].")
-@click.option("--environment", type=click.Path(dir_okay=False), default=None, metavar="FILE.exr",
+@click.option("--environment", default=None, metavar="FILE.exr",
               help="Equirectangular environment map (linear RGB EXR, +y up, image centre towards -z), "
                    "importance-sampled and combined with BSDF sampling by MIS.")
 @click.option("--allow-dark", is_flag=True, help="Render even if the scene has no light at all.")
-@click.option("--camera", "camera_index", type=int, default=None,
+@click.option("--camera", "camera_index", type=click.IntRange(min=0), default=None,
               help="Index of the scene camera to use [default: the first, if any].")
 @click.option("--look-from", callback=_triple("point"), default=None, metavar="X,Y,Z",
               help="Camera position (world units); with --look-at, replaces the scene's cameras.")
@@ -98,17 +205,19 @@ def main():
               help="Point the camera looks at.")
 @click.option("--up", callback=_triple("vector"), default=None, metavar="X,Y,Z",
               help="Camera up direction [default: 0,1,0].")
-@click.option("--fov", type=float, default=None, help="Vertical field of view in degrees [default: 40].")
-@click.option("--preview", type=click.Path(dir_okay=False), default=None,
+@click.option("--fov", type=_Number(0, 180), default=None,
+              help="Vertical field of view in degrees, in (0, 180) [default: 40].")
+@click.option("--preview", default=None, metavar="FILE.png",
               help="Also write an 8-bit sRGB PNG preview here.")
-@click.option("--threads", type=int, default=None, help="Workers [default: every core].")
+@click.option("--threads", type=click.IntRange(1, 1024), default=None, help="Workers [default: every core].")
 @click.option("--parallel", type=click.Choice(["auto", "threads", "processes"]), default="auto", show_default=True,
               help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
                    "(processes for renders of 2^18 samples or more). The image is the same either way.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
+@_input_options
 def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, sampler, max_depth,
-           pdf_convention, background,
-           environment, allow_dark, camera_index, look_from, look_at, up, fov, preview, threads, parallel, quiet):
+           pdf_convention, background, environment, allow_dark, camera_index, look_from, look_at, up, fov, preview,
+           threads, parallel, quiet, allow_outside_files, max_file_bytes, max_image_pixels):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
@@ -118,48 +227,52 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
     """
     from .camera import DEFAULT_FOV, frame_bbox, look_at as make_look_at
     from .exr import write_exr
-    from .files import check_writable
+    from .environment import load_environment
+    from .files import check_writable, same_file
     from .loader import load_scene
     from .preview import write_png
     from .render import check_lighting, choose_camera, render as run_render
 
+    # the command line first (exit 2), before any file is read
+    output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
+    progressive = time_limit is not None or target_error is not None
+    if spp is None:
+        spp = (1 << 31) - 1 if progressive else 64
+    if not output.lower().endswith(".exr"):
+        raise click.BadParameter(f"{output!r}: the output must be an .exr file", param_hint="'-o'")
+    if preview is not None and not preview.lower().endswith(".png"):
+        raise click.BadParameter(f"{preview!r}: the preview must be a .png file", param_hint="'--preview'")
+    named = [("-o", output), ("--preview", preview), ("--environment", environment), ("SCENE", scene_path)]
+    for i, (name_a, path_a) in enumerate(named):
+        for name_b, path_b in named[i + 1:]:
+            if path_a is not None and path_b is not None and same_file(path_a, path_b):
+                raise click.UsageError(f"{name_a} and {name_b} name the same file {path_a!r}")
+    if (look_from is None) != (look_at is None):
+        raise click.UsageError("--look-from and --look-at must be given together")
+    if environment is not None and background is not None:
+        raise click.UsageError("--environment and --background cannot be used together")
+    camera = None
+    if look_from is not None:
+        try:
+            camera = make_look_at(look_from, look_at, up or (0.0, 1.0, 0.0), fov or DEFAULT_FOV)
+        except PathtracerError as exc:
+            raise click.UsageError(str(exc)) from None
+
     try:
-        output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
-        progressive = time_limit is not None or target_error is not None
-        if spp is None:
-            spp = (1 << 31) - 1 if progressive else 64
-        if not output.lower().endswith(".exr"):
-            raise PathtracerError(f"{output}: the output must be an .exr file")
-        for name, value in (("--spp", spp), ("--width", width), ("--height", height), ("--threads", threads),
-                            ("--time-limit", time_limit), ("--target-error", target_error)):
-            if value is not None and value <= 0:
-                raise PathtracerError(f"{name} must be a positive number (got {value})")
-        if (look_from is None) != (look_at is None):
-            raise PathtracerError("--look-from and --look-at must be given together")
         check_writable(output)
         if preview:
             check_writable(preview)
-        scene = load_scene(scene_path)
-        env_map = None
-        if environment is not None:
-            if background is not None:
-                raise PathtracerError("--environment and --background cannot be used together")
-            if not os.path.isfile(environment):
-                raise PathtracerError(f"{environment}: no such file")
-            from .environment import EnvironmentMap
-            from .exr import read_exr
-            env_map = EnvironmentMap(read_exr(environment)[0], name=os.path.basename(environment))
+        limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
+        scene = load_scene(scene_path, limits)
+        env_map = load_environment(environment, limits) if environment is not None else None
         check_lighting(scene, background or (0.0, 0.0, 0.0), allow_dark, env_map)
 
-        camera = None
-        if look_from is not None:
-            camera = make_look_at(look_from, look_at, up or (0.0, 1.0, 0.0), fov or DEFAULT_FOV)
-        elif camera_index is None and not scene.cameras:
+        if camera is None and camera_index is None and not scene.cameras:
             aspect = (width / height) if (width and height) else 1.0
             camera = frame_bbox(scene.bbox_min, scene.bbox_max, fov or DEFAULT_FOV, aspect)
         camera = choose_camera(scene, camera_index, camera)
-        if fov is not None:
-            camera.fov_y = fov
+        if fov is not None and camera.ortho_height is None:
+            camera = dataclasses.replace(camera, fov_y=fov)  # the scene's camera stays as loaded
         if width is None and height is None:
             width = 512
         if height is None:
@@ -214,24 +327,28 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
     except PathtracerError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:
-        _fail("aborted; nothing was written")
+        _error_line("aborted; nothing was written")
+        sys.exit(EXIT_ABORTED)
     except MemoryError:
         _fail("out of memory")
 
 
 @main.command()
-@click.argument("scene_path", metavar="SCENE", type=click.Path(dir_okay=False))
-def info(scene_path):
+@click.argument("scene_path", metavar="SCENE")
+@_input_options
+def info(scene_path, allow_outside_files, max_file_bytes, max_image_pixels):
     """Print what SCENE contains: triangles, materials, emitters, cameras, bounds."""
     from .lights import EmitterTable
     from .loader import load_scene
     from .scene import KIND_NAMES
 
     try:
-        scene = load_scene(scene_path)
+        scene = load_scene(scene_path, _limits(allow_outside_files, max_file_bytes, max_image_pixels))
         emitters = EmitterTable(scene)
     except PathtracerError as exc:
         _fail(str(exc))
+    except MemoryError:
+        _fail(f"{scene_path}: out of memory")
     click.echo(f"scene      {scene_path}")
     dropped = ", ".join(f"{n} {k}" for k, n in scene.dropped.items())
     click.echo(f"triangles  {scene.n_triangles:,}" + (f" ({dropped} dropped)" if dropped else ""))
@@ -270,7 +387,7 @@ def bench():
 @bench.command("conventions")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
 @click.option("--quick", is_flag=True, help="Small sizes: a smoke test, not a measurement.")
-@click.option("--threads", type=int, default=None, help="Worker threads for the renders.")
+@click.option("--threads", type=click.IntRange(1, 1024), default=None, help="Worker threads for the renders.")
 def bench_conventions(out, quick, threads):
     """Compare the pdf conventions: kernel speed and float32 error, render error against time.
     Writes OUT/report.md, OUT/results.json and OUT/error_vs_time.png."""
@@ -279,7 +396,10 @@ def bench_conventions(out, quick, threads):
         os.makedirs(out, exist_ok=True)
     except OSError as exc:
         _fail(f"{out}: {exc.strerror}")
-    run(out, quick=quick, threads=threads)
+    try:
+        run(out, quick=quick, threads=threads)
+    except PathtracerError as exc:
+        _fail(str(exc))
     click.echo(f"wrote {os.path.join(out, 'report.md')}", err=True)
 
 

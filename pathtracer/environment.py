@@ -10,10 +10,13 @@ pixel, so p_sa = P_ij / Omega_i exactly.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .errors import PathtracerError
 from .sampling import stack3, take
+from .scene import POWER_LIMIT
 
 INV_2PI = 1.0 / (2.0 * np.pi)
 
@@ -27,7 +30,9 @@ class EnvironmentMap:
             raise PathtracerError(f"{name}: an environment map must be an RGB image")
         radiance = radiance[:, :, :3]
         if not np.all(np.isfinite(radiance)) or radiance.min() < 0:
-            raise PathtracerError(f"{name}: the environment map has negative or non-finite pixels")
+            bad = int(np.count_nonzero(~(np.isfinite(radiance) & (radiance >= 0)).all(axis=2)))
+            raise PathtracerError(f"{name}: the environment map has {bad} negative or non-finite pixel(s); "
+                                  "environment radiance must be finite and non-negative")
         self.radiance = np.ascontiguousarray(radiance)
         self.radiance_cm = np.ascontiguousarray(radiance.reshape(-1, 3).T)  # (3, H W) for per-lane gathers
         self.name = name
@@ -50,6 +55,10 @@ class EnvironmentMap:
         self.pixel_prob = (weight / self.total).astype(np.float64)  # P(i, j)
         # mean radiance weighted by solid angle: the power estimate for choosing among lights
         self.mean_luminance = float(self.total / (4 * np.pi))
+        power = 4 * np.pi * radiance.astype(np.float64).reshape(-1, 3).max(axis=0)
+        if not np.all(power < POWER_LIMIT):  # the README's rule for lights (scene.POWER_LIMIT)
+            raise PathtracerError(f"{name}: the environment map's radiance (up to {radiance.max():.3g}) is too large: "
+                                  f"4 pi times it must stay below {POWER_LIMIT:.3g}")
 
     def lookup(self, d: np.ndarray) -> np.ndarray:
         """Radiance (3, m) arriving from directions d (3, m) (unit), nearest pixel."""
@@ -101,3 +110,9 @@ class EnvironmentMap:
         d = stack3(s * np.sin(phi), cos_t, -s * np.cos(phi))
         pdf = (self.pixel_prob[i, j] / self.omega[i]).astype(np.float32)
         return d, take(self.radiance_cm, i * self.width + j), pdf
+
+
+def load_environment(path: str, limits=None) -> EnvironmentMap:
+    """An equirectangular EXR file (checked like scene files: regular, size and pixel caps)."""
+    from .exr import read_exr
+    return EnvironmentMap(read_exr(path, limits)[0], name=os.path.basename(path))

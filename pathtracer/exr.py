@@ -7,11 +7,13 @@ write never leaves a truncated EXR.
 """
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import OpenEXR
 
 from .errors import PathtracerError
-from .files import atomic_write
+from .files import InputLimits, atomic_write, read_regular
 
 HEADER_PREFIX = "pathtracer."
 
@@ -30,21 +32,40 @@ def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, laye
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
-def read_exr(path: str):
+def read_exr(path: str, limits: InputLimits | None = None):
     """(image (H, W, 3) float32, {attribute: str} of the pathtracer.* header entries).
 
-    Reads RGB or RGBA images (alpha dropped) and single-channel ones (as grey)."""
+    Reads RGB or RGBA images (alpha dropped) and single-channel ones (as grey). The file must be
+    a regular file within limits.max_file_bytes, its data window within limits.max_image_pixels
+    (read from the header before the pixels are decoded)."""
+    limits = limits or InputLimits()
+    data = read_regular(path, path, limits)
     try:
-        exr = OpenEXR.File(path)
-    except Exception as exc:  # OpenEXR raises RuntimeError with its own message
+        header = OpenEXR.File(io.BytesIO(data), header_only=True).header()
+        lo, hi = (np.asarray(corner, dtype=np.int64) for corner in header["dataWindow"])
+        width, height = (hi - lo + 1).tolist()
+        if width <= 0 or height <= 0:
+            raise PathtracerError(f"{path}: the EXR's data window is empty ({width}x{height})")
+        if width * height > limits.max_image_pixels:
+            raise PathtracerError(f"{path}: EXR image of {width}x{height} pixels is larger than the limit of "
+                                  f"{limits.max_image_pixels:,} pixels (--max-image-pixels)")
+        exr = OpenEXR.File(io.BytesIO(data))
+        channels = exr.channels()
+        if "RGB" in channels or "RGBA" in channels:
+            image = np.asarray(channels.get("RGB", channels.get("RGBA")).pixels, dtype=np.float32)[..., :3]
+        elif len(channels) == 1:
+            grey = np.asarray(next(iter(channels.values())).pixels, dtype=np.float32)
+            image = np.repeat(grey.reshape(grey.shape[0], grey.shape[1], 1), 3, axis=2)
+        else:
+            raise PathtracerError(f"{path}: expected an RGB EXR, found channels {', '.join(channels) or 'none'}")
+        header = exr.header()
+    except PathtracerError:
+        raise
+    except MemoryError:
+        raise PathtracerError(f"{path}: out of memory reading the EXR") from None
+    except Exception as exc:  # OpenEXR raises RuntimeError (and others) with its own message
         raise PathtracerError(f"{path}: cannot read EXR ({exc})") from None
-    channels = exr.channels()
-    if "RGB" in channels or "RGBA" in channels:
-        image = np.asarray(channels.get("RGB", channels.get("RGBA")).pixels, dtype=np.float32)[..., :3]
-    elif len(channels) == 1:
-        grey = np.asarray(next(iter(channels.values())).pixels, dtype=np.float32)
-        image = np.repeat(grey.reshape(grey.shape[0], grey.shape[1], 1), 3, axis=2)
-    else:
-        raise PathtracerError(f"{path}: expected an RGB EXR, found channels {', '.join(channels)}")
-    attributes = {k[len(HEADER_PREFIX):]: v for k, v in exr.header().items() if k.startswith(HEADER_PREFIX)}
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] * image.shape[1] == 0:
+        raise PathtracerError(f"{path}: expected an RGB EXR image, got an array of shape {image.shape}")
+    attributes = {k[len(HEADER_PREFIX):]: v for k, v in header.items() if k.startswith(HEADER_PREFIX)}
     return image, attributes

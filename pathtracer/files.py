@@ -1,19 +1,157 @@
-"""Safe output files: checked before rendering, written whole or not at all."""
+"""Files in and out, safely.
+
+In: every file a scene names (MTL libraries, textures, glTF buffers and images) is opened through a
+``SceneFiles``: it must be a regular file found under the scene file's folder once ``..``,
+percent-encoding and symlinks are resolved (unless ``allow_outside``), and no larger than
+``max_file_bytes``; images are also capped in pixels before they are decoded. A scene from the
+internet therefore cannot read the user's files, and a FIFO or /dev/zero cannot exhaust memory.
+
+Out: outputs only ever replace regular files; they are checked before rendering and written to a
+temporary sibling that is renamed into place, so a failed write leaves nothing half-written.
+"""
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
+import urllib.parse
+from dataclasses import dataclass
 
-from .errors import PathtracerError
+from .errors import PathtracerError, SceneError
+
+DEFAULT_MAX_FILE_BYTES = 4 << 30       # 4 GiB: larger than any scene file met in practice
+DEFAULT_MAX_IMAGE_PIXELS = 1 << 26     # 8192 x 8192: 256 MiB as RGBA8 codes
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """What the loaders may read: files outside the scene's folder or not, and size caps."""
+
+    allow_outside: bool = False
+    max_file_bytes: int = DEFAULT_MAX_FILE_BYTES
+    max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
+
+
+def parse_size(text: str) -> int:
+    """'4096', '64K', '512M', '4G' (powers of 1024) -> bytes; ValueError otherwise."""
+    text = str(text).strip()
+    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(text[-1:].upper(), 1)
+    number = text[:-1] if scale > 1 else text
+    if not number.isdigit():
+        raise ValueError(f"expected a size such as 4096, 512M or 4G, got {text!r}")
+    return int(number) * scale
+
+
+def _describe_kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> bytes:
+    """The bytes of `path`, which must be a regular file of at most limits.max_file_bytes (the size
+    is checked before reading, and the read is bounded in case the file grows). `what` names the
+    file in errors, e.g. "scene.gltf: image 3 'wood.png'"."""
+    try:
+        # O_NONBLOCK: opening a FIFO must not wait for a writer (regular files ignore the flag)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as handle:
+            info = os.fstat(handle.fileno())
+            if not stat.S_ISREG(info.st_mode):
+                raise SceneError(f"{what}: is {_describe_kind(info.st_mode)}, not a regular file")
+            if info.st_size > limits.max_file_bytes:
+                raise SceneError(f"{what}: {info.st_size:,} bytes, more than the limit of "
+                                 f"{limits.max_file_bytes:,} (--max-file-bytes)")
+            data = handle.read(limits.max_file_bytes + 1)
+    except FileNotFoundError:
+        raise SceneError(f"{what}: no such file") from None
+    except IsADirectoryError:
+        raise SceneError(f"{what}: is a directory, not a file") from None
+    except OSError as exc:
+        raise SceneError(f"{what}: cannot be read ({exc.strerror or exc})") from None
+    if len(data) > limits.max_file_bytes:
+        raise SceneError(f"{what}: larger than the limit of {limits.max_file_bytes:,} bytes (--max-file-bytes)")
+    return data
+
+
+def check_regular_input(path: str, what: str = "") -> None:
+    """A path given on the command line must exist and be a regular file (not a directory, FIFO or
+    device); the error names it."""
+    label = what or path
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise SceneError(f"{label}: no such file") from None
+    except OSError as exc:
+        raise SceneError(f"{label}: cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise SceneError(f"{label}: is a directory, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise SceneError(f"{label}: is {_describe_kind(info.st_mode)}, not a regular file")
+    if not os.access(path, os.R_OK):
+        raise SceneError(f"{label}: cannot be read (permission denied)")
+
+
+class SceneFiles:
+    """The files a scene file refers to, resolved and checked (see the module docstring).
+
+    scene_path : the scene file as given; its folder (symlinks resolved) is the root that every
+        other file must lie under unless limits.allow_outside.
+    """
+
+    def __init__(self, scene_path: str, limits: InputLimits | None = None) -> None:
+        self.scene_path = os.fspath(scene_path)
+        self.limits = limits or InputLimits()
+        self.folder = os.path.dirname(os.path.abspath(self.scene_path))
+        self.root = os.path.realpath(self.folder)
+
+    def resolve(self, name: str, what: str, base: str | None = None, uri: bool = False) -> str:
+        """The real path of `name` (relative to `base`, default the scene's folder; a URI
+        reference is percent-decoded first), checked to lie under the scene's folder."""
+        if uri:
+            parsed = urllib.parse.urlsplit(name)
+            if parsed.scheme and parsed.scheme != "file" and len(parsed.scheme) > 1:
+                raise SceneError(f"{self.scene_path}: {what} {name!r} is a {parsed.scheme}: URI; only files "
+                                 "beside the scene and data: URIs are read")
+            name = urllib.parse.unquote(parsed.path if parsed.scheme == "file" else name)
+        if "\x00" in name:
+            raise SceneError(f"{self.scene_path}: {what} {name!r} is not a valid file name")
+        real = os.path.realpath(os.path.join(base or self.folder, name))
+        if not self.limits.allow_outside and os.path.commonpath([real, self.root]) != self.root:
+            raise SceneError(f"{self.scene_path}: {what} {name!r} lies outside the scene's folder "
+                             f"{self.root} (pass --allow-outside-files to read it)")
+        return real
+
+    def read(self, name: str, what: str, base: str | None = None, uri: bool = False) -> bytes:
+        """The bytes of a file the scene names (resolve(), then read_regular())."""
+        return read_regular(self.resolve(name, what, base, uri), f"{self.scene_path}: {what} {name!r}", self.limits)
+
+    def exists(self, name: str, base: str | None = None) -> bool:
+        """Whether `name` names a regular file (wherever it lies: resolve() decides if it may be read)."""
+        return os.path.isfile(os.path.join(base or self.folder, name))
 
 
 def check_writable(path: str) -> None:
-    """Fail early (before rendering) if ``path`` cannot be created."""
+    """Fail early (before rendering) if ``path`` cannot be created, or exists and is anything but a
+    regular file (a directory, a device, a FIFO or a symlink is never replaced)."""
     directory = os.path.dirname(os.path.abspath(path)) or "."
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:
+        raise PathtracerError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+    if info is not None:
+        if stat.S_ISLNK(info.st_mode):
+            raise PathtracerError(f"{path}: is a symbolic link; refusing to replace it (name the file itself)")
+        if stat.S_ISDIR(info.st_mode):
+            raise PathtracerError(f"{path}: is a directory")
+        if not stat.S_ISREG(info.st_mode):
+            raise PathtracerError(f"{path}: is {_describe_kind(info.st_mode)}; refusing to replace it")
     if not os.path.isdir(directory):
         raise PathtracerError(f"{path}: the output directory {directory} does not exist")
-    if os.path.isdir(path):
-        raise PathtracerError(f"{path}: is a directory")
     try:  # a real probe: os.access says yes to root even on read-only mounts
         fd, probe = tempfile.mkstemp(prefix=".pathtracer-probe-", dir=directory)
     except OSError as exc:
@@ -21,6 +159,16 @@ def check_writable(path: str) -> None:
                               f"({exc.strerror})") from None
     os.close(fd)
     os.unlink(probe)
+
+
+def same_file(a: str, b: str) -> bool:
+    """Whether two paths name the same file (existing or not), after resolving symlinks."""
+    try:
+        if os.path.samefile(a, b):
+            return True
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
 
 
 def atomic_write(path: str, write) -> None:

@@ -1,99 +1,161 @@
-"""glTF binary data that trimesh does not hand over: texture-coordinate and tangent accessors,
-and images. Buffers come from the GLB binary chunk, data: URIs or files beside the .gltf."""
+"""glTF binary data: the GLB container, the buffers, the accessors trimesh does not hand over
+(texture coordinates, tangents, sparse accessors) and image bytes.
+
+The JSON has been validated by gltf_schema (every accessor lies inside its buffer view, every view
+inside its buffer's byteLength); what is checked here is what only the bytes can tell: the GLB
+chunk structure, that each buffer holds its byteLength, and that sparse indices name elements of
+their accessor. Every file is read through the scene's files.SceneFiles (a regular file under the
+scene's folder, size-capped), each URI once.
+"""
 from __future__ import annotations
 
 import base64
-import os
+import binascii
 import struct
 import urllib.parse
 
 import numpy as np
 
 from .errors import SceneError
+from .files import SceneFiles
+from .gltf_schema import TYPE_WIDTH, invalid
 
 COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
-WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-NORMALIZE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}
+NORMALIZE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}  # 2^(bits - signed) - 1
+GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = b"glTF", b"JSON", b"BIN\x00"
+GLB_HEADER = 12  # magic, version, total length: three uint32
+CHUNK_HEADER = 8  # chunk length, chunk type
+
+
+def split_glb(data: bytes, path: str) -> tuple[bytes, memoryview | None]:
+    """(JSON chunk, BIN chunk or None) of a .glb file: a 12-byte header (magic 'glTF', version 2,
+    total length = the file's length), then chunks of (uint32 length, 4-byte type, data): JSON
+    first, the BIN chunk (optional) second; chunks of other types are ignored."""
+    if len(data) < GLB_HEADER + CHUNK_HEADER:
+        raise SceneError(f"{path}: truncated GLB file ({len(data)} bytes; its headers alone take 20)")
+    version, length = struct.unpack_from("<II", data, 4)
+    if version != 2:
+        raise SceneError(f"{path}: GLB container version {version} is not supported (2 only)")
+    if length != len(data):
+        state = "truncated GLB file" if length > len(data) else "GLB file with trailing bytes"
+        raise SceneError(f"{path}: {state}: its header gives a length of {length:,} bytes, the file has {len(data):,}")
+    chunks, offset = [], GLB_HEADER  # (type, start, size)
+    while offset < length:
+        if offset + CHUNK_HEADER > length:
+            raise SceneError(f"{path}: truncated GLB file: the header of chunk {len(chunks)} runs past the end")
+        size, kind = struct.unpack_from("<I4s", data, offset)
+        if offset + CHUNK_HEADER + size > length:
+            raise SceneError(f"{path}: truncated GLB file: chunk {len(chunks)} ({_name(kind)}) of {size:,} bytes runs "
+                             f"past the end of the file")
+        chunks.append((kind, offset + CHUNK_HEADER, size))
+        offset += CHUNK_HEADER + size
+    if chunks[0][0] != JSON_CHUNK:
+        raise SceneError(f"{path}: GLB file without a JSON chunk (its first chunk is {_name(chunks[0][0])})")
+    binary = [k for k, chunk in enumerate(chunks) if chunk[0] == BIN_CHUNK]
+    if binary not in ([], [1]):
+        raise SceneError(f"{path}: GLB chunk {binary[-1]} is a BIN chunk: there may be one only, the second")
+    whole = memoryview(data)
+    _, start, size = chunks[0]
+    bin_chunk = whole[chunks[1][1]:chunks[1][1] + chunks[1][2]] if binary else None
+    return bytes(whole[start:start + size]), bin_chunk
+
+
+def _name(kind: bytes) -> str:
+    return repr(kind.rstrip(b"\0").decode("latin-1"))
+
+
+def decode_data_uri(uri: str, path: str, at: str) -> bytes:
+    """The bytes of a data: URI, data:[<media type>][;base64],<data> (RFC 2397)."""
+    head, comma, payload = uri.partition(",")
+    if not comma:
+        raise invalid(path, "malformed data: URI (no comma)", at)
+    if head.endswith(";base64"):
+        try:
+            return base64.b64decode(payload)
+        except (binascii.Error, ValueError) as exc:
+            raise invalid(path, f"malformed base64 data: URI ({exc})", at) from None
+    return urllib.parse.unquote_to_bytes(payload)
 
 
 class GltfData:
-    def __init__(self, path: str, header: dict) -> None:
-        self.path, self.header = path, header
-        self._buffers: dict = {}
-        self._glb_chunk = None
-        with open(path, "rb") as handle:
-            data = handle.read()
-        if data[:4] == b"glTF":
-            offset = 12
-            while offset + 8 <= len(data):
-                length, kind = struct.unpack_from("<I4s", data, offset)
-                if kind == b"BIN\x00":
-                    self._glb_chunk = data[offset + 8: offset + 8 + length]
-                offset += 8 + length
+    """The buffers of a validated glTF, read and checked on construction; accessors and image
+    bytes on request.
 
-    def _uri(self, uri: str, what: str) -> bytes:
-        if uri.startswith("data:"):
-            try:
-                return base64.b64decode(uri.split(",", 1)[1])
-            except (IndexError, ValueError):
-                raise SceneError(f"{self.path}: {what} has a malformed data URI") from None
-        file = os.path.join(os.path.dirname(os.path.abspath(self.path)), urllib.parse.unquote(uri))
-        try:
-            with open(file, "rb") as handle:
-                return handle.read()
-        except OSError as exc:
-            raise SceneError(f"{self.path}: {what} {uri!r} cannot be read ({exc.strerror})") from None
+    header : the validated JSON (gltf_schema.validate)
+    files : how the scene's files are read (files.SceneFiles)
+    bin_chunk : a .glb's BIN chunk, or None; glb: whether the scene is a .glb
+    """
 
-    def buffer(self, index: int) -> bytes:
-        if index not in self._buffers:
-            entry = self.header["buffers"][index]
-            if "uri" in entry:
-                self._buffers[index] = self._uri(entry["uri"], f"buffer {index}")
-            elif self._glb_chunk is not None:
-                self._buffers[index] = self._glb_chunk
+    def __init__(self, path: str, header: dict, files: SceneFiles, bin_chunk=None, glb: bool = False) -> None:
+        self.path, self.header, self.files = path, header, files
+        self.by_uri: dict = {}  # URI -> bytes, every URI read once (trimesh's resolver reads from here too)
+        self.buffers = [self._buffer(i, entry, bin_chunk, glb) for i, entry in enumerate(header["buffers"])]
+
+    def uri(self, uri: str, what: str, at: str) -> bytes:
+        """The bytes a URI names: a data: URI decoded, else a file beside the scene (SceneFiles.read:
+        percent-decoded, under the scene's folder, regular, size-capped). `what` ('buffer', 'image')
+        and the JSON path `at` name it in errors."""
+        if uri not in self.by_uri:
+            if uri.startswith("data:"):
+                self.by_uri[uri] = decode_data_uri(uri, self.path, at)
             else:
-                raise SceneError(f"{self.path}: buffer {index} has no data")
-        return self._buffers[index]
+                try:
+                    self.by_uri[uri] = self.files.read(uri, what, uri=True)
+                except SceneError as exc:
+                    raise SceneError(f"{exc} (at {at})") from None
+        return self.by_uri[uri]
+
+    def _buffer(self, index: int, entry: dict, bin_chunk, glb: bool) -> memoryview:
+        at = f"buffers[{index}]"
+        if "uri" in entry:
+            data, source = self.uri(entry["uri"], "buffer", f"{at}.uri"), f"{entry['uri'][:40]!r}"
+        elif glb and index == 0:
+            if bin_chunk is None:
+                raise invalid(self.path, "the buffer has no uri and the GLB file no BIN chunk", at)
+            data, source = bin_chunk, "the BIN chunk"
+        else:
+            only = " (only buffers[0] of a .glb may leave it out, for the BIN chunk)" if glb else ""
+            raise invalid(self.path, f"the buffer has no uri{only}", at)
+        if len(data) < entry["byteLength"]:
+            raise invalid(self.path, f"byteLength is {entry['byteLength']:,} but {source} holds {len(data):,} bytes", at)
+        return memoryview(data)
 
     def view(self, index: int) -> tuple:
-        """(bytes of the buffer view, its byteStride or None)."""
+        """(bytes of buffer view `index` as a memoryview, its byteStride or None)."""
         view = self.header["bufferViews"][index]
-        start = view.get("byteOffset", 0)
-        return self.buffer(view["buffer"])[start:start + view["byteLength"]], view.get("byteStride")
+        start = view["byteOffset"]
+        return self.buffers[view["buffer"]][start:start + view["byteLength"]], view.get("byteStride")
 
     def accessor(self, index: int) -> np.ndarray:
-        """(count, width) float64 values of an accessor, normalised integers mapped to [0, 1]/[-1, 1]."""
+        """(count, width) float64 values of accessor `index`: its buffer view's elements (zeros
+        without one), sparse substitutions applied, normalised integers mapped to [0, 1] (unsigned)
+        or [-1, 1] (signed: max(c / (2^(bits-1) - 1), -1))."""
         acc = self.header["accessors"][index]
         dtype = np.dtype(COMPONENT[acc["componentType"]]).newbyteorder("<")
-        width, count = WIDTH[acc["type"]], acc["count"]
+        width, count = TYPE_WIDTH[acc["type"]], acc["count"]
         out = np.zeros((count, width), dtype=np.float64)
         if "bufferView" in acc:
             data, stride = self.view(acc["bufferView"])
-            item = dtype.itemsize * width
-            stride = stride or item
-            offset = acc.get("byteOffset", 0)
-            if offset + stride * (count - 1) + item > len(data):
-                raise SceneError(f"{self.path}: accessor {index} runs past its buffer view")
-            raw = np.ndarray((count, width), dtype=dtype, buffer=data, offset=offset, strides=(stride, dtype.itemsize))
+            raw = np.ndarray((count, width), dtype=dtype, buffer=data, offset=acc["byteOffset"],
+                             strides=(stride or dtype.itemsize * width, dtype.itemsize))
             out = raw.astype(np.float64)
-        sparse = acc.get("sparse")
-        if sparse:
-            idx_info, val_info = sparse["indices"], sparse["values"]
-            idx_data, _ = self.view(idx_info["bufferView"])
-            idx = np.frombuffer(idx_data, dtype=np.dtype(COMPONENT[idx_info["componentType"]]).newbyteorder("<"),
-                                count=sparse["count"], offset=idx_info.get("byteOffset", 0))
-            val_data, _ = self.view(val_info["bufferView"])
-            vals = np.frombuffer(val_data, dtype=dtype, count=sparse["count"] * width,
-                                 offset=val_info.get("byteOffset", 0)).reshape(-1, width)
-            out[idx.astype(np.int64)] = vals
-        if acc.get("normalized") and dtype.type in NORMALIZE:
+        if "sparse" in acc:
+            sparse = acc["sparse"]
+            where, values = sparse["indices"], sparse["values"]
+            idx = np.frombuffer(self.view(where["bufferView"])[0], count=sparse["count"], offset=where["byteOffset"],
+                                dtype=np.dtype(COMPONENT[where["componentType"]]).newbyteorder("<")).astype(np.int64)
+            if idx.max() >= count:
+                raise invalid(self.path, f"sparse index {idx.max()} is out of range for an accessor of {count} "
+                                         "elements", f"accessors[{index}].sparse.indices")
+            out[idx] = np.frombuffer(self.view(values["bufferView"])[0], dtype=dtype, count=sparse["count"] * width,
+                                     offset=values["byteOffset"]).reshape(-1, width)
+        if acc["normalized"] and dtype.type in NORMALIZE:
             out = np.maximum(out / NORMALIZE[dtype.type], -1.0)
         return out
 
     def image_bytes(self, index: int) -> bytes:
+        """The encoded bytes of image `index` (its uri, or its buffer view: gltf_schema requires one)."""
         image = self.header["images"][index]
         if "uri" in image:
-            return self._uri(image["uri"], f"image {index}")
-        if "bufferView" in image:
-            return self.view(image["bufferView"])[0]
-        raise SceneError(f"{self.path}: image {index} has no data")
+            return self.uri(image["uri"], "image", f"images[{index}].uri")
+        return bytes(self.view(image["bufferView"])[0])

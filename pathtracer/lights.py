@@ -9,12 +9,27 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import SceneError
+from .scene import POWER_LIMIT
 from .sampling import dot, square_to_uniform_triangle, take
 
 
 SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
+
+
+def _check_emitter_power(scene, index: np.ndarray, area: np.ndarray, le: np.ndarray) -> None:
+    """The README's rule: the power of the emitters, pi sum(area Le) per material (float64), must
+    stay below scene.POWER_LIMIT; the error names the worst material."""
+    material = scene.material[index]
+    power = np.zeros((len(scene.materials), 3))
+    np.add.at(power, material, np.pi * area[:, None] * le)
+    if np.all(np.isfinite(power)) and power.sum(axis=0).max() < POWER_LIMIT:
+        return
+    worst = int(np.argmax(np.where(np.isfinite(power), power, np.inf).max(axis=1)))
+    raise SceneError(f"{scene.source}: the power of emitter material {scene.materials.names[worst]!r} "
+                     f"({power[worst].max():.3g} W, pi x area x Le) overflows float32 (the limit is {POWER_LIMIT:.3g}); "
+                     "scale its emission or its geometry down")
 
 
 class EmitterTable:
@@ -43,6 +58,7 @@ class EmitterTable:
         area = scene.area[self.index].astype(np.float64)
         weight = area * le.mean(axis=1)
         total = weight.sum()
+        _check_emitter_power(scene, self.index, area, le)
         if not total > 0:
             if self.textured:  # emissive factors whose textures are black everywhere
                 self.count = 0
@@ -174,12 +190,23 @@ class PunctualLights:
         self.kind = np.asarray(kind, dtype=np.int8)
         self.position = np.asarray(position, dtype=np.float32).reshape(-1, 3)
         d = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
-        self.direction = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        d[self.kind == POINT] = (0.0, 0.0, -1.0)  # a point light has no direction (its node may be scaled to 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.direction = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
         self.intensity = np.asarray(intensity, dtype=np.float32).reshape(-1, 3)
         self.cos_inner = np.asarray(cos_inner, dtype=np.float32)
         self.cos_outer = np.asarray(cos_outer, dtype=np.float32)
         self.range = np.asarray(light_range, dtype=np.float32)
-        self.names = list(names)
+        self.names = list(names) or [f"light{i}" for i in range(len(self.kind))]
+        # the README's rule: intensities finite and non-negative, 4 pi I below POWER_LIMIT
+        power = 4 * np.pi * self.intensity.astype(np.float64)
+        bad = ~np.all(np.isfinite(self.intensity) & (self.intensity >= 0) & (power < POWER_LIMIT), axis=1)
+        bad |= ~np.all(np.isfinite(self.position), axis=1) | ~np.all(np.isfinite(self.direction), axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SceneError(f"light {self.names[i]!r}: intensity {np.asarray(intensity, float).reshape(-1, 3)[i].tolist()} "
+                             f"must be finite and non-negative, and 4 pi times it below {POWER_LIMIT:.3g} (or its node "
+                             "transform is not finite or degenerate)")
 
     def __len__(self) -> int:
         return len(self.kind)

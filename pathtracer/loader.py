@@ -4,27 +4,29 @@ from __future__ import annotations
 import os
 
 from .errors import SceneError
+from .files import InputLimits, SceneFiles, check_regular_input
 
 FORMATS = {".obj": "obj", ".gltf": "gltf", ".glb": "gltf"}
 
 
-def load_scene(path):
-    """Load an OBJ (+MTL) or glTF 2.0 (.gltf/.glb) file as a Scene."""
+def load_scene(path, limits: InputLimits | None = None):
+    """Load an OBJ (+MTL) or glTF 2.0 (.gltf/.glb) file as a Scene.
+
+    limits: what the loaders may read (files.InputLimits): by default only regular files under the
+    scene file's folder, at most 4 GiB each, images of at most 2^26 pixels."""
     path = os.fspath(path)
-    if not os.path.exists(path):
-        raise SceneError(f"{path}: no such file")
-    if os.path.isdir(path):
-        raise SceneError(f"{path}: is a directory, not a scene file")
-    if not os.access(path, os.R_OK):
-        raise SceneError(f"{path}: cannot be read (permission denied)")
+    check_regular_input(path)
     kind = FORMATS.get(os.path.splitext(path)[1].lower())
     if kind is None:
         raise SceneError(f"{path}: unknown scene format (expected .obj, .gltf or .glb)")
+    files = SceneFiles(path, limits)
     try:
         if kind == "obj":
             from .obj import load_obj
-            return load_obj(path)
+            return load_obj(path, files)
         from .gltf import load_gltf
-        return load_gltf(path)
+        return load_gltf(path, files)
     except OSError as exc:
         raise SceneError(f"{path}: {exc.strerror or exc}") from None
+    except MemoryError:
+        raise SceneError(f"{path}: out of memory while loading the scene") from None

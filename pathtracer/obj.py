@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 
 from .errors import SceneError
+from .files import SceneFiles, read_regular
 from .scene import DEFAULT_ALBEDO, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR, KIND_PHONG, Materials, build_scene, \
     default_material_row
 
@@ -42,18 +43,30 @@ def _logical_lines(text: str):
         yield start, pending.split()
 
 
-def _floats(values: list, path: str, number: int, count: int) -> list:
+def _floats(values: list, path: str, number: int, count: int, finite: bool = True) -> list:
+    """The first `count` values as floats (the file's exact values), finite unless not asked
+    (vertex data: build_scene drops triangles with a non-finite corner, with a count)."""
     try:
         out = [float(x) for x in values[:count]]
     except ValueError:
         raise SceneError(f"{path}:{number}: expected numbers, got {' '.join(values)!r}") from None
+    if finite and not all(np.isfinite(out)):
+        raise SceneError(f"{path}:{number}: {' '.join(values[:count])!r}: numbers must be finite")
     return out
 
 
-def parse_mtl(path: str) -> dict:
-    """Materials of an MTL file: {name: material row}, values as the exact floats of the file."""
-    with open(path, "r", encoding="utf-8", errors="replace") as handle:
-        text = handle.read()
+def _text(data: bytes) -> str:
+    """OBJ/MTL text: UTF-8 (a byte-order mark dropped), undecodable bytes replaced."""
+    return data.decode("utf-8-sig", errors="replace")
+
+
+def parse_mtl(path: str, files: SceneFiles | None = None) -> dict:
+    """Materials of an MTL file: {name: material row}, values as the exact floats of the file.
+
+    The README's numeric rule: every number must be finite; colours and fractions bounded to
+    [0, 1] (Kd, Ks, Tf, d, Tr) are clamped with a warning; Ke and Ns must be non-negative."""
+    files = files or SceneFiles(path)
+    text = _text(files.read(os.path.basename(path), "material library", base=os.path.dirname(os.path.abspath(path))))
     fields: dict = {}
     current = None
     ignored = set()
@@ -73,15 +86,20 @@ def parse_mtl(path: str) -> dict:
                 rgb = rgb * 3
             if len(rgb) != 3:
                 raise SceneError(f"{path}:{number}: {key} needs 1 or 3 numbers")
-            if min(rgb) < 0:
-                raise SceneError(f"{path}:{number}: {key} must not be negative")
+            if key == "Ke" and min(rgb) < 0:
+                raise SceneError(f"{path}:{number}: Ke (emitted radiance) must not be negative")
             current[key] = rgb
         elif key == "map_Kd":
             current[key] = _map_file(values, path, number)
         elif key in ("Ns", "Ni", "d", "Tr", "illum"):
             if not values:
                 raise SceneError(f"{path}:{number}: {key} needs a number")
-            current[key] = _floats(values, path, number, 1)[0]
+            value = _floats(values, path, number, 1)[0]
+            if key == "illum" and value not in range(11):
+                raise SceneError(f"{path}:{number}: illum {values[0]} is not an illumination model (0 to 10)")
+            if key == "Ns" and value < 0:
+                raise SceneError(f"{path}:{number}: Ns (specular exponent) must not be negative")
+            current[key] = value
         else:
             ignored.add(key)
     if ignored:
@@ -109,11 +127,13 @@ def _map_file(values: list, path: str, number: int) -> dict:
         k += 1 + len(numbers) if name in ("-o", "-s", "-t", "-mm") else 1 + count
     if k >= len(values):
         raise SceneError(f"{path}:{number}: map statement without a file name")
-    options["file"] = os.path.join(os.path.dirname(os.path.abspath(path)), " ".join(values[k:]).replace("\\", "/"))
+    options["file"] = " ".join(values[k:]).replace("\\", "/")  # relative to the MTL file's folder
+    options["base"] = os.path.dirname(os.path.abspath(path))
     return options
 
 
 def _clamp01(rgb, what: str, path: str):
+    """The README's rule for bounded colours and fractions: clamped to [0, 1], with a warning."""
     if min(rgb) < 0 or max(rgb) > 1:
         warnings.warn(f"{path}: {what} {list(rgb)} clamped to [0, 1]", stacklevel=3)
     return tuple(min(max(c, 0.0), 1.0) for c in rgb)
@@ -137,7 +157,7 @@ def mtl_material(name: str, f: dict, path: str = "") -> dict:
     if "map_Kd" in f:
         row["map_Kd"] = f["map_Kd"]
     illum = int(f.get("illum", 2))
-    dissolve = f.get("d", 1.0 - f.get("Tr", 0.0))
+    dissolve = _clamp01((f.get("d", 1.0 - f.get("Tr", 0.0)),), f"{name}: d (or 1 - Tr)", path)[0]
     if illum in (4, 6, 7, 9) or dissolve < 1.0 or "Tf" in f:
         ior = f.get("Ni", DEFAULT_GLASS_IOR)
         if ior <= 0:
@@ -162,15 +182,15 @@ def _find_mtl(obj_dir: str, values: list) -> list:
     return values
 
 
-def parse_obj(path: str):
+def parse_obj(path: str, files: SceneFiles | None = None):
     """Read an OBJ file.
 
     Returns (corners (n, 3, 3) float64, face_material (n,) int32, material rows list,
     vertex normals (n, 3, 3) float64 or None, texture coordinates (n, 3, 2) float64 or None;
     NaN rows where a face gives none).
     """
-    with open(path, "r", encoding="utf-8", errors="replace") as handle:
-        text = handle.read()
+    files = files or SceneFiles(path)
+    text = _text(read_regular(path, path, files.limits))
     obj_dir = os.path.dirname(os.path.abspath(path))
 
     positions: list = []
@@ -189,15 +209,15 @@ def parse_obj(path: str):
     for number, tokens in _logical_lines(text):
         key = tokens[0]
         if key == "v":
-            xyz = _floats(tokens[1:], path, number, 3)
+            xyz = _floats(tokens[1:], path, number, 3, finite=False)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
             positions.append(xyz)
         elif key == "vt":
-            uv = _floats(tokens[1:], path, number, 2)
+            uv = _floats(tokens[1:], path, number, 2, finite=False)
             texcoords.append(uv + [0.0] * (2 - len(uv)))
         elif key == "vn":
-            xyz = _floats(tokens[1:], path, number, 3)
+            xyz = _floats(tokens[1:], path, number, 3, finite=False)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a normal needs 3 coordinates")
             vertex_normals.append(xyz)
@@ -232,8 +252,9 @@ def parse_obj(path: str):
             for name in _find_mtl(obj_dir, tokens[1:]):
                 mtl_path = os.path.join(obj_dir, name)
                 mtl_files.append(mtl_path)
-                if os.path.isfile(mtl_path):
-                    library.update(parse_mtl(mtl_path))
+                if os.path.lexists(mtl_path):
+                    files.resolve(name, "material library")  # under the scene's folder, or refused
+                    library.update(parse_mtl(mtl_path, files))
                 else:
                     warnings.warn(f"{path}: material library {name!r} not found; "
                                   "using grey diffuse", stacklevel=2)
@@ -288,15 +309,16 @@ def _resolve(text: str, count: int, what: str, path: str, number: int) -> int:
     return resolved
 
 
-def load_obj(path: str):
-    """An OBJ file as a Scene (OBJ has no cameras)."""
-    corners, face_material, rows, normals, uvs = parse_obj(path)
-    textures = _load_maps(rows, path) if uvs is not None else []
+def load_obj(path: str, files: SceneFiles | None = None):
+    """An OBJ file as a Scene (OBJ has no cameras); files: what it may read (files.SceneFiles)."""
+    files = files or SceneFiles(path)
+    corners, face_material, rows, normals, uvs = parse_obj(path, files)
+    textures = _load_maps(rows, path, files) if uvs is not None else []
     return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path,
                        normals=normals, uvs={0: uvs} if uvs is not None else None, textures=textures)
 
 
-def _load_maps(rows: list, path: str) -> list:
+def _load_maps(rows: list, path: str, files: SceneFiles) -> list:
     """Decode map_Kd images (sRGB) into textures; rows get base_tex slots. OBJ texture
     coordinates have v up from the bottom-left: the slot's transform flips them to image rows,
     with the map's -s scale and -o offset: (u, v) -> (s_u u + o_u, 1 - (s_v v + o_v))."""
@@ -306,15 +328,14 @@ def _load_maps(rows: list, path: str) -> list:
         spec = row.pop("map_Kd", None)
         if spec is None:
             continue
-        file = spec["file"]
+        file = os.path.join(spec["base"], spec["file"])
         if file not in cache:
-            try:
-                with open(file, "rb") as handle:
-                    rgba = decode_image(handle.read(), file)
-            except OSError:
+            if not os.path.lexists(file):
                 warnings.warn(f"{path}: texture {file} not found; {row['name']} uses its Kd", stacklevel=3)
                 cache[file] = None
                 continue
+            data = files.read(spec["file"], f"texture of {row['name']}", base=spec["base"])
+            rgba = decode_image(data, file, files.limits.max_image_pixels)
             cache[file] = len(textures)
             textures.append(Texture(rgba, REPEAT, REPEAT, name=os.path.basename(file), srgb=True))
         if cache[file] is None:

@@ -24,6 +24,7 @@ from .film import Film
 from .integrator import PathIntegrator, TraceSettings
 from .measures import Convention
 from .sampler import SobolSampler
+from .scene import POWER_LIMIT
 
 SAMPLERS = ("sobol", "independent")
 # Forked worker processes share the scene and BVH copy-on-write and run without a common GIL
@@ -90,6 +91,23 @@ def check_lighting(scene, background, allow_dark: bool = False, environment=None
     if max(background) <= 0 and not allow_dark:
         raise PathtracerError(f"{scene.source}: the scene has no emitter and no --background, so the "
                               "image would be black (pass --allow-dark to render it anyway)")
+
+
+def _physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on every platform
+        return None
+
+
+def _check_film_memory(width: int, height: int, paired: bool) -> None:
+    """Refuse an image whose film cannot fit in memory before allocating it: float64 sums and sums
+    of squares (48 bytes a pixel, 72 paired) and the float32 image and variance returned (24)."""
+    need = width * height * ((72 if paired else 48) + 24)
+    have = _physical_memory()
+    if have is not None and need > have:
+        raise PathtracerError(f"an image of {width}x{height} pixels needs {need / 2**30:.1f} GiB for its film, "
+                              f"more than this machine's {have / 2**30:.1f} GiB of memory")
 
 
 class _BatchJob:
@@ -193,8 +211,9 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if max_depth == 0 or max_depth < -1:
         raise PathtracerError(f"--max-depth must be -1 or at least 1 (got {max_depth})")
     background = tuple(float(c) for c in background)
-    if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0:
-        raise PathtracerError("--background must be three finite non-negative numbers")
+    if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0 or \
+            max(background) >= POWER_LIMIT:
+        raise PathtracerError(f"--background must be three non-negative numbers below {POWER_LIMIT:.3g}")
     convention = Convention.parse(pdf_convention)
     if parallel not in ("auto", "threads", "processes"):
         raise PathtracerError(f"unknown parallel mode {parallel!r}: choose auto, threads or processes")
@@ -203,13 +222,13 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if sampler not in SAMPLERS:
         raise PathtracerError(f"unknown sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
     if isinstance(environment, (str, bytes)) or hasattr(environment, "__fspath__"):
-        from .environment import EnvironmentMap
-        from .exr import read_exr
-        environment = EnvironmentMap(read_exr(str(environment))[0], name=str(environment))
+        from .environment import load_environment
+        environment = load_environment(os.fspath(environment))
     if environment is not None and max(background) > 0:
         raise PathtracerError("--environment and --background cannot be used together")
     check_lighting(scene, background, allow_dark, environment)
     threads = max(1, int(threads or os.cpu_count() or 1))
+    _check_film_memory(width, height, sampler == "sobol" and target_error is not None)
 
     cam = choose_camera(scene, camera_index, camera, aspect=width / height)
     rays = RayGenerator(cam, width, height, scene.center)

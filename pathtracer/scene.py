@@ -48,6 +48,11 @@ COLUMNS = {
 }
 ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 
+# The README's numeric rule for lights: radiance, intensities and powers must stay below
+# sqrt(float32 max) ~ 1.8e19, so that pixel values *and their squares* (the variance estimate)
+# are finite in float32.
+POWER_LIMIT = float(np.sqrt(np.finfo(np.float32).max))
+
 
 # Texture slots: a material row may carry slot -> (texture index, uv set, 2x3 uv transform).
 #   base_tex     RGBA, multiplies albedo (glTF baseColorTexture, MTL map_Kd)
@@ -211,6 +216,25 @@ class Scene:
         return sorted(set(int(k) for k in np.unique(self.materials.kind[np.unique(self.material)])))
 
 
+def _check_materials(materials: Materials, used: np.ndarray, source: str) -> None:
+    """The README's numeric rule, enforced where every loader's materials meet: each value a
+    used material holds must be finite in float32 (1e39 overflows it) and non-negative, and
+    emission below POWER_LIMIT."""
+    for key in COLUMNS:
+        column = getattr(materials, key).reshape(len(materials), -1)[used]
+        bad = ~np.all(np.isfinite(column) & (column >= 0), axis=1)
+        if bad.any():
+            m = int(used[np.flatnonzero(bad)[0]])
+            value = getattr(materials, key)[m]
+            raise SceneError(f"{source}: material {materials.names[m]!r}: {key} {np.asarray(value).tolist()} "
+                             "is negative or not finite in float32")
+    emission = materials.emission[used]
+    if emission.max(initial=0.0) >= POWER_LIMIT:
+        m = int(used[np.argmax(emission.max(axis=1))])
+        raise SceneError(f"{source}: material {materials.names[m]!r}: emission {materials.emission[m].tolist()} "
+                         f"is too large (the limit is {POWER_LIMIT:.3g}: its square must fit in float32)")
+
+
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
                 cameras: list, source: str = "", normals: np.ndarray | None = None,
                 lights: dict | None = None, uvs: dict | None = None, textures: list | None = None,
@@ -267,6 +291,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     if not np.any(good):
         raise SceneError(f"{source}: every triangle is degenerate (zero area)")
 
+    _check_materials(materials, np.unique(material), source)
     emits = np.any(materials.emission > 0, axis=1)
     dropped_emitters = int(np.count_nonzero(emits[material[~good]]))
     v0, e1, e2, material = v0[good], e1[good], e2[good], material[good]
@@ -292,7 +317,10 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         from .lights import PunctualLights
         placed = dict(lights)
         placed["position"] = np.asarray(lights["position"], dtype=np.float64).reshape(-1, 3) - center
-        punctual = PunctualLights(**placed)
+        try:
+            punctual = PunctualLights(**placed)
+        except SceneError as exc:
+            raise SceneError(f"{source}: {exc}") from None
     return Scene(
         lights=punctual,
         uv=uv,

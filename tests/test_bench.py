@@ -1,13 +1,17 @@
 """The pdf-convention benchmark runs end to end (quick sizes) and reports what it measured."""
 import json
+import os
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
-from pathtracer.bench import LOBES, reference_weight
+from pathtracer import bench
+from pathtracer.bench import BUNDLED, LOBES, bundled_scene, reference_weight
+from pathtracer.errors import SceneError
 from pathtracer.cli import main
 from pathtracer.measures import Convention
-from conftest import rows
+from conftest import ROOT, rows
 
 
 def test_bench_conventions_quick(tmp_path):
@@ -37,3 +41,23 @@ def test_references_agree_with_the_lobes():
         ref = reference_weight(name, values, wo, wi, np.ones(m, bool))
         keep = (ref.max(axis=1) > 0) & (weight.max(axis=1) > 0)
         np.testing.assert_allclose(weight[keep], ref[keep], rtol=1e-4, err_msg=name)
+
+
+def test_bundled_scenes_are_shipped_in_the_package():
+    """pyproject.toml ships exactly the files the benchmark loads, from the top-level scenes/ (its
+    only copy); a non-editable install is exercised by .ci/run."""
+    tomllib = pytest.importorskip("tomllib")
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as handle:
+        setuptools = tomllib.load(handle)["tool"]["setuptools"]
+    assert "pathtracer.scenes" in setuptools["packages"]
+    assert setuptools["package-dir"]["pathtracer.scenes"] == "scenes"
+    assert sorted(setuptools["package-data"]["pathtracer.scenes"]) == sorted(f"cornell-box/{f}" for f in BUNDLED)
+    for name in BUNDLED:
+        assert os.path.isfile(os.path.join(ROOT, "scenes", "cornell-box", name))
+    assert bundled_scene("cornell-box.obj") == os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")
+
+
+def test_missing_bundled_scenes_are_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "__file__", str(tmp_path / "site-packages" / "pathtracer" / "bench.py"))
+    with pytest.raises(SceneError, match="installation is incomplete"):
+        bundled_scene("cornell-box.obj")

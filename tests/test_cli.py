@@ -1,5 +1,6 @@
 """The command line end to end (click's CliRunner), and every bad input it must refuse cleanly."""
 import os
+import stat
 
 import numpy as np
 import pytest
@@ -53,37 +54,61 @@ def test_info_lists_the_scene():
         assert text in result.output
 
 
-@pytest.mark.parametrize("args, message", [
-    (["render", "missing.obj"], "no such file"),
-    (["render", "{tmp}/scene.txt"], "unknown scene format"),
-    (["render", "{tmp}/empty.obj"], "no faces"),
-    (["render", "{tmp}/dark.obj"], "no emitter and no --background"),
-    (["render", "{tmp}/flatlight.obj"], "zero area"),
-    (["render", CORNELL_OBJ, "--spp", "0"], "--spp must be a positive number"),
-    (["render", CORNELL_OBJ, "--width", "-5"], "--width must be a positive number"),
-    (["render", CORNELL_OBJ, "-o", "{tmp}/nodir/x.exr"], "does not exist"),
-    (["render", CORNELL_OBJ, "-o", "/proc/x.exr"], "not writable"),
-    (["render", CORNELL_GLTF, "--camera", "3"], "camera 3 does not exist"),
-    (["render", CORNELL_OBJ, "--max-depth", "0"], "--max-depth"),
-    (["render", CORNELL_OBJ, "--look-from", "1,2"], "three numbers"),
-    (["render", CORNELL_OBJ, "--look-from", "1,2,3"], "must be given together"),
-    (["render", CORNELL_OBJ, "-o", "{tmp}/x.png"], "must be an .exr"),
-    (["info", "missing.gltf"], "no such file"),
-    (["render", CORNELL_OBJ, "--environment", "{tmp}/missing.exr"], "no such file"),
-    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt"], "cannot read EXR"),
-    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt", "--background", "1,1,1"], "cannot be used together"),
-    (["render", "{tmp}/broken.glb"], "truncated GLB"),
-    (["render", "{tmp}/broken.gltf"], "not a valid glTF"),
+@pytest.mark.parametrize("args, message, status", [
+    (["render", "missing.obj"], "no such file", 1),
+    (["render", "{tmp}"], "is a directory", 1),
+    (["render", "{tmp}/scene.txt"], "unknown scene format", 1),
+    (["render", "{tmp}/empty.obj"], "no faces", 1),
+    (["render", "{tmp}/dark.obj"], "no emitter and no --background", 1),
+    (["render", "{tmp}/flatlight.obj"], "zero area", 1),
+    (["render", "{tmp}/hot.obj"], "overflows float32", 1),
+    (["render", CORNELL_OBJ, "--spp", "0"], "'--spp'", 2),
+    (["render", CORNELL_OBJ, "--width", "-5"], "'--width'", 2),
+    (["render", CORNELL_OBJ, "--seed", "-1"], "'--seed'", 2),
+    (["render", CORNELL_OBJ, "--time-limit", "nan"], "not a finite number", 2),
+    (["render", CORNELL_OBJ, "--fov", "180"], "'--fov'", 2),
+    (["render", CORNELL_OBJ, "--no-such-option"], "No such option", 2),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/nodir/x.exr"], "does not exist", 1),
+    (["render", CORNELL_OBJ, "-o", "/proc/x.exr"], "not writable", 1),
+    (["render", CORNELL_OBJ, "-o", "{tmp}"], "must be an .exr", 2),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/dir.exr"], "is a directory", 1),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/link.exr"], "symbolic link", 1),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/fifo.exr"], "FIFO", 1),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/x.exr", "--preview", "{tmp}/x.exr"], "must be a .png", 2),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/x.exr", "--environment", "{tmp}/x.exr"], "the same file", 2),
+    (["render", CORNELL_GLTF, "--camera", "3"], "camera 3 does not exist", 1),
+    (["render", CORNELL_OBJ, "--max-depth", "0"], "--max-depth", 2),
+    (["render", CORNELL_OBJ, "--look-from", "1,2"], "three finite numbers", 2),
+    (["render", CORNELL_OBJ, "--look-from", "1,2,3"], "must be given together", 2),
+    (["render", CORNELL_OBJ, "--look-from", "1,2,3", "--look-at", "1,2,3"], "same point", 2),
+    (["render", CORNELL_OBJ, "-o", "{tmp}/x.png"], "must be an .exr", 2),
+    (["info", "missing.gltf"], "no such file", 1),
+    (["info", "{tmp}/hot.obj"], "overflows float32", 1),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/missing.exr"], "no such file", 1),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt"], "cannot read EXR", 1),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/fifo.exr"], "FIFO", 1),
+    (["render", CORNELL_OBJ, "--environment", "{tmp}/scene.txt", "--background", "1,1,1"],
+     "cannot be used together", 2),
+    (["render", "{tmp}/broken.glb"], "truncated GLB", 1),
+    (["render", "{tmp}/broken.gltf"], "not a valid glTF", 1),
 ])
-def test_bad_input_gives_one_clear_line(tmp_path, args, message):
+def test_bad_input_gives_one_clear_line(tmp_path, args, message, status):
+    """The README's rule: one 'error:' line, exit 2 for a bad command line, 1 for a bad file; no
+    traceback, nothing written, and nothing that is not a regular file replaced."""
     (tmp_path / "scene.txt").write_text("hello")
     (tmp_path / "empty.obj").write_text("# nothing\n")
     (tmp_path / "dark.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     (tmp_path / "flat.mtl").write_text("newmtl lamp\nKe 1 1 1\n")
     (tmp_path / "flatlight.obj").write_text("mtllib flat.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\n"
                                             "f 1 2 3\nusemtl lamp\nf 1 2 4\n")
+    (tmp_path / "hot.mtl").write_text("newmtl lamp\nKe 1e18 1e18 1e18\n")
+    (tmp_path / "hot.obj").write_text("mtllib hot.mtl\nusemtl lamp\nv 0 0 0\nv 100 0 0\nv 0 100 0\nf 1 2 3\n")
     (tmp_path / "broken.glb").write_bytes(b"glTF\x02\x00\x00\x00garbage")
     (tmp_path / "broken.gltf").write_text("{\"asset\": ")
+    (tmp_path / "dir.exr").mkdir()
+    (tmp_path / "target.exr").write_bytes(b"keep")
+    (tmp_path / "link.exr").symlink_to(tmp_path / "target.exr")
+    os.mkfifo(tmp_path / "fifo.exr")
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     if "-o" not in args and args[0] == "render":
         args += ["-o", str(tmp_path / "out.exr")]
@@ -93,10 +118,40 @@ def test_bad_input_gives_one_clear_line(tmp_path, args, message):
         result = CliRunner().invoke(main, args)
     finally:
         os.chdir(cwd)
-    assert result.exit_code != 0
-    assert message in result.output, result.output
-    assert "Traceback" not in result.output
-    assert not (tmp_path / "out.exr").exists()
+    assert result.exit_code == status, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and message in errors[0], result.output
+    assert "Traceback" not in result.output and not isinstance(result.exception, Exception) or \
+        isinstance(result.exception, SystemExit), result.exception
+    assert not (tmp_path / "out.exr").exists() and not (tmp_path / "x.exr").exists()
+    assert (tmp_path / "target.exr").read_bytes() == b"keep" and (tmp_path / "link.exr").is_symlink()
+    assert (tmp_path / "dir.exr").is_dir() and stat.S_ISFIFO(os.lstat(tmp_path / "fifo.exr").st_mode)
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".pathtracer-")]
+
+
+def test_bom_before_the_first_keyword_is_read(tmp_path):
+    """A UTF-8 byte-order mark must not hide the first line (here the mtllib: no light without it)."""
+    (tmp_path / "l.mtl").write_bytes("\ufeffnewmtl lamp\nKe 1 1 1\n".encode())
+    (tmp_path / "l.obj").write_bytes("\ufeffmtllib l.mtl\nusemtl lamp\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+                                     .encode())
+    result = run("render", tmp_path / "l.obj", "-o", tmp_path / "l.exr", "--width", 8, "--spp", 1, "-q")
+    assert result.exit_code == 0, result.output
+    assert read_exr(str(tmp_path / "l.exr"))[0].max() > 0
+
+
+def test_files_outside_the_scene_folder_are_refused_unless_allowed(tmp_path):
+    """An MTL library or map_Kd that resolves outside the scene's folder (.., a symlink) is not read."""
+    scene, outside = tmp_path / "scene", tmp_path / "secret"
+    scene.mkdir()
+    outside.mkdir()
+    (outside / "l.mtl").write_text("newmtl lamp\nKe 1 1 1\n")
+    (scene / "link.mtl").symlink_to(outside / "l.mtl")
+    for name in ("../secret/l.mtl", "link.mtl"):
+        (scene / "l.obj").write_text(f"mtllib {name}\nusemtl lamp\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+        args = ["render", scene / "l.obj", "-o", tmp_path / "l.exr", "--width", 8, "--spp", 1, "-q"]
+        result = run(*args)
+        assert result.exit_code == 1 and "outside the scene's folder" in result.output, result.output
+        assert run(*args, "--allow-outside-files").exit_code == 0
 
 
 def test_allow_dark_renders_black(tmp_path):

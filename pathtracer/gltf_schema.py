@@ -1,0 +1,593 @@
+"""The glTF 2.0 JSON as the loader reads it: one validation pass before anything else looks at it.
+
+``validate(doc, path)`` checks the parts of the glTF 2.0 schema that the loader uses, with the
+extensions it reads (KHR_lights_punctual, KHR_texture_transform, KHR_materials_emissive_strength,
+_ior, _transmission, _volume, _specular), and returns a copy in which every optional field the
+loader reads holds its value or the specification's default. The loader then reads that copy
+without fallbacks: every field has the type and array length the schema gives it, every index
+names an existing element of its target array, the node hierarchy is a set of trees, every
+accessor fits in its buffer view and every buffer view in its buffer's byteLength, and every
+primitive attribute has the type and component type its semantics needs. Keys it does not read
+(extras, other extensions) are kept unchecked, as glTF allows.
+
+The schema is declarative: a table of rules per glTF object (``Object`` of fields, ``Array``,
+``Number``, ``Integer``, ``Index``, ``String``, ``Boolean``), each field with its default, or
+REQUIRED, or ABSENT (optional, and left out: its absence means something, e.g. no texture).
+What relates several objects (index ranges, the hierarchy, accessor layout, attribute formats)
+is checked after the tables, by one function each.
+
+Numeric rule (the project's, for every scene file):
+- a non-finite number (NaN, Infinity or 1e999, which Python's json reads as numbers) is an error
+  anywhere in the document, read by the loader or not;
+- colours and factors that the specification bounds to [0, 1] (baseColorFactor, metallicFactor,
+  roughnessFactor, emissiveFactor, occlusion strength, transmissionFactor, specularFactor,
+  attenuationColor, light color) are clamped to [0, 1], with one warning naming the fields;
+- every other number must lie in its specified range, else an error: unbounded non-negative
+  quantities (emissiveStrength, light intensity, specularColorFactor, thicknessFactor, alphaCutoff)
+  must be >= 0, attenuationDistance and light range > 0, ior >= 1 or exactly 0 (KHR_materials_ior),
+  yfov in (0, pi), xmag/ymag > 0, spot cone angles in [0, pi/2] with inner <= outer.
+A boolean is never a number (JSON true where a number belongs is an error, though Python's bool
+is an int). Errors are one line: ``FILE: what is wrong (at materials[0].pbrMetallicRoughness)``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import re
+import warnings
+
+from .errors import SceneError
+
+REQUIRED = object()  # the field must be present
+ABSENT = object()    # optional, and left out of the result when absent
+
+COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}  # BYTE ... UNSIGNED_INT, FLOAT
+TYPE_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5121, 5123, 5125
+WRAP_MODES = (33071, 33648, 10497)  # CLAMP_TO_EDGE, MIRRORED_REPEAT, REPEAT
+MAX_UV_SET = 127  # the renderer numbers uv sets with int8
+
+
+def invalid(path: str, message: str, at: str) -> SceneError:
+    """The loader's one error form: 'FILE: what is wrong (at json.path)'."""
+    return SceneError(f"{path}: {message} (at {at or 'the top level'})")
+
+
+class _Invalid(Exception):
+    """Raised inside the pass with (JSON path, message); validate() adds the file name."""
+
+
+def _child(at: str, key) -> str:
+    return f"{at}[{key}]" if isinstance(key, int) else (f"{at}.{key}" if at else key)
+
+
+def _describe(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value[:40]!r}" + ("..." if len(value) > 40 else "")
+    if isinstance(value, list):
+        return f"an array of {len(value)} items"
+    return "an object"
+
+
+class _Context:
+    """What one pass collects: index references to check once every array is known, clamped fields."""
+
+    def __init__(self) -> None:
+        self.references: list = []  # (at, target name, index)
+        self.clamped: list = []     # JSON paths of the fields with values clamped into [0, 1]
+
+    def clamp(self, at: str) -> None:
+        field = re.sub(r"\[[0-9]+\]$", "", at)  # baseColorFactor[0] -> baseColorFactor
+        if field not in self.clamped:
+            self.clamped.append(field)
+
+
+# --- Rules: check(value, at, ctx) returns the value validated, defaults filled -------------------
+
+class _Rule:
+    def __init__(self, default=ABSENT) -> None:
+        self.default = default
+
+    def filled(self, at: str, ctx: _Context):
+        """The value of an absent field: a copy of the default (objects get their own defaults)."""
+        return copy.deepcopy(self.default)
+
+
+class Number(_Rule):
+    """A finite JSON number, never a boolean, returned as float. minimum/maximum are inclusive,
+    above is exclusive; or_zero also admits exactly 0 (KHR_materials_ior); unit: clamped into [0, 1]
+    (noted for the warning) instead of an error."""
+
+    def __init__(self, default=ABSENT, *, minimum=None, maximum=None, above=None, below=None, or_zero=False,
+                 unit=False) -> None:
+        super().__init__(default)
+        self.minimum, self.maximum, self.above, self.below = minimum, maximum, above, below
+        self.or_zero, self.unit = or_zero, unit
+
+    def check(self, value, at, ctx):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise _Invalid(at, f"expected a number, got {_describe(value)}")
+        try:
+            value = float(value)
+        except OverflowError:  # a JSON integer of more than 308 digits
+            raise _Invalid(at, "the number is too large to be finite") from None
+        if self.unit:
+            if not 0.0 <= value <= 1.0:
+                ctx.clamp(at)
+            return min(max(value, 0.0), 1.0)
+        too_low = (self.minimum is not None and value < self.minimum) or (self.above is not None and value <= self.above)
+        too_high = (self.maximum is not None and value > self.maximum) or (self.below is not None and value >= self.below)
+        if (too_low or too_high) and not (self.or_zero and value == 0.0):
+            raise _Invalid(at, f"{value!r} is out of range: it must be {self._range()}")
+        return value
+
+    def _range(self) -> str:
+        parts = [f"{words} {bound:g}" for words, bound in ((">=", self.minimum), (">", self.above),
+                                                           ("<=", self.maximum), ("<", self.below)) if bound is not None]
+        return " and ".join(parts) + (" or exactly 0" if self.or_zero else "")
+
+
+class Integer(_Rule):
+    """A JSON integer (1.0 counts, as in JSON Schema; true does not), in [minimum, maximum] or one of enum."""
+
+    def __init__(self, default=ABSENT, *, minimum=0, maximum=None, enum=None) -> None:
+        super().__init__(default)
+        self.minimum, self.maximum, self.enum = minimum, maximum, enum
+
+    def check(self, value, at, ctx):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise _Invalid(at, f"expected an integer, got {_describe(value)}")
+        if self.enum is not None and value not in self.enum:
+            raise _Invalid(at, f"{value} is not one of {', '.join(map(str, self.enum))}")
+        if value < self.minimum or (self.maximum is not None and value > self.maximum):
+            upper = f" and <= {self.maximum}" if self.maximum is not None else ""
+            raise _Invalid(at, f"{value} is out of range: it must be >= {self.minimum}{upper}")
+        return value
+
+
+class Index(Integer):
+    """An index into a top-level array (TARGETS), range-checked once the whole document is read."""
+
+    def __init__(self, target: str, default=ABSENT) -> None:
+        super().__init__(default)
+        self.target = target
+
+    def check(self, value, at, ctx):
+        value = super().check(value, at, ctx)
+        ctx.references.append((at, self.target, value))
+        return value
+
+
+class String(_Rule):
+    def __init__(self, default=ABSENT, *, enum=None) -> None:
+        super().__init__(default)
+        self.enum = enum
+
+    def check(self, value, at, ctx):
+        if not isinstance(value, str):
+            raise _Invalid(at, f"expected a string, got {_describe(value)}")
+        if self.enum is not None and value not in self.enum:
+            raise _Invalid(at, f"{value[:40]!r} is not one of {', '.join(self.enum)}")
+        return value
+
+
+class Boolean(_Rule):
+    def check(self, value, at, ctx):
+        if not isinstance(value, bool):
+            raise _Invalid(at, f"expected true or false, got {_describe(value)}")
+        return value
+
+
+class Array(_Rule):
+    """A JSON array of `items`, of exactly `length` items when given; unique: no repeated item."""
+
+    def __init__(self, items: _Rule, length: int | None = None, default=ABSENT, unique: bool = False) -> None:
+        super().__init__(default)
+        self.items, self.length, self.unique = items, length, unique
+
+    def check(self, value, at, ctx):
+        if not isinstance(value, list):
+            raise _Invalid(at, f"expected an array, got {_describe(value)}")
+        if self.length is not None and len(value) != self.length:
+            raise _Invalid(at, f"expected an array of {self.length} items, got {len(value)}")
+        out = [self.items.check(item, _child(at, i), ctx) for i, item in enumerate(value)]
+        if self.unique and len(set(out)) != len(out):
+            raise _Invalid(at, "an item is repeated (the items must be unique)")
+        return out
+
+
+class Object(_Rule):
+    """A JSON object: `fields` maps keys to rules; `values` checks every other key's value (a map
+    such as a primitive's attributes); `rules` are checks across fields, each (given, checked) ->
+    message or None, given the object as written and as checked. Other keys are kept as they are."""
+
+    def __init__(self, fields: dict | None = None, default=ABSENT, values: _Rule | None = None,
+                 rules: tuple = ()) -> None:
+        super().__init__(default)
+        self.fields, self.values, self.rules = fields or {}, values, rules
+
+    def filled(self, at, ctx):
+        return self.check(copy.deepcopy(self.default), at, ctx)
+
+    def check(self, value, at, ctx):
+        if not isinstance(value, dict):
+            raise _Invalid(at, f"expected an object, got {_describe(value)}")
+        out = dict(value)
+        for key, rule in self.fields.items():
+            if key in value:
+                out[key] = rule.check(value[key], _child(at, key), ctx)
+            elif rule.default is REQUIRED:
+                raise _Invalid(at, f"the required field {key!r} is missing")
+            elif rule.default is not ABSENT:
+                out[key] = rule.filled(_child(at, key), ctx)
+        if self.values is not None:
+            for key in [k for k in value if k not in self.fields]:
+                out[key] = self.values.check(value[key], _child(at, key), ctx)
+        for rule in self.rules:
+            message = rule(value, out)
+            if message:
+                raise _Invalid(at, message)
+        return out
+
+
+# --- Checks across the fields of one object ---------------------------------------------------
+
+def one_of(*keys):
+    return lambda given, checked: None if sum(k in given for k in keys) == 1 else \
+        f"exactly one of {' and '.join(keys)} must be given"
+
+
+def needs(key, other):
+    return lambda given, checked: f"{key} needs {other}" if key in given and other not in given else None
+
+
+def excludes(key, *others):
+    return lambda given, checked: f"{key} cannot be given with {', '.join(o for o in others if o in given)}" \
+        if key in given and any(o in given for o in others) else None
+
+
+def tagged(tag, **required_by_value):
+    """The field named by the tag's value must be present (a camera of type 'perspective' needs 'perspective')."""
+    def rule(given, checked):
+        key = required_by_value.get(checked[tag])
+        return f"{tag} {checked[tag]!r} needs the field {key!r}" if key and key not in given else None
+    return rule
+
+
+def ordered(low, high):
+    return lambda given, checked: f"{low} {checked[low]!r} is greater than {high} {checked[high]!r}" \
+        if checked[low] > checked[high] else None
+
+
+# --- The schema tables ----------------------------------------------------------------------
+
+def _unit(default=ABSENT):
+    return Number(default, unit=True)
+
+
+def _texture_info(**more) -> Object:
+    """textureInfo (and normal/occlusion textureInfo with `more` fields), with KHR_texture_transform
+    filled in (identity by default): uv' = T(offset) R(rotation) S(scale) uv."""
+    transform = Object({"offset": Array(Number(), 2, default=[0.0, 0.0]), "rotation": Number(0.0),
+                        "scale": Array(Number(), 2, default=[1.0, 1.0]),
+                        "texCoord": Integer(maximum=MAX_UV_SET)}, default={})
+    return Object({"index": Index("textures", REQUIRED), "texCoord": Integer(0, maximum=MAX_UV_SET),
+                   "extensions": Object({"KHR_texture_transform": transform}, default={}), **more})
+
+
+_RIGHT_ANGLE = math.pi / 2
+
+ASSET = Object({"version": String(REQUIRED), "minVersion": String()}, default=REQUIRED)
+
+SCENE = Object({"nodes": Array(Index("nodes"), default=[], unique=True)})
+
+NODE = Object({
+    "name": String(),  # trimesh names its scene-graph frames after nodes and meshes
+    "children": Array(Index("nodes"), default=[], unique=True),
+    "mesh": Index("meshes"),
+    "camera": Index("cameras"),
+    "matrix": Array(Number(), 16),  # column-major; when given, the TRS fields below are not
+    "translation": Array(Number(), 3, default=[0.0, 0.0, 0.0]),
+    "rotation": Array(Number(minimum=-1.0, maximum=1.0), 4, default=[0.0, 0.0, 0.0, 1.0]),  # x, y, z, w
+    "scale": Array(Number(), 3, default=[1.0, 1.0, 1.0]),
+    "extensions": Object({"KHR_lights_punctual": Object({"light": Index("lights", REQUIRED)})}, default={}),
+}, rules=(excludes("matrix", "translation", "rotation", "scale"),))
+
+PRIMITIVE = Object({
+    "attributes": Object(values=Index("accessors"), default=REQUIRED),  # semantic -> accessor
+    "indices": Index("accessors"),
+    "material": Index("materials"),
+    "mode": Integer(4, maximum=6),  # POINTS, LINES, LINE_LOOP, LINE_STRIP, TRIANGLES, _STRIP, _FAN
+    "extensions": Object(),  # trimesh runs its handlers (e.g. KHR_draco_mesh_compression) on them
+})
+
+MESH = Object({"name": String(), "primitives": Array(PRIMITIVE, default=REQUIRED)})
+
+_VIEW_PART = {"bufferView": Index("bufferViews", REQUIRED), "byteOffset": Integer(0)}
+ACCESSOR = Object({
+    "bufferView": Index("bufferViews"),  # absent: zeros (or an extension's data), plus sparse values
+    "byteOffset": Integer(0),
+    "componentType": Integer(REQUIRED, enum=tuple(COMPONENT_BYTES)),
+    "normalized": Boolean(False),
+    "count": Integer(REQUIRED, minimum=1),
+    "type": String(REQUIRED, enum=tuple(TYPE_WIDTH)),
+    "sparse": Object({
+        "count": Integer(REQUIRED, minimum=1),
+        "indices": Object({**_VIEW_PART, "componentType": Integer(REQUIRED, enum=(UNSIGNED_BYTE, UNSIGNED_SHORT,
+                                                                                   UNSIGNED_INT))}, default=REQUIRED),
+        "values": Object(dict(_VIEW_PART), default=REQUIRED),
+    }),
+}, rules=(needs("byteOffset", "bufferView"),))
+
+BUFFER_VIEW = Object({"buffer": Index("buffers", REQUIRED), "byteOffset": Integer(0),
+                      "byteLength": Integer(REQUIRED, minimum=1), "byteStride": Integer(minimum=4, maximum=252)})
+
+BUFFER = Object({"uri": String(), "byteLength": Integer(REQUIRED, minimum=1)})
+
+MATERIAL = Object({
+    "name": String(),
+    "pbrMetallicRoughness": Object({
+        "baseColorFactor": Array(_unit(), 4, default=[1.0, 1.0, 1.0, 1.0]),
+        "baseColorTexture": _texture_info(),
+        "metallicFactor": _unit(1.0),
+        "roughnessFactor": _unit(1.0),
+        "metallicRoughnessTexture": _texture_info(),
+    }, default={}),
+    "normalTexture": _texture_info(scale=Number(1.0)),
+    "occlusionTexture": _texture_info(strength=_unit(1.0)),
+    "emissiveTexture": _texture_info(),
+    "emissiveFactor": Array(_unit(), 3, default=[0.0, 0.0, 0.0]),
+    "alphaMode": String("OPAQUE", enum=("OPAQUE", "MASK", "BLEND")),
+    "alphaCutoff": Number(0.5, minimum=0.0),
+    "doubleSided": Boolean(False),
+    "extensions": Object({
+        "KHR_materials_emissive_strength": Object({"emissiveStrength": Number(1.0, minimum=0.0)}, default={}),
+        "KHR_materials_ior": Object({"ior": Number(1.5, minimum=1.0, or_zero=True)}, default={}),
+        "KHR_materials_transmission": Object({"transmissionFactor": _unit(0.0),
+                                              "transmissionTexture": _texture_info()}, default={}),
+        "KHR_materials_volume": Object({"thicknessFactor": Number(0.0, minimum=0.0),
+                                        "thicknessTexture": _texture_info(),
+                                        "attenuationDistance": Number(math.inf, above=0.0),  # default: none
+                                        "attenuationColor": Array(_unit(), 3, default=[1.0, 1.0, 1.0])},
+                                       default={}),
+        "KHR_materials_specular": Object({"specularFactor": _unit(1.0), "specularTexture": _texture_info(),
+                                          "specularColorFactor": Array(Number(minimum=0.0), 3, default=[1.0, 1.0, 1.0]),
+                                          "specularColorTexture": _texture_info()}, default={}),
+    }, default={}),
+})
+
+TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images")})  # no source: an extension's image
+
+IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews"), "mimeType": String()},
+               rules=(one_of("uri", "bufferView"), needs("bufferView", "mimeType")))
+
+SAMPLER = Object({"wrapS": Integer(10497, enum=WRAP_MODES), "wrapT": Integer(10497, enum=WRAP_MODES)})
+
+CAMERA = Object({
+    "type": String(REQUIRED, enum=("perspective", "orthographic")),
+    "name": String(),
+    "perspective": Object({"yfov": Number(REQUIRED, above=0.0, below=math.pi), "aspectRatio": Number(above=0.0),
+                           "znear": Number(above=0.0), "zfar": Number(above=0.0)}),
+    "orthographic": Object({"xmag": Number(REQUIRED, above=0.0), "ymag": Number(REQUIRED, above=0.0),
+                            "znear": Number(minimum=0.0), "zfar": Number(above=0.0)}),
+}, rules=(tagged("type", perspective="perspective", orthographic="orthographic"),))
+
+LIGHT = Object({
+    "type": String(REQUIRED, enum=("directional", "point", "spot")),
+    "name": String(),
+    "color": Array(_unit(), 3, default=[1.0, 1.0, 1.0]),
+    "intensity": Number(1.0, minimum=0.0),  # candela (point, spot) or lux (directional)
+    "range": Number(above=0.0),             # absent: infinite
+    "spot": Object({"innerConeAngle": Number(0.0, minimum=0.0, maximum=_RIGHT_ANGLE),
+                    "outerConeAngle": Number(math.pi / 4, above=0.0, maximum=_RIGHT_ANGLE)},
+                   default={}, rules=(ordered("innerConeAngle", "outerConeAngle"),)),
+})
+
+GLTF = Object({
+    "asset": ASSET,
+    "scene": Index("scenes"),
+    "scenes": Array(SCENE, default=[]),
+    "nodes": Array(NODE, default=[]),
+    "meshes": Array(MESH, default=[]),
+    "accessors": Array(ACCESSOR, default=[]),
+    "bufferViews": Array(BUFFER_VIEW, default=[]),
+    "buffers": Array(BUFFER, default=[]),
+    "materials": Array(MATERIAL, default=[]),
+    "textures": Array(TEXTURE, default=[]),
+    "images": Array(IMAGE, default=[]),
+    "samplers": Array(SAMPLER, default=[]),
+    "cameras": Array(CAMERA, default=[]),
+    "extensions": Object({"KHR_lights_punctual": Object({"lights": Array(LIGHT, default=[])}, default={})},
+                         default={}),
+})
+
+# Index targets: name -> (what one element is called, where the array is in the document).
+TARGETS = {name: (name[:-1] if name != "meshes" else "mesh", (name,))
+           for name in ("scenes", "nodes", "meshes", "accessors", "bufferViews", "buffers", "materials",
+                        "textures", "images", "samplers", "cameras")}
+TARGETS["lights"] = ("light", ("extensions", "KHR_lights_punctual", "lights"))
+
+# Accessor formats by attribute semantics: (types, (componentType, normalized) pairs).
+_FLOAT_ONLY = ((FLOAT, False),)
+ATTRIBUTE_FORMATS = {
+    "POSITION": (("VEC3",), _FLOAT_ONLY),
+    "NORMAL": (("VEC3",), _FLOAT_ONLY),
+    "TANGENT": (("VEC4",), _FLOAT_ONLY),
+    "TEXCOORD": (("VEC2",), ((FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True))),
+    "indices": (("SCALAR",), ((UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False), (UNSIGNED_INT, False))),
+}
+_COMPONENT_NAMES = {5120: "byte", 5121: "unsigned byte", 5122: "short", 5123: "unsigned short",
+                    5125: "unsigned int", 5126: "float"}
+_TRIANGLES, _STRIP, _FAN = 4, 5, 6
+
+
+# --- Checks across objects ------------------------------------------------------------------
+
+def _check_references(doc: dict, ctx: _Context) -> None:
+    """Every index names an existing element of its target array."""
+    for at, target, index in ctx.references:
+        label, where = TARGETS[target]
+        array = doc
+        for key in where:
+            array = array[key]
+        if index >= len(array):
+            have = f"only {len(array)}" if array else "none"
+            raise _Invalid(at, f"{label} {index} does not exist (the file has {have})")
+
+
+def _check_hierarchy(doc: dict) -> None:
+    """The nodes form disjoint trees (each node has at most one parent, no cycle) and a scene
+    lists only roots: a traversal then visits every node of a scene once."""
+    parent: dict = {}
+    for index, node in enumerate(doc["nodes"]):
+        for child in node["children"]:
+            if child in parent or child == index:
+                other = "itself" if child == index else f"node {parent[child]}"
+                raise _Invalid(f"nodes[{index}].children", f"node {child} is already a child of {other} "
+                                                           "(the nodes must form trees)")
+            parent[child] = index
+    done: set = set()
+    for start in range(len(doc["nodes"])):
+        path, node = set(), start
+        while node in parent and node not in done:
+            if node in path:
+                raise _Invalid(f"nodes[{node}].children", "the node hierarchy has a cycle")
+            path.add(node)
+            node = parent[node]
+        done |= path
+    for s, scene in enumerate(doc["scenes"]):
+        for root in scene["nodes"]:
+            if root in parent:
+                raise _Invalid(f"scenes[{s}].nodes", f"node {root} is a child of node {parent[root]}, not a root")
+
+
+def _check_layout(doc: dict) -> None:
+    """Every accessor (and its sparse parts) lies inside its buffer view, every buffer view inside
+    its buffer's byteLength (GltfData checks that the buffers hold that many bytes). An element is
+    componentBytes x width bytes; consecutive elements are byteStride (default: that size) apart."""
+    views = doc["bufferViews"]
+    for v, view in enumerate(views):
+        end = view["byteOffset"] + view["byteLength"]
+        length = doc["buffers"][view["buffer"]]["byteLength"]
+        if end > length:
+            raise _Invalid(f"bufferViews[{v}]", f"bytes {view['byteOffset']} to {end} lie past the end of "
+                                                f"buffers[{view['buffer']}] (byteLength {length})")
+    for a, accessor in enumerate(doc["accessors"]):
+        size = COMPONENT_BYTES[accessor["componentType"]] * TYPE_WIDTH[accessor["type"]]
+        count = accessor["count"]
+        if "bufferView" in accessor:
+            view = views[accessor["bufferView"]]
+            stride = view.get("byteStride", size)  # byteStride is optional: tightly packed
+            if stride < size:
+                raise _Invalid(f"accessors[{a}]", f"elements of {size} bytes do not fit the byteStride {stride} "
+                                                  f"of bufferViews[{accessor['bufferView']}]")
+            _check_fits(f"accessors[{a}]", accessor["byteOffset"], stride * (count - 1) + size, count, view,
+                        accessor["bufferView"])
+        if "sparse" in accessor:
+            sparse = accessor["sparse"]
+            at = f"accessors[{a}].sparse"
+            if sparse["count"] > count:
+                raise _Invalid(at, f"count {sparse['count']} is larger than the accessor's count {count}")
+            for part, item in (("indices", COMPONENT_BYTES[sparse["indices"]["componentType"]]),
+                               ("values", size)):
+                info = sparse[part]
+                _check_fits(f"{at}.{part}", info["byteOffset"], item * sparse["count"], sparse["count"],
+                            views[info["bufferView"]], info["bufferView"])
+
+
+def _check_fits(at: str, offset: int, length: int, count: int, view: dict, view_index: int) -> None:
+    if offset + length > view["byteLength"]:
+        raise _Invalid(at, f"{count} elements from byteOffset {offset} need {offset + length} bytes; "
+                           f"bufferViews[{view_index}] has {view['byteLength']}")
+
+
+def _check_primitives(doc: dict) -> None:
+    """Each primitive has POSITION; its attributes and indices have the formats their semantics
+    need (ATTRIBUTE_FORMATS) and the attributes one count; triangle lists have a multiple of 3
+    vertices, strips and fans at least 3."""
+    accessors = doc["accessors"]
+    for m, mesh in enumerate(doc["meshes"]):
+        for p, primitive in enumerate(mesh["primitives"]):
+            at = f"meshes[{m}].primitives[{p}]"
+            attributes = primitive["attributes"]
+            if "POSITION" not in attributes:
+                raise _Invalid(f"{at}.attributes", "the POSITION attribute is missing")
+            vertices = accessors[attributes["POSITION"]]["count"]
+            for semantic, index in attributes.items():
+                _check_format(f"{at}.attributes.{semantic}", _semantic(semantic), accessors[index], index)
+                if accessors[index]["count"] != vertices:
+                    raise _Invalid(f"{at}.attributes.{semantic}", f"accessor {index} has {accessors[index]['count']} "
+                                                                   f"items, POSITION has {vertices}")
+            count = vertices
+            if "indices" in primitive:
+                _check_format(f"{at}.indices", "indices", accessors[primitive["indices"]], primitive["indices"])
+                count = accessors[primitive["indices"]]["count"]
+            mode = primitive["mode"]
+            where = f"{at}.indices" if "indices" in primitive else f"{at}.attributes.POSITION"
+            if mode == _TRIANGLES and count % 3:
+                raise _Invalid(where, f"{count} vertices do not make whole triangles (not a multiple of 3)")
+            if mode in (_STRIP, _FAN) and count < 3:
+                raise _Invalid(where, f"a triangle strip or fan of {count} vertices (at least 3 are needed)")
+
+
+def _semantic(attribute: str) -> str:
+    """The ATTRIBUTE_FORMATS key of an attribute name: TEXCOORD_0, TEXCOORD_1, ... are TEXCOORD."""
+    return "TEXCOORD" if re.fullmatch(r"TEXCOORD_[0-9]+", attribute) else attribute
+
+
+def _check_format(at: str, semantic: str, accessor: dict, index: int) -> None:
+    if semantic not in ATTRIBUTE_FORMATS:
+        return  # COLOR_n, JOINTS_n, custom attributes: not read by the loader
+    types, components = ATTRIBUTE_FORMATS[semantic]
+    if accessor["type"] not in types or (accessor["componentType"], accessor["normalized"]) not in components:
+        wanted = " or ".join(("normalized " if n else "") + _COMPONENT_NAMES[c] for c, n in components)
+        got = ("normalized " if accessor["normalized"] else "") + _COMPONENT_NAMES[accessor["componentType"]]
+        raise _Invalid(at, f"accessor {index} is {accessor['type']} {got}; {semantic} needs {'/'.join(types)} {wanted}")
+
+
+def _check_finite(doc) -> None:
+    """No NaN or infinity anywhere (an explicit stack: the document may nest deeply)."""
+    stack = [(doc, "")]
+    while stack:
+        value, at = stack.pop()
+        items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+        for key, item in items:
+            if isinstance(item, float):
+                if not math.isfinite(item):
+                    raise _Invalid(_child(at, key), f"the number {item!r} is not finite (NaN, Infinity and 1e999 "
+                                                    "are not valid glTF numbers)")
+            elif isinstance(item, (dict, list)):
+                stack.append((item, _child(at, key)))
+
+
+def validate(doc, path: str) -> dict:
+    """The glTF JSON `doc` checked against the schema above, defaults filled in (a new dict; the
+    loader reads only that). Raises SceneError naming the JSON path of the first problem; warns
+    once if values were clamped into [0, 1]."""
+    ctx = _Context()
+    try:
+        if isinstance(doc, (dict, list)):
+            _check_finite(doc)
+        checked = GLTF.check(doc, "", ctx)
+        version = checked["asset"]["version"]
+        if not re.fullmatch(r"2(\.[0-9]+)*", version):
+            raise _Invalid("asset.version", f"glTF version {version[:20]!r} is not supported (2.0 only)")
+        _check_references(checked, ctx)
+        _check_hierarchy(checked)
+        _check_layout(checked)
+        _check_primitives(checked)
+    except _Invalid as exc:
+        raise invalid(path, exc.args[1], exc.args[0]) from None
+    if ctx.clamped:
+        shown = ", ".join(ctx.clamped[:4]) + (f" and {len(ctx.clamped) - 4} more" if len(ctx.clamped) > 4 else "")
+        warnings.warn(f"{path}: clamped to [0, 1], the range the glTF specification gives them: {shown}",
+                      stacklevel=3)
+    return checked
