@@ -7,7 +7,10 @@ write never leaves a truncated EXR.
 """
 from __future__ import annotations
 
+import contextlib
 import io
+import os
+import sys
 
 import numpy as np
 import OpenEXR
@@ -32,6 +35,25 @@ def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, laye
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
+@contextlib.contextmanager
+def _quiet_stderr():
+    """OpenEXR's C library reports corrupt chunks on file descriptor 2 itself, before the Python
+    exception that read_exr turns into one error line: silence the descriptor meanwhile."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no real descriptor 2 (embedded interpreters)
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_exr(path: str, limits: InputLimits | None = None):
     """(image (H, W, 3) float32, {attribute: str} of the pathtracer.* header entries).
 
@@ -41,24 +63,25 @@ def read_exr(path: str, limits: InputLimits | None = None):
     limits = limits or InputLimits()
     data = read_regular(path, path, limits)
     try:
-        header = OpenEXR.File(io.BytesIO(data), header_only=True).header()
-        lo, hi = (np.asarray(corner, dtype=np.int64) for corner in header["dataWindow"])
-        width, height = (hi - lo + 1).tolist()
-        if width <= 0 or height <= 0:
-            raise PathtracerError(f"{path}: the EXR's data window is empty ({width}x{height})")
-        if width * height > limits.max_image_pixels:
-            raise PathtracerError(f"{path}: EXR image of {width}x{height} pixels is larger than the limit of "
-                                  f"{limits.max_image_pixels:,} pixels (--max-image-pixels)")
-        exr = OpenEXR.File(io.BytesIO(data))
-        channels = exr.channels()
-        if "RGB" in channels or "RGBA" in channels:
-            image = np.asarray(channels.get("RGB", channels.get("RGBA")).pixels, dtype=np.float32)[..., :3]
-        elif len(channels) == 1:
-            grey = np.asarray(next(iter(channels.values())).pixels, dtype=np.float32)
-            image = np.repeat(grey.reshape(grey.shape[0], grey.shape[1], 1), 3, axis=2)
-        else:
-            raise PathtracerError(f"{path}: expected an RGB EXR, found channels {', '.join(channels) or 'none'}")
-        header = exr.header()
+        with _quiet_stderr():
+            header = OpenEXR.File(io.BytesIO(data), header_only=True).header()
+            lo, hi = (np.asarray(corner, dtype=np.int64) for corner in header["dataWindow"])
+            width, height = (hi - lo + 1).tolist()
+            if width <= 0 or height <= 0:
+                raise PathtracerError(f"{path}: the EXR's data window is empty ({width}x{height})")
+            if width * height > limits.max_image_pixels:
+                raise PathtracerError(f"{path}: EXR image of {width}x{height} pixels is larger than the limit of "
+                                      f"{limits.max_image_pixels:,} pixels (--max-image-pixels)")
+            exr = OpenEXR.File(io.BytesIO(data))
+            channels = exr.channels()
+            if "RGB" in channels or "RGBA" in channels:
+                image = np.asarray(channels.get("RGB", channels.get("RGBA")).pixels, dtype=np.float32)[..., :3]
+            elif len(channels) == 1:
+                grey = np.asarray(next(iter(channels.values())).pixels, dtype=np.float32)
+                image = np.repeat(grey.reshape(grey.shape[0], grey.shape[1], 1), 3, axis=2)
+            else:
+                raise PathtracerError(f"{path}: expected an RGB EXR, found channels {', '.join(channels) or 'none'}")
+            header = exr.header()
     except PathtracerError:
         raise
     except MemoryError:

@@ -64,7 +64,13 @@ def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> b
             if info.st_size > limits.max_file_bytes:
                 raise SceneError(f"{what}: {info.st_size:,} bytes, more than the limit of "
                                  f"{limits.max_file_bytes:,} (--max-file-bytes)")
-            data = handle.read(limits.max_file_bytes + 1)
+            # st_size bytes, then whatever a growing (or /proc) file adds, never more than the cap + 1
+            chunks = [handle.read(min(info.st_size, limits.max_file_bytes) + 1)]
+            total = len(chunks[0])
+            while total <= limits.max_file_bytes and len(chunks[-1]):
+                chunks.append(handle.read(min(1 << 24, limits.max_file_bytes + 1 - total)))
+                total += len(chunks[-1])
+            data = chunks[0] if len(chunks) == 1 else b"".join(chunks)
     except FileNotFoundError:
         raise SceneError(f"{what}: no such file") from None
     except IsADirectoryError:

@@ -256,7 +256,7 @@ def _checked_primitive(geom: dict, primitive: dict, header: dict, data: GltfData
 
 
 def _primitives(header: dict, geometry: dict, data: GltfData, path: str) -> dict:
-    """mesh index -> [(vertices, faces, normals, primitive)] of its triangle primitives.
+    """mesh index -> [(vertices, faces, normals, primitive, its JSON path)] of its triangle primitives.
 
     trimesh creates one geometry per primitive, meshes and primitives in file order, skipping
     modes it does not read: they are paired with the JSON here."""
@@ -273,7 +273,7 @@ def _primitives(header: dict, geometry: dict, data: GltfData, path: str) -> dict
             if mode in (_GL_TRIANGLES, _GL_STRIP):
                 at = f"meshes[{mesh_index}].primitives[{p}]"
                 primitives.setdefault(mesh_index, []).append(
-                    (*_checked_primitive(geometry[name], primitive, header, data, path, at), primitive))
+                    (*_checked_primitive(geometry[name], primitive, header, data, path, at), primitive, at))
     return primitives
 
 
@@ -304,6 +304,8 @@ def load_gltf(path: str, files: SceneFiles | None = None):
     uv_sets = sorted({r[slot][1] for r in rows for slot in TEXTURE_SLOTS
                       if slot in r})
     uvs = {k: [] for k in uv_sets}
+    sets_read = [{r[slot][1] for slot in TEXTURE_SLOTS if slot in r} for r in rows]  # uv sets per material
+    missing_uv: list = []  # "meshes[m].primitives[p] TEXCOORD_k" read by a material, absent in the mesh
     default_slot = None
     corners, face_material, cameras, normals, tangents = [], [], [], [], []
     lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
@@ -324,7 +326,7 @@ def load_gltf(path: str, files: SceneFiles | None = None):
         # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
         # node scaled to 0, a valid way to hide a part), so the instance is left out
         instances = primitives.get(node["mesh"], []) if "mesh" in node and normal_matrix.any() else []
-        for vertices, faces, vn, primitive in instances:
+        for vertices, faces, vn, primitive, at in instances:
             if len(faces) == 0:
                 continue
             with np.errstate(over="ignore", invalid="ignore"):
@@ -343,6 +345,9 @@ def load_gltf(path: str, files: SceneFiles | None = None):
                 tangents.append(np.full((len(faces), 3, 4), np.nan))
             for k in uv_sets:
                 accessor = attributes.get(f"TEXCOORD_{k}")
+                if accessor is None and material_index is not None and k in sets_read[material_index] \
+                        and f"{at} TEXCOORD_{k}" not in missing_uv:
+                    missing_uv.append(f"{at} TEXCOORD_{k}")
                 uvs[k].append(data.accessor(accessor)[faces] if accessor is not None
                               else np.full((len(faces), 3, 2), np.nan))
             if vn is not None:
@@ -361,6 +366,10 @@ def load_gltf(path: str, files: SceneFiles | None = None):
         if "camera" in node:
             cameras.append(_camera(header, node["camera"], world))
 
+    if missing_uv:
+        shown = ", ".join(missing_uv[:4]) + (f" and {len(missing_uv) - 4} more" if len(missing_uv) > 4 else "")
+        warnings.warn(f"{path}: textures read texture coordinates that their primitives lack (looked up at uv "
+                      f"(0, 0)): {shown}", stacklevel=2)
     if not corners:
         raise SceneError(f"{path}: the glTF scene has no triangles")
     shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None

@@ -25,7 +25,8 @@ Numeric rule (the project's, for every scene file):
 - every other number must lie in its specified range, else an error: unbounded non-negative
   quantities (emissiveStrength, light intensity, specularColorFactor, thicknessFactor, alphaCutoff)
   must be >= 0, attenuationDistance and light range > 0, ior >= 1 or exactly 0 (KHR_materials_ior),
-  yfov in (0, pi), xmag/ymag > 0, spot cone angles in [0, pi/2] with inner <= outer.
+  yfov in (0, pi), xmag/ymag > 0, spot cone angles in [0, pi/2] with inner <= outer, node rotations
+  unit quaternions (to 1e-3).
 A boolean is never a number (JSON true where a number belongs is an error, though Python's bool
 is an int). Errors are one line: ``FILE: what is wrong (at materials[0].pbrMetallicRoughness)``.
 """
@@ -262,6 +263,15 @@ def tagged(tag, **required_by_value):
     return rule
 
 
+def unit_quaternion(key, tolerance=1e-3):
+    """A rotation quaternion (x, y, z, w) of length 1 (within `tolerance`: exporters round)."""
+    def rule(given, checked):
+        length = math.sqrt(sum(c * c for c in checked[key]))
+        return f"{key} {checked[key]} is not a unit quaternion (its length is {length:.6g})" \
+            if abs(length - 1.0) > tolerance else None
+    return rule
+
+
 def ordered(low, high):
     return lambda given, checked: f"{low} {checked[low]!r} is greater than {high} {checked[high]!r}" \
         if checked[low] > checked[high] else None
@@ -299,7 +309,7 @@ NODE = Object({
     "rotation": Array(Number(minimum=-1.0, maximum=1.0), 4, default=[0.0, 0.0, 0.0, 1.0]),  # x, y, z, w
     "scale": Array(Number(), 3, default=[1.0, 1.0, 1.0]),
     "extensions": Object({"KHR_lights_punctual": Object({"light": Index("lights", REQUIRED)})}, default={}),
-}, rules=(excludes("matrix", "translation", "rotation", "scale"),))
+}, rules=(excludes("matrix", "translation", "rotation", "scale"), unit_quaternion("rotation")))
 
 PRIMITIVE = Object({
     "attributes": Object(values=Index("accessors"), default=REQUIRED),  # semantic -> accessor

@@ -86,8 +86,8 @@ def check_lighting(scene, background, allow_dark: bool = False, environment=None
     if len(scene.emissive_triangles()) or (scene.lights is not None and len(scene.lights)) or environment is not None:
         return
     if scene.dropped_emitters:
-        raise PathtracerError(f"{scene.source}: the scene's emitters have zero area "
-                              f"({scene.dropped_emitters} degenerate emissive triangle(s))")
+        raise PathtracerError(f"{scene.source}: the scene's emitters have zero area or lie beyond float32's "
+                              f"range ({scene.dropped_emitters} emissive triangle(s) dropped)")
     if max(background) <= 0 and not allow_dark:
         raise PathtracerError(f"{scene.source}: the scene has no emitter and no --background, so the "
                               "image would be black (pass --allow-dark to render it anyway)")

@@ -267,29 +267,35 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     flat = corners.reshape(-1, 3)
     bbox_min, bbox_max = flat.min(axis=0), flat.max(axis=0)
     center = 0.5 * (bbox_min + bbox_max)
-    local = (corners - center).astype(np.float32)
-
-    v0 = local[:, 0]
-    e1 = local[:, 1] - v0
-    e2 = local[:, 2] - v0
-    # Area from the float32 corners the renderer will actually intersect; float64
-    # for the cross product so that slivers are not mistaken for degenerate.
-    cross = np.cross(e1.astype(np.float64), e2.astype(np.float64))
-    twice_area = np.linalg.norm(cross, axis=1)
-    scale2 = np.maximum(np.sum(e1.astype(np.float64) ** 2, axis=1), np.sum(e2.astype(np.float64) ** 2, axis=1))
-    good = (twice_area > 1e-12 * scale2) & (twice_area > 0)
-    n_degenerate = int(np.count_nonzero(~good))
+    with np.errstate(over="ignore", invalid="ignore"):  # triangles beyond float32 are counted below
+        local = (corners - center).astype(np.float32)
+        v0 = local[:, 0]
+        e1 = local[:, 1] - v0
+        e2 = local[:, 2] - v0
+        # Area from the float32 corners the renderer will actually intersect; float64
+        # for the cross product so that slivers are not mistaken for degenerate.
+        cross = np.cross(e1.astype(np.float64), e2.astype(np.float64))
+        twice_area = np.linalg.norm(cross, axis=1)
+        scale2 = np.maximum(np.sum(e1.astype(np.float64) ** 2, axis=1), np.sum(e2.astype(np.float64) ** 2, axis=1))
+    # corners, edges and area must be finite in float32 (1e38-sized triangles are not)
+    fits = np.all(np.isfinite(local), axis=(1, 2)) & np.all(np.isfinite(e1) & np.isfinite(e2), axis=1) & \
+        (0.5 * twice_area < np.finfo(np.float32).max)
+    good = fits & (twice_area > 1e-12 * scale2) & (twice_area > 0)
+    n_overflow = int(np.count_nonzero(~fits))
+    n_degenerate = int(np.count_nonzero(fits & ~good))
 
     dropped = {}
     if n_nonfinite:
         dropped["non-finite"] = n_nonfinite
+    if n_overflow:
+        dropped["beyond float32"] = n_overflow
     if n_degenerate:
         dropped["degenerate"] = n_degenerate
     if dropped:
         what = ", ".join(f"{n} {k}" for k, n in dropped.items())
         warnings.warn(f"{source}: dropped {what} triangle(s)", stacklevel=2)
     if not np.any(good):
-        raise SceneError(f"{source}: every triangle is degenerate (zero area)")
+        raise SceneError(f"{source}: every triangle is degenerate (zero area) or beyond float32's range")
 
     _check_materials(materials, np.unique(material), source)
     emits = np.any(materials.emission > 0, axis=1)

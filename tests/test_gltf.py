@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import pathtracer
+from pathtracer.files import InputLimits
 from pathtracer.gltf import read_header
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
@@ -135,3 +136,467 @@ def test_khr_materials_specular_factors():
                                       np.float32(spec.get("specularColorFactor", [1, 1, 1])))
         checked += 1
     assert checked >= 10
+
+
+# --- Bad input: one SceneError naming the JSON path, never another exception -----------------
+
+_TRIANGLE = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+_INDICES = np.array([0, 1, 2], np.uint16)
+
+
+def _data_uri(blob: bytes) -> str:
+    import base64
+    return "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+
+
+def _triangle_doc(indices=_INDICES) -> dict:
+    """A valid glTF: one emissive triangle (POSITION, uint16 indices) on one node, every other
+    top-level array present so that mutations can refer into it."""
+    blob = _TRIANGLE.tobytes() + np.asarray(indices, np.uint16).tobytes() + b"\0\0"
+    return {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
+        "materials": [{"emissiveFactor": [1, 1, 1]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+                      {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+        "buffers": [{"byteLength": 44, "uri": _data_uri(blob)}],
+    }
+
+
+def _write(tmp_path, doc, name="t.gltf") -> str:
+    path = tmp_path / name
+    path.write_text(doc if isinstance(doc, str) else json.dumps(doc))
+    return str(path)
+
+
+def _set(where: str, value):
+    """A mutation: the JSON path `where` (dots and [i]) set to `value`; value DELETE removes it."""
+    import re
+    keys = [int(k[1:-1]) if k.startswith("[") else k for k in re.findall(r"\[\d+\]|[^.\[\]]+", where)]
+
+    def mutate(doc):
+        parent = doc
+        for key in keys[:-1]:
+            parent = parent.setdefault(key, {}) if isinstance(parent, dict) else parent[key]
+        if value is DELETE:
+            del parent[keys[-1]]
+        elif isinstance(parent, list) and keys[-1] == len(parent):
+            parent.append(value)
+        else:
+            parent[keys[-1]] = value
+        return doc
+    return mutate
+
+
+DELETE = object()
+_TEXTURED = {"emissiveTexture": {"index": 0}}
+_PERSPECTIVE = {"type": "perspective", "perspective": {"yfov": 0.7}}
+_LIGHTS = "extensions.KHR_lights_punctual.lights"
+_SPARSE = {"count": 1, "indices": {"bufferView": 1, "componentType": 5123}, "values": {"bufferView": 0}}
+
+MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
+    # top level and asset
+    ("top-array", lambda d: [], "expected an object, got an array of 0 items (at the top level)"),
+    ("top-string", lambda d: '"glTF"', "expected an object, got the string 'glTF' (at the top level)"),
+    ("top-null", lambda d: "null", "expected an object, got null (at the top level)"),
+    ("asset-string", _set("asset", "2.0"), "expected an object, got the string '2.0' (at asset)"),
+    ("asset-missing", _set("asset", DELETE), "'asset' is missing (at the top level)"),
+    ("version-1", _set("asset.version", "1.0"), "not supported (2.0 only) (at asset.version)"),
+    ("version-number", _set("asset.version", 2), "expected a string, got the number 2 (at asset.version)"),
+    # scenes and nodes
+    ("scene-range", _set("scene", 1), "scene 1 does not exist (the file has only 1) (at scene)"),
+    ("scene-node-range", _set("scenes[0].nodes", [3]), "node 3 does not exist (the file has only 1) (at scenes[0].nodes[0])"),
+    ("scene-node-repeated", _set("scenes[0].nodes", [0, 0]), "an item is repeated (the items must be unique) (at scenes[0].nodes)"),
+    ("node-not-object", _set("nodes[0]", [0]), "expected an object, got an array of 1 items (at nodes[0])"),
+    ("child-range", _set("nodes[0].children", [7]), "node 7 does not exist (the file has only 1) (at nodes[0].children[0])"),
+    ("child-of-itself", _set("nodes[0].children", [0]), "node 0 is already a child of itself (the nodes must form trees) (at nodes[0].children)"),
+    ("cycle", lambda d: d["nodes"].extend([{"children": [2]}, {"children": [1]}]) or d, "has a cycle"),
+    ("two-parents", lambda d: d["nodes"].extend([{"children": [0]}, {"children": [0]}]) or d,
+     "node 0 is already a child of node 1 (the nodes must form trees) (at nodes[2].children)"),
+    ("scene-lists-a-child", lambda d: d["nodes"].append({"children": [0]}) or d,
+     "node 0 is a child of node 1, not a root (at scenes[0].nodes)"),
+    ("mesh-range", _set("nodes[0].mesh", 1), "mesh 1 does not exist (the file has only 1) (at nodes[0].mesh)"),
+    ("camera-range", _set("nodes[0].camera", 0), "camera 0 does not exist (the file has none) (at nodes[0].camera)"),
+    ("light-range", _set("nodes[0].extensions", {"KHR_lights_punctual": {"light": 2}}),
+     "light 2 does not exist (the file has none) (at nodes[0].extensions.KHR_lights_punctual.light)"),
+    ("matrix-15", _set("nodes[0].matrix", [1.0] * 15), "expected an array of 16 items, got 15 (at nodes[0].matrix)"),
+    ("matrix-and-trs", lambda d: _set("nodes[0].matrix", np.eye(4).ravel().tolist())(_set("nodes[0].scale", [1, 1, 1])(d)),
+     "matrix cannot be given with scale (at nodes[0])"),
+    ("translation-2", _set("nodes[0].translation", [1, 2]), "expected an array of 3 items, got 2 (at nodes[0].translation)"),
+    ("rotation-range", _set("nodes[0].rotation", [0, 0, 2, 1]), "(at nodes[0].rotation[2])"),
+    ("scale-string", _set("nodes[0].scale", [1, "1", 1]), "expected a number, got the string '1' (at nodes[0].scale[1])"),
+    ("node-name-number", _set("nodes[0].name", 3), "expected a string, got the number 3 (at nodes[0].name)"),
+    # meshes and primitives
+    ("primitives-missing", _set("meshes[0].primitives", DELETE), "'primitives' is missing (at meshes[0])"),
+    ("attributes-array", _set("meshes[0].primitives[0].attributes", [0]), "(at meshes[0].primitives[0].attributes)"),
+    ("no-position", _set("meshes[0].primitives[0].attributes", {"COLOR_0": 0}),
+     "POSITION attribute is missing (at meshes[0].primitives[0].attributes)"),
+    ("attribute-range", _set("meshes[0].primitives[0].attributes.NORMAL", 5),
+     "accessor 5 does not exist (the file has only 2) (at meshes[0].primitives[0].attributes.NORMAL)"),
+    ("indices-range", _set("meshes[0].primitives[0].indices", 2), "(at meshes[0].primitives[0].indices)"),
+    ("material-range", _set("meshes[0].primitives[0].material", 1), "material 1 does not exist (the file has only 1) (at meshes[0].primitives[0].material)"),
+    ("mode-7", _set("meshes[0].primitives[0].mode", 7), "(at meshes[0].primitives[0].mode)"),
+    ("uv-scalar", _set("meshes[0].primitives[0].attributes.TEXCOORD_0", 1),
+     "accessor 1 is SCALAR unsigned short; TEXCOORD needs VEC2 float or normalized unsigned byte or normalized "
+     "unsigned short (at meshes[0].primitives[0].attributes.TEXCOORD_0)"),
+    ("uv-count", lambda d: _set("meshes[0].primitives[0].attributes.TEXCOORD_0", 2)(
+        _set("accessors[2]", {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC2"})(d)),
+     "accessor 2 has 4 items, POSITION has 3 (at meshes[0].primitives[0].attributes.TEXCOORD_0)"),
+    ("tangent-vec3", lambda d: _set("meshes[0].primitives[0].attributes.TANGENT", 0)(d),
+     "TANGENT needs VEC4 float (at meshes[0].primitives[0].attributes.TANGENT)"),
+    ("normal-bytes", lambda d: _set("meshes[0].primitives[0].attributes.NORMAL", 2)(
+        _set("accessors[2]", {"bufferView": 0, "componentType": 5121, "count": 3, "type": "VEC3"})(d)),
+     "NORMAL needs VEC3 float (at meshes[0].primitives[0].attributes.NORMAL)"),
+    ("indices-normalized", _set("accessors[1].normalized", True), "indices needs SCALAR unsigned byte"),
+    ("indices-not-triangles", _set("accessors[1].count", 2), "2 vertices do not make whole triangles (not a multiple of 3) (at meshes[0].primitives[0].indices)"),
+    # accessors, sparse accessors, buffer views, buffers
+    ("count-negative", _set("accessors[0].count", -5), "-5 is out of range: it must be >= 1 (at accessors[0].count)"),
+    ("count-true", _set("accessors[0].count", True), "expected an integer, got the boolean true (at accessors[0].count)"),
+    ("count-past-view", _set("accessors[0].count", 30), "bufferViews[0] has 36 (at accessors[0])"),
+    ("component-type", _set("accessors[0].componentType", 5124), "(at accessors[0].componentType)"),
+    ("accessor-type", _set("accessors[0].type", "VEC5"), "'VEC5' is not one of SCALAR"),
+    ("accessor-offset-negative", _set("accessors[0].byteOffset", -4), "(at accessors[0].byteOffset)"),
+    ("accessor-offset-past-view", _set("accessors[0].byteOffset", 4), "need 40 bytes; bufferViews[0] has 36 (at accessors[0])"),
+    ("normalized-string", _set("accessors[0].normalized", "yes"), "expected true or false, got the string 'yes' (at accessors[0].normalized)"),
+    ("view-range", _set("accessors[0].bufferView", 2), "bufferView 2 does not exist (the file has only 2) (at accessors[0].bufferView)"),
+    ("sparse-count-0", _set("accessors[0].sparse", {**_SPARSE, "count": 0}), "(at accessors[0].sparse.count)"),
+    ("sparse-index-type", _set("accessors[0].sparse", {**_SPARSE, "indices": {"bufferView": 1, "componentType": 5126}}),
+     "(at accessors[0].sparse.indices.componentType)"),
+    ("sparse-values-missing", _set("accessors[0].sparse", {k: v for k, v in _SPARSE.items() if k != "values"}),
+     "'values' is missing (at accessors[0].sparse)"),
+    ("sparse-past-view", _set("accessors[0].sparse", {**_SPARSE, "count": 3, "indices": {"bufferView": 1, "componentType": 5125}}),
+     "bufferViews[1] has 6 (at accessors[0].sparse.indices)"),
+    ("sparse-index-range", lambda d: _set("accessors[0].sparse", {**_SPARSE, "count": 3})(_triangle_doc([0, 1, 999])),
+     "sparse index 999 is out of range for an accessor of 3 elements (at accessors[0].sparse.indices)"),
+    ("sparse-view-range", _set("accessors[0].sparse", {**_SPARSE, "values": {"bufferView": 9}}),
+     "(at accessors[0].sparse.values.bufferView)"),
+    ("buffer-range", _set("bufferViews[0].buffer", 1), "buffer 1 does not exist (the file has only 1) (at bufferViews[0].buffer)"),
+    ("view-past-buffer", _set("bufferViews[1].byteLength", 40), "past the end of buffers[0] (byteLength 44) (at bufferViews[1])"),
+    ("view-length-0", _set("bufferViews[0].byteLength", 0), "(at bufferViews[0].byteLength)"),
+    ("stride-2", _set("bufferViews[0].byteStride", 2), "(at bufferViews[0].byteStride)"),
+    ("stride-below-element", _set("bufferViews[0].byteStride", 8), "elements of 12 bytes do not fit the byteStride 8 of bufferViews[0] (at accessors[0])"),
+    ("buffer-longer-than-data", _set("buffers[0].byteLength", 4400), "holds 44 bytes (at buffers[0])"),
+    ("buffer-no-uri", _set("buffers[0].uri", DELETE), "the buffer has no uri (at buffers[0])"),
+    ("buffer-bad-base64", _set("buffers[0].uri", "data:application/octet-stream;base64,A"), "malformed base64 data: URI"),
+    ("buffer-uri-number", _set("buffers[0].uri", 7), "expected a string, got the number 7 (at buffers[0].uri)"),
+    # materials, texture infos, textures, images, samplers
+    ("materials-object", _set("materials", {}), "expected an array, got an object (at materials)"),
+    ("metallic-null", _set("materials[0].pbrMetallicRoughness.metallicFactor", None),
+     "expected a number, got null (at materials[0].pbrMetallicRoughness.metallicFactor)"),
+    ("roughness-true", _set("materials[0].pbrMetallicRoughness.roughnessFactor", True), "got the boolean true"),
+    ("base-colour-2", _set("materials[0].pbrMetallicRoughness.baseColorFactor", [1, 1]),
+     "expected an array of 4 items, got 2 (at materials[0].pbrMetallicRoughness.baseColorFactor)"),
+    ("base-colour-nan", _set("materials[0].pbrMetallicRoughness.baseColorFactor", [float("nan"), 1, 1, 1]),
+     "not finite (NaN, Infinity and 1e999 are not valid glTF numbers) (at materials[0].pbrMetallicRoughness.baseColorFactor[0])"),
+    ("emissive-1e999", lambda d: json.dumps(d).replace('"emissiveFactor": [1, 1, 1]', '"emissiveFactor": [1e999, 1, 1]'),
+     "the number inf is not finite (NaN, Infinity and 1e999 are not valid glTF numbers) (at materials[0].emissiveFactor[0])"),
+    ("emissive-4", _set("materials[0].emissiveFactor", [1, 1, 1, 1]), "(at materials[0].emissiveFactor)"),
+    ("strength-string", _set("materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength", "2"),
+     "expected a number, got the string '2' (at materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength)"),
+    ("strength-negative", _set("materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength", -1),
+     "must be >= 0 (at materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength)"),
+    ("ior-below-1", _set("materials[0].extensions.KHR_materials_ior.ior", 0.5),
+     "it must be >= 1 or exactly 0 (at materials[0].extensions.KHR_materials_ior.ior)"),
+    ("specular-colour-negative", _set("materials[0].extensions.KHR_materials_specular.specularColorFactor", [1, -1, 1]),
+     "(at materials[0].extensions.KHR_materials_specular.specularColorFactor[1])"),
+    ("thickness-negative", _set("materials[0].extensions.KHR_materials_volume.thicknessFactor", -1),
+     "(at materials[0].extensions.KHR_materials_volume.thicknessFactor)"),
+    ("attenuation-distance-0", _set("materials[0].extensions.KHR_materials_volume.attenuationDistance", 0),
+     "must be > 0 (at materials[0].extensions.KHR_materials_volume.attenuationDistance)"),
+    ("alpha-mode", _set("materials[0].alphaMode", "CUTOUT"), "'CUTOUT' is not one of OPAQUE, MASK, BLEND (at materials[0].alphaMode)"),
+    ("alpha-cutoff-negative", _set("materials[0].alphaCutoff", -0.5), "(at materials[0].alphaCutoff)"),
+    ("double-sided-number", _set("materials[0].doubleSided", 1), "(at materials[0].doubleSided)"),
+    ("texture-range", _set("materials[0].emissiveTexture", {"index": 3}),
+     "texture 3 does not exist (the file has none) (at materials[0].emissiveTexture.index)"),
+    ("texture-index-string", _set("materials[0].emissiveTexture", {"index": "0"}),
+     "expected an integer, got the string '0' (at materials[0].emissiveTexture.index)"),
+    ("texture-index-missing", _set("materials[0].normalTexture", {"scale": 1}), "'index' is missing (at materials[0].normalTexture)"),
+    ("tex-coord-negative", _set("materials[0].emissiveTexture", {"index": 0, "texCoord": -1}),
+     "(at materials[0].emissiveTexture.texCoord)"),
+    ("texture-transform-offset-3", lambda d: _set("textures", [{}])(_set(
+        "materials[0].emissiveTexture", {"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0, 0, 0]}}})(d)),
+     "expected an array of 2 items, got 3 (at materials[0].emissiveTexture.extensions.KHR_texture_transform.offset)"),
+    ("sampler-range", lambda d: _set("textures", [{"sampler": 1, "source": 0}])(_set("images", [{"uri": "a.png"}])(d)),
+     "sampler 1 does not exist (the file has none) (at textures[0].sampler)"),
+    ("image-range", _set("textures", [{"source": 2}]), "image 2 does not exist (the file has none) (at textures[0].source)"),
+    ("image-empty", _set("images", [{}]), "exactly one of uri and bufferView must be given (at images[0])"),
+    ("image-view-without-mime", _set("images", [{"bufferView": 0}]), "bufferView needs mimeType (at images[0])"),
+    ("image-view-range", _set("images", [{"bufferView": 4, "mimeType": "image/png"}]), "(at images[0].bufferView)"),
+    ("image-undecodable", lambda d: _set("textures", [{"source": 0}])(_set("materials[0]", {**_TEXTURED})(
+        _set("images", [{"bufferView": 0, "mimeType": "image/png"}])(d))), "cannot decode image"),
+    ("wrap-mode", _set("samplers", [{"wrapS": 1}]), "1 is not one of 33071, 33648, 10497 (at samplers[0].wrapS)"),
+    # cameras
+    ("camera-without-yfov", _set("cameras", [{"type": "perspective", "perspective": {"znear": 0.1}}]),
+     "'yfov' is missing (at cameras[0].perspective)"),
+    ("camera-yfov-0", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 0}}]), "(at cameras[0].perspective.yfov)"),
+    ("camera-aspect-negative", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 0.5, "aspectRatio": -1}}]),
+     "(at cameras[0].perspective.aspectRatio)"),
+    ("camera-type", _set("cameras", [{"type": "fisheye"}]), "(at cameras[0].type)"),
+    ("camera-object-missing", _set("cameras", [{"type": "orthographic"}]), "type 'orthographic' needs the field 'orthographic' (at cameras[0])"),
+    ("ymag-string", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 1, "ymag": "1"}}]),
+     "expected a number, got the string '1' (at cameras[0].orthographic.ymag)"),
+    ("xmag-0", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 0, "ymag": 1}}]), "(at cameras[0].orthographic.xmag)"),
+    # KHR_lights_punctual
+    ("lights-object", _set(_LIGHTS, {}), "expected an array, got an object (at extensions.KHR_lights_punctual.lights)"),
+    ("light-type", _set(_LIGHTS, [{"type": "area"}]), "(at extensions.KHR_lights_punctual.lights[0].type)"),
+    ("light-intensity-string", _set(_LIGHTS, [{"type": "point", "intensity": "5"}]),
+     "expected a number, got the string '5' (at extensions.KHR_lights_punctual.lights[0].intensity)"),
+    ("light-intensity-negative", _set(_LIGHTS, [{"type": "point", "intensity": -1}]),
+     "must be >= 0 (at extensions.KHR_lights_punctual.lights[0].intensity)"),
+    ("light-intensity-nan", _set(_LIGHTS, [{"type": "point", "intensity": float("nan")}]),
+     "(at extensions.KHR_lights_punctual.lights[0].intensity)"),
+    ("light-colour-2", _set(_LIGHTS, [{"type": "point", "color": [1, 1]}]), "(at extensions.KHR_lights_punctual.lights[0].color)"),
+    ("light-range-0", _set(_LIGHTS, [{"type": "point", "range": 0}]), "(at extensions.KHR_lights_punctual.lights[0].range)"),
+    ("spot-cone-order", _set(_LIGHTS, [{"type": "spot", "spot": {"innerConeAngle": 0.6, "outerConeAngle": 0.5}}]),
+     "innerConeAngle 0.6 is greater than outerConeAngle 0.5 (at extensions.KHR_lights_punctual.lights[0].spot)"),
+    ("spot-cone-wide", _set(_LIGHTS, [{"type": "spot", "spot": {"outerConeAngle": 2}}]),
+     "(at extensions.KHR_lights_punctual.lights[0].spot.outerConeAngle)"),
+    # broken JSON, and what only trimesh's decoded geometry shows
+    ("json-syntax", lambda d: '{"asset": ', "not a valid glTF file"),
+    ("json-deep", lambda d: '{"asset": ' + "[" * 100000 + "]" * 100000 + "}", "not a valid glTF file"),
+    ("index-999", lambda d: _triangle_doc(indices=[0, 1, 999]),
+     "vertex index 999 is out of range for 3 vertices (at meshes[0].primitives[0].indices)"),
+]
+
+
+@pytest.mark.parametrize("mutation, fragment", [c[1:] for c in MALFORMED], ids=[c[0] for c in MALFORMED])
+def test_malformed_gltf_gives_one_line_naming_the_json_path(tmp_path, mutation, fragment):
+    path = _write(tmp_path, mutation(_triangle_doc()))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(pathtracer.SceneError) as info:
+            pathtracer.load_scene(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    assert fragment in message
+
+
+def _glb(doc: dict, chunks=None, version=2, length_change=0, last_chunk_change=0) -> bytes:
+    """A .glb of `doc` and the given (type, bytes) chunks after the JSON chunk (default: a BIN
+    chunk with doc's buffer 0, taken out of its data URI); the header's length and the last
+    chunk's length changed by the given amounts."""
+    import base64
+    import struct
+    if chunks is None:
+        blob = base64.b64decode(doc["buffers"][0].pop("uri").split(",", 1)[1])
+        chunks = [(b"BIN\0", blob)]
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = [(b"JSON", text)] + chunks
+    body = b"".join(struct.pack("<I4s", len(data) + (last_chunk_change if k == len(chunks) - 1 else 0), kind) + data
+                    for k, (kind, data) in enumerate(chunks))
+    return struct.pack("<4sII", b"glTF", version, 12 + len(body) + length_change) + body
+
+
+GLB_MALFORMED = [
+    ("too-short", lambda d: b"glTF\x02\x00\x00\x00garbage", "truncated GLB file"),
+    ("version-1", lambda d: _glb(d, version=1), "GLB container version 1 is not supported"),
+    ("length-past-end", lambda d: _glb(d, length_change=100), "truncated GLB file: its header gives a length"),
+    ("cut", lambda d: _glb(d)[:-8], "truncated GLB file"),
+    ("trailing-bytes", lambda d: _glb(d) + b"\0" * 4, "trailing bytes"),
+    ("chunk-past-end", lambda d: _glb(d, last_chunk_change=4), "chunk 1 ('BIN') of 48 bytes runs past the end of the file"),
+    ("no-bin-chunk", lambda d: _glb(_set("buffers[0].uri", DELETE)(d), chunks=[]),
+     "the buffer has no uri and the GLB file no BIN chunk (at buffers[0])"),
+    ("bin-chunk-short", lambda d: _glb(_set("buffers[0].uri", DELETE)(d), chunks=[(b"BIN\0", b"\0" * 8)]),
+     "byteLength is 44 but the BIN chunk holds 8 bytes (at buffers[0])"),
+    ("bin-chunk-third", lambda d: _glb(_set("buffers[0].uri", DELETE)(d), chunks=[(b"XTRA", b"1234"), (b"BIN\0", b"\0" * 44)]),
+     "GLB chunk 2 is a BIN chunk"),
+    ("second-buffer-without-uri", lambda d: _glb(_set("buffers[1]", {"byteLength": 4})(d)),
+     "only buffers[0] of a .glb may leave it out, for the BIN chunk) (at buffers[1])"),
+]
+
+
+@pytest.mark.parametrize("make, fragment", [c[1:] for c in GLB_MALFORMED], ids=[c[0] for c in GLB_MALFORMED])
+def test_malformed_glb_structure(tmp_path, make, fragment):
+    path = tmp_path / "t.glb"
+    path.write_bytes(make(_triangle_doc()))
+    with pytest.raises(pathtracer.SceneError) as info:
+        pathtracer.load_scene(str(path))
+    assert fragment in str(info.value) and "\n" not in str(info.value)
+
+
+def test_valid_glb_of_the_triangle_loads(tmp_path):
+    path = tmp_path / "t.glb"
+    path.write_bytes(_glb(_triangle_doc()))
+    assert pathtracer.load_scene(str(path)).n_triangles == 1
+
+
+def test_spec_defaults_written_out_load_identically(tmp_path):
+    """The validated dict holds the specification's defaults: a file that writes them out gives
+    the same scene as one that leaves them out."""
+    bare = _triangle_doc()
+    bare["materials"][0]["emissiveTexture"] = {"index": 0}
+    bare["textures"], bare["images"] = [{"source": 0}], [{"uri": _png_uri()}]
+    bare["accessors"].append({"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC2"})
+    bare["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 2
+    full = json.loads(json.dumps(bare))
+    full["nodes"][0].update(translation=[0, 0, 0], rotation=[0, 0, 0, 1], scale=[1, 1, 1], children=[])
+    full["meshes"][0]["primitives"][0]["mode"] = 4
+    for accessor in full["accessors"]:
+        accessor.update(byteOffset=0, normalized=False)
+    full["bufferViews"][0]["byteOffset"] = 0
+    full["textures"][0]["sampler"] = 0
+    full["samplers"] = [{"wrapS": 10497, "wrapT": 10497}]
+    full["materials"][0].update(
+        pbrMetallicRoughness={"baseColorFactor": [1, 1, 1, 1], "metallicFactor": 1, "roughnessFactor": 1},
+        alphaMode="OPAQUE", alphaCutoff=0.5, doubleSided=False,
+        emissiveTexture={"index": 0, "texCoord": 0, "extensions": {
+            "KHR_texture_transform": {"offset": [0, 0], "rotation": 0, "scale": [1, 1]}}},
+        extensions={"KHR_materials_emissive_strength": {"emissiveStrength": 1}, "KHR_materials_ior": {"ior": 1.5},
+                    "KHR_materials_specular": {"specularFactor": 1, "specularColorFactor": [1, 1, 1]},
+                    "KHR_materials_transmission": {"transmissionFactor": 0}})
+    a, b = (pathtracer.load_scene(_write(tmp_path, doc, name)) for doc, name in ((bare, "bare.gltf"), (full, "full.gltf")))
+    for name in ("v0", "e1", "e2", "material"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for name in ("albedo", "emission", "metallic", "roughness", "ior", "spec_weight", "spec_color", "kind"):
+        np.testing.assert_array_equal(getattr(a.materials, name), getattr(b.materials, name))
+    for slot in a.materials.slots:
+        np.testing.assert_array_equal(a.materials.slots[slot].transform, b.materials.slots[slot].transform)
+    np.testing.assert_array_equal(a.uv[0], b.uv[0])
+
+
+def _png_uri() -> str:
+    import base64
+    import io
+    from PIL import Image
+    buffer = io.BytesIO()
+    Image.new("RGBA", (2, 2), (255, 128, 0, 255)).save(buffer, "PNG")
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
+
+
+def test_factors_out_of_unit_range_are_clamped_with_one_warning(tmp_path):
+    doc = _triangle_doc()
+    doc["materials"][0]["pbrMetallicRoughness"] = {"baseColorFactor": [-1, 2, 0.5, 1], "metallicFactor": 1.5}
+    doc["materials"][0]["emissiveFactor"] = [-1, 1, 0]
+    with pytest.warns(UserWarning) as record:
+        scene = pathtracer.load_scene(_write(tmp_path, doc))
+    clamped = [str(w.message) for w in record if "clamped" in str(w.message)]
+    assert len(clamped) == 1
+    for field in ("baseColorFactor", "metallicFactor", "emissiveFactor"):
+        assert f"materials[0].pbrMetallicRoughness.{field}" in clamped[0] or f"materials[0].{field}" in clamped[0]
+    np.testing.assert_array_equal(scene.materials.albedo[0], [0, 1, 0.5])
+    assert scene.materials.metallic[0] == 1
+    np.testing.assert_array_equal(scene.materials.emission[0], [0, 1, 0])
+
+
+# --- Valid corner cases -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("hidden", [{"scale": [0, 0, 0]}, {"matrix": [0] * 16}, {"scale": [1, 0, 0]}],
+                         ids=["scale-0", "zero-matrix", "rank-1"])
+def test_node_scaled_to_zero_is_hidden_and_the_rest_renders(tmp_path, hidden):
+    """A node whose linear part has rank <= 1 (valid glTF: a hidden part) contributes nothing, no
+    error and no 'degenerate triangles' warning; a scene of only such nodes has no triangles."""
+    doc = _triangle_doc()
+    doc["nodes"] = [{"mesh": 0}, {"mesh": 0, **hidden}]
+    doc["scenes"] = [{"nodes": [0, 1]}]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert scene.n_triangles == 1
+    image = pathtracer.render(scene, 8, 8, spp=1, max_depth=2).image
+    assert np.all(np.isfinite(image))
+    doc["scenes"] = [{"nodes": [1]}]
+    with pytest.raises(pathtracer.SceneError, match="has no triangles"):
+        pathtracer.load_scene(_write(tmp_path, doc, "hidden.gltf"))
+
+
+def test_singular_transform_flattens_normals_to_the_plane(tmp_path):
+    """scale [1, 1, 0] flattens a tilted triangle with vertex normals into z = 0: the cofactor
+    matrix (defined where the inverse is not) maps every normal to +-z; a non-uniform scale
+    matches the inverse transpose."""
+    doc = _triangle_doc()
+    tilted = np.array([[0, 0, 0], [1, 0, 1], [0, 1, 1]], np.float32)
+    normal = np.cross(tilted[1] - tilted[0], tilted[2] - tilted[0])
+    normals = np.tile(normal / np.linalg.norm(normal), (3, 1)).astype(np.float32) + np.float32([[0.2, 0, 0]] * 3)
+    blob = tilted.tobytes() + _INDICES.tobytes() + b"\0\0" + normals.tobytes()
+    doc["buffers"][0] = {"byteLength": len(blob), "uri": _data_uri(blob)}
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": 44, "byteLength": 36})
+    doc["accessors"].append({"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC3"})
+    doc["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = 2
+    doc["nodes"][0]["scale"] = [1, 1, 0]
+    flat = pathtracer.load_scene(_write(tmp_path, doc))
+    assert flat.n_triangles == 1 and abs(flat.normal[0, 2]) == pytest.approx(1)
+    assert flat.shading_normal is None or np.allclose(np.abs(flat.shading_normal.reshape(3, 3)[:, 2]), 1)
+    doc["nodes"][0]["scale"] = [2, 1, 0.5]
+    scaled = pathtracer.load_scene(_write(tmp_path, doc, "scaled.gltf"))
+    expected = normals.astype(np.float64) @ np.linalg.inv(np.diag([2, 1, 0.5]))
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    np.testing.assert_allclose(scaled.shading_normal.reshape(3, 3), expected, atol=1e-6)
+
+
+def test_sparse_positions_are_applied(tmp_path):
+    """A POSITION accessor without a buffer view, all its values from sparse substitution
+    (trimesh reads only the zero base): the triangle is where the sparse values put it."""
+    doc = _triangle_doc()
+    blob = _TRIANGLE.tobytes() + _INDICES.tobytes() + b"\0\0"
+    doc["accessors"][0] = {"componentType": 5126, "count": 3, "type": "VEC3",
+                           "sparse": {"count": 3, "indices": {"bufferView": 1, "componentType": 5123},
+                                      "values": {"bufferView": 0}}}
+    doc["buffers"][0] = {"byteLength": len(blob), "uri": _data_uri(blob)}
+    scene = pathtracer.load_scene(_write(tmp_path, doc))
+    np.testing.assert_allclose(scene.corners()[0] + scene.center, _TRIANGLE, atol=1e-6)
+
+
+# --- Files the scene names: only regular files under its folder -------------------------------
+
+def _textured_doc(image_uri: str, buffer_uri: str | None = None) -> dict:
+    doc = _triangle_doc()
+    if buffer_uri is not None:
+        doc["buffers"][0]["uri"] = buffer_uri
+    doc["materials"][0]["emissiveTexture"] = {"index": 0}
+    doc["textures"], doc["images"] = [{"source": 0}], [{"uri": image_uri}]
+    return doc
+
+
+def _scene_folder(tmp_path):
+    import base64
+    folder = tmp_path / "scene"
+    folder.mkdir()
+    png = base64.b64decode(_png_uri().split(",", 1)[1])
+    (tmp_path / "secret.png").write_bytes(png)
+    (folder / "inside.png").write_bytes(png)
+    blob = _TRIANGLE.tobytes() + _INDICES.tobytes() + b"\0\0"
+    (tmp_path / "outside.bin").write_bytes(blob)
+    (folder / "inside.bin").write_bytes(blob)
+    return folder
+
+
+@pytest.mark.parametrize("image_uri", ["../secret.png", "%2e%2e/secret.png", "{tmp}/secret.png", "file://{tmp}/secret.png"],
+                         ids=["dot-dot", "percent-encoded", "absolute", "file-uri"])
+def test_image_uri_outside_the_scene_folder_is_refused(tmp_path, image_uri):
+    folder = _scene_folder(tmp_path)
+    path = _write(folder, _textured_doc(image_uri.format(tmp=tmp_path)))
+    with pytest.raises(pathtracer.SceneError, match=r"outside the scene's folder .*\(at images\[0\]\.uri\)"):
+        pathtracer.load_scene(path)
+    ok = pathtracer.load_scene(_write(folder, _textured_doc("inside.png", "inside.bin"), "ok.gltf"))
+    assert len(ok.textures) == 1
+    allowed = pathtracer.load_scene(path, limits=InputLimits(allow_outside=True))
+    assert len(allowed.textures) == 1
+
+
+def test_buffer_uri_outside_the_scene_folder_is_refused(tmp_path):
+    folder = _scene_folder(tmp_path)
+    path = _write(folder, _textured_doc("inside.png", "../outside.bin"))
+    with pytest.raises(pathtracer.SceneError, match=r"outside the scene's folder .*\(at buffers\[0\]\.uri\)"):
+        pathtracer.load_scene(path)
+
+
+@pytest.mark.parametrize("fifo", ["image", "buffer"])
+def test_fifo_uri_is_refused_without_blocking(tmp_path, fifo):
+    import os
+    import signal
+    folder = _scene_folder(tmp_path)
+    os.mkfifo(folder / "pipe")
+    doc = _textured_doc("pipe", "inside.bin") if fifo == "image" else _textured_doc("inside.png", "pipe")
+
+    def blocked(signum, frame):
+        raise AssertionError("opening the FIFO blocked")
+    previous = signal.signal(signal.SIGALRM, blocked)
+    signal.alarm(10)
+    try:
+        with pytest.raises(pathtracer.SceneError, match=rf"FIFO.*\(at {fifo}s\[0\]\.uri\)"):
+            pathtracer.load_scene(_write(folder, doc))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
