@@ -301,10 +301,9 @@ def load_gltf(path: str, files: SceneFiles | None = None):
 
     rows = _material_rows(header)
     textures = _resolve_textures(header, data, rows, path, files.limits.max_image_pixels)
-    uv_sets = sorted({r[slot][1] for r in rows for slot in TEXTURE_SLOTS
-                      if slot in r})
-    uvs = {k: [] for k in uv_sets}
     sets_read = [{r[slot][1] for slot in TEXTURE_SLOTS if slot in r} for r in rows]  # uv sets per material
+    uv_sets = sorted(set().union(*sets_read))
+    uvs = {k: [] for k in uv_sets}
     missing_uv: list = []  # "meshes[m].primitives[p] TEXCOORD_k" read by a material, absent in the mesh
     default_slot = None
     corners, face_material, cameras, normals, tangents = [], [], [], [], []
@@ -314,57 +313,56 @@ def load_gltf(path: str, files: SceneFiles | None = None):
 
     # depth-first, in file order; gltf_schema made the nodes a forest, so each is visited once
     stack = [(index, np.eye(4)) for index in reversed(_scene_roots(header))]
-    while stack:
-        index, parent = stack.pop()
-        node = nodes[index]
-        with np.errstate(over="ignore", invalid="ignore"):  # overflowing transforms: dropped as non-finite
+    with np.errstate(over="ignore", invalid="ignore"):  # transforms overflowing to inf: build_scene drops them
+        while stack:
+            index, parent = stack.pop()
+            node = nodes[index]
             world = parent @ _node_matrix(node)
-        for child in reversed(node["children"]):
-            stack.append((child, world))
-        linear = world[:3, :3]
-        normal_matrix, det = _normal_matrix(linear)
-        # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
-        # node scaled to 0, a valid way to hide a part), so the instance is left out
-        instances = primitives.get(node["mesh"], []) if "mesh" in node and normal_matrix.any() else []
-        for vertices, faces, vn, primitive, at in instances:
-            if len(faces) == 0:
-                continue
-            with np.errstate(over="ignore", invalid="ignore"):
+            for child in reversed(node["children"]):
+                stack.append((child, world))
+            linear = world[:3, :3]
+            normal_matrix, det = _normal_matrix(linear)
+            # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
+            # node scaled to 0, a valid way to hide a part), so the instance is left out
+            instances = primitives.get(node["mesh"], []) if "mesh" in node and normal_matrix.any() else []
+            for vertices, faces, vn, primitive, at in instances:
+                if len(faces) == 0:
+                    continue
                 placed = vertices @ linear.T + world[:3, 3]
-            if det < 0:
-                faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
-            corners.append(placed[faces])
-            material_index = primitive["material"] if "material" in primitive else None
-            attributes = primitive["attributes"]
-            if material_index is not None and "normal_tex" in rows[material_index] and "TANGENT" in attributes:
-                tan = data.accessor(attributes["TANGENT"])
-                xyz = tan[:, :3] @ linear.T
-                w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
-                tangents.append(np.concatenate([xyz, w], axis=1)[faces])
-            else:
-                tangents.append(np.full((len(faces), 3, 4), np.nan))
-            for k in uv_sets:
-                accessor = attributes.get(f"TEXCOORD_{k}")
-                if accessor is None and material_index is not None and k in sets_read[material_index] \
-                        and f"{at} TEXCOORD_{k}" not in missing_uv:
-                    missing_uv.append(f"{at} TEXCOORD_{k}")
-                uvs[k].append(data.accessor(accessor)[faces] if accessor is not None
-                              else np.full((len(faces), 3, 2), np.nan))
-            if vn is not None:
-                normals.append((vn @ normal_matrix.T)[faces])  # normalised by build_scene
-            else:
-                normals.append(np.full((len(faces), 3, 3), np.nan))
-            if material_index is None:
-                if default_slot is None:  # the specification's default material
-                    default_slot = len(rows)
-                    rows.append({"name": "default", "kind": KIND_GLTF, "albedo": (1.0, 1.0, 1.0),
-                                 "metallic": 1.0, "roughness": 1.0})
-                material_index = default_slot
-            face_material.append(np.full(len(faces), material_index, dtype=np.int32))
-        if "KHR_lights_punctual" in node["extensions"]:
-            _punctual_light(header, node["extensions"]["KHR_lights_punctual"]["light"], world, lights)
-        if "camera" in node:
-            cameras.append(_camera(header, node["camera"], world))
+                if det < 0:
+                    faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
+                corners.append(placed[faces])
+                material_index = primitive["material"] if "material" in primitive else None
+                attributes = primitive["attributes"]
+                if material_index is not None and "normal_tex" in rows[material_index] and "TANGENT" in attributes:
+                    tan = data.accessor(attributes["TANGENT"])
+                    xyz = tan[:, :3] @ linear.T
+                    w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
+                    tangents.append(np.concatenate([xyz, w], axis=1)[faces])
+                else:
+                    tangents.append(np.full((len(faces), 3, 4), np.nan))
+                for k in uv_sets:
+                    accessor = attributes.get(f"TEXCOORD_{k}")
+                    if accessor is None and material_index is not None and k in sets_read[material_index] \
+                            and f"{at} TEXCOORD_{k}" not in missing_uv:
+                        missing_uv.append(f"{at} TEXCOORD_{k}")
+                    uvs[k].append(data.accessor(accessor)[faces] if accessor is not None
+                                  else np.full((len(faces), 3, 2), np.nan))
+                if vn is not None:
+                    normals.append((vn @ normal_matrix.T)[faces])  # normalised by build_scene
+                else:
+                    normals.append(np.full((len(faces), 3, 3), np.nan))
+                if material_index is None:
+                    if default_slot is None:  # the specification's default material
+                        default_slot = len(rows)
+                        rows.append({"name": "default", "kind": KIND_GLTF, "albedo": (1.0, 1.0, 1.0),
+                                     "metallic": 1.0, "roughness": 1.0})
+                    material_index = default_slot
+                face_material.append(np.full(len(faces), material_index, dtype=np.int32))
+            if "KHR_lights_punctual" in node["extensions"]:
+                _punctual_light(header, node["extensions"]["KHR_lights_punctual"]["light"], world, lights)
+            if "camera" in node:
+                cameras.append(_camera(header, node["camera"], world))
 
     if missing_uv:
         shown = ", ".join(missing_uv[:4]) + (f" and {len(missing_uv) - 4} more" if len(missing_uv) > 4 else "")

@@ -8,7 +8,7 @@ without fallbacks: every field has the type and array length the schema gives it
 names an existing element of its target array, the node hierarchy is a set of trees, every
 accessor fits in its buffer view and every buffer view in its buffer's byteLength, and every
 primitive attribute has the type and component type its semantics needs. Keys it does not read
-(extras, other extensions) are kept unchecked, as glTF allows.
+(extras, other extensions) are kept as they are, unchecked but for the finiteness of their numbers.
 
 The schema is declarative: a table of rules per glTF object (``Object`` of fields, ``Array``,
 ``Number``, ``Integer``, ``Index``, ``String``, ``Boolean``), each field with its default, or
@@ -50,8 +50,10 @@ MAX_UV_SET = 127  # the renderer numbers uv sets with int8
 
 
 def invalid(path: str, message: str, at: str) -> SceneError:
-    """The loader's one error form: 'FILE: what is wrong (at json.path)'."""
-    return SceneError(f"{path}: {message} (at {at or 'the top level'})")
+    """The loader's one error form: 'FILE: what is wrong (at json.path)', on one line (control
+    characters in JSON keys are escaped)."""
+    text = re.sub(r"[\x00-\x1f\x7f]", lambda m: repr(m.group())[1:-1], f"{message} (at {at or 'the top level'})")
+    return SceneError(f"{path}: {text}")
 
 
 class _Invalid(Exception):
@@ -62,15 +64,21 @@ def _child(at: str, key) -> str:
     return f"{at}[{key}]" if isinstance(key, int) else (f"{at}.{key}" if at else key)
 
 
+def _short(value) -> str:
+    """repr(value), cut to 40 characters (a JSON integer may have thousands of digits)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _describe(value) -> str:
     if value is None:
         return "null"
     if isinstance(value, bool):
         return f"the boolean {str(value).lower()}"
     if isinstance(value, (int, float)):
-        return f"the number {value!r}"
+        return f"the number {_short(value)}"
     if isinstance(value, str):
-        return f"the string {value[:40]!r}" + ("..." if len(value) > 40 else "")
+        return f"the string {_short(value)}"
     if isinstance(value, list):
         return f"an array of {len(value)} items"
     return "an object"
@@ -125,7 +133,7 @@ class Number(_Rule):
         too_low = (self.minimum is not None and value < self.minimum) or (self.above is not None and value <= self.above)
         too_high = (self.maximum is not None and value > self.maximum) or (self.below is not None and value >= self.below)
         if (too_low or too_high) and not (self.or_zero and value == 0.0):
-            raise _Invalid(at, f"{value!r} is out of range: it must be {self._range()}")
+            raise _Invalid(at, f"{_short(value)} is out of range: it must be {self._range()}")
         return value
 
     def _range(self) -> str:
@@ -147,10 +155,10 @@ class Integer(_Rule):
         if not isinstance(value, int) or isinstance(value, bool):
             raise _Invalid(at, f"expected an integer, got {_describe(value)}")
         if self.enum is not None and value not in self.enum:
-            raise _Invalid(at, f"{value} is not one of {', '.join(map(str, self.enum))}")
+            raise _Invalid(at, f"{_short(value)} is not one of {', '.join(map(str, self.enum))}")
         if value < self.minimum or (self.maximum is not None and value > self.maximum):
             upper = f" and <= {self.maximum}" if self.maximum is not None else ""
-            raise _Invalid(at, f"{value} is out of range: it must be >= {self.minimum}{upper}")
+            raise _Invalid(at, f"{_short(value)} is out of range: it must be >= {self.minimum}{upper}")
         return value
 
 
@@ -176,7 +184,7 @@ class String(_Rule):
         if not isinstance(value, str):
             raise _Invalid(at, f"expected a string, got {_describe(value)}")
         if self.enum is not None and value not in self.enum:
-            raise _Invalid(at, f"{value[:40]!r} is not one of {', '.join(self.enum)}")
+            raise _Invalid(at, f"{_short(value)} is not one of {', '.join(self.enum)}")
         return value
 
 
@@ -589,7 +597,7 @@ def validate(doc, path: str) -> dict:
         checked = GLTF.check(doc, "", ctx)
         version = checked["asset"]["version"]
         if not re.fullmatch(r"2(\.[0-9]+)*", version):
-            raise _Invalid("asset.version", f"glTF version {version[:20]!r} is not supported (2.0 only)")
+            raise _Invalid("asset.version", f"glTF version {_short(version)} is not supported (2.0 only)")
         _check_references(checked, ctx)
         _check_hierarchy(checked)
         _check_layout(checked)

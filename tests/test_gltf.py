@@ -206,11 +206,14 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     ("version-number", _set("asset.version", 2), "expected a string, got the number 2 (at asset.version)"),
     # scenes and nodes
     ("scene-range", _set("scene", 1), "scene 1 does not exist (the file has only 1) (at scene)"),
-    ("scene-node-range", _set("scenes[0].nodes", [3]), "node 3 does not exist (the file has only 1) (at scenes[0].nodes[0])"),
-    ("scene-node-repeated", _set("scenes[0].nodes", [0, 0]), "an item is repeated (the items must be unique) (at scenes[0].nodes)"),
+    ("scene-node-range", _set("scenes[0].nodes", [3]),
+     "node 3 does not exist (the file has only 1) (at scenes[0].nodes[0])"),
+    ("scene-node-repeated", _set("scenes[0].nodes", [0, 0]),
+     "an item is repeated (the items must be unique) (at scenes[0].nodes)"),
     ("node-not-object", _set("nodes[0]", [0]), "expected an object, got an array of 1 items (at nodes[0])"),
     ("child-range", _set("nodes[0].children", [7]), "node 7 does not exist (the file has only 1) (at nodes[0].children[0])"),
-    ("child-of-itself", _set("nodes[0].children", [0]), "node 0 is already a child of itself (the nodes must form trees) (at nodes[0].children)"),
+    ("child-of-itself", _set("nodes[0].children", [0]),
+     "node 0 is already a child of itself (the nodes must form trees) (at nodes[0].children)"),
     ("cycle", lambda d: d["nodes"].extend([{"children": [2]}, {"children": [1]}]) or d, "has a cycle"),
     ("two-parents", lambda d: d["nodes"].extend([{"children": [0]}, {"children": [0]}]) or d,
      "node 0 is already a child of node 1 (the nodes must form trees) (at nodes[2].children)"),
@@ -225,6 +228,7 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "matrix cannot be given with scale (at nodes[0])"),
     ("translation-2", _set("nodes[0].translation", [1, 2]), "expected an array of 3 items, got 2 (at nodes[0].translation)"),
     ("rotation-range", _set("nodes[0].rotation", [0, 0, 2, 1]), "(at nodes[0].rotation[2])"),
+    ("rotation-zero", _set("nodes[0].rotation", [0, 0, 0, 0]), "is not a unit quaternion (its length is 0) (at nodes[0])"),
     ("scale-string", _set("nodes[0].scale", [1, "1", 1]), "expected a number, got the string '1' (at nodes[0].scale[1])"),
     ("node-name-number", _set("nodes[0].name", 3), "expected a string, got the number 3 (at nodes[0].name)"),
     # meshes and primitives
@@ -235,7 +239,8 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     ("attribute-range", _set("meshes[0].primitives[0].attributes.NORMAL", 5),
      "accessor 5 does not exist (the file has only 2) (at meshes[0].primitives[0].attributes.NORMAL)"),
     ("indices-range", _set("meshes[0].primitives[0].indices", 2), "(at meshes[0].primitives[0].indices)"),
-    ("material-range", _set("meshes[0].primitives[0].material", 1), "material 1 does not exist (the file has only 1) (at meshes[0].primitives[0].material)"),
+    ("material-range", _set("meshes[0].primitives[0].material", 1),
+     "material 1 does not exist (the file has only 1) (at meshes[0].primitives[0].material)"),
     ("mode-7", _set("meshes[0].primitives[0].mode", 7), "(at meshes[0].primitives[0].mode)"),
     ("uv-scalar", _set("meshes[0].primitives[0].attributes.TEXCOORD_0", 1),
      "accessor 1 is SCALAR unsigned short; TEXCOORD needs VEC2 float or normalized unsigned byte or normalized "
@@ -249,7 +254,8 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
         _set("accessors[2]", {"bufferView": 0, "componentType": 5121, "count": 3, "type": "VEC3"})(d)),
      "NORMAL needs VEC3 float (at meshes[0].primitives[0].attributes.NORMAL)"),
     ("indices-normalized", _set("accessors[1].normalized", True), "indices needs SCALAR unsigned byte"),
-    ("indices-not-triangles", _set("accessors[1].count", 2), "2 vertices do not make whole triangles (not a multiple of 3) (at meshes[0].primitives[0].indices)"),
+    ("indices-not-triangles", _set("accessors[1].count", 2),
+     "2 vertices do not make whole triangles (not a multiple of 3) (at meshes[0].primitives[0].indices)"),
     # accessors, sparse accessors, buffer views, buffers
     ("count-negative", _set("accessors[0].count", -5), "-5 is out of range: it must be >= 1 (at accessors[0].count)"),
     ("count-true", _set("accessors[0].count", True), "expected an integer, got the boolean true (at accessors[0].count)"),
@@ -257,9 +263,12 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     ("component-type", _set("accessors[0].componentType", 5124), "(at accessors[0].componentType)"),
     ("accessor-type", _set("accessors[0].type", "VEC5"), "'VEC5' is not one of SCALAR"),
     ("accessor-offset-negative", _set("accessors[0].byteOffset", -4), "(at accessors[0].byteOffset)"),
-    ("accessor-offset-past-view", _set("accessors[0].byteOffset", 4), "need 40 bytes; bufferViews[0] has 36 (at accessors[0])"),
-    ("normalized-string", _set("accessors[0].normalized", "yes"), "expected true or false, got the string 'yes' (at accessors[0].normalized)"),
-    ("view-range", _set("accessors[0].bufferView", 2), "bufferView 2 does not exist (the file has only 2) (at accessors[0].bufferView)"),
+    ("accessor-offset-past-view", _set("accessors[0].byteOffset", 4),
+     "need 40 bytes; bufferViews[0] has 36 (at accessors[0])"),
+    ("normalized-string", _set("accessors[0].normalized", "yes"),
+     "expected true or false, got the string 'yes' (at accessors[0].normalized)"),
+    ("view-range", _set("accessors[0].bufferView", 2),
+     "bufferView 2 does not exist (the file has only 2) (at accessors[0].bufferView)"),
     ("sparse-count-0", _set("accessors[0].sparse", {**_SPARSE, "count": 0}), "(at accessors[0].sparse.count)"),
     ("sparse-index-type", _set("accessors[0].sparse", {**_SPARSE, "indices": {"bufferView": 1, "componentType": 5126}}),
      "(at accessors[0].sparse.indices.componentType)"),
@@ -271,11 +280,14 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "sparse index 999 is out of range for an accessor of 3 elements (at accessors[0].sparse.indices)"),
     ("sparse-view-range", _set("accessors[0].sparse", {**_SPARSE, "values": {"bufferView": 9}}),
      "(at accessors[0].sparse.values.bufferView)"),
-    ("buffer-range", _set("bufferViews[0].buffer", 1), "buffer 1 does not exist (the file has only 1) (at bufferViews[0].buffer)"),
-    ("view-past-buffer", _set("bufferViews[1].byteLength", 40), "past the end of buffers[0] (byteLength 44) (at bufferViews[1])"),
+    ("buffer-range", _set("bufferViews[0].buffer", 1),
+     "buffer 1 does not exist (the file has only 1) (at bufferViews[0].buffer)"),
+    ("view-past-buffer", _set("bufferViews[1].byteLength", 40),
+     "past the end of buffers[0] (byteLength 44) (at bufferViews[1])"),
     ("view-length-0", _set("bufferViews[0].byteLength", 0), "(at bufferViews[0].byteLength)"),
     ("stride-2", _set("bufferViews[0].byteStride", 2), "(at bufferViews[0].byteStride)"),
-    ("stride-below-element", _set("bufferViews[0].byteStride", 8), "elements of 12 bytes do not fit the byteStride 8 of bufferViews[0] (at accessors[0])"),
+    ("stride-below-element", _set("bufferViews[0].byteStride", 8),
+     "elements of 12 bytes do not fit the byteStride 8 of bufferViews[0] (at accessors[0])"),
     ("buffer-longer-than-data", _set("buffers[0].byteLength", 4400), "holds 44 bytes (at buffers[0])"),
     ("buffer-no-uri", _set("buffers[0].uri", DELETE), "the buffer has no uri (at buffers[0])"),
     ("buffer-bad-base64", _set("buffers[0].uri", "data:application/octet-stream;base64,A"), "malformed base64 data: URI"),
@@ -304,14 +316,16 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "(at materials[0].extensions.KHR_materials_volume.thicknessFactor)"),
     ("attenuation-distance-0", _set("materials[0].extensions.KHR_materials_volume.attenuationDistance", 0),
      "must be > 0 (at materials[0].extensions.KHR_materials_volume.attenuationDistance)"),
-    ("alpha-mode", _set("materials[0].alphaMode", "CUTOUT"), "'CUTOUT' is not one of OPAQUE, MASK, BLEND (at materials[0].alphaMode)"),
+    ("alpha-mode", _set("materials[0].alphaMode", "CUTOUT"),
+     "'CUTOUT' is not one of OPAQUE, MASK, BLEND (at materials[0].alphaMode)"),
     ("alpha-cutoff-negative", _set("materials[0].alphaCutoff", -0.5), "(at materials[0].alphaCutoff)"),
     ("double-sided-number", _set("materials[0].doubleSided", 1), "(at materials[0].doubleSided)"),
     ("texture-range", _set("materials[0].emissiveTexture", {"index": 3}),
      "texture 3 does not exist (the file has none) (at materials[0].emissiveTexture.index)"),
     ("texture-index-string", _set("materials[0].emissiveTexture", {"index": "0"}),
      "expected an integer, got the string '0' (at materials[0].emissiveTexture.index)"),
-    ("texture-index-missing", _set("materials[0].normalTexture", {"scale": 1}), "'index' is missing (at materials[0].normalTexture)"),
+    ("texture-index-missing", _set("materials[0].normalTexture", {"scale": 1}),
+     "'index' is missing (at materials[0].normalTexture)"),
     ("tex-coord-negative", _set("materials[0].emissiveTexture", {"index": 0, "texCoord": -1}),
      "(at materials[0].emissiveTexture.texCoord)"),
     ("texture-transform-offset-3", lambda d: _set("textures", [{}])(_set(
@@ -329,14 +343,17 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     # cameras
     ("camera-without-yfov", _set("cameras", [{"type": "perspective", "perspective": {"znear": 0.1}}]),
      "'yfov' is missing (at cameras[0].perspective)"),
-    ("camera-yfov-0", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 0}}]), "(at cameras[0].perspective.yfov)"),
+    ("camera-yfov-0", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 0}}]),
+     "(at cameras[0].perspective.yfov)"),
     ("camera-aspect-negative", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 0.5, "aspectRatio": -1}}]),
      "(at cameras[0].perspective.aspectRatio)"),
     ("camera-type", _set("cameras", [{"type": "fisheye"}]), "(at cameras[0].type)"),
-    ("camera-object-missing", _set("cameras", [{"type": "orthographic"}]), "type 'orthographic' needs the field 'orthographic' (at cameras[0])"),
+    ("camera-object-missing", _set("cameras", [{"type": "orthographic"}]),
+     "type 'orthographic' needs the field 'orthographic' (at cameras[0])"),
     ("ymag-string", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 1, "ymag": "1"}}]),
      "expected a number, got the string '1' (at cameras[0].orthographic.ymag)"),
-    ("xmag-0", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 0, "ymag": 1}}]), "(at cameras[0].orthographic.xmag)"),
+    ("xmag-0", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 0, "ymag": 1}}]),
+     "(at cameras[0].orthographic.xmag)"),
     # KHR_lights_punctual
     ("lights-object", _set(_LIGHTS, {}), "expected an array, got an object (at extensions.KHR_lights_punctual.lights)"),
     ("light-type", _set(_LIGHTS, [{"type": "area"}]), "(at extensions.KHR_lights_punctual.lights[0].type)"),
@@ -346,7 +363,8 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "must be >= 0 (at extensions.KHR_lights_punctual.lights[0].intensity)"),
     ("light-intensity-nan", _set(_LIGHTS, [{"type": "point", "intensity": float("nan")}]),
      "(at extensions.KHR_lights_punctual.lights[0].intensity)"),
-    ("light-colour-2", _set(_LIGHTS, [{"type": "point", "color": [1, 1]}]), "(at extensions.KHR_lights_punctual.lights[0].color)"),
+    ("light-colour-2", _set(_LIGHTS, [{"type": "point", "color": [1, 1]}]),
+     "(at extensions.KHR_lights_punctual.lights[0].color)"),
     ("light-range-0", _set(_LIGHTS, [{"type": "point", "range": 0}]), "(at extensions.KHR_lights_punctual.lights[0].range)"),
     ("spot-cone-order", _set(_LIGHTS, [{"type": "spot", "spot": {"innerConeAngle": 0.6, "outerConeAngle": 0.5}}]),
      "innerConeAngle 0.6 is greater than outerConeAngle 0.5 (at extensions.KHR_lights_punctual.lights[0].spot)"),
@@ -546,7 +564,17 @@ def _textured_doc(image_uri: str, buffer_uri: str | None = None) -> dict:
         doc["buffers"][0]["uri"] = buffer_uri
     doc["materials"][0]["emissiveTexture"] = {"index": 0}
     doc["textures"], doc["images"] = [{"source": 0}], [{"uri": image_uri}]
+    doc["accessors"].append({"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC2"})
+    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 2
     return doc
+
+
+def test_texture_coordinates_a_primitive_lacks_give_a_warning(tmp_path):
+    doc = _textured_doc(_png_uri())
+    doc["materials"][0]["emissiveTexture"]["texCoord"] = 5
+    with pytest.warns(UserWarning, match=r"lack .*meshes\[0\]\.primitives\[0\] TEXCOORD_5"):
+        scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert len(scene.textures) == 1
 
 
 def _scene_folder(tmp_path):
