@@ -48,7 +48,7 @@ def _parse(data: bytes, path: str) -> tuple:
     glb = data[:4] == GLB_MAGIC
     text, bin_chunk = split_glb(data, path) if glb else (data, None)
     try:
-        return json.loads(text.decode("utf-8")), bin_chunk, glb
+        return json.loads(text.decode("utf-8-sig")), bin_chunk, glb
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: json's errors and its digit limit
         raise SceneError(f"{path}: not a valid glTF file ({exc})") from None
 
@@ -217,6 +217,8 @@ def _decode_geometry(data: bytes, glb: bool, resolver: _GltfResolver, path: str)
     """trimesh's decoded geometry: {name: {'vertices', 'faces', ...}} in file order."""
     from trimesh.exchange.gltf import load_glb, load_gltf
     loader = load_glb if glb else load_gltf
+    if not glb and data[:3] == b"\xef\xbb\xbf":  # a byte-order mark (allowed to readers): trimesh trips on it
+        data = data[3:]
     try:
         kwargs = loader(io.BytesIO(data), resolver=resolver, skip_materials=True)
     except (SceneError, MemoryError):  # SceneError: from the resolver, already one line

@@ -712,8 +712,9 @@ def mtl_obj_cases():
                       ("crlf", {"crlf": True})):
         cases.append(_case("utf8-bom-valid", label, tiny_obj(**kw), render_args("scene.obj"), (OK,)))
     header, blob = tiny_gltf()
-    cases.append(_case("utf8-bom-gltf", "bom-gltf", {"scene.gltf": b"\xef\xbb\xbf" + gltf_bytes(header, blob)},
-                       render_args("scene.gltf"), (OK, FILE)))
+    # glTF writers must not add a BOM, readers may ignore one (glTF 2.0, "JSON encoding"): read it
+    cases.append(_case("utf8-bom-valid", "bom-gltf", {"scene.gltf": b"\xef\xbb\xbf" + gltf_bytes(header, blob)},
+                       render_args("scene.gltf"), (OK,)))
     # not scenes at all
     for label, name, data in (("empty-obj", "scene.obj", b""), ("empty-gltf", "scene.gltf", b""),
                               ("empty-glb", "scene.glb", b""), ("binary-obj", "scene.obj", bytes(range(256)) * 8),
