@@ -14,7 +14,7 @@ import numpy as np
 
 from . import __version__
 from .errors import PathtracerError
-from .scene import POWER_LIMIT
+from .scene import check_power
 
 CONVENTIONS = ["projected", "solid-angle", "reciprocal", "flagged"]
 
@@ -34,8 +34,11 @@ def _triple(name: str):
             parts = parts * 3
         if len(parts) != 3 or not all(np.isfinite(parts)):
             raise click.BadParameter(f"expected three finite numbers X,Y,Z, got {value!r}")
-        if name == "colour" and not (min(parts) >= 0 and max(parts) < POWER_LIMIT):
-            raise click.BadParameter(f"a radiance must be non-negative and below {POWER_LIMIT:.3g}, got {value!r}")
+        if name == "colour":
+            try:
+                check_power(4 * np.pi * np.asarray(parts), "4 pi x radiance")
+            except PathtracerError as exc:
+                raise click.BadParameter(str(exc)) from None
         return tuple(parts)
     return convert
 
@@ -79,6 +82,22 @@ def _max_depth(ctx, param, value):
     if value == 0 or value < -1:
         raise click.BadParameter(f"{value}: use -1 (unlimited) or a depth of at least 1")
     return value
+
+
+def _image_size(width, height, aspect) -> tuple:
+    """(width, height): as given, the missing one from the camera's aspect ratio (width / height),
+    512 wide when neither is given; a derived size beyond 2^16 pixels is refused."""
+    if width is None and height is None:
+        width = 512
+    if width is not None and height is not None:
+        return width, height
+    given = width if width is not None else height
+    derived = given if not aspect else (given / aspect if height is None else given * aspect)
+    if not 0.5 <= derived <= 1 << 16:  # a finite, sane image (aspect ratios of 1e-300 exist in files)
+        raise PathtracerError(f"the camera's aspect ratio {aspect:.4g} gives an image {derived:.4g} pixels "
+                              f"{'high' if height is None else 'wide'}; give both --width and --height")
+    derived = max(1, round(derived))
+    return (width, derived) if height is None else (derived, height)
 
 
 def _warning_line(message, category, filename, lineno, file=None, line=None):
@@ -234,6 +253,8 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
     from .render import check_lighting, choose_camera, render as run_render
 
     # the command line first (exit 2), before any file is read
+    if output == "":
+        raise click.BadParameter("an empty file name", param_hint="'-o'")
     output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
     progressive = time_limit is not None or target_error is not None
     if spp is None:
@@ -273,12 +294,7 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
         camera = choose_camera(scene, camera_index, camera)
         if fov is not None and camera.ortho_height is None:
             camera = dataclasses.replace(camera, fov_y=fov)  # the scene's camera stays as loaded
-        if width is None and height is None:
-            width = 512
-        if height is None:
-            height = max(1, round(width / camera.aspect)) if camera.aspect else width
-        if width is None:
-            width = max(1, round(height * camera.aspect)) if camera.aspect else height
+        width, height = _image_size(width, height, camera.aspect)
         if camera.aspect and abs(width / height - camera.aspect) > 0.01:
             warnings.warn(f"image aspect {width / height:.4g} differs from the camera's "
                           f"{camera.aspect:.4g}; keeping the vertical field of view")

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import PathtracerError
 from .sampling import stack3, take
-from .scene import POWER_LIMIT
+from .scene import check_power
 
 INV_2PI = 1.0 / (2.0 * np.pi)
 
@@ -55,10 +55,7 @@ class EnvironmentMap:
         self.pixel_prob = (weight / self.total).astype(np.float64)  # P(i, j)
         # mean radiance weighted by solid angle: the power estimate for choosing among lights
         self.mean_luminance = float(self.total / (4 * np.pi))
-        power = 4 * np.pi * radiance.astype(np.float64).reshape(-1, 3).max(axis=0)
-        if not np.all(power < POWER_LIMIT):  # the README's rule for lights (scene.POWER_LIMIT)
-            raise PathtracerError(f"{name}: the environment map's radiance (up to {radiance.max():.3g}) is too large: "
-                                  f"4 pi times it must stay below {POWER_LIMIT:.3g}")
+        check_power(4 * np.pi * radiance.astype(np.float64).max(axis=(0, 1)), f"{name}: 4 pi x environment radiance")
 
     def lookup(self, d: np.ndarray) -> np.ndarray:
         """Radiance (3, m) arriving from directions d (3, m) (unit), nearest pixel."""

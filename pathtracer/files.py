@@ -50,20 +50,38 @@ def _describe_kind(mode: int) -> str:
     return "not a regular file"
 
 
-def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> bytes:
-    """The bytes of `path`, which must be a regular file of at most limits.max_file_bytes (the size
-    is checked before reading, and the read is bounded in case the file grows). `what` names the
-    file in errors, e.g. "scene.gltf: image 3 'wood.png'"."""
+def _regular_info(path: str, what: str) -> os.stat_result:
+    """os.stat of `path`, which must be a regular file (looked at before anything opens it: opening
+    a device can have side effects, and a FIFO blocks)."""
     try:
-        # O_NONBLOCK: opening a FIFO must not wait for a writer (regular files ignore the flag)
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise SceneError(f"{what}: no such file") from None
+    except OSError as exc:
+        raise SceneError(f"{what}: cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise SceneError(f"{what}: is a directory, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise SceneError(f"{what}: is {_describe_kind(info.st_mode)}, not a regular file")
+    return info
+
+
+def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> bytes:
+    """The bytes of `path`, which must be a regular file of at most limits.max_file_bytes: its kind
+    and size are checked before it is opened, the file opened must be the one checked (same device
+    and inode), and the read is bounded in case the file grows. `what` names the file in errors,
+    e.g. "scene.gltf: image 3 'wood.png'"."""
+    info = _regular_info(path, what)
+    if info.st_size > limits.max_file_bytes:
+        raise SceneError(f"{what}: {info.st_size:,} bytes, more than the limit of "
+                         f"{limits.max_file_bytes:,} (--max-file-bytes)")
+    try:
+        # O_NONBLOCK: should the path have been replaced by a FIFO since, do not wait for a writer
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
         with os.fdopen(fd, "rb") as handle:
-            info = os.fstat(handle.fileno())
-            if not stat.S_ISREG(info.st_mode):
-                raise SceneError(f"{what}: is {_describe_kind(info.st_mode)}, not a regular file")
-            if info.st_size > limits.max_file_bytes:
-                raise SceneError(f"{what}: {info.st_size:,} bytes, more than the limit of "
-                                 f"{limits.max_file_bytes:,} (--max-file-bytes)")
+            opened = os.fstat(handle.fileno())
+            if (opened.st_dev, opened.st_ino) != (info.st_dev, info.st_ino) or not stat.S_ISREG(opened.st_mode):
+                raise SceneError(f"{what}: the file changed while it was being opened")
             # st_size bytes, then whatever a growing (or /proc) file adds, never more than the cap + 1
             chunks = [handle.read(min(info.st_size, limits.max_file_bytes) + 1)]
             total = len(chunks[0])
@@ -71,10 +89,6 @@ def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> b
                 chunks.append(handle.read(min(1 << 24, limits.max_file_bytes + 1 - total)))
                 total += len(chunks[-1])
             data = chunks[0] if len(chunks) == 1 else b"".join(chunks)
-    except FileNotFoundError:
-        raise SceneError(f"{what}: no such file") from None
-    except IsADirectoryError:
-        raise SceneError(f"{what}: is a directory, not a file") from None
     except OSError as exc:
         raise SceneError(f"{what}: cannot be read ({exc.strerror or exc})") from None
     if len(data) > limits.max_file_bytes:
@@ -83,35 +97,25 @@ def read_regular(path: str, what: str, limits: InputLimits = InputLimits()) -> b
 
 
 def check_regular_input(path: str, what: str = "") -> None:
-    """A path given on the command line must exist and be a regular file (not a directory, FIFO or
-    device); the error names it."""
-    label = what or path
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise SceneError(f"{label}: no such file") from None
-    except OSError as exc:
-        raise SceneError(f"{label}: cannot be read ({exc.strerror or exc})") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise SceneError(f"{label}: is a directory, not a file")
-    if not stat.S_ISREG(info.st_mode):
-        raise SceneError(f"{label}: is {_describe_kind(info.st_mode)}, not a regular file")
+    """A path given on the command line must exist and be a readable regular file (not a directory,
+    FIFO or device); the error names it."""
+    _regular_info(path, what or path)
     if not os.access(path, os.R_OK):
-        raise SceneError(f"{label}: cannot be read (permission denied)")
+        raise SceneError(f"{what or path}: cannot be read (permission denied)")
 
 
 class SceneFiles:
     """The files a scene file refers to, resolved and checked (see the module docstring).
 
-    scene_path : the scene file as given; its folder (symlinks resolved) is the root that every
-        other file must lie under unless limits.allow_outside.
+    scene_path : the scene file as given. Its real path (symlinks resolved) is where the files it
+        names are looked up, and its folder the root that they must lie under unless
+        limits.allow_outside: a symlink to a scene does not widen what the scene may read.
     """
 
     def __init__(self, scene_path: str, limits: InputLimits | None = None) -> None:
         self.scene_path = os.fspath(scene_path)
         self.limits = limits or InputLimits()
-        self.folder = os.path.dirname(os.path.abspath(self.scene_path))
-        self.root = os.path.realpath(self.folder)
+        self.root = self.folder = os.path.dirname(os.path.realpath(self.scene_path))
 
     def resolve(self, name: str, what: str, base: str | None = None, uri: bool = False) -> str:
         """The real path of `name` (relative to `base`, default the scene's folder; a URI
@@ -133,10 +137,6 @@ class SceneFiles:
     def read(self, name: str, what: str, base: str | None = None, uri: bool = False) -> bytes:
         """The bytes of a file the scene names (resolve(), then read_regular())."""
         return read_regular(self.resolve(name, what, base, uri), f"{self.scene_path}: {what} {name!r}", self.limits)
-
-    def exists(self, name: str, base: str | None = None) -> bool:
-        """Whether `name` names a regular file (wherever it lies: resolve() decides if it may be read)."""
-        return os.path.isfile(os.path.join(base or self.folder, name))
 
 
 def check_writable(path: str) -> None:
@@ -188,7 +188,10 @@ def atomic_write(path: str, write) -> None:
         write(tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, (OSError, RuntimeError)):  # RuntimeError: OpenEXR's write failures (disk full, ...)
+            detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else " ".join(str(exc).split())
+            raise PathtracerError(f"{path}: cannot be written ({detail})") from None
         raise

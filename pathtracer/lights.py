@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import SceneError
-from .scene import POWER_LIMIT
+from .scene import check_power
 from .sampling import dot, square_to_uniform_triangle, take
 
 
@@ -19,17 +19,14 @@ GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes
 
 
 def _check_emitter_power(scene, index: np.ndarray, area: np.ndarray, le: np.ndarray) -> None:
-    """The README's rule: the power of the emitters, pi sum(area Le) per material (float64), must
-    stay below scene.POWER_LIMIT; the error names the worst material."""
+    """scene.check_power for the power of the emitters, pi sum(area Le) per material (float64),
+    and their total; the error names the material."""
     material = scene.material[index]
     power = np.zeros((len(scene.materials), 3))
     np.add.at(power, material, np.pi * area[:, None] * le)
-    if np.all(np.isfinite(power)) and power.sum(axis=0).max() < POWER_LIMIT:
-        return
-    worst = int(np.argmax(np.where(np.isfinite(power), power, np.inf).max(axis=1)))
-    raise SceneError(f"{scene.source}: the power of emitter material {scene.materials.names[worst]!r} "
-                     f"({power[worst].max():.3g} W, pi x area x Le) overflows float32 (the limit is {POWER_LIMIT:.3g}); "
-                     "scale its emission or its geometry down")
+    for m in np.unique(material):
+        check_power(power[m], f"{scene.source}: emitter material {scene.materials.names[m]!r}: power (pi area Le)")
+    check_power(power.sum(axis=0), f"{scene.source}: the emitters' total power")
 
 
 class EmitterTable:
@@ -198,15 +195,12 @@ class PunctualLights:
         self.cos_outer = np.asarray(cos_outer, dtype=np.float32)
         self.range = np.asarray(light_range, dtype=np.float32)
         self.names = list(names) or [f"light{i}" for i in range(len(self.kind))]
-        # the README's rule: intensities finite and non-negative, 4 pi I below POWER_LIMIT
-        power = 4 * np.pi * self.intensity.astype(np.float64)
-        bad = ~np.all(np.isfinite(self.intensity) & (self.intensity >= 0) & (power < POWER_LIMIT), axis=1)
-        bad |= ~np.all(np.isfinite(self.position), axis=1) | ~np.all(np.isfinite(self.direction), axis=1)
+        for i, value in enumerate(np.asarray(intensity, dtype=np.float64).reshape(-1, 3)):
+            check_power(4 * np.pi * value, f"light {self.names[i]!r}: power (4 pi x intensity)")
+        bad = ~np.all(np.isfinite(self.position), axis=1) | ~np.all(np.isfinite(self.direction), axis=1)
         if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise SceneError(f"light {self.names[i]!r}: intensity {np.asarray(intensity, float).reshape(-1, 3)[i].tolist()} "
-                             f"must be finite and non-negative, and 4 pi times it below {POWER_LIMIT:.3g} (or its node "
-                             "transform is not finite or degenerate)")
+            raise SceneError(f"light {self.names[int(np.flatnonzero(bad)[0])]!r}: its node's transform gives no "
+                             "finite position or direction")
 
     def __len__(self) -> int:
         return len(self.kind)

@@ -23,6 +23,7 @@ from .scene import DEFAULT_ALBEDO, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR, K
 # MTL keywords read: Kd Ks Ke Ns Ni d Tr Tf illum (mtl_material maps them); others are reported once.
 MIRROR_NS = 1000.0     # illum 3/5 with Ns at least this: a perfect mirror tinted by Ks
 DEFAULT_GLASS_IOR = 1.5
+FLOAT32_MAX = float(np.finfo(np.float32).max)  # numbers are stored as float32: larger ones are errors
 
 
 def _logical_lines(text: str):
@@ -44,14 +45,14 @@ def _logical_lines(text: str):
 
 
 def _floats(values: list, path: str, number: int, count: int, finite: bool = True) -> list:
-    """The first `count` values as floats (the file's exact values), finite unless not asked
-    (vertex data: build_scene drops triangles with a non-finite corner, with a count)."""
+    """The first `count` values as floats (the file's exact values), finite in float32 unless not
+    asked (vertex positions: build_scene drops triangles with a non-finite corner, with a count)."""
     try:
         out = [float(x) for x in values[:count]]
     except ValueError:
         raise SceneError(f"{path}:{number}: expected numbers, got {' '.join(values)!r}") from None
-    if finite and not all(np.isfinite(out)):
-        raise SceneError(f"{path}:{number}: {' '.join(values[:count])!r}: numbers must be finite")
+    if finite and not all(abs(x) <= FLOAT32_MAX for x in out):  # NaN fails too
+        raise SceneError(f"{path}:{number}: {' '.join(values[:count])!r}: numbers must be finite (in float32)")
     return out
 
 
@@ -66,7 +67,7 @@ def parse_mtl(path: str, files: SceneFiles | None = None) -> dict:
     The README's numeric rule: every number must be finite; colours and fractions bounded to
     [0, 1] (Kd, Ks, Tf, d, Tr) are clamped with a warning; Ke and Ns must be non-negative."""
     files = files or SceneFiles(path)
-    text = _text(files.read(os.path.basename(path), "material library", base=os.path.dirname(os.path.abspath(path))))
+    text = _text(files.read(os.path.abspath(path), "material library"))
     fields: dict = {}
     current = None
     ignored = set()
@@ -120,6 +121,9 @@ def _map_file(values: list, path: str, number: int) -> dict:
                 numbers.append(float(v))
             except ValueError:
                 break
+        if not all(abs(x) <= FLOAT32_MAX for x in numbers):  # NaN fails too
+            raise SceneError(f"{path}:{number}: {name} {' '.join(values[k + 1:k + 1 + len(numbers)])}: "
+                             "numbers must be finite (in float32)")
         if name == "-o" and numbers:
             options["offset"] = (numbers[0], numbers[1] if len(numbers) > 1 else 0.0)
         if name == "-s" and numbers:
@@ -191,7 +195,7 @@ def parse_obj(path: str, files: SceneFiles | None = None):
     """
     files = files or SceneFiles(path)
     text = _text(read_regular(path, path, files.limits))
-    obj_dir = os.path.dirname(os.path.abspath(path))
+    obj_dir = files.folder
 
     positions: list = []
     vertex_normals: list = []
@@ -214,10 +218,10 @@ def parse_obj(path: str, files: SceneFiles | None = None):
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
             positions.append(xyz)
         elif key == "vt":
-            uv = _floats(tokens[1:], path, number, 2, finite=False)
+            uv = _floats(tokens[1:], path, number, 2)
             texcoords.append(uv + [0.0] * (2 - len(uv)))
         elif key == "vn":
-            xyz = _floats(tokens[1:], path, number, 3, finite=False)
+            xyz = _floats(tokens[1:], path, number, 3)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a normal needs 3 coordinates")
             vertex_normals.append(xyz)
@@ -250,10 +254,11 @@ def parse_obj(path: str, files: SceneFiles | None = None):
             current_slot = slot_of_name.setdefault(name, len(slot_of_name))
         elif key == "mtllib":
             for name in _find_mtl(obj_dir, tokens[1:]):
-                mtl_path = os.path.join(obj_dir, name)
+                mtl_path = files.resolve(name, "material library")  # under the scene's folder, or refused
+                if mtl_path in mtl_files:  # each library is read once, however often it is named
+                    continue
                 mtl_files.append(mtl_path)
                 if os.path.lexists(mtl_path):
-                    files.resolve(name, "material library")  # under the scene's folder, or refused
                     library.update(parse_mtl(mtl_path, files))
                 else:
                     warnings.warn(f"{path}: material library {name!r} not found; "

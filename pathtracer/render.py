@@ -24,7 +24,7 @@ from .film import Film
 from .integrator import PathIntegrator, TraceSettings
 from .measures import Convention
 from .sampler import SobolSampler
-from .scene import POWER_LIMIT
+from .scene import check_power
 
 SAMPLERS = ("sobol", "independent")
 # Forked worker processes share the scene and BVH copy-on-write and run without a common GIL
@@ -211,9 +211,9 @@ def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int 
     if max_depth == 0 or max_depth < -1:
         raise PathtracerError(f"--max-depth must be -1 or at least 1 (got {max_depth})")
     background = tuple(float(c) for c in background)
-    if len(background) != 3 or not all(np.isfinite(background)) or min(background) < 0 or \
-            max(background) >= POWER_LIMIT:
-        raise PathtracerError(f"--background must be three non-negative numbers below {POWER_LIMIT:.3g}")
+    if len(background) != 3:
+        raise PathtracerError("--background must be three numbers R,G,B")
+    check_power(4 * np.pi * np.asarray(background), "--background: 4 pi x radiance")
     convention = Convention.parse(pdf_convention)
     if parallel not in ("auto", "threads", "processes"):
         raise PathtracerError(f"unknown parallel mode {parallel!r}: choose auto, threads or processes")

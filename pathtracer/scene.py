@@ -54,6 +54,20 @@ ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 POWER_LIMIT = float(np.sqrt(np.finfo(np.float32).max))
 
 
+def check_power(values, what: str) -> None:
+    """The README's rule for lights, in one place: every value (a radiance, or a power: pi area Le
+    per emissive material, 4 pi I per punctual light, 4 pi L for environment radiance) must be
+    finite, non-negative and below POWER_LIMIT. `what` names it, e.g. "x.obj: material 'lamp':
+    power (pi area Le)"."""
+    values = np.asarray(values, dtype=np.float64)
+    bad = ~(np.isfinite(values) & (values >= 0) & (values < POWER_LIMIT))  # NaN is bad too
+    if not bad.any():
+        return
+    worst = values[bad].reshape(-1)[0]
+    raise SceneError(f"{what} {worst:.4g} must be finite, non-negative and below {POWER_LIMIT:.3g}, so that "
+                     "pixel values and their squares fit in float32")
+
+
 # Texture slots: a material row may carry slot -> (texture index, uv set, 2x3 uv transform).
 #   base_tex     RGBA, multiplies albedo (glTF baseColorTexture, MTL map_Kd)
 #   mr_tex       glTF metallicRoughnessTexture: G multiplies roughness, B metallic
@@ -219,7 +233,7 @@ class Scene:
 def _check_materials(materials: Materials, used: np.ndarray, source: str) -> None:
     """The README's numeric rule, enforced where every loader's materials meet: each value a
     used material holds must be finite in float32 (1e39 overflows it) and non-negative, and
-    emission below POWER_LIMIT."""
+    emitted radiance within check_power's limit."""
     for key in COLUMNS:
         column = getattr(materials, key).reshape(len(materials), -1)[used]
         bad = ~np.all(np.isfinite(column) & (column >= 0), axis=1)
@@ -228,11 +242,14 @@ def _check_materials(materials: Materials, used: np.ndarray, source: str) -> Non
             value = getattr(materials, key)[m]
             raise SceneError(f"{source}: material {materials.names[m]!r}: {key} {np.asarray(value).tolist()} "
                              "is negative or not finite in float32")
-    emission = materials.emission[used]
-    if emission.max(initial=0.0) >= POWER_LIMIT:
-        m = int(used[np.argmax(emission.max(axis=1))])
-        raise SceneError(f"{source}: material {materials.names[m]!r}: emission {materials.emission[m].tolist()} "
-                         f"is too large (the limit is {POWER_LIMIT:.3g}: its square must fit in float32)")
+    for m in used[np.any(materials.emission[used] > 0, axis=1)]:
+        check_power(materials.emission[m], f"{source}: material {materials.names[m]!r}: emitted radiance")
+
+
+def _finite32(values: np.ndarray) -> np.ndarray:
+    """float32 values, with 0 where they are NaN or do not fit in float32."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.where(np.abs(values) <= np.finfo(np.float32).max, values, 0.0).astype(np.float32)
 
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
@@ -313,11 +330,12 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
         if not np.allclose(unit, geometric[:, None, :], atol=1e-6):
             shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
-    uv = {k: np.ascontiguousarray(np.nan_to_num(v[good], nan=0.0).reshape(-1, 6), dtype=np.float32)
-          for k, v in uvs.items()}
+    # NaN marks corners without data (a face without vt, a primitive without that TEXCOORD set);
+    # loaders refuse non-finite file values, so infinities can only come from callers: 0 as well
+    uv = {k: np.ascontiguousarray(_finite32(v[good]).reshape(-1, 6)) for k, v in uvs.items()}
     tangent = None
     if tangents is not None:  # rows without file tangents: all zero (w = 0 marks them)
-        tangent = np.ascontiguousarray(np.nan_to_num(tangents[good], nan=0.0).reshape(-1, 12), dtype=np.float32)
+        tangent = np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12))
     punctual = None
     if lights and len(lights["kind"]):
         from .lights import PunctualLights

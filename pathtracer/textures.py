@@ -16,6 +16,7 @@ from .errors import SceneError
 from .files import DEFAULT_MAX_IMAGE_PIXELS
 
 REPEAT, CLAMP, MIRROR = 10497, 33071, 33648
+TEXEL_BOUND = 2.0 ** 52
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
@@ -100,8 +101,10 @@ class Texture:
         rows of `channels` (a sequence of channel indices). The four texels of every lane are
         gathered at once (RGBA codes as single 4-byte items) and decoded per channel, 2x faster
         than four (m, C) gathers."""
-        x = uv[:, 0].astype(np.float64) * self.width - 0.5
-        y = uv[:, 1].astype(np.float64) * self.height - 0.5
+        # texel coordinates, bounded to +-2^52 (exact in int64; beyond it float32 uv carry no texel;
+        # fmax/fmin also send NaN, from an overflowing uv transform, to the bound)
+        x = np.fmin(np.fmax(uv[:, 0].astype(np.float64) * self.width - 0.5, -TEXEL_BOUND), TEXEL_BOUND)
+        y = np.fmin(np.fmax(uv[:, 1].astype(np.float64) * self.height - 0.5, -TEXEL_BOUND), TEXEL_BOUND)
         # float32 uv cannot hit a texel centre exactly: within 1e-4 texel, snap to it so that
         # centres return their texel's value, not a 1e-7 blend with the neighbour
         for a in (x, y):

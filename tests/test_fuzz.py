@@ -13,7 +13,8 @@ The rules checked for every case:
   in a file, a scene or an output path (or a render failure); 2 bad command line (unknown option,
   bad option value, conflicting options). Mutants allow 0 and 1;
 - no ``Traceback`` on stdout or stderr, no uncaught exception (recorded as a crash), no signal,
-  no ``error: internal error (...)`` line (the CLI's report of a bug: a crash too);
+  no ``error: internal error (...)`` line (the CLI's report of a bug: a crash too), no numpy
+  ``RuntimeWarning`` ("... encountered in ...": arithmetic on values that should have been refused);
 - a non-zero exit prints exactly one line starting with ``error:`` on stderr and nothing else but
   lines starting with ``warning:`` (no click ``Usage:``/``Try`` hint, no ``Error:``, no logging
   noise; blank lines are ignored); it leaves no output file (-o / --preview) behind;
@@ -59,6 +60,7 @@ import fuzz_cases
 
 TIMEOUT = 20.0
 ADDRESS_SPACE = 4 << 30
+NUMPY_WARNING = " encountered in "  # "warning: overflow encountered in cast" and the like
 INTERNAL = "internal error ("  # the CLI's line for an uncaught exception: a crash, not a clean error
 CRASH = 86          # exit status of a child whose CLI call raised (the traceback goes to its stderr)
 N_MUTANTS = int(os.environ.get("PATHTRACER_FUZZ_CASES", "500"))
@@ -235,6 +237,9 @@ class Run:
             problems.append(f"exit {self.status}, expected {'/'.join(map(str, sorted(case.expect)))}")
         if "Traceback" in stderr or "Traceback" in stdout:
             problems.append("traceback printed")
+        numeric = [line for line in lines if NUMPY_WARNING in line]
+        if numeric:  # numpy's RuntimeWarnings are arithmetic gone wrong, never a message to the user
+            problems.append(f"numpy warning printed ({numeric[0][:80]!r})")
         finished = not self.timed_out and self.signal is None and self.status != CRASH
         errors = [line for line in lines if line.startswith("error:")]
         others = [line for line in lines if not line.startswith(("error:", "warning:"))]
