@@ -4,11 +4,12 @@ projected, solid-angle and reciprocal conventions, and whole renders' error agai
     python benchmarks/pdf_conventions.py --out DIR [--quick] [--threads N]
 
 Writes DIR/report.md, DIR/results.json and DIR/error_vs_time.png (needs the `bench` extra for the
-plot: pip install -e '.[bench]'). References are cached in DIR. See pathtracer/bench.py.
+plot: pip install -e '.[bench]'). References are cached in DIR. The code is benchmarks/bench/
+(installed as pathtracer.bench, which `pathtracer bench conventions` runs); see its conventions.py.
 """
 import argparse
 
-from pathtracer.bench import run
+from pathtracer.bench.conventions import run
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import PathtracerError, SceneError  # noqa: E402
+from .errors import PathtracerError, SceneError, SettingsError  # noqa: E402
 from .loader import load_scene  # noqa: E402
 from .render import RenderResult, render  # noqa: E402
+from .settings import RenderSettings  # noqa: E402
 
-__all__ = ["load_scene", "render", "RenderResult", "PathtracerError", "SceneError", "__version__"]
+__all__ = ["load_scene", "render", "RenderSettings", "RenderResult", "PathtracerError", "SceneError",
+           "SettingsError", "__version__"]

@@ -1,7 +1,7 @@
 """Batched ray casts through Embree: the only module that imports embreex.
 
 Embree starts every ray at t = 0 (embreex sets tnear = 0), so callers offset
-ray origins off the surface they leave (see ``PathIntegrator.offset``).
+ray origins off the surface they leave, by the rule of ``RayOffsets``.
 embreex releases the GIL inside ``run``, so batches cast from several threads
 run in parallel.
 """
@@ -14,8 +14,39 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from .sampling import max3
+
 # Embree reports "no hit" as primID -1; tfar stays at the value passed in.
 NO_HIT = -1
+
+# Ray origins move off the surface along the geometric normal n by
+#   |n| . ERR_REL (|v0| + |e1| + |e2|)       the float32 error bound of p = v0 + u e1 + v e2 (8 ulps
+#                                            of each term for any u, v <= 1, projected on the normal:
+#                                            0 for a plane through exact coordinates, whatever its size)
+# + EPS_REL max|p|                           16 ulps of the point itself, for Embree's hit test
+# + EPS_ABS x scene diagonal                 a floor for points at the origin.
+ERR_REL = np.float32(2.0 ** -21)
+EPS_REL = np.float32(2.0 ** -19)
+EPS_ABS = 1e-9
+
+
+class RayOffsets:
+    """The ray-offset rule above, for one scene: err (n,) float32 is the per-triangle term
+    ERR_REL |n| . (|v0| + |e1| + |e2|), eps_abs the floor."""
+
+    def __init__(self, scene) -> None:
+        self.err = ERR_REL * np.sum(np.abs(scene.normal) * (np.abs(scene.v0) + np.abs(scene.e1) + np.abs(scene.e2)),
+                                    axis=1)
+        self.eps_abs = np.float32(EPS_ABS * max(scene.extent, 1e-30))
+
+    def at(self, p: np.ndarray, err: np.ndarray) -> np.ndarray:
+        """(m,) float32 distance to move points p (3, m) off triangles whose err terms are `err`."""
+        return err + EPS_REL * max3(np.abs(p)) + self.eps_abs
+
+    def bound(self, index: np.ndarray, corner_max: np.ndarray) -> np.ndarray:
+        """(k,) the offset bounded over whole triangles `index` (corner_max: their largest |coordinate|),
+        for points sampled anywhere on them (emitters)."""
+        return self.err[index] + self.eps_abs + EPS_REL * corner_max
 
 
 def _rows(v: np.ndarray) -> np.ndarray:

@@ -18,17 +18,18 @@ import numpy as np
 from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, estimator_weight
 from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal
-from .sampling import INV_PI, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
+from .sampling import INV_PI, LUMINANCE, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
     dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
 
 F0_ = np.float32(0.0)
 F1_ = np.float32(1.0)
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)  # linear sRGB / Rec. 709
+_LUMINANCE32 = LUMINANCE.astype(np.float32)
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
-    return rgb[0] * LUMINANCE[0] + rgb[1] * LUMINANCE[1] + rgb[2] * LUMINANCE[2]
+    """(m,) float32 luminance of (3, m) float32 colours."""
+    return rgb[0] * _LUMINANCE32[0] + rgb[1] * _LUMINANCE32[1] + rgb[2] * _LUMINANCE32[2]
 
 
 def dielectric_fresnel(P, cos):
@@ -144,6 +145,13 @@ class Dielectric:
 
     eval = staticmethod(Mirror.eval)
     density = staticmethod(Mirror.density)
+
+    @staticmethod
+    def eta_squared(P, wi, entering):
+        """(eta_t / eta_i)^2 of refracted samples (wi below), 1 for reflected ones: the factor the
+        1/eta^2 radiance scaling took off the weight, for Russian roulette's eta scale."""
+        ior2 = P["ior"] * P["ior"]
+        return np.where(wi[2] < 0, np.where(entering, ior2, F1_ / ior2), F1_).astype(np.float32)
 
 
 class GltfPBR:
@@ -438,6 +446,12 @@ class GltfTransmission:
         valid = (cos_o > 0) & (cos_i != 0) & np.isfinite(d)
         d = np.where(valid, d, F0_).astype(np.float32)
         return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+
+    @staticmethod
+    def eta_squared(P, wi, entering):
+        """Dielectric.eta_squared for the refracting (volume) lanes; thin walls do not bend light."""
+        eta = GltfTransmission._eta(P, entering)
+        return np.where((wi[2] < 0) & (P["thin"] <= 0), eta * eta, F1_).astype(np.float32)
 
     @staticmethod
     def density(P, wo, wi, convention, entering):

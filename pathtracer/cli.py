@@ -1,7 +1,6 @@
 """Command-line interface: parses options and calls the library, nothing more."""
 from __future__ import annotations
 
-import dataclasses
 import os
 import signal
 import sys
@@ -13,16 +12,16 @@ import click
 import numpy as np
 
 from . import __version__
-from .errors import PathtracerError
-from .scene import check_power
-
-CONVENTIONS = ["projected", "solid-angle", "reciprocal", "flagged"]
-
+from .errors import PathtracerError, SettingsError
+from .measures import Convention
+from .settings import AOVS, MAX_THREADS, PARALLEL_MODES, SAMPLERS, RenderSettings
 
 EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
 
 
-def _triple(name: str):
+def _triple(grey: bool = False):
+    """Parses X,Y,Z (with grey, also one number V for V,V,V) into three floats; the values
+    themselves are checked by RenderSettings."""
     def convert(ctx, param, value):
         if value is None:
             return None
@@ -30,38 +29,12 @@ def _triple(name: str):
             parts = [float(x) for x in value.replace(" ", "").split(",")]
         except ValueError:
             parts = []
-        if len(parts) == 1 and name == "colour":
+        if len(parts) == 1 and grey:
             parts = parts * 3
-        if len(parts) != 3 or not all(np.isfinite(parts)):
-            raise click.BadParameter(f"expected three finite numbers X,Y,Z, got {value!r}")
-        if name == "colour":
-            try:
-                check_power(4 * np.pi * np.asarray(parts), "4 pi x radiance")
-            except PathtracerError as exc:
-                raise click.BadParameter(str(exc)) from None
+        if len(parts) != 3:
+            raise click.BadParameter(f"expected three numbers {'R,G,B' if grey else 'X,Y,Z'}, got {value!r}")
         return tuple(parts)
     return convert
-
-
-class _Number(click.ParamType):
-    """A finite float, optionally > low (or >= low), < high."""
-
-    def __init__(self, low=None, high=None, low_open=True):
-        self.low, self.high, self.low_open = low, high, low_open
-        self.name = "number"
-
-    def convert(self, value, param, ctx):
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            self.fail(f"{value!r} is not a number", param, ctx)
-        if not np.isfinite(number):
-            self.fail(f"{value!r} is not a finite number", param, ctx)
-        below = self.low is not None and (number <= self.low if self.low_open else number < self.low)
-        if below or (self.high is not None and number >= self.high):
-            bounds = ("(" if self.low_open else "[") + f"{self.low}, {self.high if self.high is not None else 'inf'})"
-            self.fail(f"{value} is not in {bounds}", param, ctx)
-        return number
 
 
 class _Size(click.ParamType):
@@ -76,28 +49,6 @@ class _Size(click.ParamType):
         if size <= 0:
             self.fail("must be positive", param, ctx)
         return size
-
-
-def _max_depth(ctx, param, value):
-    if value == 0 or value < -1:
-        raise click.BadParameter(f"{value}: use -1 (unlimited) or a depth of at least 1")
-    return value
-
-
-def _image_size(width, height, aspect) -> tuple:
-    """(width, height): as given, the missing one from the camera's aspect ratio (width / height),
-    512 wide when neither is given; a derived size beyond 2^16 pixels is refused."""
-    if width is None and height is None:
-        width = 512
-    if width is not None and height is not None:
-        return width, height
-    given = width if width is not None else height
-    derived = given if not aspect else (given / aspect if height is None else given * aspect)
-    if not 0.5 <= derived <= 1 << 16:  # a finite, sane image (aspect ratios of 1e-300 exist in files)
-        raise PathtracerError(f"the camera's aspect ratio {aspect:.4g} gives an image {derived:.4g} pixels "
-                              f"{'high' if height is None else 'wide'}; give both --width and --height")
-    derived = max(1, round(derived))
-    return (width, derived) if height is None else (derived, height)
 
 
 def _warning_line(message, category, filename, lineno, file=None, line=None):
@@ -182,61 +133,62 @@ def main():
 @click.argument("scene_path", metavar="SCENE")
 @click.option("-o", "--output", default=None, metavar="OUT.exr",
               help="Output EXR file (linear RGB float32). Default: SCENE's name with .exr, here.")
-@click.option("--width", type=click.IntRange(min=1), default=None, help="Image width in pixels [default: 512].")
-@click.option("--height", type=click.IntRange(min=1), default=None,
+@click.option("--width", type=int, default=None, help="Image width in pixels [default: 512].")
+@click.option("--height", type=int, default=None,
               help="Image height in pixels [default: from the camera's aspect ratio, else the width].")
-@click.option("--spp", type=click.IntRange(1, (1 << 31) - 1), default=None,
+@click.option("--spp", type=int, default=None,
               help="Samples per pixel [default: 64; with --time-limit or --target-error, the maximum, "
                    "unlimited by default].")
-@click.option("--time-limit", type=_Number(0), default=None, metavar="SECONDS",
+@click.option("--time-limit", type=float, default=None, metavar="SECONDS",
               help="Render passes until this much time is spent, then write the image.")
-@click.option("--target-error", type=_Number(0), default=None, metavar="REL",
+@click.option("--target-error", type=float, default=None, metavar="REL",
               help="Render passes until the estimated relative RMS error of the image is this small "
                    "(with --sampler sobol, two independently scrambled sequences per pixel, so that "
                    "the spread of their means gives an unbiased estimate).")
-@click.option("--aov", type=click.Choice(["variance"]), multiple=True,
+@click.option("--aov", "aovs", type=click.Choice(AOVS), multiple=True,
               help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
-@click.option("--seed", type=click.IntRange(0, (1 << 63) - 1), default=0, show_default=True,
+@click.option("--seed", type=int, default=RenderSettings.seed, show_default=True,
               help="Random seed (a non-negative integer): the same seed gives a bit-identical image.")
-@click.option("--sampler", type=click.Choice(["sobol", "independent"]), default="sobol", show_default=True,
+@click.option("--sampler", type=click.Choice(SAMPLERS), default=RenderSettings.sampler, show_default=True,
               help="sobol: pixel positions, and the light point and BSDF direction of the first "
                    "bounce, from shuffled Owen-scrambled Sobol (0,2)-sequences (lower error at equal "
                    "spp, unbiased); independent: pseudo-random numbers throughout.")
-@click.option("--max-depth", type=int, default=8, show_default=True, callback=_max_depth,
+@click.option("--max-depth", type=int, default=RenderSettings.max_depth, show_default=True,
               help="Longest path, counted as in Mitsuba 3: 1 = emitters seen directly, "
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
-@click.option("--pdf-convention", type=click.Choice(CONVENTIONS), default="projected", show_default=True,
+@click.option("--pdf-convention", type=click.Choice([c.value for c in Convention]),
+              default=RenderSettings.pdf_convention.value, show_default=True,
               help="Measure sampling routines report densities in: per projected solid angle (weight "
                    "f/p_proj), per solid angle (f|cos|/p_sa), the reciprocal (f * 1/p_proj), or "
                    "flagged (each lobe its own measure, converted for MIS). All give the same "
                    "expected image.")
-@click.option("--background", callback=_triple("colour"), default=None, metavar="R,G,B",
+@click.option("--background", callback=_triple(grey=True), default=None, metavar="R,G,B",
               help="Constant environment radiance seen by escaping paths [default: black].")
 @click.option("--environment", default=None, metavar="FILE.exr",
               help="Equirectangular environment map (linear RGB EXR, +y up, image centre towards -z), "
                    "importance-sampled and combined with BSDF sampling by MIS.")
 @click.option("--allow-dark", is_flag=True, help="Render even if the scene has no light at all.")
-@click.option("--camera", "camera_index", type=click.IntRange(min=0), default=None,
+@click.option("--camera", "camera_index", type=int, default=None,
               help="Index of the scene camera to use [default: the first, if any].")
-@click.option("--look-from", callback=_triple("point"), default=None, metavar="X,Y,Z",
+@click.option("--look-from", callback=_triple(), default=None, metavar="X,Y,Z",
               help="Camera position (world units); with --look-at, replaces the scene's cameras.")
-@click.option("--look-at", callback=_triple("point"), default=None, metavar="X,Y,Z",
+@click.option("--look-at", callback=_triple(), default=None, metavar="X,Y,Z",
               help="Point the camera looks at.")
-@click.option("--up", callback=_triple("vector"), default=None, metavar="X,Y,Z",
+@click.option("--up", callback=_triple(), default=None, metavar="X,Y,Z",
               help="Camera up direction [default: 0,1,0].")
-@click.option("--fov", type=_Number(0, 180), default=None,
+@click.option("--fov", type=float, default=None,
               help="Vertical field of view in degrees, in (0, 180) [default: 40].")
 @click.option("--preview", default=None, metavar="FILE.png",
               help="Also write an 8-bit sRGB PNG preview here.")
-@click.option("--threads", type=click.IntRange(1, 1024), default=None, help="Workers [default: every core].")
-@click.option("--parallel", type=click.Choice(["auto", "threads", "processes"]), default="auto", show_default=True,
+@click.option("--threads", type=int, default=None, help=f"Workers, 1 to {MAX_THREADS} [default: every core].")
+@click.option("--parallel", type=click.Choice(PARALLEL_MODES), default=RenderSettings.parallel, show_default=True,
               help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
                    "(processes for renders of 2^18 samples or more). The image is the same either way.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 @_input_options
-def render(scene_path, output, width, height, spp, time_limit, target_error, aov, seed, sampler, max_depth,
-           pdf_convention, background, environment, allow_dark, camera_index, look_from, look_at, up, fov, preview,
-           threads, parallel, quiet, allow_outside_files, max_file_bytes, max_image_pixels):
+@click.pass_context
+def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_file_bytes, max_image_pixels,
+           **options):
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
@@ -244,21 +196,38 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
     Ctrl-C stops at the end of the current pass and writes what it has
     (the header records the samples reached); a second Ctrl-C aborts.
     """
-    from .camera import DEFAULT_FOV, frame_bbox, look_at as make_look_at
-    from .exr import write_exr
-    from .environment import load_environment
-    from .files import check_writable, same_file
+    from .files import check_writable
     from .loader import load_scene
-    from .preview import write_png
-    from .render import check_lighting, choose_camera, render as run_render
 
     # the command line first (exit 2), before any file is read
+    output = _output_names(scene_path, output, preview, options["environment"])
+    limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
+    settings = _settings(ctx, options, limits)
+    try:
+        check_writable(output)
+        if preview:
+            check_writable(preview)
+        scene = load_scene(scene_path, limits)
+        result = _render_until_stopped(scene, settings, quiet)
+        _write_outputs(scene_path, output, preview, result)
+        if not quiet:
+            click.echo(_summary(output, result), err=True)
+    except PathtracerError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        _error_line("aborted; nothing was written")
+        sys.exit(EXIT_ABORTED)
+    except MemoryError:
+        _fail("out of memory")
+
+
+def _output_names(scene_path, output, preview, environment) -> str:
+    """The EXR path (-o, else SCENE's name with .exr, here), after the rules on the files the
+    command names: -o an .exr, --preview a .png, no two of them the same file (click errors)."""
+    from .files import same_file
     if output == "":
         raise click.BadParameter("an empty file name", param_hint="'-o'")
     output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
-    progressive = time_limit is not None or target_error is not None
-    if spp is None:
-        spp = (1 << 31) - 1 if progressive else 64
     if not output.lower().endswith(".exr"):
         raise click.BadParameter(f"{output!r}: the output must be an .exr file", param_hint="'-o'")
     if preview is not None and not preview.lower().endswith(".png"):
@@ -268,85 +237,64 @@ def render(scene_path, output, width, height, spp, time_limit, target_error, aov
         for name_b, path_b in named[i + 1:]:
             if path_a is not None and path_b is not None and same_file(path_a, path_b):
                 raise click.UsageError(f"{name_a} and {name_b} name the same file {path_a!r}")
-    if (look_from is None) != (look_at is None):
-        raise click.UsageError("--look-from and --look-at must be given together")
-    if environment is not None and background is not None:
-        raise click.UsageError("--environment and --background cannot be used together")
-    camera = None
-    if look_from is not None:
-        try:
-            camera = make_look_at(look_from, look_at, up or (0.0, 1.0, 0.0), fov or DEFAULT_FOV)
-        except PathtracerError as exc:
-            raise click.UsageError(str(exc)) from None
+    return output
 
+
+def _settings(ctx, options: dict, limits) -> RenderSettings:
+    """The render options as RenderSettings; a value it refuses is a wrong command line (a click
+    UsageError, exit 2) that names the options (their names are the settings' field names)."""
     try:
-        check_writable(output)
-        if preview:
-            check_writable(preview)
-        limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
-        scene = load_scene(scene_path, limits)
-        env_map = load_environment(environment, limits) if environment is not None else None
-        check_lighting(scene, background or (0.0, 0.0, 0.0), allow_dark, env_map)
+        return RenderSettings(**options, input_limits=limits)
+    except SettingsError as exc:
+        hints = {param.name: param.get_error_hint(ctx) for param in ctx.command.params}
+        raise click.UsageError(exc.named(lambda name: hints.get(name, name)), ctx) from None
 
-        if camera is None and camera_index is None and not scene.cameras:
-            aspect = (width / height) if (width and height) else 1.0
-            camera = frame_bbox(scene.bbox_min, scene.bbox_max, fov or DEFAULT_FOV, aspect)
-        camera = choose_camera(scene, camera_index, camera)
-        if fov is not None and camera.ortho_height is None:
-            camera = dataclasses.replace(camera, fov_y=fov)  # the scene's camera stays as loaded
-        width, height = _image_size(width, height, camera.aspect)
-        if camera.aspect and abs(width / height - camera.aspect) > 0.01:
-            warnings.warn(f"image aspect {width / height:.4g} differs from the camera's "
-                          f"{camera.aspect:.4g}; keeping the vertical field of view")
 
-        stop = {"requested": False}
+def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
+    """render() with a progress bar on a terminal (none for a progressive render: its length is
+    unknown) and Ctrl-C handled: the first stops after the current pass, a second aborts."""
+    from .render import render as run_render
+    stop = {"requested": False}
 
-        def on_sigint(signum, frame):
-            if stop["requested"]:
-                raise KeyboardInterrupt
-            stop["requested"] = True
-            click.echo("\nstopping after this pass (Ctrl-C again to abort)", err=True)
+    def on_sigint(signum, frame):
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+        click.echo("\nstopping after this pass (Ctrl-C again to abort)", err=True)
 
-        previous = signal.signal(signal.SIGINT, on_sigint)
-        show_bar = not quiet and sys.stderr.isatty()
-        try:
-            # a progressive render has no known length: no bar, the summary line says what stopped it
-            with click.progressbar(length=spp, label="rendering", file=sys.stderr,
-                                   hidden=not show_bar or progressive) as bar:
-                result = run_render(scene, width=width, height=height, spp=spp, seed=seed,
-                                    max_depth=max_depth, pdf_convention=pdf_convention,
-                                    background=background or (0.0, 0.0, 0.0), camera=camera,
-                                    threads=threads, allow_dark=True, environment=env_map,
-                                    progress=lambda done, total: bar.update(done - bar.pos),
-                                    should_stop=lambda: stop["requested"],
-                                    time_limit=time_limit, target_error=target_error, sampler=sampler,
-                                    parallel=parallel)
-        finally:
-            signal.signal(signal.SIGINT, previous)
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    show_bar = not quiet and sys.stderr.isatty() and not settings.progressive
+    try:
+        with click.progressbar(length=settings.samples_per_pixel, label="rendering", file=sys.stderr,
+                               hidden=not show_bar) as bar:
+            return run_render(scene, settings, progress=lambda done, total: bar.update(done - bar.pos),
+                              should_stop=lambda: stop["requested"])
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
-        attributes = dict(result.settings)
-        attributes.update({"scene": os.path.basename(scene_path), "seconds": f"{result.seconds:.3f}",
-                           "version": __version__, "interrupted": str(result.interrupted).lower(),
-                           "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-        attributes.update({"stopped_by": result.stopped_by, "relative_error": f"{result.relative_error:.6g}"})
-        layers = {"variance": result.variance} if "variance" in aov else None
-        write_exr(output, result.image, attributes, layers)
-        if preview:
-            write_png(preview, result.image)
-        if not quiet:
-            rate = result.spp * width * height / max(result.seconds, 1e-9)
-            stopped = {"spp": "", "interrupt": ", interrupted", "time-limit": ", stopped by --time-limit",
-                       "target-error": ", stopped by --target-error"}[result.stopped_by]
-            click.echo(f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s "
-                       f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}"
-                       f"{stopped}", err=True)
-    except PathtracerError as exc:
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        _error_line("aborted; nothing was written")
-        sys.exit(EXIT_ABORTED)
-    except MemoryError:
-        _fail("out of memory")
+
+def _write_outputs(scene_path, output, preview, result) -> None:
+    """The EXR (settings and run in its header, the AOV layers asked for) and the PNG preview."""
+    from .exr import write_exr
+    from .preview import write_png
+    attributes = dict(result.settings)
+    attributes.update({"scene": os.path.basename(scene_path), "seconds": f"{result.seconds:.3f}",
+                       "version": __version__, "interrupted": str(result.interrupted).lower(),
+                       "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+    attributes.update({"stopped_by": result.stopped_by, "relative_error": f"{result.relative_error:.6g}"})
+    write_exr(output, result.image, attributes, result.aovs or None)
+    if preview:
+        write_png(preview, result.image)
+
+
+def _summary(output, result) -> str:
+    """The line every render ends with: size, spp, time, rate, error and what stopped it."""
+    width, height = result.settings["width"], result.settings["height"]
+    rate = result.spp * width * height / max(result.seconds, 1e-9)
+    stopped = {"spp": "", "interrupt": ", interrupted", "time-limit": ", stopped by --time-limit",
+               "target-error": ", stopped by --target-error"}[result.stopped_by]
+    return (f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s "
+            f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}{stopped}")
 
 
 @main.command()
@@ -403,7 +351,7 @@ def bench():
 @bench.command("conventions")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
 @click.option("--quick", is_flag=True, help="Small sizes: a smoke test, not a measurement.")
-@click.option("--threads", type=click.IntRange(1, 1024), default=None, help="Worker threads for the renders.")
+@click.option("--threads", type=click.IntRange(1, MAX_THREADS), default=None, help="Worker threads for the renders.")
 def bench_conventions(out, quick, threads):
     """Compare the pdf conventions: kernel speed and float32 error, render error against time.
     Writes OUT/report.md, OUT/results.json and OUT/error_vs_time.png."""

@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from .errors import PathtracerError
-from .sampling import stack3, take
+from .sampling import LUMINANCE, stack3, take
 from .scene import check_power
 
 INV_2PI = 1.0 / (2.0 * np.pi)
@@ -41,7 +41,7 @@ class EnvironmentMap:
         edges = np.cos(np.arange(h + 1) / h * np.pi)
         self.omega = (2 * np.pi / w) * (edges[:-1] - edges[1:])  # (H,) solid angle of a pixel
         self.cos_edges = edges
-        lum = radiance.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])
+        lum = radiance.astype(np.float64) @ LUMINANCE
         weight = lum * self.omega[:, None]
         row = weight.sum(axis=1)
         self.total = row.sum()

@@ -3,6 +3,10 @@
 Sample values are float32 radiance; sums are float64 so that 10^7 samples in
 one pixel keep their precision (a float32 sum stops growing once it is 2^24
 times a sample). Samples are box-filtered: the pixel value is the mean.
+
+Layout: component-major like the rest of the renderer, (3, H*W) float64 with pixel p = y * W + x;
+image(), variance_of_mean() and paired_error_variance() return the (H, W, 3) float32 images that
+users and EXR files want.
 """
 from __future__ import annotations
 
@@ -10,15 +14,16 @@ import numpy as np
 
 
 class Film:
-    """sum, sum_sq : (H*W, 3) float64; samples : int, per pixel (every pixel gets the same)."""
+    """sum, sum_sq : (3, H*W) float64, component-major; samples : int, per pixel (every pixel gets
+    the same)."""
 
     def __init__(self, width: int, height: int, paired: bool = False) -> None:
         """paired: also sum the samples with odd sample numbers (for paired_error_variance)."""
         self.width, self.height = width, height
         n = width * height
-        self.sum = np.zeros((n, 3), dtype=np.float64)
-        self.sum_sq = np.zeros((n, 3), dtype=np.float64)
-        self.sum_odd = np.zeros((n, 3), dtype=np.float64) if paired else None
+        self.sum = np.zeros((3, n), dtype=np.float64)
+        self.sum_sq = np.zeros((3, n), dtype=np.float64)
+        self.sum_odd = np.zeros((3, n), dtype=np.float64) if paired else None
         self.samples = 0
 
     def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray, first: int = 0) -> None:
@@ -26,24 +31,30 @@ class Film:
         (lane l belongs to pixel l // count and is sample number first + l % count of it):
         value (3, hi - lo) float32, component-major. Touches only those pixels."""
         p0, p1 = lo // count, (hi - 1) // count + 1
-        v = np.zeros(((p1 - p0) * count, 3), dtype=np.float64)
-        v[lo - p0 * count:hi - p0 * count] = value.T
-        v = v.reshape(p1 - p0, count, 3)
+        lanes = np.zeros((3, (p1 - p0) * count), dtype=np.float64)
+        lanes[:, lo - p0 * count:hi - p0 * count] = value
         if count == 1:
-            self.sum[p0:p1] += v[:, 0]
-            self.sum_sq[p0:p1] += v[:, 0] * v[:, 0]
+            self.sum[:, p0:p1] += lanes
+            self.sum_sq[:, p0:p1] += lanes * lanes
             if self.sum_odd is not None and first % 2:
-                self.sum_odd[p0:p1] += v[:, 0]
-        else:
-            self.sum[p0:p1] += v.sum(axis=1)
-            self.sum_sq[p0:p1] += (v * v).sum(axis=1)
-            if self.sum_odd is not None:
-                self.sum_odd[p0:p1] += v[:, (1 - first % 2)::2].sum(axis=1)
+                self.sum_odd[:, p0:p1] += lanes
+            return
+        # (3, count, pixels), the sample axis in the middle: NumPy then adds a pixel's samples one
+        # after the other in sample order (it would sum a contiguous last axis pairwise, which
+        # rounds differently), so a pixel's sum does not depend on the layout or the batch size.
+        v = lanes.reshape(3, p1 - p0, count).transpose(0, 2, 1).copy()
+        self.sum[:, p0:p1] += v.sum(axis=1)
+        self.sum_sq[:, p0:p1] += (v * v).sum(axis=1)
+        if self.sum_odd is not None:
+            self.sum_odd[:, p0:p1] += v[:, (1 - first % 2)::2].sum(axis=1)
+
+    def _image(self, a: np.ndarray) -> np.ndarray:
+        """(3, H*W) -> (H, W, 3) float32."""
+        return np.ascontiguousarray(a.T, dtype=np.float32).reshape(self.height, self.width, 3)
 
     def image(self) -> np.ndarray:
         """(H, W, 3) float32 mean radiance."""
-        mean = self.sum / max(self.samples, 1)
-        return mean.reshape(self.height, self.width, 3).astype(np.float32)
+        return self._image(self.sum / max(self.samples, 1))
 
     def paired_error_variance(self) -> np.ndarray:
         """(H, W, 3) float32 ((m_even - m_odd) / 2)^2, m the means of the samples with even and
@@ -55,7 +66,7 @@ class Film:
             return np.full((self.height, self.width, 3), np.inf, dtype=np.float32)
         odd, even = k // 2, k - k // 2
         d = (self.sum - self.sum_odd) / even - self.sum_odd / odd
-        return (0.25 * d * d).reshape(self.height, self.width, 3).astype(np.float32)
+        return self._image(0.25 * d * d)
 
     def variance_of_mean(self) -> np.ndarray:
         """(H, W, 3) float32 unbiased estimate of the variance of each pixel mean."""
@@ -64,4 +75,4 @@ class Film:
             return np.full((self.height, self.width, 3), np.inf, dtype=np.float32)
         mean = self.sum / k
         var = np.maximum(self.sum_sq / k - mean * mean, 0.0) * (k / (k - 1))
-        return (var / k).reshape(self.height, self.width, 3).astype(np.float32)
+        return self._image(var / k)

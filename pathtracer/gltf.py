@@ -4,25 +4,35 @@ The file is read once; its JSON is validated by gltf_schema (everything below re
 validated dict, whose optional fields hold the specification's defaults), its buffers and images
 are read by gltf_data.GltfData through the scene's files.SceneFiles (regular files under the
 scene's folder only, size-capped), and trimesh, given the same bytes and a resolver that reads
-through GltfData, decodes geometry (data URIs, external .bin files, compressed geometry
-extensions). Decoded index buffers are range-checked against their vertices before use.
+through GltfData, decodes the triangle lists and strips into faces; its log is silenced (what
+matters is reported here, as warnings). Decoded index buffers are range-checked against their
+vertices before use. Triangle fans, which trimesh skips, are triangulated here.
 
 Everything whose precision or meaning matters is read from the JSON here, because trimesh drops
 it or gets it wrong:
+- vertex attributes (POSITION, NORMAL, TANGENT, TEXCOORD_n) through GltfData.accessor, which
+  applies sparse substitution and `normalized` (KHR_mesh_quantization: integer positions scaled by
+  their node, normalized integer normals); trimesh ignores both. NORMAL, TANGENT and the TEXCOORD
+  sets read must hold finite values: NaN or infinity there is an error naming the accessor;
 - materials: trimesh keeps baseColorFactor as 8-bit colour and drops
-  KHR_materials_emissive_strength;
+  KHR_materials_emissive_strength; images are decoded once each, and only for the materials
+  that a triangle primitive of the scene uses;
 - cameras: trimesh derives the horizontal field of view incorrectly, and keeps
   only one camera; here every perspective camera node is kept, with its
   vertical field of view ``yfov`` and its ``aspectRatio``;
 - node transforms (matrix or TRS) are composed here, and a mirroring transform
   (negative determinant) reverses the winding, as the specification requires; normals
-  transform by the cofactor matrix, defined for singular transforms too (a node scaled to 0);
-- sparse POSITION and NORMAL accessors (trimesh reads only their base values).
+  transform by the cofactor matrix, defined for singular transforms too (a node scaled to 0).
+  A camera, a spot or a directional light whose node frame is degenerate (no finite, non-zero
+  direction; a node scaled to 0 is valid glTF) is skipped with a warning; a point light needs a
+  finite position only.
 """
 from __future__ import annotations
 
+import copy
 import io
 import json
+import logging
 import posixpath
 import warnings
 
@@ -30,32 +40,31 @@ import numpy as np
 from trimesh.resolvers import Resolver
 
 from .errors import SceneError
-from .files import InputLimits, SceneFiles, read_regular
+from .files import SceneFiles, read_regular
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
-from .gltf_schema import invalid, validate
+from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TRIANGLE_FAN, TRIANGLE_STRIP, \
+    TRIANGLES, invalid, validate
 from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_GLTF, KIND_GLTF_TRANSMISSION, TEXTURE_SLOTS, Materials, \
     build_scene
 
-_GL_TRIANGLES, _GL_STRIP = 4, 5
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
-_TRIMESH_MODES = (0, 1, _GL_TRIANGLES, _GL_STRIP)
-_READ_EXTENSIONS = ("KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_transmission",
-                    "KHR_materials_volume", "KHR_materials_specular")
+_TRIMESH_MODES = (POINTS, LINES, TRIANGLES, TRIANGLE_STRIP)
+_TRIANGLE_MODES = (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN)
 
 
 def _parse(data: bytes, path: str) -> tuple:
-    """(JSON as written, BIN chunk or None, is a GLB) of a .gltf or .glb file's bytes."""
+    """(JSON as written, BIN chunk or None, is a GLB, bytes of the file that are glTF) of a .gltf
+    or .glb file's bytes (a .glb may have bytes after its declared length: ignored)."""
     glb = data[:4] == GLB_MAGIC
-    text, bin_chunk = split_glb(data, path) if glb else (data, None)
+    text, bin_chunk, length = split_glb(data, path) if glb else (data, None, len(data))
     try:
-        return json.loads(text.decode("utf-8-sig")), bin_chunk, glb
+        return json.loads(text.decode("utf-8-sig")), bin_chunk, glb, length
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: json's errors and its digit limit
         raise SceneError(f"{path}: not a valid glTF file ({exc})") from None
 
 
-def read_header(path: str, limits: InputLimits | None = None) -> dict:
-    """The JSON of a .gltf file or of a .glb's JSON chunk, as written (not validated)."""
-    return _parse(read_regular(path, path, limits or InputLimits()), path)[0]
+def _listed(items: list) -> str:
+    return ", ".join(items[:4]) + (f" and {len(items) - 4} more" if len(items) > 4 else "")
 
 
 class _GltfResolver(Resolver):
@@ -130,7 +139,7 @@ def _material_rows(header: dict) -> list:
         specular = extensions["KHR_materials_specular"]
         if "occlusionTexture" in material:
             ignored.add("occlusionTexture (ambient occlusion is not light transport)")
-        ignored.update(key for key in extensions if key not in _READ_EXTENSIONS)
+        ignored.update(key for key in extensions if key not in MATERIAL_EXTENSIONS)
         row = {
             "name": material["name"] if "name" in material else f"material{index}",
             "kind": KIND_GLTF,
@@ -181,44 +190,78 @@ def _texture_ref(info: dict, srgb: bool) -> tuple:
     return info["index"], srgb, transform["texCoord"] if "texCoord" in transform else info["texCoord"], matrix
 
 
-def _resolve_textures(header: dict, data: GltfData, rows: list, path: str, max_pixels: int) -> list:
-    """Decode the images the material rows use; rewrite their refs to (index, uv set, transform)."""
-    from .textures import REPEAT, Texture, decode_image
-    textures, cache = [], {}
-    for row in rows:
+def _used_materials(header: dict, roots: list) -> set:
+    """Indices of the materials that a triangle primitive of a mesh placed by the scene's nodes
+    uses: the only ones whose textures are decoded."""
+    meshes, stack = set(), list(roots)
+    while stack:
+        node = header["nodes"][stack.pop()]
+        stack.extend(node["children"])
+        if "mesh" in node:
+            meshes.add(node["mesh"])
+    return {primitive["material"] for m in meshes for primitive in header["meshes"][m]["primitives"]
+            if "material" in primitive and primitive["mode"] in _TRIANGLE_MODES}
+
+
+def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path: str, max_pixels: int) -> list:
+    """Decode the images the used material rows read; rewrite their refs to (index, uv set,
+    transform), and drop the refs of unused materials.
+
+    Each image is decoded once, and made a Texture once per colour space (sRGB colour, linear
+    data); textures that alias it with other wrap modes share its texels (a shallow copy)."""
+    from .textures import Texture, decode_image
+    textures: list = []
+    decoded: dict = {}  # image index -> decode_image's texels
+    made: dict = {}     # (image, sRGB, wrapS, wrapT) -> index into textures
+    no_image: list = []
+    for material, row in enumerate(rows):
         for slot in TEXTURE_SLOTS:
             ref = row.get(slot)
             if ref is None:
                 continue
             tex_index, srgb, uv_set, matrix = ref
-            key = (tex_index, srgb)
-            if key not in cache:
-                tex = header["textures"][tex_index]
-                if "source" not in tex:  # its image comes from an extension (KTX2, WebP...) not read here
-                    warnings.warn(f"{path}: texture {tex_index} has no image; ignored", stacklevel=3)
-                    cache[key] = None
-                else:
-                    wrap = header["samplers"][tex["sampler"]] if "sampler" in tex else {"wrapS": REPEAT, "wrapT": REPEAT}
-                    encoded = data.image_bytes(tex["source"])
-                    try:
-                        rgba = decode_image(encoded, path, max_pixels)
-                    except SceneError as exc:
-                        raise SceneError(f"{exc} (at images[{tex['source']}])") from None
-                    cache[key] = len(textures)
-                    textures.append(Texture(rgba, wrap["wrapS"], wrap["wrapT"], name=f"texture{tex_index}", srgb=srgb))
-            if cache[key] is None:
+            tex = header["textures"][tex_index]
+            if material not in used or "source" not in tex:  # no source: an extension's image (KTX2, WebP...)
+                if material in used and f"texture {tex_index}" not in no_image:
+                    no_image.append(f"texture {tex_index}")
                 row.pop(slot)
-            else:
-                row[slot] = (cache[key], uv_set, matrix)
+                continue
+            image = tex["source"]
+            wrap = header["samplers"][tex["sampler"]] if "sampler" in tex else DEFAULT_SAMPLER
+            key = (image, srgb, wrap["wrapS"], wrap["wrapT"])
+            if key not in made:
+                same = next((i for k, i in made.items() if k[:2] == key[:2]), None)
+                if same is not None:  # the same texels (and colour space), other wrap modes
+                    texture = copy.copy(textures[same])
+                    texture.wrap_s, texture.wrap_t, texture.name = wrap["wrapS"], wrap["wrapT"], f"texture{tex_index}"
+                else:
+                    if image not in decoded:
+                        try:
+                            decoded[image] = decode_image(data.image_bytes(image), path, max_pixels)
+                        except SceneError as exc:
+                            raise SceneError(f"{exc} (at images[{image}])") from None
+                    texture = Texture(decoded[image], wrap["wrapS"], wrap["wrapT"], name=f"texture{tex_index}",
+                                      srgb=srgb)
+                made[key] = len(textures)
+                textures.append(texture)
+            row[slot] = (made[key], uv_set, matrix)
+    if no_image:
+        warnings.warn(f"{path}: textures without an image that this loader reads are ignored: {_listed(no_image)}",
+                      stacklevel=3)
     return textures
 
 
 def _decode_geometry(data: bytes, glb: bool, resolver: _GltfResolver, path: str) -> dict:
-    """trimesh's decoded geometry: {name: {'vertices', 'faces', ...}} in file order."""
+    """trimesh's decoded geometry: {name: {'vertices', 'faces', ...}} in file order. trimesh's log
+    is silenced meanwhile (it reports, without our 'warning:' prefix, extensions it could not
+    decode: the fallback data is read, or the file was refused for requiring them)."""
     from trimesh.exchange.gltf import load_glb, load_gltf
     loader = load_glb if glb else load_gltf
     if not glb and data[:3] == b"\xef\xbb\xbf":  # a byte-order mark (allowed to readers): trimesh trips on it
         data = data[3:]
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.CRITICAL + 1)
     try:
         kwargs = loader(io.BytesIO(data), resolver=resolver, skip_materials=True)
     except (SceneError, MemoryError):  # SceneError: from the resolver, already one line
@@ -226,34 +269,63 @@ def _decode_geometry(data: bytes, glb: bool, resolver: _GltfResolver, path: str)
     except Exception as exc:  # trimesh raises many kinds for files it cannot decode
         detail = " ".join(str(exc).split())[:200]
         raise SceneError(f"{path}: cannot decode glTF geometry ({type(exc).__name__}: {detail})") from None
+    finally:
+        log.setLevel(level)
     return kwargs.get("geometry", {})
 
 
-def _checked_primitive(geom: dict, primitive: dict, header: dict, data: GltfData, path: str, at: str) -> tuple:
-    """(vertices (v, 3) float64, faces (f, 3) int64, vertex normals (v, 3) or None) of a decoded
-    triangle primitive: as many vertices as its POSITION accessor has, every index below that."""
+def _finite_attribute(data: GltfData, index: int, path: str, at: str) -> np.ndarray:
+    """GltfData.accessor(index), whose values must be finite: NaN or infinity in a NORMAL, TANGENT
+    or TEXCOORD accessor is data the file got wrong (and would give a wrong image silently)."""
+    values = data.accessor(index)
+    if data.header["accessors"][index]["componentType"] == FLOAT:  # integers are always finite
+        bad = ~np.isfinite(values).all(axis=1)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise invalid(path, f"accessor {index} holds non-finite values (element {row} is {values[row].tolist()}; "
+                                f"{int(bad.sum())} elements in all)", at)
+    return values
+
+
+def _holds_data(accessor: dict) -> bool:
+    """Whether an accessor has values other than zeros: a buffer view or sparse substitutions."""
+    return "bufferView" in accessor or "sparse" in accessor
+
+
+def _fan_faces(primitive: dict, data: GltfData, count: int) -> np.ndarray:
+    """(f, 3) int64 triangles of a triangle fan: (v0, v(i+1), v(i+2)), the specification's
+    (v(i+1), v(i+2), v0) with the same winding."""
+    order = data.accessor(primitive["indices"])[:, 0].astype(np.int64) if "indices" in primitive \
+        else np.arange(count, dtype=np.int64)
+    return np.stack([np.full(len(order) - 2, order[0]), order[1:-1], order[2:]], axis=1)
+
+
+def _checked_primitive(geom: dict | None, primitive: dict, header: dict, data: GltfData, path: str,
+                       at: str) -> tuple:
+    """(vertices (v, 3) float64, faces (f, 3) int64, vertex normals (v, 3) or None) of a triangle
+    primitive: attributes read through GltfData.accessor (normalized and sparse applied), faces
+    decoded by trimesh (lists, strips; `geom`, None for a fan) or here (fans), every index below
+    the POSITION accessor's count."""
     attributes = primitive["attributes"]
     accessors = header["accessors"]
     count = accessors[attributes["POSITION"]]["count"]
-    vertices = np.asarray(geom["vertices"], dtype=np.float64)
-    if "sparse" in accessors[attributes["POSITION"]]:
-        vertices = data.accessor(attributes["POSITION"])
-    if vertices.shape != (count, 3):
-        raise invalid(path, f"decoded {len(vertices)} vertices, but the accessor has {count}", f"{at}.attributes.POSITION")
-    faces = np.asarray(geom["faces"], dtype=np.int64)
-    if faces.size % 3:
-        raise invalid(path, f"decoded {faces.size} indices, not whole triangles", f"{at}.indices")
-    faces = faces.reshape(-1, 3)
+    if geom is not None and len(geom["vertices"]) != count:
+        raise invalid(path, f"decoded {len(geom['vertices'])} vertices, but the accessor has {count}",
+                      f"{at}.attributes.POSITION")
+    vertices = data.accessor(attributes["POSITION"])
+    if geom is None:
+        faces = _fan_faces(primitive, data, count)
+    else:
+        faces = np.asarray(geom["faces"], dtype=np.int64)
+        if faces.size % 3:
+            raise invalid(path, f"decoded {faces.size} indices, not whole triangles", f"{at}.indices")
+        faces = faces.reshape(-1, 3)
     if len(faces) and (faces.min() < 0 or faces.max() >= count):
         bad = faces.max() if faces.max() >= count else faces.min()
         raise invalid(path, f"vertex index {bad} is out of range for {count} vertices", f"{at}.indices")
-    normals = geom.get("vertex_normals")
-    if "NORMAL" in attributes and "sparse" in accessors[attributes["NORMAL"]]:
-        normals = data.accessor(attributes["NORMAL"])
-    if normals is not None:
-        normals = np.asarray(normals, dtype=np.float64)
-        if normals.shape != (count, 3):
-            normals = None
+    normals = None
+    if "NORMAL" in attributes:
+        normals = _finite_attribute(data, attributes["NORMAL"], path, f"{at}.attributes.NORMAL")
     return vertices, faces, normals
 
 
@@ -261,21 +333,32 @@ def _primitives(header: dict, geometry: dict, data: GltfData, path: str) -> dict
     """mesh index -> [(vertices, faces, normals, primitive, its JSON path)] of its triangle primitives.
 
     trimesh creates one geometry per primitive, meshes and primitives in file order, skipping
-    modes it does not read: they are paired with the JSON here."""
+    modes it does not read: they are paired with the JSON here. A primitive whose POSITION or
+    indices accessor holds no data (every vertex at the origin, or every index 0) has only
+    degenerate triangles: it is skipped with a warning, before any per-vertex work."""
     names = iter(geometry.keys())
     primitives: dict = {}
+    empty: list = []
+    accessors = header["accessors"]
     for mesh_index, mesh in enumerate(header["meshes"]):
         for p, primitive in enumerate(mesh["primitives"]):
             mode = primitive["mode"]
-            if mode not in _TRIMESH_MODES:
-                continue
-            name = next(names, None)
+            name = next(names, None) if mode in _TRIMESH_MODES else ""
             if name is None:
                 raise SceneError(f"{path}: glTF primitives and decoded geometry do not match")
-            if mode in (_GL_TRIANGLES, _GL_STRIP):
-                at = f"meshes[{mesh_index}].primitives[{p}]"
-                primitives.setdefault(mesh_index, []).append(
-                    (*_checked_primitive(geometry[name], primitive, header, data, path, at), primitive, at))
+            if mode not in _TRIANGLE_MODES:
+                continue
+            at = f"meshes[{mesh_index}].primitives[{p}]"
+            read = [primitive["attributes"]["POSITION"]] + ([primitive["indices"]] if "indices" in primitive else [])
+            if not all(_holds_data(accessors[a]) for a in read):
+                empty.append(at)
+                continue
+            geom = geometry[name] if mode in _TRIMESH_MODES else None
+            primitives.setdefault(mesh_index, []).append(
+                (*_checked_primitive(geom, primitive, header, data, path, at), primitive, at))
+    if empty:
+        warnings.warn(f"{path}: primitives whose POSITION or indices accessor holds no data (no bufferView or "
+                      f"sparse values: only degenerate triangles) are skipped: {_listed(empty)}", stacklevel=3)
     return primitives
 
 
@@ -288,6 +371,15 @@ def _scene_roots(header: dict) -> list:
     return [i for i in range(len(header["nodes"])) if i not in children]
 
 
+def _corner_data(parts: list, counts: list, width: int):
+    """(n, 3, width) per-corner data of every instance, NaN where an instance has none (parts[i]
+    None), or None if no instance has finite data: the NaN filler is made only when needed."""
+    if not any(part is not None and np.isfinite(part).any() for part in parts):
+        return None
+    return np.concatenate([part if part is not None else np.full((n, 3, width), np.nan)
+                           for part, n in zip(parts, counts)])
+
+
 def load_gltf(path: str, files: SceneFiles | None = None):
     """A glTF 2.0 file as a Scene with its cameras and punctual lights.
 
@@ -295,26 +387,38 @@ def load_gltf(path: str, files: SceneFiles | None = None):
         under the scene's folder, with the default size limits)."""
     files = files or SceneFiles(path)
     raw_bytes = read_regular(path, path, files.limits)
-    raw, bin_chunk, glb = _parse(raw_bytes, path)
-    header = validate(raw, path)
+    raw, bin_chunk, glb, length = _parse(raw_bytes, path)
+    if length < len(raw_bytes):
+        raw_bytes = raw_bytes[:length]  # trimesh reads trailing bytes as chunks
+    header = validate(raw, path, files.limits)
+    del raw
     data = GltfData(path, header, files, bin_chunk, glb)
     primitives = _primitives(header, _decode_geometry(raw_bytes, glb, _GltfResolver(data), path), data, path)
-    del raw_bytes, raw
+    del raw_bytes
 
+    roots = _scene_roots(header)
     rows = _material_rows(header)
-    textures = _resolve_textures(header, data, rows, path, files.limits.max_image_pixels)
+    textures = _resolve_textures(header, data, rows, _used_materials(header, roots), path,
+                                 files.limits.max_image_pixels)
     sets_read = [{r[slot][1] for slot in TEXTURE_SLOTS if slot in r} for r in rows]  # uv sets per material
     uv_sets = sorted(set().union(*sets_read))
     uvs = {k: [] for k in uv_sets}
+    attributes_read: dict = {}  # accessor index -> its values (TEXCOORD_n, TANGENT), read once
     missing_uv: list = []  # "meshes[m].primitives[p] TEXCOORD_k" read by a material, absent in the mesh
+    skipped: list = []  # nodes whose camera or light has no usable frame
     default_slot = None
-    corners, face_material, cameras, normals, tangents = [], [], [], [], []
+    corners, face_material, cameras, normals, tangents, counts = [], [], [], [], [], []
     lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
               "cos_outer": [], "light_range": [], "names": []}
     nodes = header["nodes"]
 
+    def attribute(index: int, at: str) -> np.ndarray:
+        if index not in attributes_read:
+            attributes_read[index] = _finite_attribute(data, index, path, at)
+        return attributes_read[index]
+
     # depth-first, in file order; gltf_schema made the nodes a forest, so each is visited once
-    stack = [(index, np.eye(4)) for index in reversed(_scene_roots(header))]
+    stack = [(index, np.eye(4)) for index in reversed(roots)]
     with np.errstate(over="ignore", invalid="ignore"):  # transforms overflowing to inf: build_scene drops them
         while stack:
             index, parent = stack.pop()
@@ -334,26 +438,24 @@ def load_gltf(path: str, files: SceneFiles | None = None):
                 if det < 0:
                     faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
                 corners.append(placed[faces])
+                counts.append(len(faces))
                 material_index = primitive["material"] if "material" in primitive else None
                 attributes = primitive["attributes"]
                 if material_index is not None and "normal_tex" in rows[material_index] and "TANGENT" in attributes:
-                    tan = data.accessor(attributes["TANGENT"])
+                    tan = attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
                     xyz = tan[:, :3] @ linear.T
                     w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
                     tangents.append(np.concatenate([xyz, w], axis=1)[faces])
                 else:
-                    tangents.append(np.full((len(faces), 3, 4), np.nan))
+                    tangents.append(None)
                 for k in uv_sets:
                     accessor = attributes.get(f"TEXCOORD_{k}")
                     if accessor is None and material_index is not None and k in sets_read[material_index] \
                             and f"{at} TEXCOORD_{k}" not in missing_uv:
                         missing_uv.append(f"{at} TEXCOORD_{k}")
-                    uvs[k].append(data.accessor(accessor)[faces] if accessor is not None
+                    uvs[k].append(attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
                                   else np.full((len(faces), 3, 2), np.nan))
-                if vn is not None:
-                    normals.append((vn @ normal_matrix.T)[faces])  # normalised by build_scene
-                else:
-                    normals.append(np.full((len(faces), 3, 3), np.nan))
+                normals.append((vn @ normal_matrix.T)[faces] if vn is not None else None)  # normalised by build_scene
                 if material_index is None:
                     if default_slot is None:  # the specification's default material
                         default_slot = len(rows)
@@ -361,52 +463,80 @@ def load_gltf(path: str, files: SceneFiles | None = None):
                                      "metallic": 1.0, "roughness": 1.0})
                     material_index = default_slot
                 face_material.append(np.full(len(faces), material_index, dtype=np.int32))
+            label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
             if "KHR_lights_punctual" in node["extensions"]:
-                _punctual_light(header, node["extensions"]["KHR_lights_punctual"]["light"], world, lights)
+                if not _punctual_light(header, node["extensions"]["KHR_lights_punctual"]["light"], world, lights):
+                    skipped.append(f"{label} (light)")
             if "camera" in node:
-                cameras.append(_camera(header, node["camera"], world))
+                camera = _camera(header, node["camera"], world)
+                if camera is None:
+                    skipped.append(f"{label} (camera)")
+                else:
+                    cameras.append(camera)
 
     if missing_uv:
-        shown = ", ".join(missing_uv[:4]) + (f" and {len(missing_uv) - 4} more" if len(missing_uv) > 4 else "")
         warnings.warn(f"{path}: textures read texture coordinates that their primitives lack (looked up at uv "
-                      f"(0, 0)): {shown}", stacklevel=2)
+                      f"(0, 0)): {_listed(missing_uv)}", stacklevel=2)
+    if skipped:
+        warnings.warn(f"{path}: cameras and spot or directional lights whose node has a degenerate frame (no "
+                      "finite, non-zero direction, e.g. scaled to 0) or a non-finite position are skipped: "
+                      f"{_listed(skipped)}", stacklevel=2)
     if not corners:
         raise SceneError(f"{path}: the glTF scene has no triangles")
-    shading = np.concatenate(normals) if any(np.isfinite(n).any() for n in normals) else None
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path, normals=shading, lights=lights,
-                       uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures,
-                       tangents=np.concatenate(tangents) if any(np.isfinite(t).any() for t in tangents) else None)
+                       Materials.from_rows(rows), cameras, source=path, normals=_corner_data(normals, counts, 3),
+                       lights=lights, uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures,
+                       tangents=_corner_data(tangents, counts, 4))
 
 
-def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict) -> None:
-    """Append a KHR_lights_punctual light placed by a node (it shines down the node's -z)."""
+def _direction(v: np.ndarray) -> bool:
+    """Whether v (3,) float64 is a usable direction: finite, with a finite, non-zero length."""
+    length = np.linalg.norm(v)
+    return bool(np.all(np.isfinite(v)) and np.isfinite(length) and length > 0)
+
+
+def _punctual_light(header: dict, index: int, world: np.ndarray, lights: dict) -> bool:
+    """Append a KHR_lights_punctual light placed by a node (it shines down the node's -z); False
+    (nothing appended) if the node gives it no finite position (point, spot) or no direction
+    (spot, directional)."""
     from .lights import DIRECTIONAL, POINT, SPOT
     light = header["extensions"]["KHR_lights_punctual"]["lights"][index]
+    kind = {"point": POINT, "spot": SPOT, "directional": DIRECTIONAL}[light["type"]]
+    position, direction = world[:3, 3].copy(), -world[:3, 2]
+    if (kind != DIRECTIONAL and not np.all(np.isfinite(position))) or (kind != POINT and not _direction(direction)):
+        return False
     spot = light["spot"]
-    lights["kind"].append({"point": POINT, "spot": SPOT, "directional": DIRECTIONAL}[light["type"]])
-    lights["position"].append(world[:3, 3].copy())
-    lights["direction"].append(-world[:3, 2])
+    lights["kind"].append(kind)
+    lights["position"].append(position)
+    lights["direction"].append(direction)
     lights["intensity"].append(np.array(light["color"], float) * light["intensity"])
     lights["cos_inner"].append(np.cos(spot["innerConeAngle"]))
     lights["cos_outer"].append(np.cos(spot["outerConeAngle"]))
     lights["light_range"].append(light["range"] if "range" in light else np.inf)
     lights["names"].append(light["name"] if "name" in light else f"light{index}")
+    return True
 
 
-def _camera(header: dict, index: int, world: np.ndarray) -> Camera:
-    """A perspective or orthographic camera node; glTF cameras look down their local -z, +y up."""
+def _camera(header: dict, index: int, world: np.ndarray) -> Camera | None:
+    """A perspective or orthographic camera node (glTF cameras look down their local -z, +y up),
+    or None if the node gives it no frame to render in: a non-finite position, a zero or
+    non-finite view or up direction, or the two parallel (the test camera.RayGenerator makes)."""
     camera = header["cameras"][index]
     name = camera["name"] if "name" in camera else f"camera{index}"
+    position, forward, up = world[:3, 3].copy(), -world[:3, 2], world[:3, 1].copy()
+    right = np.cross(forward, up)
+    if not (np.all(np.isfinite(position)) and _direction(forward) and _direction(up) and _direction(right)
+            and np.linalg.norm(right) > 1e-12 * np.linalg.norm(forward) * np.linalg.norm(up)):
+        return None
     if camera["type"] == "orthographic":
         ortho = camera["orthographic"]
-        return Camera(position=world[:3, 3].copy(), forward=-world[:3, 2], up=world[:3, 1].copy(), fov_y=0.0,
+        return Camera(position=position, forward=forward, up=up, fov_y=0.0,
                       aspect=ortho["xmag"] / ortho["ymag"], name=name, ortho_height=ortho["ymag"])
     perspective = camera["perspective"]
     return Camera(
-        position=world[:3, 3].copy(),
-        forward=-world[:3, 2],
-        up=world[:3, 1].copy(),
+        position=position,
+        forward=forward,
+        up=up,
         fov_y=float(np.degrees(perspective["yfov"])),
         aspect=perspective["aspectRatio"] if "aspectRatio" in perspective else None,
         name=name,

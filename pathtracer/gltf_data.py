@@ -5,7 +5,8 @@ The JSON has been validated by gltf_schema (every accessor lies inside its buffe
 inside its buffer's byteLength); what is checked here is what only the bytes can tell: the GLB
 chunk structure, that each buffer holds its byteLength, and that sparse indices name elements of
 their accessor. Every file is read through the scene's files.SceneFiles (a regular file under the
-scene's folder, size-capped), each URI once.
+scene's folder, size-capped), each file once however the URIs spell it ('big.bin', './big.bin',
+'a/../big.bin' and a symlink to it are one file).
 """
 from __future__ import annotations
 
@@ -13,32 +14,37 @@ import base64
 import binascii
 import struct
 import urllib.parse
+import warnings
 
 import numpy as np
 
 from .errors import SceneError
 from .files import SceneFiles
-from .gltf_schema import TYPE_WIDTH, invalid
+from .gltf_schema import COMPONENT, TYPE_WIDTH, invalid
 
-COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
-NORMALIZE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}  # 2^(bits - signed) - 1
 GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = b"glTF", b"JSON", b"BIN\x00"
 GLB_HEADER = 12  # magic, version, total length: three uint32
 CHUNK_HEADER = 8  # chunk length, chunk type
 
 
-def split_glb(data: bytes, path: str) -> tuple[bytes, memoryview | None]:
-    """(JSON chunk, BIN chunk or None) of a .glb file: a 12-byte header (magic 'glTF', version 2,
-    total length = the file's length), then chunks of (uint32 length, 4-byte type, data): JSON
-    first, the BIN chunk (optional) second; chunks of other types are ignored."""
+def split_glb(data: bytes, path: str) -> tuple[bytes, memoryview | None, int]:
+    """(JSON chunk, BIN chunk or None, length) of a .glb file: a 12-byte header (magic 'glTF',
+    version 2, total length), then chunks of (uint32 length, 4-byte type, data): JSON first, the
+    BIN chunk (optional) second; chunks of other types are ignored. Bytes after the declared
+    length (some tools pad or append) are ignored with a warning; a file shorter than it is an error."""
     if len(data) < GLB_HEADER + CHUNK_HEADER:
         raise SceneError(f"{path}: truncated GLB file ({len(data)} bytes; its headers alone take 20)")
     version, length = struct.unpack_from("<II", data, 4)
     if version != 2:
         raise SceneError(f"{path}: GLB container version {version} is not supported (2 only)")
-    if length != len(data):
-        state = "truncated GLB file" if length > len(data) else "GLB file with trailing bytes"
-        raise SceneError(f"{path}: {state}: its header gives a length of {length:,} bytes, the file has {len(data):,}")
+    if length > len(data):
+        raise SceneError(f"{path}: truncated GLB file: its header gives a length of {length:,} bytes, the file has "
+                         f"{len(data):,}")
+    if length < GLB_HEADER + CHUNK_HEADER:
+        raise SceneError(f"{path}: GLB header gives a length of {length:,} bytes; its headers alone take 20")
+    if length < len(data):
+        warnings.warn(f"{path}: {len(data) - length:,} bytes after the GLB file's declared length of {length:,} "
+                      "are ignored", stacklevel=3)
     chunks, offset = [], GLB_HEADER  # (type, start, size)
     while offset < length:
         if offset + CHUNK_HEADER > length:
@@ -57,7 +63,7 @@ def split_glb(data: bytes, path: str) -> tuple[bytes, memoryview | None]:
     whole = memoryview(data)
     _, start, size = chunks[0]
     bin_chunk = whole[chunks[1][1]:chunks[1][1] + chunks[1][2]] if binary else None
-    return bytes(whole[start:start + size]), bin_chunk
+    return bytes(whole[start:start + size]), bin_chunk, length
 
 
 def _name(kind: bytes) -> str:
@@ -88,21 +94,25 @@ class GltfData:
 
     def __init__(self, path: str, header: dict, files: SceneFiles, bin_chunk=None, glb: bool = False) -> None:
         self.path, self.header, self.files = path, header, files
-        self.by_uri: dict = {}  # URI -> bytes, every URI read once (trimesh's resolver reads from here too)
+        self.by_uri: dict = {}   # URI -> bytes (trimesh's resolver reads from here too)
+        self.by_file: dict = {}  # real path -> bytes: every file read once, however its URIs spell it
         self.buffers = [self._buffer(i, entry, bin_chunk, glb) for i, entry in enumerate(header["buffers"])]
 
     def uri(self, uri: str, what: str, at: str) -> bytes:
-        """The bytes a URI names: a data: URI decoded, else a file beside the scene (SceneFiles.read:
-        percent-decoded, under the scene's folder, regular, size-capped). `what` ('buffer', 'image')
-        and the JSON path `at` name it in errors."""
+        """The bytes a URI names: a data: URI decoded, else a file beside the scene (SceneFiles:
+        percent-decoded, under the scene's folder, regular, size-capped), read once per real path.
+        `what` ('buffer', 'image') and the JSON path `at` name it in errors."""
         if uri not in self.by_uri:
             if uri.startswith("data:"):
                 self.by_uri[uri] = decode_data_uri(uri, self.path, at)
             else:
                 try:
-                    self.by_uri[uri] = self.files.read(uri, what, uri=True)
+                    real = self.files.resolve(uri, what, uri=True)
+                    if real not in self.by_file:
+                        self.by_file[real] = self.files.read(uri, what, uri=True)
                 except SceneError as exc:
                     raise SceneError(f"{exc} (at {at})") from None
+                self.by_uri[uri] = self.by_file[real]
         return self.by_uri[uri]
 
     def _buffer(self, index: int, entry: dict, bin_chunk, glb: bool) -> memoryview:
@@ -131,26 +141,27 @@ class GltfData:
         without one), sparse substitutions applied, normalised integers mapped to [0, 1] (unsigned)
         or [-1, 1] (signed: max(c / (2^(bits-1) - 1), -1))."""
         acc = self.header["accessors"][index]
-        dtype = np.dtype(COMPONENT[acc["componentType"]]).newbyteorder("<")
+        dtype = COMPONENT[acc["componentType"]]
         width, count = TYPE_WIDTH[acc["type"]], acc["count"]
         out = np.zeros((count, width), dtype=np.float64)
-        if "bufferView" in acc:
-            data, stride = self.view(acc["bufferView"])
-            raw = np.ndarray((count, width), dtype=dtype, buffer=data, offset=acc["byteOffset"],
-                             strides=(stride or dtype.itemsize * width, dtype.itemsize))
-            out = raw.astype(np.float64)
-        if "sparse" in acc:
-            sparse = acc["sparse"]
-            where, values = sparse["indices"], sparse["values"]
-            idx = np.frombuffer(self.view(where["bufferView"])[0], count=sparse["count"], offset=where["byteOffset"],
-                                dtype=np.dtype(COMPONENT[where["componentType"]]).newbyteorder("<")).astype(np.int64)
-            if idx.max() >= count:
-                raise invalid(self.path, f"sparse index {idx.max()} is out of range for an accessor of {count} "
-                                         "elements", f"accessors[{index}].sparse.indices")
-            out[idx] = np.frombuffer(self.view(values["bufferView"])[0], dtype=dtype, count=sparse["count"] * width,
-                                     offset=values["byteOffset"]).reshape(-1, width)
-        if acc["normalized"] and dtype.type in NORMALIZE:
-            out = np.maximum(out / NORMALIZE[dtype.type], -1.0)
+        with np.errstate(invalid="ignore"):  # a signalling NaN in the data casts (to a NaN) with a warning
+            if "bufferView" in acc:
+                data, stride = self.view(acc["bufferView"])
+                raw = np.ndarray((count, width), dtype=dtype, buffer=data, offset=acc["byteOffset"],
+                                 strides=(stride or dtype.itemsize * width, dtype.itemsize))
+                out = raw.astype(np.float64)
+            if "sparse" in acc:
+                sparse = acc["sparse"]
+                where, values = sparse["indices"], sparse["values"]
+                idx = np.frombuffer(self.view(where["bufferView"])[0], count=sparse["count"],
+                                    offset=where["byteOffset"], dtype=COMPONENT[where["componentType"]]).astype(np.int64)
+                if idx.max() >= count:
+                    raise invalid(self.path, f"sparse index {idx.max()} is out of range for an accessor of {count} "
+                                             "elements", f"accessors[{index}].sparse.indices")
+                out[idx] = np.frombuffer(self.view(values["bufferView"])[0], dtype=dtype,
+                                         count=sparse["count"] * width, offset=values["byteOffset"]).reshape(-1, width)
+        if acc["normalized"] and dtype.kind in "iu":  # 2^(bits - signed) - 1 maps to 1
+            out = np.maximum(out / float(np.iinfo(dtype).max), -1.0)
         return out
 
     def image_bytes(self, index: int) -> bytes:

@@ -1,32 +1,41 @@
 """The glTF 2.0 JSON as the loader reads it: one validation pass before anything else looks at it.
 
-``validate(doc, path)`` checks the parts of the glTF 2.0 schema that the loader uses, with the
-extensions it reads (KHR_lights_punctual, KHR_texture_transform, KHR_materials_emissive_strength,
-_ior, _transmission, _volume, _specular), and returns a copy in which every optional field the
-loader reads holds its value or the specification's default. The loader then reads that copy
-without fallbacks: every field has the type and array length the schema gives it, every index
-names an existing element of its target array, the node hierarchy is a set of trees, every
-accessor fits in its buffer view and every buffer view in its buffer's byteLength, and every
-primitive attribute has the type and component type its semantics needs. Keys it does not read
-(extras, other extensions) are kept as they are, unchecked but for the finiteness of their numbers.
+``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
+the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
+KHR_mesh_quantization, KHR_materials_emissive_strength, _ior, _transmission, _volume, _specular),
+and returns a copy in which every optional field the loader reads holds its value or the
+specification's default. The loader then reads that copy without fallbacks: every field has the
+type and array length the schema gives it, every index names an existing element of its target
+array, the node hierarchy is a set of trees, every accessor fits in its buffer view and every
+buffer view in its buffer's byteLength, what the accessors decode to is bounded by the input
+limits, and every primitive attribute the loader reads has the type and component type its
+semantics needs. Keys the loader does not read (extras, doubleSided, znear, minVersion, occlusion
+textures, other extensions...) are not in the tables: they are kept as they are, unchecked but for
+the finiteness of their numbers, and never refuse a file. A file whose extensionsRequired names an
+extension not implemented here is refused (its data cannot be read without it); extensions only
+listed in extensionsUsed are ignored.
 
 The schema is declarative: a table of rules per glTF object (``Object`` of fields, ``Array``,
-``Number``, ``Integer``, ``Index``, ``String``, ``Boolean``), each field with its default, or
-REQUIRED, or ABSENT (optional, and left out: its absence means something, e.g. no texture).
-What relates several objects (index ranges, the hierarchy, accessor layout, attribute formats)
-is checked after the tables, by one function each.
+``Number``, ``Integer``, ``Index``, ``String``, ``Boolean``, ``Quaternion``), each field with its
+default, or REQUIRED, or ABSENT (optional, and left out: its absence means something, e.g. no
+texture). What relates several objects (index ranges, the hierarchy, accessor layout and sizes,
+attribute formats, required extensions) is checked after the tables, by one function each.
 
 Numeric rule (the project's, for every scene file):
 - a non-finite number (NaN, Infinity or 1e999, which Python's json reads as numbers) is an error
   anywhere in the document, read by the loader or not;
 - colours and factors that the specification bounds to [0, 1] (baseColorFactor, metallicFactor,
-  roughnessFactor, emissiveFactor, occlusion strength, transmissionFactor, specularFactor,
-  attenuationColor, light color) are clamped to [0, 1], with one warning naming the fields;
-- every other number must lie in its specified range, else an error: unbounded non-negative
-  quantities (emissiveStrength, light intensity, specularColorFactor, thicknessFactor, alphaCutoff)
-  must be >= 0, attenuationDistance and light range > 0, ior >= 1 or exactly 0 (KHR_materials_ior),
-  yfov in (0, pi), xmag/ymag > 0, spot cone angles in [0, pi/2] with inner <= outer, node rotations
-  unit quaternions (to 1e-3).
+  roughnessFactor, emissiveFactor, transmissionFactor, specularFactor, attenuationColor, light
+  color) are clamped to [0, 1], with one warning naming the fields;
+- every other number the loader reads is stored as float32 by the renderer, so it must fit in
+  float32 (|v| <= 3.4028235e38, the Number rule), and lie in its specified range, else an error:
+  unbounded non-negative quantities (emissiveStrength, light intensity, specularColorFactor,
+  thicknessFactor, alphaCutoff) must be >= 0; attenuationDistance, light range, xmag/ymag,
+  aspectRatio and yfov must be > 0 in float32 too (a range of 1e-300 is 0 in float32), yfov < pi;
+  ior >= 1 or exactly 0 (KHR_materials_ior); spot cone angles in [0, pi/2] with inner <= outer.
+- what the renderer never reads cannot refuse a file, and what it can repair is repaired with a
+  warning: a node rotation whose length is not 1 (beyond exporters' rounding, 1e-3) is normalised
+  (a zero quaternion becomes the identity); a node with both matrix and TRS uses the matrix.
 A boolean is never a number (JSON true where a number belongs is an error, though Python's bool
 is an int). Errors are one line: ``FILE: what is wrong (at materials[0].pbrMetallicRoughness)``.
 """
@@ -37,16 +46,26 @@ import math
 import re
 import warnings
 
+import numpy as np
+
 from .errors import SceneError
+from .files import InputLimits
 
 REQUIRED = object()  # the field must be present
 ABSENT = object()    # optional, and left out of the result when absent
 
-COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}  # BYTE ... UNSIGNED_INT, FLOAT
+# componentType -> (name in messages, little-endian numpy type): the one table of component types
+COMPONENTS = {5120: ("byte", np.int8), 5121: ("unsigned byte", np.uint8), 5122: ("short", np.int16),
+              5123: ("unsigned short", np.uint16), 5125: ("unsigned int", np.uint32), 5126: ("float", np.float32)}
+COMPONENT = {code: np.dtype(kind).newbyteorder("<") for code, (_, kind) in COMPONENTS.items()}
+COMPONENT_BYTES = {code: dtype.itemsize for code, dtype in COMPONENT.items()}
+BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = COMPONENTS
 TYPE_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-FLOAT, UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT = 5126, 5121, 5123, 5125
+POINTS, LINES, LINE_LOOP, LINE_STRIP, TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = range(7)  # primitive modes
 WRAP_MODES = (33071, 33648, 10497)  # CLAMP_TO_EDGE, MIRRORED_REPEAT, REPEAT
 MAX_UV_SET = 127  # the renderer numbers uv sets with int8
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+QUATERNION_TOLERANCE = 1e-3  # exporters round: a rotation this close to unit length is used as written
 
 
 def invalid(path: str, message: str, at: str) -> SceneError:
@@ -85,11 +104,16 @@ def _describe(value) -> str:
 
 
 class _Context:
-    """What one pass collects: index references to check once every array is known, clamped fields."""
+    """What one pass collects: index references to check once every array is known, clamped
+    fields, and notes (what was repaired or ignored, warned once per kind at the end)."""
 
     def __init__(self) -> None:
         self.references: list = []  # (at, target name, index)
         self.clamped: list = []     # JSON paths of the fields with values clamped into [0, 1]
+        self.notes: dict = {}       # what happened -> JSON paths where it did
+
+    def note(self, what: str, at: str) -> None:
+        self.notes.setdefault(what, []).append(at)
 
     def clamp(self, at: str) -> None:
         field = re.sub(r"\[[0-9]+\]$", "", at)  # baseColorFactor[0] -> baseColorFactor
@@ -109,8 +133,10 @@ class _Rule:
 
 
 class Number(_Rule):
-    """A finite JSON number, never a boolean, returned as float. minimum/maximum are inclusive,
-    above is exclusive; or_zero also admits exactly 0 (KHR_materials_ior); unit: clamped into [0, 1]
+    """A finite JSON number that fits in float32 (the renderer stores what it reads as float32),
+    never a boolean, returned as float. minimum/maximum are inclusive; above/below are exclusive,
+    and `above` holds for the float32 value too (range 1e-300 > 0 is 0 in float32: a division by
+    zero later); or_zero also admits exactly 0 (KHR_materials_ior); unit: clamped into [0, 1]
     (noted for the warning) instead of an error."""
 
     def __init__(self, default=ABSENT, *, minimum=None, maximum=None, above=None, below=None, or_zero=False,
@@ -130,10 +156,15 @@ class Number(_Rule):
             if not 0.0 <= value <= 1.0:
                 ctx.clamp(at)
             return min(max(value, 0.0), 1.0)
+        if abs(value) > FLOAT32_MAX:
+            raise _Invalid(at, f"{_short(value)} does not fit in float32 (|value| <= {FLOAT32_MAX:.8g})")
         too_low = (self.minimum is not None and value < self.minimum) or (self.above is not None and value <= self.above)
         too_high = (self.maximum is not None and value > self.maximum) or (self.below is not None and value >= self.below)
         if (too_low or too_high) and not (self.or_zero and value == 0.0):
             raise _Invalid(at, f"{_short(value)} is out of range: it must be {self._range()}")
+        if self.above is not None and not float(np.float32(value)) > self.above:
+            raise _Invalid(at, f"{_short(value)} is {float(np.float32(value)):g} in float32: it must be {self._range()} "
+                               "in float32 too")
         return value
 
     def _range(self) -> str:
@@ -216,12 +247,13 @@ class Array(_Rule):
 class Object(_Rule):
     """A JSON object: `fields` maps keys to rules; `values` checks every other key's value (a map
     such as a primitive's attributes); `rules` are checks across fields, each (given, checked) ->
-    message or None, given the object as written and as checked. Other keys are kept as they are."""
+    message or None, given the object as written and as checked; `notes` are the same for what is
+    only warned about (once per message, naming every place). Other keys are kept as they are."""
 
     def __init__(self, fields: dict | None = None, default=ABSENT, values: _Rule | None = None,
-                 rules: tuple = ()) -> None:
+                 rules: tuple = (), notes: tuple = ()) -> None:
         super().__init__(default)
-        self.fields, self.values, self.rules = fields or {}, values, rules
+        self.fields, self.values, self.rules, self.notes = fields or {}, values, rules, notes
 
     def filled(self, at, ctx):
         return self.check(copy.deepcopy(self.default), at, ctx)
@@ -244,7 +276,31 @@ class Object(_Rule):
             message = rule(value, out)
             if message:
                 raise _Invalid(at, message)
+        for rule in self.notes:
+            message = rule(value, out)
+            if message:
+                ctx.note(message, at)
         return out
+
+
+class Quaternion(Array):
+    """A node rotation (x, y, z, w), a unit quaternion: within QUATERNION_TOLERANCE of unit length
+    it is used as written; a longer or shorter one is normalised, and one of length <= 1e-6 (no
+    direction to keep) replaced by the identity, each noted for a warning."""
+
+    def __init__(self) -> None:
+        super().__init__(Number(), 4, default=[0.0, 0.0, 0.0, 1.0])
+
+    def check(self, value, at, ctx):
+        q = super().check(value, at, ctx)
+        length = math.sqrt(sum(c * c for c in q))  # components fit in float32: no overflow
+        if abs(length - 1.0) <= QUATERNION_TOLERANCE:
+            return q
+        if length > 1e-6:
+            ctx.note("rotations that are not unit quaternions, normalised", at)
+            return [c / length for c in q]
+        ctx.note("zero rotation quaternions, replaced by the identity", at)
+        return [0.0, 0.0, 0.0, 1.0]
 
 
 # --- Checks across the fields of one object ---------------------------------------------------
@@ -254,12 +310,9 @@ def one_of(*keys):
         f"exactly one of {' and '.join(keys)} must be given"
 
 
-def needs(key, other):
-    return lambda given, checked: f"{key} needs {other}" if key in given and other not in given else None
-
-
-def excludes(key, *others):
-    return lambda given, checked: f"{key} cannot be given with {', '.join(o for o in others if o in given)}" \
+def overrides(key, *others):
+    """A note: `key` given with some of `others`, which are then ignored."""
+    return lambda given, checked: f"{key} given with {'/'.join(others)} (the {key} is used, as by most viewers)" \
         if key in given and any(o in given for o in others) else None
 
 
@@ -271,29 +324,20 @@ def tagged(tag, **required_by_value):
     return rule
 
 
-def unit_quaternion(key, tolerance=1e-3):
-    """A rotation quaternion (x, y, z, w) of length 1 (within `tolerance`: exporters round)."""
-    def rule(given, checked):
-        length = math.sqrt(sum(c * c for c in checked[key]))
-        return f"{key} {checked[key]} is not a unit quaternion (its length is {length:.6g})" \
-            if abs(length - 1.0) > tolerance else None
-    return rule
-
-
 def ordered(low, high):
     return lambda given, checked: f"{low} {checked[low]!r} is greater than {high} {checked[high]!r}" \
         if checked[low] > checked[high] else None
 
 
-# --- The schema tables ----------------------------------------------------------------------
+# --- The schema tables: the fields the loader reads ---------------------------------------------
 
 def _unit(default=ABSENT):
     return Number(default, unit=True)
 
 
 def _texture_info(**more) -> Object:
-    """textureInfo (and normal/occlusion textureInfo with `more` fields), with KHR_texture_transform
-    filled in (identity by default): uv' = T(offset) R(rotation) S(scale) uv."""
+    """textureInfo (and normalTextureInfo with `more` fields), with KHR_texture_transform filled in
+    (identity by default): uv' = T(offset) R(rotation) S(scale) uv."""
     transform = Object({"offset": Array(Number(), 2, default=[0.0, 0.0]), "rotation": Number(0.0),
                         "scale": Array(Number(), 2, default=[1.0, 1.0]),
                         "texCoord": Integer(maximum=MAX_UV_SET)}, default={})
@@ -303,7 +347,7 @@ def _texture_info(**more) -> Object:
 
 _RIGHT_ANGLE = math.pi / 2
 
-ASSET = Object({"version": String(REQUIRED), "minVersion": String()}, default=REQUIRED)
+ASSET = Object({"version": String(REQUIRED)}, default=REQUIRED)
 
 SCENE = Object({"nodes": Array(Index("nodes"), default=[], unique=True)})
 
@@ -312,18 +356,18 @@ NODE = Object({
     "children": Array(Index("nodes"), default=[], unique=True),
     "mesh": Index("meshes"),
     "camera": Index("cameras"),
-    "matrix": Array(Number(), 16),  # column-major; when given, the TRS fields below are not
+    "matrix": Array(Number(), 16),  # column-major; when given, the TRS fields below are not used
     "translation": Array(Number(), 3, default=[0.0, 0.0, 0.0]),
-    "rotation": Array(Number(minimum=-1.0, maximum=1.0), 4, default=[0.0, 0.0, 0.0, 1.0]),  # x, y, z, w
+    "rotation": Quaternion(),  # x, y, z, w
     "scale": Array(Number(), 3, default=[1.0, 1.0, 1.0]),
     "extensions": Object({"KHR_lights_punctual": Object({"light": Index("lights", REQUIRED)})}, default={}),
-}, rules=(excludes("matrix", "translation", "rotation", "scale"), unit_quaternion("rotation")))
+}, notes=(overrides("matrix", "translation", "rotation", "scale"),))
 
 PRIMITIVE = Object({
     "attributes": Object(values=Index("accessors"), default=REQUIRED),  # semantic -> accessor
     "indices": Index("accessors"),
     "material": Index("materials"),
-    "mode": Integer(4, maximum=6),  # POINTS, LINES, LINE_LOOP, LINE_STRIP, TRIANGLES, _STRIP, _FAN
+    "mode": Integer(TRIANGLES, maximum=TRIANGLE_FAN),
     "extensions": Object(),  # trimesh runs its handlers (e.g. KHR_draco_mesh_compression) on them
 })
 
@@ -332,8 +376,8 @@ MESH = Object({"name": String(), "primitives": Array(PRIMITIVE, default=REQUIRED
 _VIEW_PART = {"bufferView": Index("bufferViews", REQUIRED), "byteOffset": Integer(0)}
 ACCESSOR = Object({
     "bufferView": Index("bufferViews"),  # absent: zeros (or an extension's data), plus sparse values
-    "byteOffset": Integer(0),
-    "componentType": Integer(REQUIRED, enum=tuple(COMPONENT_BYTES)),
+    "byteOffset": Integer(0),            # read only with a bufferView
+    "componentType": Integer(REQUIRED, enum=tuple(COMPONENTS)),
     "normalized": Boolean(False),
     "count": Integer(REQUIRED, minimum=1),
     "type": String(REQUIRED, enum=tuple(TYPE_WIDTH)),
@@ -343,12 +387,27 @@ ACCESSOR = Object({
                                                                                    UNSIGNED_INT))}, default=REQUIRED),
         "values": Object(dict(_VIEW_PART), default=REQUIRED),
     }),
-}, rules=(needs("byteOffset", "bufferView"),))
+})
 
 BUFFER_VIEW = Object({"buffer": Index("buffers", REQUIRED), "byteOffset": Integer(0),
                       "byteLength": Integer(REQUIRED, minimum=1), "byteStride": Integer(minimum=4, maximum=252)})
 
 BUFFER = Object({"uri": String(), "byteLength": Integer(REQUIRED, minimum=1)})
+
+# The material extensions the loader reads (any other is reported as not rendered).
+MATERIAL_EXTENSIONS = {
+    "KHR_materials_emissive_strength": Object({"emissiveStrength": Number(1.0, minimum=0.0)}, default={}),
+    "KHR_materials_ior": Object({"ior": Number(1.5, minimum=1.0, or_zero=True)}, default={}),
+    "KHR_materials_transmission": Object({"transmissionFactor": _unit(0.0),
+                                          "transmissionTexture": _texture_info()}, default={}),
+    "KHR_materials_volume": Object({"thicknessFactor": Number(0.0, minimum=0.0),  # > 0: a volume, not thin
+                                    "attenuationDistance": Number(math.inf, above=0.0),  # default: none
+                                    "attenuationColor": Array(_unit(), 3, default=[1.0, 1.0, 1.0])},
+                                   default={}),
+    "KHR_materials_specular": Object({"specularFactor": _unit(1.0), "specularTexture": _texture_info(),
+                                      "specularColorFactor": Array(Number(minimum=0.0), 3, default=[1.0, 1.0, 1.0]),
+                                      "specularColorTexture": _texture_info()}, default={}),
+}
 
 MATERIAL = Object({
     "name": String(),
@@ -360,42 +419,24 @@ MATERIAL = Object({
         "metallicRoughnessTexture": _texture_info(),
     }, default={}),
     "normalTexture": _texture_info(scale=Number(1.0)),
-    "occlusionTexture": _texture_info(strength=_unit(1.0)),
     "emissiveTexture": _texture_info(),
     "emissiveFactor": Array(_unit(), 3, default=[0.0, 0.0, 0.0]),
     "alphaMode": String("OPAQUE", enum=("OPAQUE", "MASK", "BLEND")),
     "alphaCutoff": Number(0.5, minimum=0.0),
-    "doubleSided": Boolean(False),
-    "extensions": Object({
-        "KHR_materials_emissive_strength": Object({"emissiveStrength": Number(1.0, minimum=0.0)}, default={}),
-        "KHR_materials_ior": Object({"ior": Number(1.5, minimum=1.0, or_zero=True)}, default={}),
-        "KHR_materials_transmission": Object({"transmissionFactor": _unit(0.0),
-                                              "transmissionTexture": _texture_info()}, default={}),
-        "KHR_materials_volume": Object({"thicknessFactor": Number(0.0, minimum=0.0),
-                                        "thicknessTexture": _texture_info(),
-                                        "attenuationDistance": Number(math.inf, above=0.0),  # default: none
-                                        "attenuationColor": Array(_unit(), 3, default=[1.0, 1.0, 1.0])},
-                                       default={}),
-        "KHR_materials_specular": Object({"specularFactor": _unit(1.0), "specularTexture": _texture_info(),
-                                          "specularColorFactor": Array(Number(minimum=0.0), 3, default=[1.0, 1.0, 1.0]),
-                                          "specularColorTexture": _texture_info()}, default={}),
-    }, default={}),
+    "extensions": Object(MATERIAL_EXTENSIONS, default={}),
 })
 
 TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images")})  # no source: an extension's image
 
-IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews"), "mimeType": String()},
-               rules=(one_of("uri", "bufferView"), needs("bufferView", "mimeType")))
+IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews")}, rules=(one_of("uri", "bufferView"),))
 
 SAMPLER = Object({"wrapS": Integer(10497, enum=WRAP_MODES), "wrapT": Integer(10497, enum=WRAP_MODES)})
 
 CAMERA = Object({
     "type": String(REQUIRED, enum=("perspective", "orthographic")),
     "name": String(),
-    "perspective": Object({"yfov": Number(REQUIRED, above=0.0, below=math.pi), "aspectRatio": Number(above=0.0),
-                           "znear": Number(above=0.0), "zfar": Number(above=0.0)}),
-    "orthographic": Object({"xmag": Number(REQUIRED, above=0.0), "ymag": Number(REQUIRED, above=0.0),
-                            "znear": Number(minimum=0.0), "zfar": Number(above=0.0)}),
+    "perspective": Object({"yfov": Number(REQUIRED, above=0.0, below=math.pi), "aspectRatio": Number(above=0.0)}),
+    "orthographic": Object({"xmag": Number(REQUIRED, above=0.0), "ymag": Number(REQUIRED, above=0.0)}),
 }, rules=(tagged("type", perspective="perspective", orthographic="orthographic"),))
 
 LIGHT = Object({
@@ -411,6 +452,8 @@ LIGHT = Object({
 
 GLTF = Object({
     "asset": ASSET,
+    "extensionsUsed": Array(String(), default=[]),
+    "extensionsRequired": Array(String(), default=[]),
     "scene": Index("scenes"),
     "scenes": Array(SCENE, default=[]),
     "nodes": Array(NODE, default=[]),
@@ -427,14 +470,25 @@ GLTF = Object({
                          default={}),
 })
 
+# A texture without a sampler samples with the specification's default sampler: SAMPLER's defaults.
+DEFAULT_SAMPLER = SAMPLER.check({}, "", _Context())
+
+IMPLEMENTED_EXTENSIONS = ("KHR_lights_punctual", "KHR_texture_transform", "KHR_mesh_quantization",
+                          *MATERIAL_EXTENSIONS)
+
 # Index targets: name -> (what one element is called, where the array is in the document).
 TARGETS = {name: (name[:-1] if name != "meshes" else "mesh", (name,))
            for name in ("scenes", "nodes", "meshes", "accessors", "bufferViews", "buffers", "materials",
                         "textures", "images", "samplers", "cameras")}
 TARGETS["lights"] = ("light", ("extensions", "KHR_lights_punctual", "lights"))
 
-# Accessor formats by attribute semantics: (types, (componentType, normalized) pairs).
+# Accessor formats of the attributes the loader reads, by semantics: (types, (componentType,
+# normalized) pairs), in core glTF and with KHR_mesh_quantization (which adds integer positions,
+# normalized integer normals and tangents, integer texture coordinates; a node's transform or the
+# texture transform scales them back).
 _FLOAT_ONLY = ((FLOAT, False),)
+_SIGNED_NORMALIZED = ((BYTE, True), (SHORT, True))
+_INTEGERS = tuple((c, n) for c in (BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT) for n in (False, True))
 ATTRIBUTE_FORMATS = {
     "POSITION": (("VEC3",), _FLOAT_ONLY),
     "NORMAL": (("VEC3",), _FLOAT_ONLY),
@@ -442,12 +496,25 @@ ATTRIBUTE_FORMATS = {
     "TEXCOORD": (("VEC2",), ((FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True))),
     "indices": (("SCALAR",), ((UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False), (UNSIGNED_INT, False))),
 }
-_COMPONENT_NAMES = {5120: "byte", 5121: "unsigned byte", 5122: "short", 5123: "unsigned short",
-                    5125: "unsigned int", 5126: "float"}
-_TRIANGLES, _STRIP, _FAN = 4, 5, 6
+QUANTIZED_FORMATS = {
+    **ATTRIBUTE_FORMATS,
+    "POSITION": (("VEC3",), _FLOAT_ONLY + _INTEGERS),
+    "NORMAL": (("VEC3",), _FLOAT_ONLY + _SIGNED_NORMALIZED),
+    "TANGENT": (("VEC4",), _FLOAT_ONLY + _SIGNED_NORMALIZED),
+    "TEXCOORD": (("VEC2",), _FLOAT_ONLY + _INTEGERS),
+}
 
 
 # --- Checks across objects ------------------------------------------------------------------
+
+def _check_extensions(doc: dict) -> None:
+    """Every extension the file requires is implemented here (the others are only used: ignored)."""
+    missing = [name for name in doc["extensionsRequired"] if name not in IMPLEMENTED_EXTENSIONS]
+    if missing:
+        names = ", ".join(repr(name) for name in missing)
+        raise _Invalid("extensionsRequired", f"the file requires the extension{'s' if len(missing) > 1 else ''} "
+                                             f"{names}, which this loader does not implement")
+
 
 def _check_references(doc: dict, ctx: _Context) -> None:
     """Every index names an existing element of its target array."""
@@ -487,6 +554,11 @@ def _check_hierarchy(doc: dict) -> None:
                 raise _Invalid(f"scenes[{s}].nodes", f"node {root} is a child of node {parent[root]}, not a root")
 
 
+def element_bytes(accessor: dict) -> int:
+    """Bytes of one element of an accessor: component bytes x components."""
+    return COMPONENT_BYTES[accessor["componentType"]] * TYPE_WIDTH[accessor["type"]]
+
+
 def _check_layout(doc: dict) -> None:
     """Every accessor (and its sparse parts) lies inside its buffer view, every buffer view inside
     its buffer's byteLength (GltfData checks that the buffers hold that many bytes). An element is
@@ -499,8 +571,7 @@ def _check_layout(doc: dict) -> None:
             raise _Invalid(f"bufferViews[{v}]", f"bytes {view['byteOffset']} to {end} lie past the end of "
                                                 f"buffers[{view['buffer']}] (byteLength {length})")
     for a, accessor in enumerate(doc["accessors"]):
-        size = COMPONENT_BYTES[accessor["componentType"]] * TYPE_WIDTH[accessor["type"]]
-        count = accessor["count"]
+        size, count = element_bytes(accessor), accessor["count"]
         if "bufferView" in accessor:
             view = views[accessor["bufferView"]]
             stride = view.get("byteStride", size)  # byteStride is optional: tightly packed
@@ -527,11 +598,44 @@ def _check_fits(at: str, offset: int, length: int, count: int, view: dict, view_
                            f"bufferViews[{view_index}] has {view['byteLength']}")
 
 
+def _check_sizes(doc: dict, limit: int) -> None:
+    """What the loader (and trimesh) decode is bounded by the limit on file bytes, as if it were
+    stored: each accessor's count x element size (with or without a buffer view: one without is
+    zero-filled, so a 4 KB file may declare gigabytes; its sparse parts included), all accessors
+    together, and all buffer views together (trimesh copies each view)."""
+    total = 0
+    for a, accessor in enumerate(doc["accessors"]):
+        size, count = element_bytes(accessor), accessor["count"]
+        nbytes = size * count
+        if "sparse" in accessor:
+            sparse = accessor["sparse"]
+            nbytes += sparse["count"] * (COMPONENT_BYTES[sparse["indices"]["componentType"]] + size)
+        if nbytes > limit:
+            raise _Invalid(f"accessors[{a}]", f"{count:,} elements of {size} bytes decode to {nbytes:,} bytes, more "
+                                              f"than the limit of {limit:,} (--max-file-bytes)")
+        total += nbytes
+    if total > limit:
+        raise _Invalid("accessors", f"the accessors decode to {total:,} bytes in all, more than the limit of "
+                                    f"{limit:,} (--max-file-bytes)")
+    spanned = sum(view["byteLength"] for view in doc["bufferViews"])
+    if spanned > limit:
+        raise _Invalid("bufferViews", f"the buffer views span {spanned:,} bytes in all, more than the limit of "
+                                      f"{limit:,} (--max-file-bytes)")
+
+
+def _semantic(attribute: str) -> str:
+    """The ATTRIBUTE_FORMATS key of an attribute name: TEXCOORD_0, TEXCOORD_1, ... are TEXCOORD."""
+    return "TEXCOORD" if re.fullmatch(r"TEXCOORD_[0-9]+", attribute) else attribute
+
+
 def _check_primitives(doc: dict) -> None:
-    """Each primitive has POSITION; its attributes and indices have the formats their semantics
-    need (ATTRIBUTE_FORMATS) and the attributes one count; triangle lists have a multiple of 3
-    vertices, strips and fans at least 3."""
+    """Each primitive has POSITION; the attributes the loader reads and the indices have the
+    formats their semantics need (ATTRIBUTE_FORMATS, or QUANTIZED_FORMATS when the file uses
+    KHR_mesh_quantization) and those attributes POSITION's count; triangle lists have a multiple
+    of 3 vertices, strips and fans at least 3."""
     accessors = doc["accessors"]
+    quantized = "KHR_mesh_quantization" in doc["extensionsUsed"] + doc["extensionsRequired"]
+    formats = QUANTIZED_FORMATS if quantized else ATTRIBUTE_FORMATS
     for m, mesh in enumerate(doc["meshes"]):
         for p, primitive in enumerate(mesh["primitives"]):
             at = f"meshes[{m}].primitives[{p}]"
@@ -540,35 +644,36 @@ def _check_primitives(doc: dict) -> None:
                 raise _Invalid(f"{at}.attributes", "the POSITION attribute is missing")
             vertices = accessors[attributes["POSITION"]]["count"]
             for semantic, index in attributes.items():
-                _check_format(f"{at}.attributes.{semantic}", _semantic(semantic), accessors[index], index)
+                if _semantic(semantic) not in formats:
+                    continue  # COLOR_n, JOINTS_n, custom attributes: not read by the loader
+                _check_format(f"{at}.attributes.{semantic}", _semantic(semantic), accessors[index], index, formats)
                 if accessors[index]["count"] != vertices:
                     raise _Invalid(f"{at}.attributes.{semantic}", f"accessor {index} has {accessors[index]['count']} "
                                                                    f"items, POSITION has {vertices}")
             count = vertices
             if "indices" in primitive:
-                _check_format(f"{at}.indices", "indices", accessors[primitive["indices"]], primitive["indices"])
+                _check_format(f"{at}.indices", "indices", accessors[primitive["indices"]], primitive["indices"], formats)
                 count = accessors[primitive["indices"]]["count"]
             mode = primitive["mode"]
             where = f"{at}.indices" if "indices" in primitive else f"{at}.attributes.POSITION"
-            if mode == _TRIANGLES and count % 3:
+            if mode == TRIANGLES and count % 3:
                 raise _Invalid(where, f"{count} vertices do not make whole triangles (not a multiple of 3)")
-            if mode in (_STRIP, _FAN) and count < 3:
+            if mode in (TRIANGLE_STRIP, TRIANGLE_FAN) and count < 3:
                 raise _Invalid(where, f"a triangle strip or fan of {count} vertices (at least 3 are needed)")
 
 
-def _semantic(attribute: str) -> str:
-    """The ATTRIBUTE_FORMATS key of an attribute name: TEXCOORD_0, TEXCOORD_1, ... are TEXCOORD."""
-    return "TEXCOORD" if re.fullmatch(r"TEXCOORD_[0-9]+", attribute) else attribute
-
-
-def _check_format(at: str, semantic: str, accessor: dict, index: int) -> None:
-    if semantic not in ATTRIBUTE_FORMATS:
-        return  # COLOR_n, JOINTS_n, custom attributes: not read by the loader
-    types, components = ATTRIBUTE_FORMATS[semantic]
+def _check_format(at: str, semantic: str, accessor: dict, index: int, formats: dict) -> None:
+    types, components = formats[semantic]
     if accessor["type"] not in types or (accessor["componentType"], accessor["normalized"]) not in components:
-        wanted = " or ".join(("normalized " if n else "") + _COMPONENT_NAMES[c] for c, n in components)
-        got = ("normalized " if accessor["normalized"] else "") + _COMPONENT_NAMES[accessor["componentType"]]
-        raise _Invalid(at, f"accessor {index} is {accessor['type']} {got}; {semantic} needs {'/'.join(types)} {wanted}")
+        def name(component, normalized):
+            return ("normalized " if normalized else "") + COMPONENTS[component][0]
+        wanted = " or ".join(name(c, n) for c, n in components)
+        hint = ""
+        if formats is ATTRIBUTE_FORMATS and accessor["type"] in types and \
+                (accessor["componentType"], accessor["normalized"]) in QUANTIZED_FORMATS[semantic][1]:
+            hint = " (integer formats need KHR_mesh_quantization in extensionsUsed)"
+        raise _Invalid(at, f"accessor {index} is {accessor['type']} {name(accessor['componentType'], accessor['normalized'])}"
+                           f"; {semantic} needs {'/'.join(types)} {wanted}{hint}")
 
 
 def _check_finite(doc) -> None:
@@ -586,10 +691,17 @@ def _check_finite(doc) -> None:
                 stack.append((item, _child(at, key)))
 
 
-def validate(doc, path: str) -> dict:
+def _listed(paths: list) -> str:
+    return ", ".join(paths[:4]) + (f" and {len(paths) - 4} more" if len(paths) > 4 else "")
+
+
+def validate(doc, path: str, limits: InputLimits | None = None) -> dict:
     """The glTF JSON `doc` checked against the schema above, defaults filled in (a new dict; the
-    loader reads only that). Raises SceneError naming the JSON path of the first problem; warns
-    once if values were clamped into [0, 1]."""
+    loader reads only that); `limits` (files.InputLimits, default the default limits) bound what
+    the accessors decode to. Raises SceneError naming the JSON path of the first problem; warns
+    once if values were clamped into [0, 1], and once per kind of repair (rotations normalised,
+    matrix given with TRS)."""
+    limits = limits or InputLimits()
     ctx = _Context()
     try:
         if isinstance(doc, (dict, list)):
@@ -598,14 +710,17 @@ def validate(doc, path: str) -> dict:
         version = checked["asset"]["version"]
         if not re.fullmatch(r"2(\.[0-9]+)*", version):
             raise _Invalid("asset.version", f"glTF version {_short(version)} is not supported (2.0 only)")
+        _check_extensions(checked)
         _check_references(checked, ctx)
         _check_hierarchy(checked)
         _check_layout(checked)
+        _check_sizes(checked, limits.max_file_bytes)
         _check_primitives(checked)
     except _Invalid as exc:
         raise invalid(path, exc.args[1], exc.args[0]) from None
     if ctx.clamped:
-        shown = ", ".join(ctx.clamped[:4]) + (f" and {len(ctx.clamped) - 4} more" if len(ctx.clamped) > 4 else "")
-        warnings.warn(f"{path}: clamped to [0, 1], the range the glTF specification gives them: {shown}",
-                      stacklevel=3)
+        warnings.warn(f"{path}: clamped to [0, 1], the range the glTF specification gives them: "
+                      f"{_listed(ctx.clamped)}", stacklevel=3)
+    for what, where in ctx.notes.items():
+        warnings.warn(f"{path}: {what} (at {_listed(where)})", stacklevel=3)
     return checked

@@ -6,16 +6,20 @@ from its counter-clockwise front face only.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from . import shading
 from .errors import SceneError
 from .scene import check_power
-from .sampling import dot, square_to_uniform_triangle, take
+from .sampling import LUMINANCE, dot, max3, square_to_uniform_triangle, take
 
 
 SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
+F32_1 = np.float32(1.0)
 
 
 def _check_emitter_power(scene, index: np.ndarray, area: np.ndarray, le: np.ndarray) -> None:
@@ -39,9 +43,9 @@ class EmitterTable:
     total_power : (3,) float64, pi * sum(area * Le) (one-sided Lambertian emitters)
     """
 
-    def __init__(self, scene, offset_abs: float = 0.0, offset_rel: float = 0.0, scale: float = 1.0,
-                 offset_err: float = 0.0) -> None:
-        """scale: the probability with which NEE chooses the area emitters at all (punctual lights
+    def __init__(self, scene, offsets=None, scale: float = 1.0) -> None:
+        """offsets: the scene's accel.RayOffsets (shadow rays end off the emitter by it; None: 0);
+        scale: the probability with which NEE chooses the area emitters at all (punctual lights
         take the rest); it multiplies every pdf_area."""
         self.index = scene.emissive_triangles()
         self.count = len(self.index)
@@ -74,8 +78,7 @@ class EmitterTable:
         # farthest corner).
         v0, e1, e2 = scene.v0[self.index], scene.e1[self.index], scene.e2[self.index]
         corner_max = np.max(np.abs(np.stack([v0, v0 + e1, v0 + e2])), axis=(0, 2))
-        err = np.sum((np.abs(v0) + np.abs(e1) + np.abs(e2)) * np.abs(scene.normal[self.index]), axis=1)
-        eps = offset_err * err + offset_abs + offset_rel * corner_max
+        eps = offsets.bound(self.index, corner_max) if offsets is not None else np.zeros(self.count, np.float32)
         # component-major (3, k) tables: gathers give (3, m) per-lane arrays directly
         cm = lambda a: np.ascontiguousarray(np.asarray(a, dtype=np.float32).T)  # noqa: E731
         self.v0, self.e1, self.e2 = cm(v0), cm(e1), cm(e2)
@@ -208,7 +211,7 @@ class PunctualLights:
     def power(self, scene_radius: float) -> np.ndarray:
         """(k,) float64 luminance of the emitted power, for choosing among lights:
         point 4 pi I, spot 2 pi (1 - cos_outer) I, directional pi R^2 E over the scene's disc."""
-        lum = self.intensity.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])
+        lum = self.intensity.astype(np.float64) @ LUMINANCE
         solid = np.where(self.kind == POINT, 4 * np.pi, 2 * np.pi * (1 - self.cos_outer.astype(np.float64)))
         return np.where(self.kind == DIRECTIONAL, np.pi * scene_radius ** 2, solid) * lum
 
@@ -247,3 +250,155 @@ class PunctualLights:
         incident[:, ~good] = 0
         wi[:, ~good] = 0
         return wi.astype(np.float32), dist.astype(np.float32), incident.astype(np.float32)
+
+
+@dataclass
+class LightSample:
+    """One light sample per receiving lane, struct of arrays over k lanes, the MIS-weighted ones
+    (area emitters, then the environment) first and the delta (punctual) ones after them:
+
+    lane (k,) int64        which lane of the bounce the sample lights
+    wi (3, k) float32      unit direction of the shadow ray (for area emitters aimed between the
+                           offset end points), also the direction the BSDF is evaluated for
+    cos_x (k,) float32     cos between the shading normal and the direction to the light
+    value (3, k) float32   what the estimator multiplies: Le (area, environment) or E / P(light)
+    length (k,) float32    shadow-ray length (1e30 for the environment and directional lights)
+    pdf_area, dist2, cos_y (n_mis,) float32: the density of the MIS lanes as an area density and
+                           its conversion terms (p_sa = pdf_area dist2 / |cos_y|; the environment's
+                           p_sa with dist2 = cos_y = 1): measures.light_density_in converts it
+    n_mis                  the number of MIS lanes; lanes n_mis.. are delta lights (no MIS)
+    """
+
+    lane: np.ndarray
+    wi: np.ndarray
+    cos_x: np.ndarray
+    value: np.ndarray
+    length: np.ndarray
+    pdf_area: np.ndarray
+    dist2: np.ndarray
+    cos_y: np.ndarray
+    n_mis: int
+
+    def select(self, keep: np.ndarray) -> "LightSample":
+        """The lanes `keep` (increasing indices), MIS lanes still first."""
+        n_mis = int(np.count_nonzero(keep < self.n_mis))
+        mis = keep[:n_mis]
+        return LightSample(self.lane[keep], take(self.wi, keep), self.cos_x[keep], take(self.value, keep),
+                           self.length[keep], self.pdf_area[mis], self.dist2[mis], self.cos_y[mis], n_mis)
+
+
+def _join(parts: list, axis: int = -1) -> np.ndarray:
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
+
+
+class LightSampler:
+    """Next-event estimation's light choice: by power among the area emitters (one entry, then a
+    triangle by power: EmitterTable), the environment map (one entry) and each punctual light;
+    sample() returns one LightSample whatever the kinds."""
+
+    def __init__(self, scene, environment, offsets) -> None:
+        self.scene, self.environment = scene, environment
+        self.emitters = EmitterTable(scene, offsets)
+        radius = 0.5 * scene.extent
+        area_power = self.emitters.total_power @ LUMINANCE
+        env_power = np.pi ** 2 * radius ** 2 * environment.mean_luminance if environment else 0.0
+        punctual_power = scene.lights.power(radius) if scene.lights is not None else np.zeros(0)
+        power = np.concatenate([[area_power, env_power], punctual_power])
+        self.has_lights = bool(power.sum() > 0)
+        prob = power / power.sum() if self.has_lights else np.zeros_like(power)
+        self.source_cdf = np.cumsum(prob).astype(np.float32)
+        if self.has_lights:
+            self.source_cdf[np.flatnonzero(prob > 0)[-1]:] = 1.0
+        self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
+        self.emitters.rescale(float(prob[0]))  # the area emitters' share of NEE samples
+
+    def _choose(self, u, stratified):
+        """(area lanes or None for all, environment lanes, punctual lanes, their light index, the
+        area emitters' (u_select, u1, u2, reuse)) from u (3, m); stratified: (u1, u2) is a
+        low-discrepancy pair, so u1 picks the triangle and its remainder places the point."""
+        if self.source_prob[0] == 1:  # only area emitters: no choice of source to make
+            area, env, punct, light = None, np.zeros(0, np.int64), np.zeros(0, np.int64), None
+            u_area, u1, u2 = u[0], u[1], u[2]
+        else:
+            source = np.minimum(np.searchsorted(self.source_cdf, u[0], side="right"), len(self.source_cdf) - 1)
+            area, env, punct = np.flatnonzero(source == 0), np.flatnonzero(source == 1), np.flatnonzero(source >= 2)
+            light = source[punct] - 2
+            u_area = np.minimum(u[0][area] / self.source_cdf[0], np.float32(1.0 - 2 ** -24))  # reused inside the area entry
+            u1, u2 = u[1][area], u[2][area]
+        if stratified:
+            return area, env, punct, light, (u1, None, u2, u_area)
+        return area, env, punct, light, (u_area, u1, u2, None)
+
+    def sample(self, u, p, shade, normal, origin, eps, stratified=False) -> LightSample | None:
+        """One light sample for each lane whose light lies above its surface, from u (3, m)
+        float32: u[0] picks the source (and the triangle), u[1], u[2] the point on it. p (3, m)
+        the shading points, shade and normal the shading and geometric normals (facing wo),
+        origin the offset points shadow rays start from, eps their offsets. None: no lane."""
+        area, env, punct, light, u_area = self._choose(u, stratified)
+        parts = []
+        if area is None or len(area):
+            parts.append(self._area(area, u_area, p, shade, normal, origin))
+        if len(env):
+            parts.append(self._environment(env, u, shade, normal))
+        if len(punct):
+            parts.append(self._punctual(punct, light, p, shade, normal, eps))
+        parts = [part for part in parts if part is not None]
+        if not parts:
+            return None
+        mis = [part for part in parts if part[5] is not None]
+        return LightSample(_join([q[0] for q in parts]), _join([q[1] for q in parts]), _join([q[2] for q in parts]),
+                           _join([q[3] for q in parts]), _join([q[4] for q in parts]),
+                           *(_join([q[5][j] for q in mis]) if mis else np.zeros(0, np.float32) for j in range(3)),
+                           sum(len(q[0]) for q in mis))
+
+    @staticmethod
+    def _above(wi, cos_x, shade, normal, lanes_of):
+        """cos_x > 0, and the light above the actual surface too when the shading normal differs."""
+        ok = cos_x > 0
+        if shade is not normal:
+            ok &= dot(wi, lanes_of(normal)) > 0
+        return ok
+
+    def _area(self, area, u_area, p, shade, normal, origin):
+        """A point on an emitter: (lanes, shadow direction, cos_x, Le, length, (pdf_area, d^2, cos_y))."""
+        lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
+        y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(*u_area)
+        to_light = y - lanes_of(p)
+        dist2 = dot(to_light, to_light)
+        inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
+        wi = to_light * inv_dist
+        cos_x, cos_y = dot(wi, lanes_of(shade)), -dot(wi, ny)
+        ok = self._above(wi, cos_x, shade, normal, lanes_of) & (cos_y > 0) & (dist2 > 0)
+        k = np.flatnonzero(ok)
+        lanes = k if area is None else area[k]
+        if self.emitters.textured:  # the texture only where the sample can light the point
+            lk = lprim[k]
+            value = shading.emission(self.scene, self.scene.material[lk], lk, b1[k], b2[k])
+        else:
+            value = take(le, k)
+        seg = take(y, k)
+        seg += take(ny_eps, k)
+        seg -= take(origin, lanes)
+        length = np.sqrt(dot(seg, seg))
+        seg /= length  # aim the shadow ray between the offset end points
+        return lanes, seg, cos_x[k], value, length, (pdf_area_y[k], dist2[k], cos_y[k])
+
+    def _environment(self, env, u, shade, normal):
+        """A direction of the environment map: its p_sa as an area density with d^2 = cos_y = 1."""
+        wi, radiance, pdf_sa = self.environment.sample(u[1][env], u[2][env])
+        cos_x = dot(wi, take(shade, env))
+        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, env)) & (pdf_sa > 0)
+        k = np.flatnonzero(ok)
+        ones = np.ones(len(k), np.float32)
+        return (env[k], take(wi, k), cos_x[k], take(radiance, k), np.full(len(k), 1e30, dtype=np.float32),
+                (pdf_sa[k] * self.source_prob[1], ones, ones))
+
+    def _punctual(self, punct, light, p, shade, normal, eps):
+        """A delta light: the irradiance E it gives a surface facing it, divided by P(light)."""
+        wi, dist, incident = self.scene.lights.illuminate(light, take(p, punct))
+        cos_x = dot(wi, take(shade, punct))
+        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, punct)) & (max3(incident) > 0)
+        k = np.flatnonzero(ok)
+        # a point light sits in free space: the segment ends at it; directional: far away
+        length = np.where(np.isfinite(dist[k]), dist[k] - eps[punct[k]], np.float32(1e30)).astype(np.float32)
+        return punct[k], take(wi, k), cos_x[k], take(incident, k) / self.source_prob[2 + light[k]], length, None

@@ -120,3 +120,19 @@ def power_heuristic(density_a: np.ndarray, density_b: np.ndarray, convention: Co
     else:
         num, other = density_a * density_a, density_b * density_b
     return _safe_div(num, num + other)
+
+
+def light_density_in(pdf_area, dist2, cos_x, cos_y, convention: Convention, solid_angle=None) -> np.ndarray:
+    """A light's per-area density (an environment's per-solid-angle one with dist2 = cos_y = 1) in
+    the measure the BSDF's densities are in, for MIS: the convention's, or under FLAGGED each
+    lane's own (solid_angle (m,) bool: p_sa, else p_proj)."""
+    if convention is Convention.FLAGGED:
+        return flagged_light_density(pdf_area, dist2, cos_x, cos_y, solid_angle)
+    return light_density(pdf_area, dist2, cos_x, cos_y, convention)
+
+
+def light_estimator_weight(f, cos_x, density, convention: Convention, solid_angle=None) -> np.ndarray:
+    """estimator_weight of a light sample whose density came from light_density_in."""
+    if convention is Convention.FLAGGED:
+        return flagged_estimator_weight(f, cos_x, density, solid_angle)
+    return estimator_weight(f, cos_x, density, convention)

@@ -194,111 +194,121 @@ def parse_obj(path: str, files: SceneFiles | None = None):
     NaN rows where a face gives none).
     """
     files = files or SceneFiles(path)
-    text = _text(read_regular(path, path, files.limits))
-    obj_dir = files.folder
+    reader = _ObjReader(path, files)
+    for number, tokens in _logical_lines(_text(read_regular(path, path, files.limits))):
+        reader.statement(number, tokens)
+    return reader.result()
 
-    positions: list = []
-    vertex_normals: list = []
-    texcoords: list = []
-    face_uvs: list = []       # flat list of texture-coordinate indices (-1: none), 3 per triangle
-    faces: list = []          # flat list of vertex indices, 3 per triangle
-    face_normals: list = []   # flat list of normal indices (-1: none), 3 per triangle
-    face_material: list = []  # one material slot per triangle
-    slot_of_name: dict = {}   # usemtl name -> slot
-    library: dict = {}
-    mtl_files: list = []
-    current_slot = -1          # -1: no usemtl seen yet
-    bad_normals = 0
 
-    for number, tokens in _logical_lines(text):
-        key = tokens[0]
+class _ObjReader:
+    """The statements of one OBJ file, accumulated: vertex data, fan-triangulated faces as flat
+    index lists (3 per triangle; -1: no normal / texture coordinate), material slots by usemtl
+    name, and the MTL libraries read (each once)."""
+
+    def __init__(self, path: str, files: SceneFiles) -> None:
+        self.path, self.files = path, files
+        self.positions, self.vertex_normals, self.texcoords = [], [], []
+        self.faces, self.face_normals, self.face_uvs, self.face_material = [], [], [], []
+        self.slot_of_name: dict = {}  # usemtl name -> slot
+        self.library: dict = {}
+        self.mtl_files: list = []
+        self.current_slot = -1  # -1: no usemtl seen yet
+        self.bad_corners = 0    # corners naming a normal or uv that does not exist (shaded flat)
+
+    def statement(self, number: int, tokens: list) -> None:
+        key, path = tokens[0], self.path
         if key == "v":
             xyz = _floats(tokens[1:], path, number, 3, finite=False)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates")
-            positions.append(xyz)
+            self.positions.append(xyz)
         elif key == "vt":
             uv = _floats(tokens[1:], path, number, 2)
-            texcoords.append(uv + [0.0] * (2 - len(uv)))
+            self.texcoords.append(uv + [0.0] * (2 - len(uv)))
         elif key == "vn":
             xyz = _floats(tokens[1:], path, number, 3)
             if len(xyz) < 3:
                 raise SceneError(f"{path}:{number}: a normal needs 3 coordinates")
-            vertex_normals.append(xyz)
+            self.vertex_normals.append(xyz)
         elif key == "f":
-            ids, nids, tids = [], [], []
-            for token in tokens[1:]:
-                parts = token.split("/")
-                ids.append(_resolve(parts[0], len(positions), "vertex", path, number))
-                tids.append(-1)
-                if len(parts) >= 2 and parts[1] != "":
-                    try:
-                        tids[-1] = _resolve(parts[1], len(texcoords), "texture coordinate", path, number)
-                    except SceneError:
-                        bad_normals += 1
-                nids.append(-1)
-                if len(parts) >= 3 and parts[2] != "":
-                    try:
-                        nids[-1] = _resolve(parts[2], len(vertex_normals), "normal", path, number)
-                    except SceneError:
-                        bad_normals += 1  # tolerated: the face is shaded flat
-            if len(ids) < 3:
-                continue
-            for k in range(1, len(ids) - 1):
-                faces.extend((ids[0], ids[k], ids[k + 1]))
-                face_normals.extend((nids[0], nids[k], nids[k + 1]))
-                face_uvs.extend((tids[0], tids[k], tids[k + 1]))
-                face_material.append(current_slot)
+            self._face(number, tokens[1:])
         elif key == "usemtl":
-            name = " ".join(tokens[1:])
-            current_slot = slot_of_name.setdefault(name, len(slot_of_name))
+            self.current_slot = self.slot_of_name.setdefault(" ".join(tokens[1:]), len(self.slot_of_name))
         elif key == "mtllib":
-            for name in _find_mtl(obj_dir, tokens[1:]):
-                mtl_path = files.resolve(name, "material library")  # under the scene's folder, or refused
-                if mtl_path in mtl_files:  # each library is read once, however often it is named
-                    continue
-                mtl_files.append(mtl_path)
-                if os.path.lexists(mtl_path):
-                    library.update(parse_mtl(mtl_path, files))
-                else:
-                    warnings.warn(f"{path}: material library {name!r} not found; "
-                                  "using grey diffuse", stacklevel=2)
+            self._mtllib(tokens[1:])
 
-    if not faces:
-        raise SceneError(f"{path}: the OBJ file has no faces")
-    if bad_normals:
-        warnings.warn(f"{path}: {bad_normals} face corner(s) name a normal or texture coordinate "
-                      "that does not exist; ignored there", stacklevel=2)
+    def _corner(self, text: str, count: int, what: str, number: int) -> int:
+        """A normal or uv index of a face corner, -1 (and counted) if it names nothing."""
+        if text == "":
+            return -1
+        try:
+            return _resolve(text, count, what, self.path, number)
+        except SceneError:
+            self.bad_corners += 1  # tolerated: the face is shaded flat / untextured there
+            return -1
 
-    rows = []
-    missing = []
-    for name, slot in sorted(slot_of_name.items(), key=lambda item: item[1]):
-        if name in library:
-            rows.append(dict(library[name]))
-        else:
-            rows.append(default_material_row(name))
-            missing.append(name)
-    if missing and mtl_files and any(os.path.isfile(p) for p in mtl_files):
-        warnings.warn(f"{path}: material(s) {', '.join(missing)} not defined; using grey diffuse",
-                      stacklevel=2)
-    face_material = np.array(face_material, dtype=np.int32)
-    if np.any(face_material < 0):
-        face_material[face_material < 0] = len(rows)
-        rows.append(default_material_row("default"))
-        warnings.warn(f"{path}: faces without a usemtl material use grey diffuse", stacklevel=2)
+    def _face(self, number: int, corners: list) -> None:
+        ids, tids, nids = [], [], []
+        for token in corners:
+            parts = token.split("/") + ["", ""]
+            ids.append(_resolve(parts[0], len(self.positions), "vertex", self.path, number))
+            tids.append(self._corner(parts[1], len(self.texcoords), "texture coordinate", number))
+            nids.append(self._corner(parts[2], len(self.vertex_normals), "normal", number))
+        for k in range(1, len(ids) - 1):
+            self.faces.extend((ids[0], ids[k], ids[k + 1]))
+            self.face_normals.extend((nids[0], nids[k], nids[k + 1]))
+            self.face_uvs.extend((tids[0], tids[k], tids[k + 1]))
+            self.face_material.append(self.current_slot)
 
-    corners = np.asarray(positions, dtype=np.float64)[np.asarray(faces, dtype=np.int64)].reshape(-1, 3, 3)
-    normals = None
-    if vertex_normals:
-        nid = np.asarray(face_normals, dtype=np.int64).reshape(-1, 3)
-        table = np.vstack([np.asarray(vertex_normals, dtype=np.float64), np.full((1, 3), np.nan)])
-        normals = table[np.where(np.all(nid >= 0, axis=1)[:, None], nid, -1)]  # a corner missing: flat
-    uvs = None
-    if texcoords:
-        tid = np.asarray(face_uvs, dtype=np.int64).reshape(-1, 3)
-        table = np.vstack([np.asarray(texcoords, dtype=np.float64), np.full((1, 2), np.nan)])
-        uvs = table[np.where(np.all(tid >= 0, axis=1)[:, None], tid, -1)]
-    return corners, face_material, rows, normals, uvs
+    def _mtllib(self, values: list) -> None:
+        for name in _find_mtl(self.files.folder, values):
+            mtl_path = self.files.resolve(name, "material library")  # under the scene's folder, or refused
+            if mtl_path in self.mtl_files:  # each library is read once, however often it is named
+                continue
+            self.mtl_files.append(mtl_path)
+            if os.path.lexists(mtl_path):
+                self.library.update(parse_mtl(mtl_path, self.files))
+            else:
+                warnings.warn(f"{self.path}: material library {name!r} not found; using grey diffuse", stacklevel=4)
+
+    def _rows(self) -> tuple:
+        """(material rows in slot order, face_material (n,) int32); unknown names and faces before
+        any usemtl get grey diffuse, with a warning."""
+        rows, missing = [], []
+        for name, slot in sorted(self.slot_of_name.items(), key=lambda item: item[1]):
+            rows.append(dict(self.library[name]) if name in self.library else default_material_row(name))
+            if name not in self.library:
+                missing.append(name)
+        if missing and any(os.path.isfile(p) for p in self.mtl_files):
+            warnings.warn(f"{self.path}: material(s) {', '.join(missing)} not defined; using grey diffuse",
+                          stacklevel=4)
+        face_material = np.array(self.face_material, dtype=np.int32)
+        if np.any(face_material < 0):
+            face_material[face_material < 0] = len(rows)
+            rows.append(default_material_row("default"))
+            warnings.warn(f"{self.path}: faces without a usemtl material use grey diffuse", stacklevel=4)
+        return rows, face_material
+
+    def result(self) -> tuple:
+        if not self.faces:
+            raise SceneError(f"{self.path}: the OBJ file has no faces")
+        if self.bad_corners:
+            warnings.warn(f"{self.path}: {self.bad_corners} face corner(s) name a normal or texture coordinate "
+                          "that does not exist; ignored there", stacklevel=3)
+        rows, face_material = self._rows()
+        corners = np.asarray(self.positions, dtype=np.float64)[np.asarray(self.faces, dtype=np.int64)].reshape(-1, 3, 3)
+        return (corners, face_material, rows, _per_corner(self.vertex_normals, self.face_normals, 3),
+                _per_corner(self.texcoords, self.face_uvs, 2))
+
+
+def _per_corner(values: list, index: list, width: int):
+    """(n, 3, width) float64 per-corner data, NaN rows for triangles with a corner missing (-1), or
+    None when the file gives no such data."""
+    if not values:
+        return None
+    ids = np.asarray(index, dtype=np.int64).reshape(-1, 3)
+    table = np.vstack([np.asarray(values, dtype=np.float64), np.full((1, width), np.nan)])
+    return table[np.where(np.all(ids >= 0, axis=1)[:, None], ids, -1)]
 
 
 def _resolve(text: str, count: int, what: str, path: str, number: int) -> int:

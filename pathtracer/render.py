@@ -1,15 +1,18 @@
-"""Render orchestration: passes over the image, batches of paths, threads.
+"""Render orchestration: the set-up of a render from its settings, passes over the image,
+batches of paths, workers.
 
-A pass adds ``spp_per_pass`` samples to every pixel. Its lanes (pixel-major)
-are cut into fixed batches; batch b of pass k draws all of its random numbers
-from the stream (seed, k, b), and batches are accumulated in order, so the
-image is bit-identical for a seed whatever the number of threads.
+render(scene, settings) runs three steps: the set-up (_set_up: what the settings resolve to for
+this scene: camera, image size, environment map, workers; the scene-dependent checks), the pass
+loop (_run_passes) and the result (_result). A pass adds ``spp_per_pass`` samples to every pixel.
+Its lanes (pixel-major) are cut into fixed batches; batch b of pass k draws all of its random
+numbers from the stream (seed, k, b), and batches are accumulated in order, so the image is
+bit-identical for a seed whatever the number of threads.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
-import sys
 import time
 import warnings
 from collections import deque
@@ -18,21 +21,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import RayGenerator, frame_bbox
+from .camera import DEFAULT_FOV, RayGenerator, frame_bbox
 from .errors import PathtracerError
 from .film import Film
 from .integrator import PathIntegrator, TraceSettings
-from .measures import Convention
 from .sampler import SobolSampler
-from .scene import check_power
+from .scene import Camera
+from .settings import DEFAULT_WIDTH, FORK_OK, RenderSettings
 
-SAMPLERS = ("sobol", "independent")
 # Forked worker processes share the scene and BVH copy-on-write and run without a common GIL
-# (2 cores: ~1.2-1.3x the throughput of two threads). Linux only: fork is unsafe on macOS and
-# absent on Windows. Below PROCESS_MIN_SAMPLES the pool's start-up (~20 ms) is not worth it.
-FORK_OK = sys.platform.startswith("linux")
+# (2 cores: ~1.2-1.3x the throughput of two threads). Below PROCESS_MIN_SAMPLES the pool's
+# start-up (~20 ms) is not worth it.
 PROCESS_MIN_SAMPLES = 1 << 18
-DEFAULT_BATCH = 1 << 15  # paths per batch: amortises Python overhead, bounded memory, >1 batch per pass for threads
+MAX_DERIVED_SIZE = 1 << 16  # the largest width or height derived from a camera's aspect ratio
 
 
 @dataclass
@@ -49,6 +50,7 @@ class RenderResult:
     settings: dict = field(default_factory=dict)
     stopped_by: str = "spp"  # what ended the render: spp, time-limit, target-error or interrupt
     paired_variance: np.ndarray | None = None  # Film.paired_error_variance: for stratified samples
+    aovs: dict = field(default_factory=dict)  # the layers RenderSettings.aovs asked for: name -> (H, W, 3) float32
 
     @property
     def relative_error(self) -> float:
@@ -65,20 +67,6 @@ def relative_error(image: np.ndarray, variance: np.ndarray) -> float:
     if power <= 0:
         return float("inf") if not np.all(np.asarray(variance) == 0) else 0.0
     return float(np.sqrt(np.sum(np.asarray(variance, dtype=np.float64)) / power))
-
-
-def choose_camera(scene, camera_index=None, camera=None, aspect=1.0):
-    """The camera to render with: an explicit one, the scene's N-th, the first, or a framing."""
-    if camera is not None:
-        return camera
-    if camera_index is not None:
-        if not 0 <= camera_index < len(scene.cameras):
-            raise PathtracerError(f"camera {camera_index} does not exist: the scene has "
-                                  f"{len(scene.cameras)} camera(s)")
-        return scene.cameras[camera_index]
-    if scene.cameras:
-        return scene.cameras[0]
-    return frame_bbox(scene.bbox_min, scene.bbox_max, aspect=aspect)
 
 
 def check_lighting(scene, background, allow_dark: bool = False, environment=None) -> None:
@@ -181,132 +169,220 @@ class _ProcessPool:
         _JOBS.pop(self.key, None)
 
 
-def render(scene, width: int = 512, height: int = 512, spp: int = 16, seed: int = 0,
-           max_depth: int = 8, pdf_convention="projected", background=(0.0, 0.0, 0.0),
-           camera=None, camera_index=None, threads=None, batch_size: int = DEFAULT_BATCH,
-           progress=None, should_stop=None, rr_depth: int = 5, allow_dark: bool = True,
-           environment=None, time_limit: float | None = None, target_error: float | None = None,
-           sampler: str = "sobol", parallel: str = "auto") -> RenderResult:
-    """Render ``scene`` and return the image (H, W, 3) float32 linear RGB.
 
-    progress(done_spp, total_spp) is called after each pass; should_stop() is
-    polled between passes (an interrupted render keeps the samples it has).
-    environment: an equirectangular EXR path or an environment.EnvironmentMap (not with background).
-    time_limit (seconds) and target_error (relative RMS error, see RenderResult.relative_error)
-    stop the render early, after the pass that reached them; spp is then the maximum.
-    sampler: "sobol" (pixel position, and light point and BSDF direction of the first bounces from
-    shuffled Owen-scrambled Sobol pairs, see sampler.py) or "independent" (all pseudo-random).
-    parallel: "threads", "processes" (forked workers: no GIL between them; Linux) or "auto"
-    (processes for renders of at least PROCESS_MIN_SAMPLES samples with more than one worker).
-    The image is the same bit for bit whichever is used.
-    """
-    if width <= 0 or height <= 0:
-        raise PathtracerError(f"image size {width}x{height} must be positive")
-    if spp <= 0:
-        raise PathtracerError(f"--spp must be at least 1 (got {spp})")
-    if time_limit is not None and not time_limit > 0:
-        raise PathtracerError(f"--time-limit must be positive (got {time_limit})")
-    if target_error is not None and not target_error > 0:
-        raise PathtracerError(f"--target-error must be positive (got {target_error})")
-    if max_depth == 0 or max_depth < -1:
-        raise PathtracerError(f"--max-depth must be -1 or at least 1 (got {max_depth})")
-    background = tuple(float(c) for c in background)
-    if len(background) != 3:
-        raise PathtracerError("--background must be three numbers R,G,B")
-    check_power(4 * np.pi * np.asarray(background), "--background: 4 pi x radiance")
-    convention = Convention.parse(pdf_convention)
-    if parallel not in ("auto", "threads", "processes"):
-        raise PathtracerError(f"unknown parallel mode {parallel!r}: choose auto, threads or processes")
-    if parallel == "processes" and not FORK_OK:
-        raise PathtracerError("parallel='processes' needs fork (Linux); use 'threads'")
-    if sampler not in SAMPLERS:
-        raise PathtracerError(f"unknown sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
+
+# --- set-up: what the settings resolve to for this scene -------------------------------------
+
+@dataclass
+class _Setup:
+    """A render's settings resolved against its scene: everything the passes and the result need."""
+
+    settings: RenderSettings
+    camera: Camera
+    width: int
+    height: int
+    spp: int             # the most samples per pixel (settings.samples_per_pixel)
+    background: tuple    # (R, G, B) floats
+    environment: object  # environment.EnvironmentMap or None
+    threads: int
+    # two independently scrambled Sobol sequences per pixel (even and odd sample numbers): a
+    # target error is then estimated from the spread of their means, since Sobol samples are not
+    # independent and their sample variance overstates the error (3-6x on the Cornell box)
+    paired: bool
+
+
+def _set_up(scene, settings: RenderSettings) -> _Setup:
+    """Reads the environment map, refuses a render that can only be black, chooses the camera and
+    the image size, and checks that the film fits in memory (PathtracerError otherwise)."""
+    environment = settings.environment
     if isinstance(environment, (str, bytes)) or hasattr(environment, "__fspath__"):
         from .environment import load_environment
-        environment = load_environment(os.fspath(environment))
-    if environment is not None and max(background) > 0:
-        raise PathtracerError("--environment and --background cannot be used together")
-    check_lighting(scene, background, allow_dark, environment)
-    threads = max(1, int(threads or os.cpu_count() or 1))
-    _check_film_memory(width, height, sampler == "sobol" and target_error is not None)
+        environment = load_environment(os.fsdecode(environment), settings.input_limits)
+    check_lighting(scene, settings.background_radiance, settings.allow_dark, environment)
+    camera, width, height = view(scene, settings)
+    paired = settings.sampler == "sobol" and settings.target_error is not None
+    _check_film_memory(width, height, paired)
+    return _Setup(settings=settings, camera=camera, width=width, height=height,
+                  spp=settings.samples_per_pixel, background=settings.background_radiance,
+                  environment=environment, threads=max(1, int(settings.threads or os.cpu_count() or 1)),
+                  paired=paired)
 
-    cam = choose_camera(scene, camera_index, camera, aspect=width / height)
-    rays = RayGenerator(cam, width, height, scene.center)
-    integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention,
-                                                     background=background, rr_depth=rr_depth,
-                                                     environment=environment))
 
-    n_pixels = width * height
-    spp_per_pass = int(max(1, min(spp, batch_size // n_pixels)))
+def view(scene, settings: RenderSettings) -> tuple:
+    """(camera, width, height) of a render of scene: settings.camera, else the look-at camera,
+    else the scene's camera_index-th (or first) camera, else one framing the bounding box; a
+    perspective camera takes settings.fov if given (the scene's camera stays as loaded); a missing
+    width or height follows the camera's aspect ratio (a warning if the image's differs)."""
+    camera = settings.camera if settings.camera is not None else settings.look_at_camera()
+    if camera is None and settings.camera_index is None and not scene.cameras:
+        aspect = settings.width / settings.height if settings.width and settings.height else 1.0
+        camera = frame_bbox(scene.bbox_min, scene.bbox_max, settings.fov or DEFAULT_FOV, aspect)
+    elif camera is None:
+        camera = _scene_camera(scene, settings.camera_index)
+    if settings.fov is not None and camera.ortho_height is None:
+        camera = dataclasses.replace(camera, fov_y=settings.fov)
+    width, height = _image_size(settings.width, settings.height, camera.aspect)
+    if camera.aspect and abs(width / height - camera.aspect) > 0.01:
+        warnings.warn(f"image aspect {width / height:.4g} differs from the camera's "
+                      f"{camera.aspect:.4g}; keeping the vertical field of view")
+    return camera, width, height
 
-    def batches(count: int):
-        """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major)."""
-        lanes = n_pixels * count
-        k = -(-lanes // batch_size)
-        return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
-    # Sobol samples are not independent, so their sample variance overstates the error (3-6x on
-    # the Cornell box): to stop at a target error, two independently scrambled sequences per
-    # pixel (even and odd sample numbers) give an unbiased estimate from the spread of their means.
-    paired = sampler == "sobol" and target_error is not None
-    job = _BatchJob(integrator, rays, seed, sampler, 2 if paired else 1)
-    film = Film(width, height, paired)
-    start = time.perf_counter()
-    interrupted = False
-    stopped_by = "spp"
-    pass_index = 0
-    submitted = 0  # samples per pixel of the passes handed to the pool
-    pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
+def _scene_camera(scene, index: int | None) -> Camera:
+    """The scene's index-th camera (the first when index is None)."""
+    index = 0 if index is None else index
+    if not index < len(scene.cameras):
+        raise PathtracerError(f"camera {index} does not exist: the scene has {len(scene.cameras)} camera(s)")
+    return scene.cameras[index]
 
-    def stop_reason():
-        if should_stop is not None and should_stop():
-            return "interrupt"
-        if time_limit is not None and film.samples and time.perf_counter() - start >= time_limit:
-            return "time-limit"
-        if target_error is not None and film.samples >= 2 and relative_error(
-                film.image(), film.paired_error_variance() if paired else film.variance_of_mean()) <= target_error:
-            return "target-error"
-        return None
 
+def _image_size(width, height, aspect) -> tuple:
+    """(width, height): as given, the missing one from the camera's aspect ratio (width / height),
+    DEFAULT_WIDTH wide when neither is given; a derived size beyond MAX_DERIVED_SIZE is refused."""
+    if width is None and height is None:
+        width = DEFAULT_WIDTH
+    if width is not None and height is not None:
+        return width, height
+    given = width if width is not None else height
+    derived = given if not aspect else (given / aspect if height is None else given * aspect)
+    if not 0.5 <= derived <= MAX_DERIVED_SIZE:  # a finite, sane image (aspect ratios of 1e-300 exist in files)
+        raise PathtracerError(f"the camera's aspect ratio {aspect:.4g} gives an image {derived:.4g} pixels "
+                              f"{'high' if height is None else 'wide'}; give both --width and --height")
+    derived = max(1, round(derived))
+    return (width, derived) if height is None else (derived, height)
+
+
+def _pool(job, setup: _Setup):
+    """The workers: forked processes (settings.parallel "processes", or "auto" for renders of at
+    least PROCESS_MIN_SAMPLES samples with more than one worker where fork exists) or threads."""
+    parallel = setup.settings.parallel
     use_processes = parallel == "processes" or (
-        parallel == "auto" and threads > 1 and FORK_OK and n_pixels * spp >= PROCESS_MIN_SAMPLES)
-    embree_seconds, rays_cast = 0.0, 0
-    with (_ProcessPool(job, threads) if use_processes else ThreadPoolExecutor(max_workers=threads)) as pool:
-        # Two passes in flight: the pool starts the next pass while this thread adds the last one
-        # to the film, and a pass's slowest batch does not leave the other workers idle.
-        stopping = False
-        while True:
-            while not stopping and submitted < spp and len(pending) < 2:
-                count = min(spp_per_pass, spp - submitted)
-                jobs = [(lo, hi, pool.submit(job, pass_index, b, count, submitted, lo, hi))
-                        for b, (lo, hi) in enumerate(batches(count))]
-                pending.append((count, jobs))
-                submitted += count
-                pass_index += 1
-            if not pending:
-                break
-            count, jobs = pending.popleft()
-            for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
-                value, batch_embree, batch_rays = future.result()
-                film.add_lanes(lo, hi, count, value, film.samples)
-                embree_seconds += batch_embree
-                rays_cast += batch_rays
-            film.samples += count
-            if progress is not None:
-                progress(film.samples, spp)
-            if not stopping and film.samples < spp:
-                reason = stop_reason()
-                if reason is not None:  # the pass already in flight is kept, no new one starts
-                    stopping, stopped_by = True, reason
-                    interrupted = reason == "interrupt"
-    seconds = time.perf_counter() - start
+        parallel == "auto" and setup.threads > 1 and FORK_OK
+        and setup.width * setup.height * setup.spp >= PROCESS_MIN_SAMPLES)
+    return _ProcessPool(job, setup.threads) if use_processes else ThreadPoolExecutor(max_workers=setup.threads)
+
+
+# --- the pass loop -----------------------------------------------------------------------------
+
+def _batches(n_pixels: int, count: int, batch_size: int) -> list:
+    """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major)."""
+    lanes = n_pixels * count
+    k = -(-lanes // batch_size)
+    return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
+
+
+def _stop_reason(setup: _Setup, film: Film, start: float, should_stop) -> str | None:
+    """Why the render should start no new pass ("interrupt", "time-limit", "target-error"), or None."""
+    settings = setup.settings
+    if should_stop is not None and should_stop():
+        return "interrupt"
+    if settings.time_limit is not None and film.samples and time.perf_counter() - start >= settings.time_limit:
+        return "time-limit"
+    if settings.target_error is not None and film.samples >= 2 and relative_error(
+            film.image(), film.paired_error_variance() if setup.paired else film.variance_of_mean()
+    ) <= settings.target_error:
+        return "target-error"
+    return None
+
+
+def _run_passes(pool, job, film: Film, setup: _Setup, start: float, progress, should_stop) -> tuple:
+    """Adds passes to film until setup.spp samples per pixel or a stop reason; two passes are in
+    flight (the pool starts the next while this thread adds the last to the film, and a pass's
+    slowest batch does not leave the other workers idle), and batches are added in order.
+    Returns (stopped_by, Embree seconds, rays cast)."""
+    n_pixels, spp = setup.width * setup.height, setup.spp
+    spp_per_pass = int(max(1, min(spp, setup.settings.batch_size // n_pixels)))
+    pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
+    submitted, pass_index = 0, 0  # samples per pixel handed to the pool; passes so far
+    stopping, stopped_by, embree_seconds, rays_cast = False, "spp", 0.0, 0
+    while True:
+        while not stopping and submitted < spp and len(pending) < 2:
+            count = min(spp_per_pass, spp - submitted)
+            jobs = [(lo, hi, pool.submit(job, pass_index, b, count, submitted, lo, hi))
+                    for b, (lo, hi) in enumerate(_batches(n_pixels, count, setup.settings.batch_size))]
+            pending.append((count, jobs))
+            submitted += count
+            pass_index += 1
+        if not pending:
+            return stopped_by, embree_seconds, rays_cast
+        count, jobs = pending.popleft()
+        for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
+            value, batch_embree, batch_rays = future.result()
+            film.add_lanes(lo, hi, count, value, film.samples)
+            embree_seconds += batch_embree
+            rays_cast += batch_rays
+        film.samples += count
+        if progress is not None:
+            progress(film.samples, spp)
+        if not stopping and film.samples < spp:
+            reason = _stop_reason(setup, film, start, should_stop)
+            if reason is not None:  # the pass already in flight is kept, no new one starts
+                stopping, stopped_by = True, reason
+
+
+# --- the result --------------------------------------------------------------------------------
+
+def _result(setup: _Setup, film: Film, seconds: float, stopped_by: str, embree_seconds: float,
+            rays: int) -> RenderResult:
+    """The film's image and variances, with the settings the EXR header records."""
+    settings = setup.settings
+    variance = film.variance_of_mean()
     return RenderResult(
-        image=film.image(), variance=film.variance_of_mean(), spp=film.samples, seconds=seconds,
-        paired_variance=film.paired_error_variance() if paired else None,
-        embree_seconds=embree_seconds, rays=rays_cast,
-        interrupted=interrupted, stopped_by=stopped_by,
-        settings={"spp": film.samples, "seed": seed, "max_depth": max_depth,
-                  "pdf_convention": convention.value, "sampler": sampler, "width": width, "height": height,
-                  "background": background, "camera": cam.name,
-                  "environment": getattr(environment, "name", "") or "none"},
+        image=film.image(), variance=variance, spp=film.samples, seconds=seconds,
+        paired_variance=film.paired_error_variance() if setup.paired else None,
+        embree_seconds=embree_seconds, rays=rays,
+        interrupted=stopped_by == "interrupt", stopped_by=stopped_by,
+        settings={"spp": film.samples, "seed": settings.seed, "max_depth": settings.max_depth,
+                  "pdf_convention": settings.pdf_convention.value, "sampler": settings.sampler,
+                  "width": setup.width, "height": setup.height, "background": setup.background,
+                  "camera": setup.camera.name,
+                  "environment": getattr(setup.environment, "name", "") or "none"},
+        aovs={name: variance for name in settings.aovs},
     )
+
+
+# --- render ------------------------------------------------------------------------------------
+
+def render(scene, *args, settings: RenderSettings | None = None, progress=None, should_stop=None,
+           **options) -> RenderResult:
+    """Render ``scene``; the result's image is (H, W, 3) float32 linear RGB.
+
+    render(scene, settings) with a RenderSettings (settings.py documents every option), or the
+    keyword form render(scene, width, height, spp=16, ...) whose keywords are RenderSettings
+    fields (width and height may come first, positionally); keywords given with a settings object
+    replace its fields. A bad value raises SettingsError before anything is read; what cannot be
+    rendered with this scene (see _set_up and view) raises PathtracerError.
+    progress(done_spp, total_spp) is called after each pass; should_stop() is polled between
+    passes (an interrupted render keeps the samples it has). The image is the same bit for bit
+    whatever settings.threads and settings.parallel.
+    """
+    settings = _settings_of(args, settings, options)
+    setup = _set_up(scene, settings)
+    rays = RayGenerator(setup.camera, setup.width, setup.height, scene.center)
+    integrator = PathIntegrator(scene, TraceSettings(max_depth=settings.max_depth, convention=settings.pdf_convention,
+                                                     background=setup.background, rr_depth=settings.rr_depth,
+                                                     environment=setup.environment))
+    job = _BatchJob(integrator, rays, settings.seed, settings.sampler, 2 if setup.paired else 1)
+    film = Film(setup.width, setup.height, setup.paired)
+    start = time.perf_counter()
+    with _pool(job, setup) as pool:
+        outcome = _run_passes(pool, job, film, setup, start, progress, should_stop)
+    return _result(setup, film, time.perf_counter() - start, *outcome)
+
+
+def _settings_of(args: tuple, settings: RenderSettings | None, options: dict) -> RenderSettings:
+    """The RenderSettings of a render() call: a settings object (positional or keyword), with the
+    options (width and height possibly positional) replacing its fields, or built from them."""
+    if args and isinstance(args[0], RenderSettings):
+        if settings is not None:
+            raise TypeError("render() got the settings twice")
+        settings, args = args[0], args[1:]
+    if len(args) > 2:
+        raise TypeError(f"render() takes the settings, or width and height, positionally ({len(args)} more given)")
+    for name, value in zip(("width", "height"), args):
+        if name in options:
+            raise TypeError(f"render() got multiple values for {name!r}")
+        options[name] = value
+    if settings is None:
+        return RenderSettings(**options)
+    return dataclasses.replace(settings, **options) if options else settings

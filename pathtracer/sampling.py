@@ -16,6 +16,8 @@ import numpy as np
 PI = np.float32(np.pi)
 INV_PI = np.float32(1.0 / np.pi)
 TWO_PI = np.float32(2.0 * np.pi)
+# Rec. 709 / linear sRGB luminance weights, float64 (float32 users take LUMINANCE.astype(np.float32))
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
 
 def square_to_cosine_hemisphere(u1: np.ndarray, u2: np.ndarray):

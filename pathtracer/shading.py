@@ -1,4 +1,5 @@
-"""Per-hit material parameters: the material's factors times its textures at the hit's uv.
+"""Per-hit shading: the material's factors times its textures at the hit's uv, and the shading
+normal (vertex normals, normal maps) that the lobes' local frame is built on.
 
 Hits are given as (mat, prim, bu, bv) arrays of one batch of lanes: material index, triangle,
 and the barycentrics of the hit point p = v0 + bu e1 + bv e2. Slots absent from the scene cost
@@ -7,6 +8,8 @@ nothing: ``params`` then only gathers the material columns.
 from __future__ import annotations
 
 import numpy as np
+
+from .sampling import dot, take
 
 F32_1 = np.float32(1.0)
 
@@ -92,3 +95,105 @@ def emission(scene, mat, prim, bu, bv) -> np.ndarray:
     le = scene.materials.gather("emission", mat)
     tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv, channels=(0, 1, 2))
     return le if tex is None else le * tex[:3]
+
+
+SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading normals
+
+
+def uv_tangents(scene, uv_set: int) -> np.ndarray:
+    """(6, n) float32 per-triangle T = dP/du and B = -dP/dv of a uv set (zero where the mapping
+    is degenerate), from e1 = du1 T' + dv1 B', e2 = du2 T' + dv2 B' solved for T', B'."""
+    uv = scene.uv[uv_set].astype(np.float64)
+    du1, dv1 = uv[:, 2] - uv[:, 0], uv[:, 3] - uv[:, 1]
+    du2, dv2 = uv[:, 4] - uv[:, 0], uv[:, 5] - uv[:, 1]
+    det = du1 * dv2 - du2 * dv1
+    good = np.abs(det) > 1e-20
+    r = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)[:, None]
+    e1, e2 = scene.e1.astype(np.float64), scene.e2.astype(np.float64)
+    t = (e1 * dv2[:, None] - e2 * dv1[:, None]) * r
+    b = -(e2 * du1[:, None] - e1 * du2[:, None]) * r
+    return np.ascontiguousarray(np.concatenate([t, b], axis=1).T, dtype=np.float32)
+
+
+class ShadingFrames:
+    """Shading normals of a scene: interpolated vertex normals (OBJ vn, glTF NORMAL), tilted by
+    normal maps, kept facing the viewer. Tables component-major: corner normals (9, n), glTF
+    TANGENT corners (12, n), per uv set the triangles' (T, B) (6, n); geometric normals (3, n)."""
+
+    def __init__(self, scene, geometric: np.ndarray) -> None:
+        self.scene, self.geometric = scene, geometric
+        self.normal_maps = "normal_tex" in scene.materials.slots
+        self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
+        self.corner_normals = None if scene.shading_normal is None else \
+            np.ascontiguousarray(scene.shading_normal.T, dtype=np.float32)
+        self.corner_tangents = None if scene.tangent is None else np.ascontiguousarray(scene.tangent.T, dtype=np.float32)
+        self.enabled = scene.shading_normal is not None or self.normal_maps  # else n_s = the geometric normal
+
+    def normal(self, prim, bu, bv, side, normal, direction, mat) -> np.ndarray:
+        """Interpolated vertex normal (the geometric one where there are none), tilted by the
+        material's normal map, turned to the side of `normal` (the geometric normal facing wo)
+        and bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
+        a shading normal facing away from the viewer would otherwise give black pixels."""
+        if self.corner_normals is not None:
+            corners = take(self.corner_normals, prim)
+            n = (F32_1 - bu - bv) * corners[0:3] + bu * corners[3:6] + bv * corners[6:9]
+            n /= np.sqrt(dot(n, n))
+        else:
+            n = take(self.geometric, prim)
+        if self.normal_maps:
+            n = self._apply_normal_map(n, mat, prim, bu, bv)
+        n *= side
+        wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
+        low = np.flatnonzero(wo_n < SHADE_MIN_COS)
+        if len(low):  # n + t g with wo.(n + t g) = SHADE_MIN_COS, then normalised
+            t = (SHADE_MIN_COS - wo_n[low]) / np.maximum(wo_g[low], np.float32(1e-6))
+            bent = n[:, low] + t * normal[:, low]
+            n[:, low] = bent / np.sqrt(dot(bent, bent))
+        return n
+
+    def _tangent_frames(self, nl, lanes, mat, prim, bu, bv) -> np.ndarray:
+        """(6, k) T and B of the lanes with a normal map: the file's TANGENT (B = w n x T) where it
+        has one, else the triangle's dP/du and -dP/dv (glTF's v runs down; normal maps are +Y up)."""
+        slot = self.scene.materials.slots["normal_tex"]
+        uv_set = slot.uv_set[mat[lanes]]
+        tb = np.zeros((6, len(lanes)), dtype=np.float32)
+        for k in np.unique(uv_set):
+            rows = np.flatnonzero(uv_set == k)
+            table = self.tangents.get(int(k))
+            if table is not None:
+                tb[:, rows] = take(table, prim[lanes[rows]])
+        if self.corner_tangents is not None:  # the file's tangents (glTF TANGENT) where it has them
+            corners = take(self.corner_tangents, prim[lanes])
+            has = np.flatnonzero(corners[3] != 0)
+            if len(has):
+                c = corners[:, has]
+                a, b = bu[lanes[has]], bv[lanes[has]]
+                t_file = (F32_1 - a - b) * c[0:3] + a * c[4:7] + b * c[8:11]
+                tb[0:3, has] = t_file
+                tb[3:6, has] = np.cross(nl[:, has], t_file, axis=0) * np.copysign(F32_1, c[3])  # B = w (n x T)
+        return tb
+
+    def _apply_normal_map(self, n, mat, prim, bu, bv):
+        """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times normalTexture.scale,
+        T, B from _tangent_frames made orthonormal to n, B keeping the handedness."""
+        values = slot_values(self.scene, "normal_tex", mat, prim, bu, bv, channels=(0, 1, 2))
+        if values is None:
+            return n
+        slot = self.scene.materials.slots["normal_tex"]
+        lanes = np.flatnonzero(slot.index[mat] >= 0)
+        nl = n[:, lanes]
+        tb = self._tangent_frames(nl, lanes, mat, prim, bu, bv)
+        t = tb[0:3] - dot(tb[0:3], nl) * nl
+        t_len = np.sqrt(dot(t, t))
+        ok = t_len > 0
+        t = t / np.where(ok, t_len, F32_1)
+        n_x_t = np.cross(nl, t, axis=0)
+        b = n_x_t * np.copysign(F32_1, dot(n_x_t, tb[3:6]))
+        xyz = np.float32(2.0) * values[:3, lanes] - F32_1
+        scale = self.scene.materials.normal_scale[mat[lanes]]
+        bent = (xyz[0] * scale) * t + (xyz[1] * scale) * b + xyz[2] * nl
+        length = np.sqrt(dot(bent, bent))
+        good = ok & (length > 0)
+        out = n.copy()
+        out[:, lanes[good]] = bent[:, good] / length[good]
+        return out

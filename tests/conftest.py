@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from pathtracer.scene import Materials, build_scene
+from pathtracer.bench.scenes import make_scene, quad  # noqa: F401  (shared with the benchmark)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -21,22 +21,6 @@ def shared_scene(relative: str) -> str:
     if not os.path.exists(path):
         pytest.skip(f"shared scene {relative} not available")
     return path
-
-
-def quad(a, b, c, d):
-    """Two triangles (a, b, c), (a, c, d): counter-clockwise seen from the front."""
-    return [[a, b, c], [a, c, d]]
-
-
-def make_scene(groups, cameras=()):
-    """groups: list of (triangles, material row dict)."""
-    corners, ids, rows = [], [], []
-    for k, (tris, row) in enumerate(groups):
-        corners += tris
-        ids += [k] * len(tris)
-        rows.append({"name": f"m{k}", **row})
-    return build_scene(np.array(corners, dtype=np.float64), np.array(ids), Materials.from_rows(rows),
-                       list(cameras), source="test")
 
 
 def box_triangles(lo, hi, inward: bool):
@@ -93,35 +77,3 @@ def chi2_test(observed: np.ndarray, expected: np.ndarray, min_expected: float = 
         stat += (pool_o - pool_e) ** 2 / pool_e
         dof += 1
     return chi2_pvalue(stat, dof), dof
-
-
-class RowLobe:
-    """A BSDF lobe called with (m, 3) rows, as the tests write directions and colours: transposes
-    to and from the lobes' component-major (3, m) arrays and changes nothing else."""
-
-    def __init__(self, lobe) -> None:
-        self.lobe = lobe
-
-    def __getattr__(self, name):
-        return getattr(self.lobe, name)
-
-    @staticmethod
-    def _cm(x):
-        return None if x is None else np.ascontiguousarray(np.asarray(x).T)
-
-    def _params(self, P):
-        return {k: (self._cm(v) if np.ndim(v) == 2 else v) for k, v in P.items()}
-
-    def sample(self, P, wo, u, convention, entering=None):
-        wi, weight, density, delta = self.lobe.sample(self._params(P), self._cm(wo), u, convention, entering)
-        return wi.T, weight.T, density, delta
-
-    def eval(self, P, wo, wi, entering=None):
-        return self.lobe.eval(self._params(P), self._cm(wo), self._cm(wi), entering).T
-
-    def density(self, P, wo, wi, convention, entering=None):
-        return self.lobe.density(self._params(P), self._cm(wo), self._cm(wi), convention, entering)
-
-
-def rows(lobe) -> RowLobe:
-    return RowLobe(lobe)

@@ -1072,13 +1072,7 @@ def mutate_json(header, rng: random.Random):
         new = -abs(value) - rng.choice([0, 1, 1e6]) if value != 0 else -1
     else:
         new = rng.choice([math.nan, math.inf, -math.inf])
-    node = header
-    for key in path[:-1]:
-        node = node[key]
-    if new == "__del__":
-        del node[path[-1]]
-    else:
-        node[path[-1]] = new
+    _set(path, new)(header)
     return f"{op}@{_path_text(path)}={new if new != '__del__' else ''!r}"[:120], header
 
 

@@ -190,3 +190,27 @@ def test_smooth_glass_in_a_white_furnace_returns_exactly_the_background():
     result = pathtracer.render(scene, 24, 24, spp=8, max_depth=1000, rr_depth=1000, background=(1, 1, 1),
                                camera=_camera((0.3, 0.4, 3.5), (0, 0, 0), fov=40))
     assert np.all(result.image == 1.0), np.unique(result.image)
+
+
+def test_roulette_with_the_eta_scale_keeps_paths_inside_glass(monkeypatch):
+    """Roulette on beta x eta_scale (Mitsuba, pbrt): in a white furnace a non-absorbing glass sphere
+    keeps beta eta_scale = 1 on every path, so paths inside the glass (beta = 1/1.5^2) survive with
+    q = RR_MAX instead of 0.44. Both are unbiased (mean 1 within noise); the eta scale gives the
+    lower variance (measured 6x on this scene), compared in the same test with it switched off."""
+    import pathtracer.integrator as integrator
+    from test_shading import _sphere
+    corners, _ = _sphere(8, 16)
+    scene = make_scene([([list(map(list, t)) for t in corners], {"kind": 2, "specular": (1, 1, 1), "ior": 1.5})])
+
+    def furnace():
+        return pathtracer.render(scene, 24, 24, spp=64, max_depth=-1, rr_depth=1, background=(1, 1, 1), seed=1,
+                                 camera=_camera((0.3, 0.4, 3.5), (0, 0, 0), fov=40))
+    with_eta = furnace()
+    start = integrator.PathState.start
+    monkeypatch.setattr(integrator.PathState, "start",
+                        staticmethod(lambda o, d, flagged, refracts: start(o, d, flagged, False)))
+    without = furnace()
+    for result in (with_eta, without):
+        stderr = np.sqrt(result.variance.mean() / result.image.size)
+        assert abs(result.image.mean() - 1.0) < 5 * stderr, (result.image.mean(), stderr)
+    assert with_eta.variance.mean() < 0.5 * without.variance.mean(), (with_eta.variance.mean(), without.variance.mean())

@@ -1,4 +1,5 @@
-"""The pdf-convention benchmark runs end to end (quick sizes) and reports what it measured."""
+"""The pdf-convention benchmark (pathtracer.bench, from benchmarks/bench/) runs end to end (quick
+sizes) and reports what it measured; its float64 references agree with the lobes."""
 import json
 import os
 
@@ -6,12 +7,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pathtracer import bench
-from pathtracer.bench import BUNDLED, LOBES, bundled_scene, reference_weight
+import pathtracer
+from pathtracer.bench.references import LOBES, lane_params, reference_weight
+from pathtracer.bench.scenes import BUNDLED, bundled_scene
 from pathtracer.errors import SceneError
 from pathtracer.cli import main
 from pathtracer.measures import Convention
-from conftest import ROOT, rows
+from conftest import ROOT
 
 
 def test_bench_conventions_quick(tmp_path):
@@ -32,24 +34,26 @@ def test_references_agree_with_the_lobes():
     rng = np.random.default_rng(0)
     m = 2000
     for name, lobe, values in LOBES:
-        P = {k: np.broadcast_to(np.asarray(values[k], np.float32), (m,) + np.shape(values[k])).copy()
-             for k in lobe.columns}
+        P = lane_params(lobe, values, m)
         theta = rng.uniform(0, 80, m)
-        wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
+        wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))]).astype(np.float32)
         u = rng.random((3, m), dtype=np.float32)
-        wi, weight, _, _ = rows(lobe).sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
+        wi, weight, _, _ = lobe.sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
         ref = reference_weight(name, values, wo, wi, np.ones(m, bool))
-        keep = (ref.max(axis=1) > 0) & (weight.max(axis=1) > 0)
-        np.testing.assert_allclose(weight[keep], ref[keep], rtol=1e-4, err_msg=name)
+        keep = (ref.max(axis=0) > 0) & (weight.max(axis=0) > 0)
+        np.testing.assert_allclose(weight[:, keep], ref[:, keep], rtol=1e-4, err_msg=name)
 
 
 def test_bundled_scenes_are_shipped_in_the_package():
-    """pyproject.toml ships exactly the files the benchmark loads, from the top-level scenes/ (its
-    only copy); a non-editable install is exercised by .ci/run."""
+    """pyproject.toml ships the benchmark package from benchmarks/bench/ and exactly the scene files
+    the benchmark loads from the top-level scenes/ (the only copies of both); a non-editable install
+    is exercised by .ci/run."""
     tomllib = pytest.importorskip("tomllib")
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as handle:
         setuptools = tomllib.load(handle)["tool"]["setuptools"]
-    assert "pathtracer.scenes" in setuptools["packages"]
+    assert {"pathtracer", "pathtracer.bench", "pathtracer.scenes"} <= set(setuptools["packages"])
+    assert setuptools["package-dir"]["pathtracer.bench"] == "benchmarks/bench"
+    assert not os.path.exists(os.path.join(ROOT, "pathtracer", "bench.py"))  # one copy, no shadowing module
     assert setuptools["package-dir"]["pathtracer.scenes"] == "scenes"
     assert sorted(setuptools["package-data"]["pathtracer.scenes"]) == sorted(f"cornell-box/{f}" for f in BUNDLED)
     for name in BUNDLED:
@@ -58,6 +62,6 @@ def test_bundled_scenes_are_shipped_in_the_package():
 
 
 def test_missing_bundled_scenes_are_a_clear_error(tmp_path, monkeypatch):
-    monkeypatch.setattr(bench, "__file__", str(tmp_path / "site-packages" / "pathtracer" / "bench.py"))
+    monkeypatch.setattr(pathtracer, "__file__", str(tmp_path / "site-packages" / "pathtracer" / "__init__.py"))
     with pytest.raises(SceneError, match="installation is incomplete"):
         bundled_scene("cornell-box.obj")

@@ -1,6 +1,7 @@
 """Every non-delta lobe: chi-square of its sampling against its density at several incident angles
 (grazing included), consistency of sample/eval/density across the three conventions, reciprocity,
-energy; delta lobes: Fresnel and the smooth dielectric's energy split."""
+energy; delta lobes: Fresnel and the smooth dielectric's energy split. Directions and colours are
+(3, m) component-major, as the lobes take them."""
 import numpy as np
 import pytest
 
@@ -8,13 +9,14 @@ from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirr
 from pathtracer.fresnel import fresnel_dielectric, schlick
 from pathtracer.measures import Convention
 
-from conftest import chi2_test, rows
+from conftest import chi2_test
 
 N = 400_000
 ANGLES = [0.0, 30.0, 60.0, 89.0]
 
 
 def _params(lobe, m, **values):
+    """The lobe's per-lane columns: (m,) scalars, (3, m) colours."""
     defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
                 "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0,
                 "spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}
@@ -23,13 +25,14 @@ def _params(lobe, m, **values):
     P = {}
     for name in lobe.columns:
         v = np.asarray(defaults[name], dtype=np.float32)
-        P[name] = np.broadcast_to(v, (m,) + v.shape).copy()
+        P[name] = np.broadcast_to(v[..., None], v.shape + (m,)).copy()
     return P
 
 
 def _wo(theta_deg, m):
+    """(3, m): the outgoing direction theta_deg from the normal, in the xz plane."""
     t = np.radians(theta_deg)
-    return np.tile(np.array([[np.sin(t), 0.0, np.cos(t)]], np.float32), (m, 1))
+    return np.repeat(np.array([[np.sin(t)], [0.0], [np.cos(t)]], np.float32), m, axis=1)
 
 
 def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_min=0.0, entering=True):
@@ -47,9 +50,10 @@ def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_
     ph = (np.arange(n_phi * sub_phi) + 0.5) / (n_phi * sub_phi) * 2 * np.pi
     zz, pp = np.meshgrid(z.ravel(), ph, indexing="ij")
     s = np.sqrt(1 - zz ** 2)
-    dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz], axis=-1).reshape(-1, 3).astype(np.float32)
-    P = _params(lobe, len(dirs), **values)
-    pdf = rows(lobe).density(P, _wo(theta, len(dirs)), dirs, Convention.SOLID_ANGLE, np.full(len(dirs), entering))
+    dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz]).reshape(3, -1).astype(np.float32)
+    m = dirs.shape[1]
+    P = _params(lobe, m, **values)
+    pdf = lobe.density(P, _wo(theta, m), dirs, Convention.SOLID_ANGLE, np.full(m, entering))
     pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
     weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
     return (pdf * weights).sum(axis=(1, 3))
@@ -78,14 +82,14 @@ def test_chi2_sampling_matches_density(lobe, values, theta):
     wo = _wo(theta, N)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    wi, weight, density, delta = rows(lobe).sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
+    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
     assert not delta.any()
     z_min = -1.0 if getattr(lobe, "transmits", False) else 0.0
-    valid = (weight.max(axis=1) > 0) & (wi[:, 2] != 0)
-    wi = wi[valid]
+    valid = (weight.max(axis=0) > 0) & (wi[2] != 0)
+    wi = wi[:, valid]
     n_cos, n_phi = (40 if z_min < 0 else 20), 40
-    phi = np.mod(np.arctan2(wi[:, 1], wi[:, 0]), 2 * np.pi)
-    i = np.clip(((wi[:, 2] - z_min) / (1 - z_min) * n_cos).astype(int), 0, n_cos - 1)
+    phi = np.mod(np.arctan2(wi[1], wi[0]), 2 * np.pi)
+    i = np.clip(((wi[2] - z_min) / (1 - z_min) * n_cos).astype(int), 0, n_cos - 1)
     j = np.minimum((phi / (2 * np.pi) * n_phi).astype(int), n_phi - 1)
     observed = np.bincount(i * n_phi + j, minlength=n_cos * n_phi)
     expected = _expected_counts(lobe, values, theta, n_cos, n_phi, z_min=z_min, entering=entering) * N
@@ -103,33 +107,33 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     m = 20_000
     P = _params(lobe, m, **values)
     theta = rng.uniform(0, 89.5, m)
-    wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))], axis=1).astype(np.float32)
+    wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))]).astype(np.float32)
     u = rng.random((3, m), dtype=np.float32)
     results = {}
     for conv in Convention.measures():
-        wi, weight, density, _ = rows(lobe).sample(P, wo, u, conv, np.ones(m, bool))
+        wi, weight, density, _ = lobe.sample(P, wo, u, conv, np.ones(m, bool))
         results[conv] = (wi, weight, density)
     wi = results[Convention.PROJECTED][0]
     for conv in Convention.measures():
         assert np.array_equal(results[conv][0], wi)  # the direction does not depend on the convention
-    ok = (wi[:, 2] > 1e-3) & (results[Convention.PROJECTED][2] > 0)
+    ok = (wi[2] > 1e-3) & (results[Convention.PROJECTED][2] > 0)
     sa, proj, rec = (results[c][2][ok].astype(np.float64) for c in (Convention.SOLID_ANGLE, Convention.PROJECTED, Convention.RECIPROCAL))
-    np.testing.assert_allclose(proj, sa / wi[ok, 2], rtol=2e-4)
+    np.testing.assert_allclose(proj, sa / wi[2, ok], rtol=2e-4)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=2e-5)
-    f = rows(lobe).eval(P, wo, wi, np.ones(m, bool))[ok].astype(np.float64)
+    f = lobe.eval(P, wo, wi, np.ones(m, bool))[:, ok].astype(np.float64)
     # a component may produce a direction on the side it does not serve (a transmission sample
     # mirrored above the surface): such samples are discarded with weight 0, and the mixture
     # density leaves them out, so only kept samples must satisfy weight = f |cos| / p_sa
-    kept = results[Convention.PROJECTED][1][ok].max(axis=1) > 0
+    kept = results[Convention.PROJECTED][1][:, ok].max(axis=0) > 0
     if not getattr(lobe, "transmits", False):
         assert kept.all()
     for conv in Convention.measures():
-        w = results[conv][1][ok]
-        np.testing.assert_allclose(w[kept], (f * wi[ok, 2:3] / sa[:, None])[kept], rtol=5e-4, atol=1e-7)
+        w = results[conv][1][:, ok]
+        np.testing.assert_allclose(w[:, kept], (f * wi[2, ok] / sa)[:, kept], rtol=5e-4, atol=1e-7)
         assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
     # density() reports what sample() reported
     for conv in Convention.measures():
-        np.testing.assert_allclose(rows(lobe).density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
+        np.testing.assert_allclose(lobe.density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
 
 
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
@@ -137,13 +141,13 @@ def test_reciprocity(lobe, values):
     rng = np.random.default_rng(4)
     m = 5000
     P = _params(lobe, m, **values)
-    a = rng.normal(size=(m, 3)).astype(np.float32)
-    b = rng.normal(size=(m, 3)).astype(np.float32)
-    a[:, 2], b[:, 2] = np.abs(a[:, 2]), np.abs(b[:, 2])
-    a /= np.linalg.norm(a, axis=1, keepdims=True)
-    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    a = rng.normal(size=(3, m)).astype(np.float32)
+    b = rng.normal(size=(3, m)).astype(np.float32)
+    a[2], b[2] = np.abs(a[2]), np.abs(b[2])
+    a /= np.linalg.norm(a, axis=0)
+    b /= np.linalg.norm(b, axis=0)
     e = np.ones(m, bool)
-    np.testing.assert_allclose(rows(lobe).eval(P, a, b, e), rows(lobe).eval(P, b, a, e), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(lobe.eval(P, a, b, e), lobe.eval(P, b, a, e), rtol=1e-4, atol=1e-6)
 
 
 def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
@@ -154,12 +158,13 @@ def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
     th = (np.arange(n) + 0.5) / n * top
     ph = (np.arange(2 * n) + 0.5) / (2 * n) * 2 * np.pi
     tt, pp = np.meshgrid(th, ph, indexing="ij")
-    dirs = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1).reshape(-1, 3)
+    dirs = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)]).reshape(3, -1)
     w = (np.sin(tt) * (top / n) * (np.pi / n)).reshape(-1)
     dirs = dirs.astype(np.float32)
-    P = {k: np.broadcast_to(v[:1], (len(dirs),) + v.shape[1:]).copy() for k, v in P1.items()}
-    f = rows(lobe).eval(P, _wo(theta, len(dirs)), dirs, np.full(len(dirs), entering)).astype(np.float64)
-    return (f * (np.abs(dirs[:, 2:3]) * w[:, None])).sum(axis=0)
+    m = dirs.shape[1]
+    P = {k: np.broadcast_to(v[..., :1], v.shape[:-1] + (m,)).copy() for k, v in P1.items()}
+    f = lobe.eval(P, _wo(theta, m), dirs, np.full(m, entering)).astype(np.float64)
+    return (f * (np.abs(dirs[2]) * w)).sum(axis=1)
 
 
 @pytest.mark.parametrize("theta", ANGLES)
@@ -177,9 +182,9 @@ def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     P = _params(lobe, N, **white)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    _, weight, _, _ = rows(lobe).sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
+    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
     weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
-    mean, err = weight.mean(axis=0), weight.std(axis=0) / np.sqrt(N)
+    mean, err = weight.mean(axis=1), weight.std(axis=1) / np.sqrt(N)
     quadrature = _albedo_quadrature(lobe, P, theta, entering=entering)
     assert np.all(np.abs(mean - quadrature) < 5 * err + 2e-3 * quadrature), (mean, quadrature, err)
     spec_mix = lobe in (GltfPBR, GltfTransmission) and white.get("metallic", 0.0) < 1 and theta > 30
@@ -212,25 +217,25 @@ def test_smooth_dielectric_splits_energy_by_fresnel(entering):
     rng = np.random.default_rng(6)
     P = _params(Dielectric, m, specular=(1, 1, 1), ior=1.5)
     wo = _wo(40.0, m)
-    wi, weight, density, delta = rows(Dielectric).sample(P, wo, rng.random((3, m), dtype=np.float32),
+    wi, weight, density, delta = Dielectric.sample(P, wo, rng.random((3, m), dtype=np.float32),
                                                    Convention.PROJECTED, np.full(m, entering))
     assert delta.all()
     eta = 1.5 if entering else 1 / 1.5
     f, cos_t = fresnel_dielectric(np.float32([np.cos(np.radians(40))]), np.float32([eta]))
-    reflected = wi[:, 2] > 0
+    reflected = wi[2] > 0
     assert abs(reflected.mean() - f[0]) < 4 * np.sqrt(f[0] * (1 - f[0]) / m)
-    np.testing.assert_allclose(np.linalg.norm(wi, axis=1), 1, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(wi, axis=0), 1, atol=1e-6)
     if f[0] < 1:  # Snell: eta sin t = sin i, and radiance scales by 1/eta^2
-        t = wi[~reflected]
-        np.testing.assert_allclose(eta * np.hypot(t[:, 0], t[:, 1]), np.sin(np.radians(40)), rtol=1e-5)
-        np.testing.assert_allclose(weight[~reflected], 1 / eta ** 2, rtol=1e-6)
+        t = wi[:, ~reflected]
+        np.testing.assert_allclose(eta * np.hypot(t[0], t[1]), np.sin(np.radians(40)), rtol=1e-5)
+        np.testing.assert_allclose(weight[:, ~reflected], 1 / eta ** 2, rtol=1e-6)
 
 
 def test_mirror_reflects():
     m = 10
     P = _params(Mirror, m, specular=(0.9, 0.8, 0.7))
     wo = _wo(30.0, m)
-    wi, weight, density, delta = rows(Mirror).sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
-    np.testing.assert_allclose(wi, wo * [-1, -1, 1])
-    np.testing.assert_allclose(weight, np.float32([[0.9, 0.8, 0.7]] * m))
+    wi, weight, density, delta = Mirror.sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
+    np.testing.assert_allclose(wi, wo * np.float32([[-1], [-1], [1]]))
+    np.testing.assert_allclose(weight, np.repeat(np.float32([[0.9], [0.8], [0.7]]), m, axis=1))
     assert delta.all()

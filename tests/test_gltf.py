@@ -8,16 +8,24 @@ import pytest
 
 import pathtracer
 from pathtracer.files import InputLimits
-from pathtracer.gltf import read_header
+from pathtracer.gltf_data import split_glb
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
+
+
+def _json_of(path) -> dict:
+    """The JSON of a .gltf file, or of a .glb's JSON chunk, as written (what the tests compare
+    the loaded scene with)."""
+    with open(path, "rb") as handle:
+        data = handle.read()
+    return json.loads(split_glb(data, str(path))[0] if data[:4] == b"glTF" else data)
 
 
 def _load_quiet(path):
     """A shared scene with its 'not rendered yet' warnings silenced: (JSON header, Scene)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return read_header(path), pathtracer.load_scene(path)
+        return _json_of(path), pathtracer.load_scene(path)
 
 
 def test_emissive_strength_multiplies_emissive_factor():
@@ -190,6 +198,23 @@ def _set(where: str, value):
 
 
 DELETE = object()
+
+
+def _attribute_doc(semantic: str, values: np.ndarray, doc: dict) -> dict:
+    """`doc` (the triangle) with a float attribute `semantic` of `values` (3 rows) as accessor 2,
+    read by the loader: TEXCOORD_0 by an emissive texture, TANGENT by a normal texture."""
+    blob = _TRIANGLE.tobytes() + _INDICES.tobytes() + b"\0\0" + values.astype(np.float32).tobytes()
+    doc["buffers"][0] = {"byteLength": len(blob), "uri": _data_uri(blob)}
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": 44, "byteLength": len(blob) - 44})
+    doc["accessors"].append({"bufferView": 2, "componentType": 5126, "count": 3,
+                             "type": {2: "VEC2", 3: "VEC3", 4: "VEC4"}[values.shape[1]]})
+    doc["meshes"][0]["primitives"][0]["attributes"][semantic] = 2
+    doc["textures"], doc["images"] = [{"source": 0}], [{"uri": _png_uri()}]
+    doc["materials"][0]["emissiveTexture" if semantic.startswith("TEXCOORD") else "normalTexture"] = {"index": 0}
+    if semantic == "TANGENT":
+        doc["accessors"].append({"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC2"})
+        doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 3
+    return doc
 _TEXTURED = {"emissiveTexture": {"index": 0}}
 _PERSPECTIVE = {"type": "perspective", "perspective": {"yfov": 0.7}}
 _LIGHTS = "extensions.KHR_lights_punctual.lights"
@@ -224,11 +249,9 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     ("light-range", _set("nodes[0].extensions", {"KHR_lights_punctual": {"light": 2}}),
      "light 2 does not exist (the file has none) (at nodes[0].extensions.KHR_lights_punctual.light)"),
     ("matrix-15", _set("nodes[0].matrix", [1.0] * 15), "expected an array of 16 items, got 15 (at nodes[0].matrix)"),
-    ("matrix-and-trs", lambda d: _set("nodes[0].matrix", np.eye(4).ravel().tolist())(_set("nodes[0].scale", [1, 1, 1])(d)),
-     "matrix cannot be given with scale (at nodes[0])"),
     ("translation-2", _set("nodes[0].translation", [1, 2]), "expected an array of 3 items, got 2 (at nodes[0].translation)"),
-    ("rotation-range", _set("nodes[0].rotation", [0, 0, 2, 1]), "(at nodes[0].rotation[2])"),
-    ("rotation-zero", _set("nodes[0].rotation", [0, 0, 0, 0]), "is not a unit quaternion (its length is 0) (at nodes[0])"),
+    ("rotation-string", _set("nodes[0].rotation", [0, 0, "0", 1]),
+     "expected a number, got the string '0' (at nodes[0].rotation[2])"),
     ("scale-string", _set("nodes[0].scale", [1, "1", 1]), "expected a number, got the string '1' (at nodes[0].scale[1])"),
     ("node-name-number", _set("nodes[0].name", 3), "expected a string, got the number 3 (at nodes[0].name)"),
     # meshes and primitives
@@ -319,7 +342,6 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     ("alpha-mode", _set("materials[0].alphaMode", "CUTOUT"),
      "'CUTOUT' is not one of OPAQUE, MASK, BLEND (at materials[0].alphaMode)"),
     ("alpha-cutoff-negative", _set("materials[0].alphaCutoff", -0.5), "(at materials[0].alphaCutoff)"),
-    ("double-sided-number", _set("materials[0].doubleSided", 1), "(at materials[0].doubleSided)"),
     ("texture-range", _set("materials[0].emissiveTexture", {"index": 3}),
      "texture 3 does not exist (the file has none) (at materials[0].emissiveTexture.index)"),
     ("texture-index-string", _set("materials[0].emissiveTexture", {"index": "0"}),
@@ -335,7 +357,6 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "sampler 1 does not exist (the file has none) (at textures[0].sampler)"),
     ("image-range", _set("textures", [{"source": 2}]), "image 2 does not exist (the file has none) (at textures[0].source)"),
     ("image-empty", _set("images", [{}]), "exactly one of uri and bufferView must be given (at images[0])"),
-    ("image-view-without-mime", _set("images", [{"bufferView": 0}]), "bufferView needs mimeType (at images[0])"),
     ("image-view-range", _set("images", [{"bufferView": 4, "mimeType": "image/png"}]), "(at images[0].bufferView)"),
     ("image-undecodable", lambda d: _set("textures", [{"source": 0}])(_set("materials[0]", {**_TEXTURED})(
         _set("images", [{"bufferView": 0, "mimeType": "image/png"}])(d))), "cannot decode image"),
@@ -370,6 +391,60 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "innerConeAngle 0.6 is greater than outerConeAngle 0.5 (at extensions.KHR_lights_punctual.lights[0].spot)"),
     ("spot-cone-wide", _set(_LIGHTS, [{"type": "spot", "spot": {"outerConeAngle": 2}}]),
      "(at extensions.KHR_lights_punctual.lights[0].spot.outerConeAngle)"),
+    # numbers the renderer stores as float32 (the Number rule), and > 0 in float32 where the spec says > 0
+    ("strength-1e39", _set("materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength", 1e39),
+     "1e+39 does not fit in float32 (|value| <= 3.4028235e+38) "
+     "(at materials[0].extensions.KHR_materials_emissive_strength.emissiveStrength)"),
+    ("ior-1e39", _set("materials[0].extensions.KHR_materials_ior.ior", 1e39),
+     "does not fit in float32 (|value| <= 3.4028235e+38) (at materials[0].extensions.KHR_materials_ior.ior)"),
+    ("normal-scale-minus-1e39", _set("materials[0].normalTexture", {"index": 0, "scale": -1e39}),
+     "(at materials[0].normalTexture.scale)"),
+    ("transform-scale-1e39", lambda d: _set("textures", [{}])(_set("materials[0].emissiveTexture", {
+        "index": 0, "extensions": {"KHR_texture_transform": {"scale": [1, 1e39]}}})(d)),
+     "does not fit in float32 (|value| <= 3.4028235e+38) "
+     "(at materials[0].emissiveTexture.extensions.KHR_texture_transform.scale[1])"),
+    ("light-intensity-1e39", _set(_LIGHTS, [{"type": "point", "intensity": 1e39}]),
+     "does not fit in float32 (|value| <= 3.4028235e+38) (at extensions.KHR_lights_punctual.lights[0].intensity)"),
+    ("light-range-1e-300", _set(_LIGHTS, [{"type": "point", "range": 1e-300}]),
+     "1e-300 is 0 in float32: it must be > 0 in float32 too (at extensions.KHR_lights_punctual.lights[0].range)"),
+    ("ymag-1e-50", _set("cameras", [{"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1e-50}}]),
+     "is 0 in float32: it must be > 0 in float32 too (at cameras[0].orthographic.ymag)"),
+    ("yfov-1e-46", _set("cameras", [{"type": "perspective", "perspective": {"yfov": 1e-46}}]),
+     "(at cameras[0].perspective.yfov)"),
+    ("attenuation-distance-1e-60", _set("materials[0].extensions.KHR_materials_volume.attenuationDistance", 1e-60),
+     "in float32 too (at materials[0].extensions.KHR_materials_volume.attenuationDistance)"),
+    ("translation-1e39", _set("nodes[0].translation", [0, 1e39, 0]), "(at nodes[0].translation[1])"),
+    # extensions the file requires and the loader does not implement
+    ("requires-draco", lambda d: _set("extensionsUsed", ["KHR_draco_mesh_compression"])(
+        _set("extensionsRequired", ["KHR_draco_mesh_compression"])(d)),
+     "the file requires the extension 'KHR_draco_mesh_compression', which this loader does not implement "
+     "(at extensionsRequired)"),
+    ("requires-two", _set("extensionsRequired", ["KHR_texture_transform", "EXT_meshopt_compression", "KHR_texture_basisu"]),
+     "requires the extensions 'EXT_meshopt_compression', 'KHR_texture_basisu', which this loader does not implement"),
+    ("extensions-used-string", _set("extensionsUsed", "KHR_lights_punctual"), "(at extensionsUsed)"),
+    # accessor sizes (with the default 4 GiB limit on file bytes)
+    ("zero-filled-accessor-huge", _set("accessors[2]", {"componentType": 5126, "count": 400_000_000, "type": "VEC3"}),
+     "400,000,000 elements of 12 bytes decode to 4,800,000,000 bytes, more than the limit of 4,294,967,296 "
+     "(--max-file-bytes) (at accessors[2])"),
+    ("sparse-accessor-huge", _set("accessors[2]", {"componentType": 5126, "count": 400_000_000, "type": "VEC3",
+                                                   "sparse": _SPARSE}), "(at accessors[2])"),
+    ("accessors-huge-in-all", lambda d: _set("accessors[3]", {"componentType": 5126, "count": 200_000_000, "type": "VEC3"})(
+        _set("accessors[2]", {"componentType": 5126, "count": 200_000_000, "type": "VEC3"})(d)),
+     "the accessors decode to 4,800,000,042 bytes in all, more than the limit of 4,294,967,296 (--max-file-bytes) "
+     "(at accessors)"),
+    # vertex attributes the loader reads hold finite values
+    ("uv-nan", lambda d: _attribute_doc("TEXCOORD_0", np.array([[0, 0], [np.nan, 1], [1, 1]], np.float32), d),
+     "accessor 2 holds non-finite values (element 1 is [nan, 1.0]; 1 elements in all) "
+     "(at meshes[0].primitives[0].attributes.TEXCOORD_0)"),
+    ("normal-inf", lambda d: _attribute_doc("NORMAL", np.array([[0, 0, 1], [0, 0, 1], [0, np.inf, 1]], np.float32), d),
+     "accessor 2 holds non-finite values (element 2 is [0.0, inf, 1.0]; 1 elements in all) "
+     "(at meshes[0].primitives[0].attributes.NORMAL)"),
+    ("tangent-nan", lambda d: _attribute_doc("TANGENT", np.array([[1, 0, 0, 1]] * 2 + [[np.nan, 0, 0, 1]], np.float32), d),
+     "accessor 2 holds non-finite values (element 2 is [nan, 0.0, 0.0, 1.0]; 1 elements in all) "
+     "(at meshes[0].primitives[0].attributes.TANGENT)"),
+    ("position-unsigned-short", lambda d: _set("accessors[0]", {"bufferView": 1, "componentType": 5123, "count": 1,
+                                                                "type": "VEC3"})(d),
+     "POSITION needs VEC3 float (integer formats need KHR_mesh_quantization in extensionsUsed)"),
     # broken JSON, and what only trimesh's decoded geometry shows
     ("json-syntax", lambda d: '{"asset": ', "not a valid glTF file"),
     ("json-deep", lambda d: '{"asset": ' + "[" * 100000 + "]" * 100000 + "}", "not a valid glTF file"),
@@ -412,7 +487,6 @@ GLB_MALFORMED = [
     ("version-1", lambda d: _glb(d, version=1), "GLB container version 1 is not supported"),
     ("length-past-end", lambda d: _glb(d, length_change=100), "truncated GLB file: its header gives a length"),
     ("cut", lambda d: _glb(d)[:-8], "truncated GLB file"),
-    ("trailing-bytes", lambda d: _glb(d) + b"\0" * 4, "trailing bytes"),
     ("chunk-past-end", lambda d: _glb(d, last_chunk_change=4), "chunk 1 ('BIN') of 48 bytes runs past the end of the file"),
     ("no-bin-chunk", lambda d: _glb(_set("buffers[0].uri", DELETE)(d), chunks=[]),
      "the buffer has no uri and the GLB file no BIN chunk (at buffers[0])"),
@@ -628,3 +702,299 @@ def test_fifo_uri_is_refused_without_blocking(tmp_path, fifo):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
+
+
+# --- Blow-ups: what a small file declares is bounded before anything is allocated ------------------
+
+def test_accessor_sizes_are_bounded_by_the_limit_on_file_bytes(tmp_path):
+    """count x element size of every accessor, with or without a buffer view, is bounded by
+    --max-file-bytes (a zero-filled accessor costs memory without costing file bytes)."""
+    doc = _triangle_doc()
+    doc["accessors"].append({"componentType": 5126, "count": 200, "type": "VEC3"})  # 2400 bytes of zeros
+    path = _write(tmp_path, doc)
+    with pytest.raises(pathtracer.SceneError, match=r"200 elements of 12 bytes decode to 2,400 bytes, more than "
+                                                    r"the limit of 2,000 \(--max-file-bytes\) \(at accessors\[2\]\)"):
+        pathtracer.load_scene(path, limits=InputLimits(max_file_bytes=2000))
+    assert pathtracer.load_scene(path, limits=InputLimits(max_file_bytes=3000)).n_triangles == 1
+
+
+def test_zero_filled_positions_are_skipped_before_any_per_vertex_work(tmp_path):
+    """The reviewer's 4 KB file: POSITION without a buffer view (zeros, allowed by the
+    specification) of 6e7 VEC3 took 13 GB; its triangles are all degenerate, so the primitive is
+    skipped with a warning, at once."""
+    import time
+    doc = _triangle_doc()
+    doc["accessors"].append({"componentType": 5126, "count": 60_000_000, "type": "VEC3"})
+    doc["meshes"][0]["primitives"].append({"attributes": {"POSITION": 2}})
+    start = time.perf_counter()
+    with pytest.warns(UserWarning, match=r"holds no data .* skipped: meshes\[0\]\.primitives\[1\]"):
+        scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert scene.n_triangles == 1 and time.perf_counter() - start < 5
+
+
+def _png_bytes(size=(2, 2), colour=(255, 128, 0, 255)) -> bytes:
+    import io
+    from PIL import Image
+    buffer = io.BytesIO()
+    Image.new("RGBA", size, colour).save(buffer, "PNG")
+    return buffer.getvalue()
+
+
+def test_textures_aliasing_one_image_decode_it_once(tmp_path, monkeypatch):
+    """12 textures of one image (the reviewer's 4 GB case) decode it once; its use as sRGB colour
+    and as linear data makes two textures, other wrap modes share the texels; textures of a
+    material that no primitive uses are not decoded at all."""
+    import pathtracer.textures as textures
+    calls = []
+    real = textures.decode_image
+    monkeypatch.setattr(textures, "decode_image", lambda data, *a: calls.append(len(data)) or real(data, *a))
+    (tmp_path / "big.png").write_bytes(_png_bytes((4, 4)))
+    (tmp_path / "unused.png").write_bytes(b"not a png")
+    doc = _textured_doc("big.png")
+    doc["images"].append({"uri": "unused.png"})
+    doc["samplers"] = [{"wrapS": 33071, "wrapT": 33071}]
+    doc["textures"] = [{"source": 0}] * 11 + [{"source": 0, "sampler": 0}, {"source": 1}]
+    material = doc["materials"][0]
+    material["pbrMetallicRoughness"] = {"baseColorTexture": {"index": 11}, "metallicRoughnessTexture": {"index": 3}}
+    material["emissiveTexture"] = {"index": 5}
+    material["normalTexture"] = {"index": 7}
+    doc["materials"].append({"emissiveTexture": {"index": 12}})  # no primitive uses it: never decoded
+    scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert len(calls) == 1
+    assert len(scene.textures) == 3  # linear (repeat), sRGB (repeat), sRGB (clamp)
+    linear = [t for t in scene.textures if t.lut[0, 128] == np.float32(128 / 255)]
+    assert len(linear) == 1
+    srgb = [t for t in scene.textures if t is not linear[0]]
+    assert srgb[0].texels is srgb[1].texels and {t.wrap_s for t in srgb} == {10497, 33071}
+    assert scene.materials.slots["base_tex"].index[0] != scene.materials.slots["emissive_tex"].index[0]
+    assert "emissive_tex" in scene.materials.slots and scene.materials.slots["emissive_tex"].index[1] == -1
+
+
+def test_a_buffer_file_named_many_ways_is_read_once(tmp_path, monkeypatch):
+    """'big.bin', './big.bin', '././big.bin', 'sub/../big.bin', '%62ig.bin' and a symlink are one
+    file: read once (the cache is keyed on the resolved real path)."""
+    import os
+    from pathtracer.files import SceneFiles
+    reads = []
+    real = SceneFiles.read
+    monkeypatch.setattr(SceneFiles, "read", lambda self, name, *a, **k: reads.append(name) or real(self, name, *a, **k))
+    blob = _TRIANGLE.tobytes() + _INDICES.tobytes() + b"\0\0"
+    (tmp_path / "big.bin").write_bytes(blob)
+    (tmp_path / "sub").mkdir()
+    os.symlink("big.bin", tmp_path / "link.bin")
+    names = ["big.bin", "./big.bin", "././big.bin", "sub/../big.bin", "%62ig.bin", "link.bin"]
+    doc = _triangle_doc()
+    doc["buffers"] = [{"byteLength": 44, "uri": name} for name in names]
+    doc["bufferViews"][1]["buffer"] = 5
+    scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert scene.n_triangles == 1 and len(reads) == 1
+
+
+# --- Required extensions, trimesh's log -------------------------------------------------------------
+
+def test_extensions_only_used_are_ignored_and_trimesh_is_quiet(tmp_path, capfd):
+    """An unimplemented extension listed in extensionsUsed only (the file has fallback data) loads;
+    trimesh's own log lines ('failed to process extension ...', no 'warning:' prefix) are
+    silenced, and its logger's level restored."""
+    import logging
+    doc = _triangle_doc()
+    doc["extensionsUsed"] = ["KHR_draco_mesh_compression", "KHR_materials_unlit"]
+    doc["extensionsRequired"] = ["KHR_texture_transform"]  # implemented
+    doc["meshes"][0]["primitives"][0]["extensions"] = {
+        "KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}
+    level = logging.getLogger("trimesh").level
+    scene = pathtracer.load_scene(_write(tmp_path, doc))
+    assert scene.n_triangles == 1
+    assert "failed to process" not in capfd.readouterr().err
+    assert logging.getLogger("trimesh").level == level
+
+
+# --- Files from the wild that earlier versions loaded ---------------------------------------------
+
+def _quantized_doc(float_data: bool) -> dict:
+    """A quad (two triangles) with normals and uvs: as float32, or as gltfpack writes it with
+    KHR_mesh_quantization (unsigned short POSITION scaled back by its node, normalized byte
+    NORMAL, unsigned short TEXCOORD_0 scaled back by KHR_texture_transform)."""
+    positions = np.array([[-1, -1, 0.5], [1, -1, 0.5], [1, 1, 0.5], [-1, 1, 0.5]], np.float64)
+    normals = np.tile([0.0, 0.6, 0.8], (4, 1))
+    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float64)
+    indices = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+    if float_data:
+        parts = [positions.astype(np.float32), normals.astype(np.float32), uvs.astype(np.float32)]
+        formats = [(5126, False), (5126, False), (5126, False)]
+        node, transform = {"mesh": 0}, {}
+    else:  # position = q / 65535 * 4 - 2 (node: scale 4, translation -2); uv = q / 1000 (texture transform)
+        q = np.round((positions + 2) / 4 * 65535).astype(np.uint16)
+        parts = [np.pad(q, ((0, 0), (0, 1))), np.pad(np.round(normals * 127).astype(np.int8), ((0, 0), (0, 1))),
+                 np.round(uvs * 1000).astype(np.uint16)]
+        formats = [(5123, True), (5120, True), (5123, False)]
+        node = {"mesh": 0, "scale": [4, 4, 4], "translation": [-2, -2, -2]}
+        transform = {"extensions": {"KHR_texture_transform": {"scale": [0.001, 0.001]}}}
+    blob, views, accessors = b"", [], []
+    for k, (part, (component, normalized), kind) in enumerate(zip(parts, formats, ("VEC3", "VEC3", "VEC2"))):
+        data = part.tobytes()
+        stride = {"byteStride": part.shape[1] * part.itemsize} if part.shape[1] == 4 else {}
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data), **stride})
+        accessors.append({"bufferView": k, "componentType": component, "normalized": normalized, "count": 4,
+                          "type": kind})
+        blob += data + b"\0" * (-len(data) % 4)
+    views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": 12})
+    accessors.append({"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"})
+    blob += indices.tobytes()
+    doc = {
+        "asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [node],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "indices": 3,
+                                    "material": 0}]}],
+        "materials": [{"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0, **transform}}],
+        "textures": [{"source": 0}], "images": [{"uri": _png_uri()}],
+        "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": len(blob), "uri": _data_uri(blob)}],
+    }
+    if not float_data:
+        doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_mesh_quantization", "KHR_texture_transform"]
+    return doc
+
+
+def test_khr_mesh_quantization_matches_the_float_mesh(tmp_path):
+    """gltfpack's default output loads, and its normalized integers are read as such: the
+    quantized quad has the float quad's corners, shading normals and (transformed) uvs, to the
+    quantization step."""
+    plain = pathtracer.load_scene(_write(tmp_path, _quantized_doc(True), "float.gltf"))
+    quantized = pathtracer.load_scene(_write(tmp_path, _quantized_doc(False), "quantized.gltf"))
+    np.testing.assert_allclose(quantized.corners() + quantized.center, plain.corners() + plain.center, atol=1e-4)
+    np.testing.assert_allclose(quantized.shading_normal, plain.shading_normal, atol=1e-2)
+    a, b = plain.materials.slots["emissive_tex"], quantized.materials.slots["emissive_tex"]
+    uv_plain = plain.uv[0].reshape(-1, 2)
+    uv_quantized = quantized.uv[0].reshape(-1, 2) @ b.transform[0].reshape(2, 3)[:, :2].T + b.transform[0][[2, 5]]
+    np.testing.assert_allclose(uv_quantized, uv_plain @ a.transform[0].reshape(2, 3)[:, :2].T, atol=1e-6)
+    without = _quantized_doc(False)
+    without["extensionsUsed"] = without["extensionsRequired"] = ["KHR_texture_transform"]
+    with pytest.raises(pathtracer.SceneError, match=r"POSITION needs VEC3 float \(integer formats need "
+                                                    r"KHR_mesh_quantization in extensionsUsed\)"):
+        pathtracer.load_scene(_write(tmp_path, without, "unflagged.gltf"))
+
+
+def test_glb_with_trailing_bytes_loads_with_a_warning(tmp_path):
+    path = tmp_path / "t.glb"
+    path.write_bytes(_glb(_triangle_doc()) + b"\0" * 5)
+    with pytest.warns(UserWarning, match="5 bytes after the GLB file's declared length of [0-9,]+ are ignored"):
+        assert pathtracer.load_scene(str(path)).n_triangles == 1
+
+
+@pytest.mark.parametrize("where, value", [
+    ("materials[0].doubleSided", 1), ("asset.minVersion", 2),
+    ("cameras", [{"type": "perspective", "perspective": {"yfov": 0.5, "znear": 0, "zfar": -1}}]),
+    ("cameras", [{"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": -1, "zfar": 0}}]),
+    ("materials[0].occlusionTexture", {"index": 0, "strength": "full"}),
+    ("materials[0].extensions.KHR_materials_volume", {"thicknessFactor": 1, "thicknessTexture": {"index": 7}}),
+    ("images", [{"bufferView": 0}]),  # mimeType left out: the image is sniffed, and unused here
+    ("accessors[0].sparse", {**_SPARSE, "values": {"bufferView": 0}}),
+], ids=["doubleSided-1", "minVersion-number", "znear-0", "ortho-znear-negative", "occlusion-strength-string",
+        "thickness-texture-range", "image-without-mimeType", "byteOffset-without-view"])
+def test_fields_the_renderer_never_reads_do_not_refuse_a_file(tmp_path, where, value):
+    doc = _set(where, value)(_triangle_doc())
+    if where == "accessors[0].sparse":  # sparse-only, with a byteOffset the specification forbids
+        doc["accessors"][0] = {"componentType": 5126, "count": 3, "type": "VEC3", "byteOffset": 0,
+                               "sparse": {**_SPARSE, "count": 3, "indices": {"bufferView": 1, "componentType": 5123}}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # occlusionTexture: 'not rendered yet'
+        assert pathtracer.load_scene(_write(tmp_path, doc)).n_triangles == 1
+
+
+def _corners_of(tmp_path, node: dict, name: str, match: str | None):
+    doc = _triangle_doc()
+    doc["nodes"][0].update(node)
+    path = _write(tmp_path, doc, name)
+    if match is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            scene = pathtracer.load_scene(path)
+    else:
+        with pytest.warns(UserWarning, match=match):
+            scene = pathtracer.load_scene(path)
+    return scene.corners() + scene.center
+
+
+def test_node_rotation_off_unit_is_normalised_and_matrix_wins_over_trs(tmp_path):
+    """A rotation of length 2 is normalised, a zero one is the identity (each with one warning
+    naming the node); matrix given with TRS: the matrix is used, with a warning."""
+    quarter = [0, 0, math.sqrt(0.5), math.sqrt(0.5)]
+    expected = _corners_of(tmp_path, {"rotation": quarter}, "unit.gltf", None)
+    np.testing.assert_allclose(_corners_of(tmp_path, {"rotation": [2 * c for c in quarter]}, "long.gltf",
+                                           r"not unit quaternions, normalised \(at nodes\[0\]\.rotation\)"),
+                               expected, atol=1e-6)
+    np.testing.assert_allclose(_corners_of(tmp_path, {"rotation": [0, 0, 0, 0]}, "zero.gltf",
+                                           r"zero rotation quaternions, replaced by the identity \(at nodes\[0\]"),
+                               _TRIANGLE[None], atol=1e-6)
+    shifted = np.eye(4)
+    shifted[3, :3] = [5, 0, 0]  # column-major: translation in the last four entries
+    np.testing.assert_allclose(_corners_of(tmp_path, {"matrix": shifted.ravel().tolist(), "scale": [3, 3, 3]},
+                                           "matrix.gltf", r"matrix given with translation/rotation/scale \(the matrix "
+                                                          r"is used, as by most viewers\) \(at nodes\[0\]\)"),
+                               _TRIANGLE[None] + [5, 0, 0], atol=1e-6)
+
+
+# --- Lights and cameras under degenerate node frames ----------------------------------------------
+
+def test_lights_and_cameras_under_a_node_scaled_to_zero(tmp_path):
+    """scale [0, 0, 0] is valid glTF: a spot or directional light, or a camera, under such a node
+    has no direction and is skipped with one warning naming the nodes; a point light keeps
+    shining (it needs only its position)."""
+    doc = _triangle_doc()
+    doc["extensions"] = {"KHR_lights_punctual": {"lights": [{"type": t, "name": t} for t in
+                                                            ("point", "spot", "directional")]}}
+    doc["cameras"] = [_PERSPECTIVE]
+    hidden = [{"scale": [0, 0, 0], "translation": [0, 0, 2], "extensions": {"KHR_lights_punctual": {"light": k}}}
+              for k in range(3)]
+    doc["nodes"] += hidden + [{"scale": [0, 0, 0], "camera": 0, "name": "eye"}, {"camera": 0, "translation": [0, 0, 3]}]
+    doc["scenes"] = [{"nodes": list(range(len(doc["nodes"])))}]
+    with pytest.warns(UserWarning) as record:
+        scene = pathtracer.load_scene(_write(tmp_path, doc))
+    skipped = [str(w.message) for w in record if "degenerate frame" in str(w.message)]
+    assert len(skipped) == 1
+    assert "nodes[2] (light), nodes[3] (light), nodes[4] 'eye' (camera)" in skipped[0]
+    assert scene.lights.names == ["point"]
+    assert len(scene.cameras) == 1 and scene.cameras[0].position[2] == 3
+    image = pathtracer.render(scene, 8, 8, spp=1, max_depth=2).image
+    assert np.all(np.isfinite(image))
+
+
+# --- Primitive modes -------------------------------------------------------------------------------
+
+def _triangles(corners: np.ndarray) -> set:
+    """Triangles as a set, each rotated to start at its smallest corner (its winding kept)."""
+    out = set()
+    for triangle in np.round(corners, 6).tolist():
+        k = triangle.index(min(triangle))
+        out.add(tuple(map(tuple, triangle[k:] + triangle[:k])))
+    return out
+
+
+@pytest.mark.parametrize("indexed", [True, False], ids=["indexed", "not-indexed"])
+def test_triangle_fans_and_strips_give_the_triangle_lists_triangles(tmp_path, indexed):
+    """A quad as a fan (0, 1, 2, 3) and as a strip (1, 2, 0, 3) has the triangles, with their
+    windings, of the list (0, 1, 2), (0, 2, 3); trimesh skips fans: they are triangulated here."""
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+
+    def load(mode, order):
+        vertices = quad if indexed else quad[order]
+        indices = np.array(order, np.uint16)
+        blob = vertices.tobytes() + indices.tobytes() + b"\0" * (-indices.nbytes % 4)
+        doc = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+               "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": mode, "material": 0}]}],
+               "materials": [{"emissiveFactor": [1, 1, 1]}],
+               "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(vertices), "type": "VEC3"}],
+               "bufferViews": [{"buffer": 0, "byteLength": vertices.nbytes}],
+               "buffers": [{"byteLength": len(blob), "uri": _data_uri(blob)}]}
+        if indexed:
+            doc["meshes"][0]["primitives"][0]["indices"] = 1
+            doc["accessors"].append({"bufferView": 1, "componentType": 5123, "count": len(order), "type": "SCALAR"})
+            doc["bufferViews"].append({"buffer": 0, "byteOffset": vertices.nbytes, "byteLength": indices.nbytes})
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            scene = pathtracer.load_scene(_write(tmp_path, doc, f"mode{mode}.gltf"))
+        return _triangles(scene.corners() + scene.center)
+
+    listed = load(4, [0, 1, 2, 0, 2, 3])
+    assert len(listed) == 2
+    assert load(6, [0, 1, 2, 3]) == listed
+    assert load(5, [1, 2, 0, 3]) == listed

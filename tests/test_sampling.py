@@ -1,4 +1,5 @@
-"""Chi-square tests of every sampling routine against the density it reports."""
+"""Chi-square tests of every sampling routine against the density it reports. Directions, points
+and colours are (3, m) component-major, as the renderer holds them."""
 import numpy as np
 import pytest
 
@@ -7,7 +8,7 @@ from pathtracer.lights import EmitterTable
 from pathtracer.measures import Convention
 from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere
 
-from conftest import chi2_test, make_scene, rows
+from conftest import chi2_test, make_scene
 
 N = 1_000_000
 SIGNIFICANCE = 0.01
@@ -43,10 +44,10 @@ def test_cosine_hemisphere_unit_and_above():
 def test_diffuse_densities_agree_across_conventions():
     """p_proj = p_sa / cos and reciprocal = 1 / p_proj for the Lambertian lobe."""
     cos = np.linspace(0.01, 1, 100, dtype=np.float32)
-    wi = np.stack([np.sqrt(1 - cos * cos), 0 * cos, cos], axis=1)
-    sa = rows(Diffuse).density({}, None, wi, Convention.SOLID_ANGLE)
-    proj = rows(Diffuse).density({}, None, wi, Convention.PROJECTED)
-    rec = rows(Diffuse).density({}, None, wi, Convention.RECIPROCAL)
+    wi = np.stack([np.sqrt(1 - cos * cos), 0 * cos, cos])
+    sa = Diffuse.density({}, None, wi, Convention.SOLID_ANGLE)
+    proj = Diffuse.density({}, None, wi, Convention.PROJECTED)
+    rec = Diffuse.density({}, None, wi, Convention.RECIPROCAL)
     np.testing.assert_allclose(proj, sa / cos, rtol=1e-6)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=1e-6)
     assert np.all(proj == INV_PI)
@@ -54,26 +55,25 @@ def test_diffuse_densities_agree_across_conventions():
 
 def test_diffuse_projected_weight_is_exactly_the_albedo():
     rng = np.random.default_rng(3)
-    albedo = rng.random((10_000, 3), dtype=np.float32)
+    albedo = rng.random((3, 10_000), dtype=np.float32)
     u = rng.random((2, 10_000), dtype=np.float32)
-    _, weight, density, delta = rows(Diffuse).sample({"albedo": albedo}, None, u, Convention.PROJECTED)
+    _, weight, density, delta = Diffuse.sample({"albedo": albedo}, None, u, Convention.PROJECTED)
     assert np.array_equal(weight, albedo) and not delta.any()
     for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
-        _, weight, _, _ = rows(Diffuse).sample({"albedo": albedo}, None, u, convention)
+        _, weight, _, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
         np.testing.assert_allclose(weight, albedo, rtol=2e-6)
 
 
 def test_orthonormal_basis():
     rng = np.random.default_rng(4)
-    n = rng.normal(size=(10_000, 3)).astype(np.float32)
-    n[:5] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [0, 0, -0.0]]
-    n[4] = [1e-8, 0, -1]
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    t, b = (a.T for a in orthonormal_basis(np.ascontiguousarray(n.T)))  # component-major in and out
+    n = rng.normal(size=(3, 10_000)).astype(np.float32)
+    n[:, :5] = np.float32([[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [1e-8, 0, -1]]).T
+    n /= np.linalg.norm(n, axis=0)
+    t, b = orthonormal_basis(n)
     for a, c in ((t, b), (t, n), (b, n)):
-        np.testing.assert_allclose(np.sum(a * c, axis=1), 0, atol=1e-6)
-    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-6)
-    np.testing.assert_allclose(np.cross(t, b), n, atol=1e-5)
+        np.testing.assert_allclose(np.sum(a * c, axis=0), 0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=0), 1, atol=1e-6)
+    np.testing.assert_allclose(np.cross(t, b, axis=0), n, atol=1e-5)
 
 
 @pytest.mark.parametrize("reuse", [False, True], ids=["independent", "reused-remainder"])
@@ -92,7 +92,6 @@ def test_emitter_point_sampling_chi2(reuse):
     rng = np.random.default_rng(5)
     u = rng.random((3, N), dtype=np.float32)
     point, normal, pdf_area, le, _, _ = table.sample(u[0], u[1], u[2], u[1] if reuse else None)
-    point = point.T  # (3, N) component-major -> rows
     prim = table.sample_prim(u[0])
     grid = 8
     observed = np.zeros((table.count, grid * grid))
@@ -101,10 +100,10 @@ def test_emitter_point_sampling_chi2(reuse):
     for slot, tri in enumerate(table.index):
         sel = prim == tri
         v0, e1, e2 = (a[tri].astype(np.float64) for a in (scene.v0, scene.e1, scene.e2))
-        d = point[sel].astype(np.float64) - v0
+        d = point[:, sel].astype(np.float64) - v0[:, None]
         # barycentrics from the 2x2 normal equations
         g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-        b1, b2 = np.linalg.solve(g, np.stack([d @ e1, d @ e2]))
+        b1, b2 = np.linalg.solve(g, np.stack([e1 @ d, e2 @ d]))
         i = np.clip((b1 * grid).astype(int), 0, grid - 1)
         j = np.clip((b2 * grid).astype(int), 0, grid - 1)
         upper = (b1 * grid - i) + (b2 * grid - j) > 1

@@ -35,11 +35,14 @@ def _plane_and_light(light_corners, emission, albedo=0.5):
 
 
 def _radiance_at(scene, point, convention, samples=20000, max_depth=2, height=0.5):
+    """Mean red radiance seen looking straight down from `height` above `point`, its standard
+    error, and the (3, samples) float64 estimates."""
     integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention))
-    origin = np.tile(np.float32(point) + np.float32([0, height, 0]) - scene.center.astype(np.float32), (samples, 1))
-    direction = np.tile(np.float32([[0, -1, 0]]), (samples, 1))
-    out = integrator.trace(origin.T, direction.T, np.random.default_rng(1)).T.astype(np.float64)
-    return out[:, 0].mean(), out[:, 0].std() / np.sqrt(samples), out
+    origin = np.float32(point) + np.float32([0, height, 0]) - scene.center.astype(np.float32)
+    origin = np.repeat(origin[:, None], samples, axis=1)
+    direction = np.repeat(np.float32([[0], [-1], [0]]), samples, axis=1)
+    out = integrator.trace(origin, direction, np.random.default_rng(1)).astype(np.float64)
+    return out[0].mean(), out[0].std() / np.sqrt(samples), out
 
 
 def _square_light(center, size, height):
@@ -126,4 +129,4 @@ def test_ten_million_samples_in_one_pixel_lose_no_precision():
         film.add_lanes(0, 1_000_000, 1_000_000, batch)
     film.samples = 10_000_000
     assert film.image()[0, 0, 0] == value
-    assert abs(film.sum[0, 0] - 1e7 * float(value)) < 1e-9 * 1e7 * float(value)
+    assert abs(film.sum[0, 0] - 1e7 * float(value)) < 1e-9 * 1e7 * float(value)  # (3, pixels): red, pixel 0

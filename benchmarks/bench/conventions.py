@@ -5,9 +5,9 @@
 writes DIR/report.md, DIR/results.json and DIR/*.png (matplotlib, the ``bench`` extra).
 
 Kernels: every lobe samples 10^6 directions and weights per convention (median time of repeated
-runs); the float32 weights are compared with float64 references computed here from the closed
-forms (independently of bsdf.py): exact-match rate, relative error in float32 ulps, NaN, Inf and
-negative counts; once with uniform random numbers, once with hard cases.
+runs); the float32 weights are compared with the float64 references of references.py, computed
+from the closed forms independently of bsdf.py: exact-match rate, relative error in float32 ulps,
+NaN, Inf and negative counts; once with uniform random numbers, once with hard cases.
 Renders: per scene and convention, relative MSE against a cached high-spp reference versus wall
 time, over a range of spp; an equal-time table; fireflies and non-finite pixels.
 """
@@ -21,97 +21,21 @@ import time
 
 import numpy as np
 
-from .bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
-from .measures import Convention
+from pathtracer import __version__
+from pathtracer.camera import look_at
+from pathtracer.loader import load_scene
+from pathtracer.measures import Convention, flagged_light_density, light_density, power_heuristic
+from pathtracer.render import render
+from pathtracer.sampling import LUMINANCE
+from pathtracer.scene import KIND_GLTF
+
+from .references import LOBES, lane_params, reference_weight
+from .scenes import BUNDLED, bundled_scene, make_scene, quad
 
 CONVENTIONS = [Convention.PROJECTED, Convention.SOLID_ANGLE, Convention.RECIPROCAL]
 RENDER_CONVENTIONS = CONVENTIONS + [Convention.FLAGGED]
-LUM = np.array([0.2126, 0.7152, 0.0722])
 
-# ------------------------------------------------------------------------------ references
-
-
-def _schlick64(f0, c):
-    m = np.clip(1.0 - c, 0.0, 1.0)
-    return f0 + (1.0 - f0) * m ** 5
-
-
-def _lambda64(w, alpha):
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tan2 = (w[:, 0] ** 2 + w[:, 1] ** 2) / w[:, 2] ** 2
-    return (np.sqrt(1.0 + alpha ** 2 * tan2) - 1.0) / 2.0
-
-
-def _ggx_d64(hz, alpha):
-    a2 = alpha ** 2
-    t = hz * hz * (a2 - 1.0) + 1.0
-    return np.where(hz > 0, a2 / (np.pi * t * t), 0.0)
-
-
-def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, entering: np.ndarray,
-                     P: dict | None = None) -> np.ndarray:
-    """float64 estimator weight f |cos| / p_sa of the sampled directions, from closed forms
-    (P: the per-lane parameters, for lobes benchmarked with random albedos)."""
-    wo, wi = wo.astype(np.float64), wi.astype(np.float64)
-    m = len(wo)
-    if name == "lambertian":
-        albedo = P["albedo"].astype(np.float64) if P is not None else np.asarray(values["albedo"], float)[None, :]
-        return np.where((wi[:, 2] > 0)[:, None], albedo, 0.0) * np.ones((m, 1))
-    if name == "mirror":
-        return np.tile(np.asarray(values["specular"], float), (m, 1))
-    if name == "dielectric":
-        ior = values["ior"]
-        scale = np.where(wi[:, 2] > 0, 1.0, np.where(entering, 1.0 / ior ** 2, ior ** 2))
-        return scale[:, None] * np.ones((1, 3))
-    if name.startswith("phong"):
-        n, ks = values["exponent"], np.asarray(values["specular"], float)
-        # pure Phong lobe, sampled around the mirror direction: f cos / p = Ks (n+2)/(n+1) cos(theta_i)
-        return np.where((wi[:, 2] > 0)[:, None], ks[None, :] * ((n + 2) / (n + 1) * wi[:, 2])[:, None], 0.0)
-    # glTF metallic-roughness: f cos / p_mixture in float64
-    base = np.asarray(values["albedo"], float)[None, :]
-    metal, alpha = values["metallic"], max(values["roughness"] ** 2, 1e-3)
-    f0_d = ((values["ior"] - 1) / (values["ior"] + 1)) ** 2
-    h = wo + wi
-    h /= np.linalg.norm(h, axis=1, keepdims=True)
-    vh = np.clip(np.sum(wo * h, axis=1), 0, 1)
-    cos_o, cos_i = wo[:, 2], wi[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = _ggx_d64(h[:, 2], alpha)
-        g2 = 1.0 / (1.0 + _lambda64(wo, alpha) + _lambda64(wi, alpha))
-        g1 = 1.0 / (1.0 + _lambda64(wo, alpha))
-        spec = d * g2 / (4 * cos_o * cos_i)
-        fd = _schlick64(f0_d, vh)[:, None]
-        fm = _schlick64(base, vh[:, None])
-        f = (1 - metal) * ((1 - fd) * base / np.pi + fd * spec[:, None]) + metal * fm * spec[:, None]
-        lum_base = float(base[0] @ LUM)
-        f0 = (1 - metal) * f0_d + metal * lum_base
-        w_spec = _schlick64(f0, cos_o)
-        w_diff = (1 - metal) * lum_base * (1 - _schlick64(f0_d, cos_o))
-        p_spec = np.where(w_spec + w_diff > 0, w_spec / (w_spec + w_diff), 1.0)
-        pdf_sa = p_spec * g1 * d / (4 * cos_o) + (1 - p_spec) * cos_i / np.pi
-        w = f * (cos_i / pdf_sa)[:, None]
-    return np.where(((cos_i > 0) & (cos_o > 0) & np.isfinite(w).all(axis=1))[:, None], w, 0.0)
-
-
-SPEC = {"spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}  # no KHR_materials_specular
-LOBES = [
-    ("lambertian", Diffuse, {"albedo": (0.8, 0.6, 0.4)}),
-    ("mirror", Mirror, {"specular": (0.9, 0.8, 0.7)}),
-    ("dielectric", Dielectric, {"specular": (1.0, 1.0, 1.0), "ior": 1.5}),
-    ("phong n=10", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 10.0}),
-    ("phong n=100", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 100.0}),
-    ("phong n=1000", Phong, {"albedo": (0, 0, 0), "specular": (0.9, 0.9, 0.9), "exponent": 1000.0}),
-    ("ggx r=0.1", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.1, "ior": 1.5, **SPEC}),
-    ("ggx r=0.3", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.3, "ior": 1.5, **SPEC}),
-    ("ggx r=0.7", GltfPBR, {"albedo": (0.9, 0.7, 0.5), "metallic": 1.0, "roughness": 0.7, "ior": 1.5, **SPEC}),
-    ("gltf mixture", GltfPBR, {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.5, "ior": 1.5, **SPEC}),
-]
-
-
-def _params(lobe, values, m, dtype):
-    """Per-lane columns as the lobes take them: (m,) scalars, (3, m) colours."""
-    return {k: np.broadcast_to(np.asarray(values[k], dtype=dtype).reshape(np.shape(values[k]) + (1,)),
-                               np.shape(values[k]) + (m,)).copy() for k in lobe.columns}
+# ------------------------------------------------------------------------------ kernels
 
 
 def _inputs(kind: str, m: int, rng, dtype):
@@ -148,7 +72,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
             rng = np.random.default_rng(seed)
             wo, u = _inputs(case, n, rng, np.float32)
             entering = np.ones(n, bool)
-            P = _params(lobe, values, n, np.float32)
+            P = lane_params(lobe, values, n, np.float32)
             if name == "lambertian":  # every float32 albedo in [0, 1), not one lucky value
                 P["albedo"] = rng.random((3, n), dtype=np.float32)
             for conv in CONVENTIONS:
@@ -157,15 +81,12 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
                     start = time.perf_counter()
                     wi, weight, density, delta = lobe.sample(P, wo, u, conv, entering)
                     times.append(time.perf_counter() - start)
-                # the float64 references work on (m, 3) rows
-                weight = weight.T
-                reference = reference_weight(name, values, wo.T, wi.T, entering,
-                                             {k: v.T for k, v in P.items()})
-                kept = reference.max(axis=1) > 0
-                ulps = _ulps(weight[kept], reference[kept])
+                reference = reference_weight(name, values, wo, wi, entering, P)
+                kept = reference.max(axis=0) > 0
+                ulps = _ulps(weight[:, kept], reference[:, kept])
                 row = {"lobe": name, "inputs": case, "convention": conv.value,
                        "seconds_per_million": statistics.median(times) * 1e6 / n if case == "uniform" else None,
-                       "exact_rate": float(np.mean(weight[kept] == reference[kept].astype(np.float32))) if kept.any() else None,
+                       "exact_rate": float(np.mean(weight[:, kept] == reference[:, kept].astype(np.float32))) if kept.any() else None,
                        "max_ulps": float(ulps.max()) if kept.any() else None,
                        "mean_ulps": float(ulps.mean()) if kept.any() else None,
                        "nan": int(np.isnan(weight).sum()), "inf": int(np.isinf(weight).sum()),
@@ -187,7 +108,6 @@ def mis_benchmark(n: int = 1_000_000, repeats: int = 7, seed: int = 0) -> list:
     """Cost of what MIS needs per lane, in each convention: the light's density converted from per
     area to the BSDF's measure, and the power-heuristic weight. FLAGGED is timed with all lanes in
     one measure and with a 50/50 mix (its per-lane select and both conversions)."""
-    from .measures import flagged_light_density, light_density, power_heuristic
     rng = np.random.default_rng(seed)
     pdf_a = rng.random(n, dtype=np.float32) + np.float32(0.1)
     d2 = rng.random(n, dtype=np.float32) * 10 + np.float32(0.1)
@@ -213,54 +133,22 @@ def mis_benchmark(n: int = 1_000_000, repeats: int = 7, seed: int = 0) -> list:
 # ------------------------------------------------------------------------------ renders
 
 
-BUNDLED = ("cornell-box.obj", "cornell-box.mtl", "cornell-box.gltf")  # what pyproject.toml ships
-
-
-def bundled_scene(name: str) -> str:
-    """Path of a bundled scene file, scenes/cornell-box/NAME (one of BUNDLED): in an installed package
-    pathtracer/scenes/cornell-box/ (pyproject.toml ships it from the top-level scenes/), else the
-    source checkout's scenes/cornell-box/ (editable install, or run from the tree)."""
-    package = os.path.dirname(os.path.abspath(__file__))
-    candidates = [os.path.join(package, "scenes", "cornell-box"),
-                  os.path.join(os.path.dirname(package), "scenes", "cornell-box")]
-    for folder in candidates:
-        if all(os.path.isfile(os.path.join(folder, f)) for f in BUNDLED):
-            return os.path.join(folder, name)
-    from .errors import SceneError
-    raise SceneError(f"the benchmark's bundled scenes ({', '.join(BUNDLED)}) are not in "
-                     f"{' or '.join(candidates)}: this pathtracer installation is incomplete; "
-                     "reinstall it from a complete source tree")
-
-
 def _scenes():
     """name -> (scene, camera) for the whole-render comparison."""
-    from .camera import look_at
-    from .loader import load_scene
-    from .scene import KIND_GLTF, Materials, build_scene
     cornell = load_scene(bundled_scene("cornell-box.obj"))
     scenes = {"cornell": (cornell, None)}
 
-    def quad(a, b, c, d):
-        return [[a, b, c], [a, c, d]]
-
-    def build(groups):
-        corners, ids, rows = [], [], []
-        for k, (tris, row) in enumerate(groups):
-            corners += tris
-            ids += [k] * len(tris)
-            rows.append({"name": f"m{k}", **row})
-        return build_scene(np.array(corners, float), np.array(ids), Materials.from_rows(rows), [], source="bench")
-
-    plane = quad((-100, 0, -100), (-100, 0, 100), (100, 0, 100), (100, 0, -100))
+    floor = (quad((-100, 0, -100), (-100, 0, 100), (100, 0, 100), (100, 0, -100)), {"albedo": (0.7, 0.7, 0.7)})
     # grazing: a camera 0.05 above a huge plane looking 89 degrees from the normal, lit by a light
     # whose direction is 89 degrees from the normal too
     light = quad((-2, 0.9, -60), (-2, 0.0, -60), (2, 0.0, -60), (2, 0.9, -60))
-    scenes["grazing"] = (build([(plane, {"albedo": (0.7, 0.7, 0.7)}), (light, {"albedo": (0, 0, 0), "emission": (50, 50, 50)})]),
+    scenes["grazing"] = (make_scene([floor, (light, {"albedo": (0, 0, 0), "emission": (50, 50, 50)})], source="grazing"),
                          look_at((0, 0.05, 2), (0, 0.05 - np.tan(np.radians(1)) * 2, 0), (0, 1, 0), 30))
     # tiny and close: a 1e-3 x 1e-3 light 1e-3 above the plane, same power as a 1 x 1 light
     s, h = 1e-3, 1e-3
     tiny = quad((-s / 2, h, -s / 2), (s / 2, h, -s / 2), (s / 2, h, s / 2), (-s / 2, h, s / 2))
-    scenes["tiny-light"] = (build([(plane, {"albedo": (0.7, 0.7, 0.7)}), (tiny, {"albedo": (0, 0, 0), "emission": (1e6 * 0.5,) * 3})]),
+    scenes["tiny-light"] = (make_scene([floor, (tiny, {"albedo": (0, 0, 0), "emission": (1e6 * 0.5,) * 3})],
+                                       source="tiny-light"),
                             look_at((0, 0.02, 0.02), (0, 0, 0), (0, 1, 0), 60))
     glossy = load_scene(bundled_scene("cornell-box.gltf"))
     m = glossy.materials
@@ -278,7 +166,6 @@ def _relmse(image, reference):
 
 def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), reference_spp: int = 4096,
                      repeats: int = 3, threads=None) -> dict:
-    from .render import render
     results = {}
     for name, (scene, camera) in _scenes().items():
         cache = os.path.join(out, f"reference-{name}-{size}-{reference_spp}.npy")
@@ -288,13 +175,13 @@ def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), re
             reference = render(scene, size, size, spp=reference_spp, seed=12345, camera=camera,
                                threads=threads).image.astype(np.float64)
             np.save(cache, reference)
-        ref_lum = reference @ LUM
+        ref_lum = reference @ LUMINANCE
         rows = []
         for conv in RENDER_CONVENTIONS:
             for spp in spps:
                 runs = [render(scene, size, size, spp=spp, seed=rep + 1, camera=camera, pdf_convention=conv,
                                threads=threads) for rep in range(repeats)]
-                lum = [r.image.astype(np.float64) @ LUM for r in runs]
+                lum = [r.image.astype(np.float64) @ LUMINANCE for r in runs]
                 rows.append({
                     "convention": conv.value, "spp": spp,
                     "seconds": statistics.median(r.seconds for r in runs),
@@ -359,7 +246,7 @@ def write_report(out: str, kernels: list, renders: dict, meta: dict, mis: list |
              "## Sampling kernels (10^6 samples, float32)", "",
              "Seconds per 10^6 samples (direction + weight + density), median of repeated runs, float32",
              "inputs and float64 inputs (lobes keep float32 constants, so the latter is mixed precision).",
-             "Errors: the float32 weight against the float64 closed form (reference_weight): exact = equal",
+             "Errors: the float32 weight against the float64 closed form (references.py): exact = equal",
              "to the reference rounded to float32; ulps of the float32 reference; hard inputs: u at 0 and",
              "1 - 2^-24, wo within 1e-4 of the horizon or at 89.9 and 89.99 degrees. The Lambertian lobe",
              "uses a random albedo per sample.", "",
@@ -400,7 +287,8 @@ def write_report(out: str, kernels: list, renders: dict, meta: dict, mis: list |
 
 
 def run(out: str, quick: bool = False, threads=None) -> str:
-    from . import __version__
+    """Run the whole benchmark (quick: small sizes, a smoke test), write OUT/report.md,
+    OUT/results.json and (with matplotlib) OUT/error_vs_time.png; return the report's text."""
     bundled_scene(BUNDLED[0])  # a broken install fails here, not after the kernel benchmark
     os.makedirs(out, exist_ok=True)
     n = 100_000 if quick else 1_000_000
