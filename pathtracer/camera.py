@@ -67,10 +67,14 @@ class RayGenerator:
         aspect = width / height
         self.width, self.height = width, height
         # float64 set-up, float32 per-ray arithmetic
-        self.origin = (np.asarray(camera.position, dtype=np.float64) - center).astype(np.float32)
-        self.forward = forward.astype(np.float32)
-        self.right = (right * tan_half * aspect).astype(np.float32)
-        self.up = (up * tan_half).astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.origin = (np.asarray(camera.position, dtype=np.float64) - center).astype(np.float32)
+            self.forward = forward.astype(np.float32)
+            self.right = (right * tan_half * aspect).astype(np.float32)
+            self.up = (up * tan_half).astype(np.float32)
+        if not all(np.all(np.isfinite(v)) for v in (self.origin, self.right, self.up)):
+            raise PathtracerError(f"camera {camera.name!r} is beyond float32's range: too far from the scene "
+                                  "or too wide a view")
 
     def generate(self, pixel: np.ndarray, u: np.ndarray, v: np.ndarray):
         """pixel : (n,) int64 flat index y * W + x; u, v : (n,) float32 in [0, 1).

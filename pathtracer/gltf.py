@@ -44,7 +44,7 @@ from .files import SceneFiles, read_regular
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
 from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TRIANGLE_FAN, TRIANGLE_STRIP, \
     TRIANGLES, invalid, validate
-from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, KIND_GLTF, KIND_GLTF_TRANSMISSION, TEXTURE_SLOTS, Materials, \
+from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_TRANSMISSION, TEXTURE_SLOTS, Materials, \
     build_scene
 
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
@@ -254,7 +254,8 @@ def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path:
 def _decode_geometry(data: bytes, glb: bool, resolver: _GltfResolver, path: str) -> dict:
     """trimesh's decoded geometry: {name: {'vertices', 'faces', ...}} in file order. trimesh's log
     is silenced meanwhile (it reports, without our 'warning:' prefix, extensions it could not
-    decode: the fallback data is read, or the file was refused for requiring them)."""
+    decode: the fallback data is read, or the file was refused for requiring them), and so are
+    numpy's floating-point warnings."""
     from trimesh.exchange.gltf import load_glb, load_gltf
     loader = load_glb if glb else load_gltf
     if not glb and data[:3] == b"\xef\xbb\xbf":  # a byte-order mark (allowed to readers): trimesh trips on it
@@ -263,7 +264,10 @@ def _decode_geometry(data: bytes, glb: bool, resolver: _GltfResolver, path: str)
     level = log.level
     log.setLevel(logging.CRITICAL + 1)
     try:
-        kwargs = loader(io.BytesIO(data), resolver=resolver, skip_materials=True)
+        # numpy's warnings too: trimesh also converts what this module reads itself (cameras from
+        # an aspectRatio of 3e38 overflow its float32 casts), and those are not the file's errors
+        with np.errstate(all="ignore"):
+            kwargs = loader(io.BytesIO(data), resolver=resolver, skip_materials=True)
     except (SceneError, MemoryError):  # SceneError: from the resolver, already one line
         raise
     except Exception as exc:  # trimesh raises many kinds for files it cannot decode
@@ -478,15 +482,16 @@ def load_gltf(path: str, files: SceneFiles | None = None):
         warnings.warn(f"{path}: textures read texture coordinates that their primitives lack (looked up at uv "
                       f"(0, 0)): {_listed(missing_uv)}", stacklevel=2)
     if skipped:
-        warnings.warn(f"{path}: cameras and spot or directional lights whose node has a degenerate frame (no "
-                      "finite, non-zero direction, e.g. scaled to 0) or a non-finite position are skipped: "
+        warnings.warn(f"{path}: cameras and lights whose node gives them no usable frame (a zero or non-finite "
+                      "direction, e.g. a node scaled to 0, or a non-finite position) are skipped: "
                       f"{_listed(skipped)}", stacklevel=2)
     if not corners:
         raise SceneError(f"{path}: the glTF scene has no triangles")
     return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path, normals=_corner_data(normals, counts, 3),
-                       lights=lights, uvs={k: np.concatenate(v) for k, v in uvs.items()}, textures=textures,
-                       tangents=_corner_data(tangents, counts, 4))
+                       Materials.from_rows(rows), cameras, source=path, lights=lights, textures=textures,
+                       corner_data=CornerData(normals=_corner_data(normals, counts, 3),
+                                              uvs={k: np.concatenate(v) for k, v in uvs.items()},
+                                              tangents=_corner_data(tangents, counts, 4)))
 
 
 def _direction(v: np.ndarray) -> bool:

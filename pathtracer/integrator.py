@@ -28,6 +28,8 @@ F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low-discrepancy sampler
 NEE_LD_ROWS, BSDF_LD_ROWS = (1, 2), (0, 1)  # the rows of a bounce's u (3, m) that a sampler pair fills
+Lanes = np.ndarray    # (m,): one value per lane
+Vectors = np.ndarray  # (3, m) float32: one vector or colour per lane, component-major
 
 
 @dataclass
@@ -61,15 +63,15 @@ class PathState:
                              roulette undoes the 1/eta^2 radiance scaling (None: no refraction)
     """
 
-    lane: np.ndarray
-    origin: np.ndarray | None
-    direction: np.ndarray
-    beta: np.ndarray
-    density: np.ndarray
-    cos: np.ndarray
-    no_mis: np.ndarray
-    density_sa: np.ndarray | None = None
-    eta_scale: np.ndarray | None = None
+    lane: Lanes
+    origin: Vectors | None
+    direction: Vectors
+    beta: Vectors
+    density: Lanes
+    cos: Lanes
+    no_mis: Lanes
+    density_sa: Lanes | None = None
+    eta_scale: Lanes | None = None
 
     @staticmethod
     def start(origin, direction, flagged: bool, refracts: bool) -> "PathState":
@@ -105,25 +107,25 @@ class Interaction:
     position (m,) or None       each lane's index within its kind's group
     """
 
-    t: np.ndarray
-    prim: np.ndarray
-    bu: np.ndarray
-    bv: np.ndarray
-    tri: np.ndarray
-    p: np.ndarray
-    cos_o: np.ndarray
-    mat: np.ndarray
-    normal: np.ndarray = None
-    shade: np.ndarray = None
-    tangent: np.ndarray = None
-    bitangent: np.ndarray = None
-    wo_local: np.ndarray = None
-    entering: np.ndarray = None
-    eps: np.ndarray = None
-    origin: np.ndarray = None
-    kind: np.ndarray = None
+    t: Lanes
+    prim: Lanes
+    bu: Lanes
+    bv: Lanes
+    tri: np.ndarray  # (13, m) float32
+    p: Vectors
+    cos_o: Lanes
+    mat: Lanes
+    normal: Vectors = None
+    shade: Vectors = None
+    tangent: Vectors = None
+    bitangent: Vectors = None
+    wo_local: Vectors = None
+    entering: Lanes = None
+    eps: Lanes = None
+    origin: Vectors = None
+    kind: Lanes = None
     groups: list = None
-    position: np.ndarray = None
+    position: Lanes = None
 
 
 class PathIntegrator:

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import SceneError
 from .files import SceneFiles, read_regular
-from .scene import DEFAULT_ALBEDO, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR, KIND_PHONG, Materials, build_scene, \
+from .scene import DEFAULT_ALBEDO, CornerData, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR, KIND_PHONG, Materials, build_scene, \
     default_material_row
 
 # MTL keywords read: Kd Ks Ke Ns Ni d Tr Tf illum (mtl_material maps them); others are reported once.
@@ -329,8 +329,8 @@ def load_obj(path: str, files: SceneFiles | None = None):
     files = files or SceneFiles(path)
     corners, face_material, rows, normals, uvs = parse_obj(path, files)
     textures = _load_maps(rows, path, files) if uvs is not None else []
-    return build_scene(corners, face_material, Materials.from_rows(rows), cameras=[], source=path,
-                       normals=normals, uvs={0: uvs} if uvs is not None else None, textures=textures)
+    return build_scene(corners, face_material, Materials.from_rows(rows), source=path, textures=textures,
+                       corner_data=CornerData(normals=normals, uvs={0: uvs} if uvs is not None else None))
 
 
 def _load_maps(rows: list, path: str, files: SceneFiles) -> list:

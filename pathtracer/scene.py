@@ -252,117 +252,132 @@ def _finite32(values: np.ndarray) -> np.ndarray:
     return np.where(np.abs(values) <= np.finfo(np.float32).max, values, 0.0).astype(np.float32)
 
 
-def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
-                cameras: list, source: str = "", normals: np.ndarray | None = None,
-                lights: dict | None = None, uvs: dict | None = None, textures: list | None = None,
-                tangents: np.ndarray | None = None) -> Scene:
+@dataclass
+class CornerData:
+    """Optional per-corner data of n triangles, float64 (NaN rows: none for that triangle):
+    normals (n, 3, 3) vertex normals, uvs {uv set: (n, 3, 2)}, tangents (n, 3, 4) glTF TANGENT."""
+
+    normals: np.ndarray | None = None
+    uvs: dict | None = None
+    tangents: np.ndarray | None = None
+
+
+def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials, cameras: list = (),
+                source: str = "", corner_data: CornerData | None = None, lights: dict | None = None,
+                textures: list | None = None) -> Scene:
     """Validate and pack triangles.
 
     corners : (n, 3, 3) float64 world-space triangle corners
     material : (n,) int, index into materials
-    normals : optional (n, 3, 3) vertex normals per corner (NaN rows: none for that triangle)
+    corner_data : their vertex normals, uvs and tangents (CornerData), if any
     lights : optional punctual lights, keyword arguments of lights.PunctualLights with world
         positions (float64); they are moved into scene coordinates here
-    Triangles with a non-finite corner or zero area (in float32, after
+    Triangles with a non-finite corner, beyond float32's range or of zero area (in float32, after
     recentring) are dropped with one warning that counts them.
     """
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 3, 3)
-    material = np.asarray(material, dtype=np.int32).reshape(-1)
     if len(corners) == 0:
         raise SceneError(f"{source}: the scene has no triangles")
     finite = np.all(np.isfinite(corners), axis=(1, 2))
-    n_nonfinite = int(np.count_nonzero(~finite))
-    corners, material = corners[finite], material[finite]
-    if normals is not None:
-        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3, 3)[finite]
-    uvs = {k: np.asarray(v, dtype=np.float64).reshape(-1, 3, 2)[finite] for k, v in (uvs or {}).items()}
-    if tangents is not None:
-        tangents = np.asarray(tangents, dtype=np.float64).reshape(-1, 3, 4)[finite]
-    if len(corners) == 0:
+    if not finite.any():
         raise SceneError(f"{source}: every triangle has a non-finite vertex")
-
-    flat = corners.reshape(-1, 3)
-    bbox_min, bbox_max = flat.min(axis=0), flat.max(axis=0)
-    center = 0.5 * (bbox_min + bbox_max)
-    with np.errstate(over="ignore", invalid="ignore"):  # triangles beyond float32 are counted below
-        local = (corners - center).astype(np.float32)
-        v0 = local[:, 0]
-        e1 = local[:, 1] - v0
-        e2 = local[:, 2] - v0
-        # Area from the float32 corners the renderer will actually intersect; float64
-        # for the cross product so that slivers are not mistaken for degenerate.
-        cross = np.cross(e1.astype(np.float64), e2.astype(np.float64))
-        twice_area = np.linalg.norm(cross, axis=1)
-        scale2 = np.maximum(np.sum(e1.astype(np.float64) ** 2, axis=1), np.sum(e2.astype(np.float64) ** 2, axis=1))
-    # corners, edges and area must be finite in float32 (1e38-sized triangles are not)
-    fits = np.all(np.isfinite(local), axis=(1, 2)) & np.all(np.isfinite(e1) & np.isfinite(e2), axis=1) & \
-        (0.5 * twice_area < np.finfo(np.float32).max)
-    good = fits & (twice_area > 1e-12 * scale2) & (twice_area > 0)
-    n_overflow = int(np.count_nonzero(~fits))
-    n_degenerate = int(np.count_nonzero(fits & ~good))
-
-    dropped = {}
-    if n_nonfinite:
-        dropped["non-finite"] = n_nonfinite
-    if n_overflow:
-        dropped["beyond float32"] = n_overflow
-    if n_degenerate:
-        dropped["degenerate"] = n_degenerate
+    data = corner_data or CornerData()
+    material, normals, uvs, tangents = _per_triangle(finite, np.asarray(material, dtype=np.int32).reshape(-1),
+                                                     data.normals, data.uvs, data.tangents)
+    geometry = _Recentred(corners[finite])
+    good = geometry.good
+    dropped = {k: n for k, n in (("non-finite", int(np.count_nonzero(~finite))),
+                                 ("beyond float32", geometry.n_overflow), ("degenerate", geometry.n_degenerate)) if n}
     if dropped:
-        what = ", ".join(f"{n} {k}" for k, n in dropped.items())
-        warnings.warn(f"{source}: dropped {what} triangle(s)", stacklevel=2)
+        warnings.warn(f"{source}: dropped {', '.join(f'{n} {k}' for k, n in dropped.items())} triangle(s)",
+                      stacklevel=2)
     if not np.any(good):
         raise SceneError(f"{source}: every triangle is degenerate (zero area) or beyond float32's range")
-
     _check_materials(materials, np.unique(material), source)
     emits = np.any(materials.emission > 0, axis=1)
-    dropped_emitters = int(np.count_nonzero(emits[material[~good]]))
-    v0, e1, e2, material = v0[good], e1[good], e2[good], material[good]
-    cross, twice_area = cross[good], twice_area[good]
-    geometric = cross / twice_area[:, None]
-    shading = None
-    if normals is not None:
-        normals = normals[good]
-        length = np.linalg.norm(normals, axis=2, keepdims=True)
-        usable = np.isfinite(length) & (length > 0)
-        unit = np.where(usable, normals / np.where(usable, length, 1.0), geometric[:, None, :])
-        # vertex normals on the back of their triangle are data errors: flip them to the front
-        unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
-        if not np.allclose(unit, geometric[:, None, :], atol=1e-6):
-            shading = np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
-    # NaN marks corners without data (a face without vt, a primitive without that TEXCOORD set);
-    # loaders refuse non-finite file values, so infinities can only come from callers: 0 as well
-    uv = {k: np.ascontiguousarray(_finite32(v[good]).reshape(-1, 6)) for k, v in uvs.items()}
-    tangent = None
-    if tangents is not None:  # rows without file tangents: all zero (w = 0 marks them)
-        tangent = np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12))
-    punctual = None
-    if lights and len(lights["kind"]):
-        from .lights import PunctualLights
-        placed = dict(lights)
-        placed["position"] = np.asarray(lights["position"], dtype=np.float64).reshape(-1, 3) - center
-        try:
-            punctual = PunctualLights(**placed)
-        except SceneError as exc:
-            raise SceneError(f"{source}: {exc}") from None
+    geometric = geometry.cross[good] / geometry.twice_area[good][:, None]
     return Scene(
-        lights=punctual,
-        uv=uv,
-        tangent=tangent,
+        lights=_punctual_lights(lights, geometry.center, source),
+        # NaN marks corners without data (a face without vt, a primitive without that TEXCOORD
+        # set); loaders refuse non-finite file values, so infinities only come from callers: 0
+        uv={k: np.ascontiguousarray(_finite32(v[good]).reshape(-1, 6)) for k, v in uvs.items()},
+        # rows without file tangents: all zero (w = 0 marks them)
+        tangent=None if tangents is None else np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12)),
         textures=list(textures or []),
-        v0=np.ascontiguousarray(v0),
-        e1=np.ascontiguousarray(e1),
-        e2=np.ascontiguousarray(e2),
+        v0=np.ascontiguousarray(geometry.v0[good]),
+        e1=np.ascontiguousarray(geometry.e1[good]),
+        e2=np.ascontiguousarray(geometry.e2[good]),
         normal=geometric.astype(np.float32),
-        shading_normal=shading,
-        area=(0.5 * twice_area).astype(np.float32),
-        material=np.ascontiguousarray(material),
+        shading_normal=None if normals is None else _shading_normals(normals[good], geometric),
+        area=(0.5 * geometry.twice_area[good]).astype(np.float32),
+        material=np.ascontiguousarray(material[good]),
         materials=materials,
         cameras=list(cameras),
-        center=center,
-        bbox_min=bbox_min,
-        bbox_max=bbox_max,
+        center=geometry.center,
+        bbox_min=geometry.bbox_min,
+        bbox_max=geometry.bbox_max,
         source=source,
         dropped=dropped,
-        dropped_emitters=dropped_emitters,
+        dropped_emitters=int(np.count_nonzero(emits[material[~good]])),
     )
+
+
+def _per_triangle(keep, material, normals, uvs, tangents) -> tuple:
+    """material, normals, uvs and tangents of the triangles `keep`, as float64 (n, 3, k) arrays."""
+    if normals is not None:
+        normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3, 3)[keep]
+    uvs = {k: np.asarray(v, dtype=np.float64).reshape(-1, 3, 2)[keep] for k, v in (uvs or {}).items()}
+    if tangents is not None:
+        tangents = np.asarray(tangents, dtype=np.float64).reshape(-1, 3, 4)[keep]
+    return material[keep], normals, uvs, tangents
+
+
+class _Recentred:
+    """Triangles in float32 relative to their bounding box's centre: v0, e1, e2 (n, 3) float32,
+    the float64 cross product of the float32 edges and twice the area (so that slivers are not
+    mistaken for degenerate), and which triangles are kept: corners, edges and area finite in
+    float32 (1e38-sized triangles are not) and the area not ~0 relative to the edges."""
+
+    def __init__(self, corners: np.ndarray) -> None:
+        flat = corners.reshape(-1, 3)
+        self.bbox_min, self.bbox_max = flat.min(axis=0), flat.max(axis=0)
+        self.center = 0.5 * (self.bbox_min + self.bbox_max)
+        with np.errstate(over="ignore", invalid="ignore"):  # triangles beyond float32 are counted below
+            local = (corners - self.center).astype(np.float32)
+            self.v0 = local[:, 0]
+            self.e1 = local[:, 1] - self.v0
+            self.e2 = local[:, 2] - self.v0
+            e1, e2 = self.e1.astype(np.float64), self.e2.astype(np.float64)
+            self.cross = np.cross(e1, e2)
+            self.twice_area = np.linalg.norm(self.cross, axis=1)
+            scale2 = np.maximum(np.sum(e1 ** 2, axis=1), np.sum(e2 ** 2, axis=1))
+        fits = np.all(np.isfinite(local), axis=(1, 2)) & np.all(np.isfinite(self.e1) & np.isfinite(self.e2), axis=1) \
+            & (0.5 * self.twice_area < np.finfo(np.float32).max)
+        self.good = fits & (self.twice_area > 1e-12 * scale2) & (self.twice_area > 0)
+        self.n_overflow = int(np.count_nonzero(~fits))
+        self.n_degenerate = int(np.count_nonzero(fits & ~self.good))
+
+
+def _shading_normals(normals: np.ndarray, geometric: np.ndarray):
+    """(n, 9) float32 unit vertex normals, the geometric normal where a corner has none and flipped
+    to the front where one points behind its triangle (a data error), or None if all are flat."""
+    length = np.linalg.norm(normals, axis=2, keepdims=True)
+    usable = np.isfinite(length) & (length > 0)
+    unit = np.where(usable, normals / np.where(usable, length, 1.0), geometric[:, None, :])
+    unit *= np.where(np.sum(unit * geometric[:, None, :], axis=2, keepdims=True) < 0, -1.0, 1.0)
+    if np.allclose(unit, geometric[:, None, :], atol=1e-6):
+        return None
+    return np.ascontiguousarray(unit.reshape(-1, 9), dtype=np.float32)
+
+
+def _punctual_lights(lights: dict | None, center: np.ndarray, source: str):
+    """lights.PunctualLights in scene coordinates, or None."""
+    if not lights or not len(lights["kind"]):
+        return None
+    from .lights import PunctualLights
+    placed = dict(lights)
+    placed["position"] = np.asarray(lights["position"], dtype=np.float64).reshape(-1, 3) - center
+    try:
+        return PunctualLights(**placed)
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None

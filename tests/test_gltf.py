@@ -949,7 +949,7 @@ def test_lights_and_cameras_under_a_node_scaled_to_zero(tmp_path):
     doc["scenes"] = [{"nodes": list(range(len(doc["nodes"])))}]
     with pytest.warns(UserWarning) as record:
         scene = pathtracer.load_scene(_write(tmp_path, doc))
-    skipped = [str(w.message) for w in record if "degenerate frame" in str(w.message)]
+    skipped = [str(w.message) for w in record if "no usable frame" in str(w.message)]
     assert len(skipped) == 1
     assert "nodes[2] (light), nodes[3] (light), nodes[4] 'eye' (camera)" in skipped[0]
     assert scene.lights.names == ["point"]

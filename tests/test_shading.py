@@ -2,7 +2,7 @@
 import numpy as np
 
 import pathtracer
-from pathtracer.scene import Camera, Materials, build_scene
+from pathtracer.scene import Camera, CornerData, Materials, build_scene
 
 
 def _sphere(n_theta=6, n_phi=12, radius=1.0):
@@ -33,7 +33,7 @@ def _cam(position, target, fov=40.0):
 def test_smooth_low_poly_sphere_has_no_black_pixels_in_a_furnace():
     corners, normals = _sphere()
     mats = Materials.from_rows([{"name": "white", "albedo": (0.8, 0.8, 0.8)}])
-    scene = build_scene(corners, np.zeros(len(corners)), mats, [], normals=normals)
+    scene = build_scene(corners, np.zeros(len(corners)), mats, [], corner_data=CornerData(normals=normals))
     assert scene.shading_normal is not None
     result = pathtracer.render(scene, 48, 48, spp=16, max_depth=-1, background=(1, 1, 1),
                                camera=_cam((0, 0.3, 4), (0, 0, 0), fov=35))
@@ -54,7 +54,7 @@ def test_tilted_shading_normals_do_not_leak_light_through_a_floor():
     all_normals = np.concatenate([normals, np.full((2, 3, 3), np.nan)])
     mats = Materials.from_rows([{"name": "floor", "albedo": (0.9, 0.9, 0.9)},
                                 {"name": "lamp", "albedo": (0, 0, 0), "emission": (10, 10, 10)}])
-    scene = build_scene(corners, np.array([0, 0, 1, 1]), mats, [], normals=all_normals)
+    scene = build_scene(corners, np.array([0, 0, 1, 1]), mats, [], corner_data=CornerData(normals=all_normals))
     result = pathtracer.render(scene, 16, 16, spp=16, max_depth=4,
                                camera=_cam((0, 3, 3), (0, 0, 0), fov=50))
     assert np.all(result.image == 0)

@@ -8,7 +8,7 @@ from pathtracer.bsdf import Diffuse
 from pathtracer.film import Film
 from pathtracer.integrator import PathIntegrator, TraceSettings
 from pathtracer.measures import Convention
-from pathtracer.scene import Camera, Materials, build_scene
+from pathtracer.scene import Camera, CornerData, Materials, build_scene
 
 from conftest import make_scene, quad
 
@@ -111,7 +111,7 @@ def test_shading_normals_facing_away_from_the_geometric_normal():
     white furnace stays at (or just below) 1."""
     floor = np.array([[[-5, 0, -5], [-5, 0, 5], [5, 0, 5]], [[-5, 0, -5], [5, 0, 5], [5, 0, -5]]], float)
     away = np.broadcast_to([0.3, -0.9, 0.1], (2, 3, 3)).copy()
-    scene = build_scene(floor, np.zeros(2), Materials.from_rows([{"name": "w", "albedo": (1, 1, 1)}]), [], normals=away)
+    scene = build_scene(floor, np.zeros(2), Materials.from_rows([{"name": "w", "albedo": (1, 1, 1)}]), [], corner_data=CornerData(normals=away))
     cam = Camera(position=np.array([0.0, 2.0, 2.0]), forward=np.array([0.0, -1.0, -1.0]),
                  up=np.array([0.0, 1.0, 0.0]), fov_y=40)
     image = pathtracer.render(scene, 16, 16, spp=16, max_depth=-1, background=(1, 1, 1), camera=cam).image

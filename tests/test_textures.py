@@ -180,7 +180,7 @@ def _alpha_scene(tmp_path, rgba, mode, factor_alpha=1.0, cutoff=0.5):
                 "alphaMode": mode, "alphaCutoff": cutoff}
     scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, {"wrapS": 33071, "wrapT": 33071},
                                                       material=material))
-    from pathtracer.scene import Materials, build_scene
+    from pathtracer.scene import CornerData, Materials, build_scene
     corners = scene.corners().astype(np.float64) + scene.center
     back = np.array([[[-5, -5, -1], [5, -5, -1], [5, 5, -1]], [[-5, -5, -1], [5, 5, -1], [-5, 5, -1]]], float)
     rows = [{"name": "quad", "kind": scene.materials.kind[0], "albedo": (0, 0, 0), "alpha": factor_alpha,
@@ -189,7 +189,7 @@ def _alpha_scene(tmp_path, rgba, mode, factor_alpha=1.0, cutoff=0.5):
             {"name": "lamp", "albedo": (0, 0, 0), "emission": (1, 1, 1)}]
     uv = np.concatenate([scene.uv[0].reshape(-1, 3, 2), np.zeros((2, 3, 2))])
     return build_scene(np.concatenate([corners, back]), np.array([0, 0, 1, 1]), Materials.from_rows(rows), [],
-                       uvs={0: uv}, textures=scene.textures)
+                       corner_data=CornerData(uvs={0: uv}), textures=scene.textures)
 
 
 def test_alpha_mask_lets_light_through_the_cut_out_part(tmp_path):
