@@ -399,99 +399,117 @@ def load_gltf(path: str, files: SceneFiles | None = None):
     data = GltfData(path, header, files, bin_chunk, glb)
     primitives = _primitives(header, _decode_geometry(raw_bytes, glb, _GltfResolver(data), path), data, path)
     del raw_bytes
-
     roots = _scene_roots(header)
     rows = _material_rows(header)
     textures = _resolve_textures(header, data, rows, _used_materials(header, roots), path,
                                  files.limits.max_image_pixels)
-    sets_read = [{r[slot][1] for slot in TEXTURE_SLOTS if slot in r} for r in rows]  # uv sets per material
-    uv_sets = sorted(set().union(*sets_read))
-    uvs = {k: [] for k in uv_sets}
-    attributes_read: dict = {}  # accessor index -> its values (TEXCOORD_n, TANGENT), read once
-    missing_uv: list = []  # "meshes[m].primitives[p] TEXCOORD_k" read by a material, absent in the mesh
-    skipped: list = []  # nodes whose camera or light has no usable frame
-    default_slot = None
-    corners, face_material, cameras, normals, tangents, counts = [], [], [], [], [], []
-    lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
-              "cos_outer": [], "light_range": [], "names": []}
-    nodes = header["nodes"]
-
-    def attribute(index: int, at: str) -> np.ndarray:
-        if index not in attributes_read:
-            attributes_read[index] = _finite_attribute(data, index, path, at)
-        return attributes_read[index]
-
+    walk = _SceneWalk(header, data, rows, primitives, path)
     # depth-first, in file order; gltf_schema made the nodes a forest, so each is visited once
     stack = [(index, np.eye(4)) for index in reversed(roots)]
     with np.errstate(over="ignore", invalid="ignore"):  # transforms overflowing to inf: build_scene drops them
         while stack:
             index, parent = stack.pop()
-            node = nodes[index]
-            world = parent @ _node_matrix(node)
-            for child in reversed(node["children"]):
+            world = parent @ _node_matrix(header["nodes"][index])
+            for child in reversed(header["nodes"][index]["children"]):
                 stack.append((child, world))
-            linear = world[:3, :3]
-            normal_matrix, det = _normal_matrix(linear)
-            # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
-            # node scaled to 0, a valid way to hide a part), so the instance is left out
-            instances = primitives.get(node["mesh"], []) if "mesh" in node and normal_matrix.any() else []
-            for vertices, faces, vn, primitive, at in instances:
-                if len(faces) == 0:
-                    continue
-                placed = vertices @ linear.T + world[:3, 3]
-                if det < 0:
-                    faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
-                corners.append(placed[faces])
-                counts.append(len(faces))
-                material_index = primitive["material"] if "material" in primitive else None
-                attributes = primitive["attributes"]
-                if material_index is not None and "normal_tex" in rows[material_index] and "TANGENT" in attributes:
-                    tan = attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
-                    xyz = tan[:, :3] @ linear.T
-                    w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
-                    tangents.append(np.concatenate([xyz, w], axis=1)[faces])
-                else:
-                    tangents.append(None)
-                for k in uv_sets:
-                    accessor = attributes.get(f"TEXCOORD_{k}")
-                    if accessor is None and material_index is not None and k in sets_read[material_index] \
-                            and f"{at} TEXCOORD_{k}" not in missing_uv:
-                        missing_uv.append(f"{at} TEXCOORD_{k}")
-                    uvs[k].append(attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
-                                  else np.full((len(faces), 3, 2), np.nan))
-                normals.append((vn @ normal_matrix.T)[faces] if vn is not None else None)  # normalised by build_scene
-                if material_index is None:
-                    if default_slot is None:  # the specification's default material
-                        default_slot = len(rows)
-                        rows.append({"name": "default", "kind": KIND_GLTF, "albedo": (1.0, 1.0, 1.0),
-                                     "metallic": 1.0, "roughness": 1.0})
-                    material_index = default_slot
-                face_material.append(np.full(len(faces), material_index, dtype=np.int32))
-            label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
-            if "KHR_lights_punctual" in node["extensions"]:
-                if not _punctual_light(header, node["extensions"]["KHR_lights_punctual"]["light"], world, lights):
-                    skipped.append(f"{label} (light)")
-            if "camera" in node:
-                camera = _camera(header, node["camera"], world)
-                if camera is None:
-                    skipped.append(f"{label} (camera)")
-                else:
-                    cameras.append(camera)
+            walk.node(index, world)
+    return walk.scene(textures)
 
-    if missing_uv:
-        warnings.warn(f"{path}: textures read texture coordinates that their primitives lack (looked up at uv "
-                      f"(0, 0)): {_listed(missing_uv)}", stacklevel=2)
-    if skipped:
-        warnings.warn(f"{path}: cameras and lights whose node gives them no usable frame (a zero or non-finite "
-                      "direction, e.g. a node scaled to 0, or a non-finite position) are skipped: "
-                      f"{_listed(skipped)}", stacklevel=2)
-    if not corners:
-        raise SceneError(f"{path}: the glTF scene has no triangles")
-    return build_scene(np.concatenate(corners), np.concatenate(face_material),
-                       Materials.from_rows(rows), cameras, source=path, lights=lights, textures=textures,
-                       corner_data=CornerData(normals=_corner_data(normals, counts, 3),
-                                              uvs={k: np.concatenate(v) for k, v in uvs.items()},
-                                              tangents=_corner_data(tangents, counts, 4)))
+
+class _SceneWalk:
+    """What the nodes of the scene place, accumulated in node order: per mesh instance its
+    triangles' corners, materials, vertex normals, tangents and uv sets; cameras; punctual lights."""
+
+    def __init__(self, header: dict, data: GltfData, rows: list, primitives: dict, path: str) -> None:
+        self.header, self.data, self.rows, self.primitives, self.path = header, data, rows, primitives, path
+        self.sets_read = [{r[slot][1] for slot in TEXTURE_SLOTS if slot in r} for r in rows]  # uv sets per material
+        self.uvs = {k: [] for k in sorted(set().union(*self.sets_read))}
+        self.attributes_read: dict = {}  # accessor index -> its values (TEXCOORD_n, TANGENT), read once
+        self.missing_uv: list = []  # "meshes[m].primitives[p] TEXCOORD_k" read by a material, absent in the mesh
+        self.skipped: list = []  # nodes whose camera or light has no usable frame
+        self.default_slot = None
+        self.corners, self.face_material, self.normals, self.tangents, self.counts = [], [], [], [], []
+        self.cameras: list = []
+        self.lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
+                       "cos_outer": [], "light_range": [], "names": []}
+
+    def _attribute(self, index: int, at: str) -> np.ndarray:
+        if index not in self.attributes_read:
+            self.attributes_read[index] = _finite_attribute(self.data, index, self.path, at)
+        return self.attributes_read[index]
+
+    def node(self, index: int, world: np.ndarray) -> None:
+        """Node `index` placed by `world` (4x4 float64): its mesh instance, light and camera."""
+        node = self.header["nodes"][index]
+        linear = world[:3, :3]
+        normal_matrix, det = _normal_matrix(linear)
+        # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
+        # node scaled to 0, a valid way to hide a part), so the instance is left out
+        if "mesh" in node and normal_matrix.any():
+            for vertices, faces, vn, primitive, at in self.primitives.get(node["mesh"], []):
+                if len(faces):
+                    self._instance(world, normal_matrix, det, vertices, faces, vn, primitive, at)
+        label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
+        if "KHR_lights_punctual" in node["extensions"]:
+            if not _punctual_light(self.header, node["extensions"]["KHR_lights_punctual"]["light"], world, self.lights):
+                self.skipped.append(f"{label} (light)")
+        if "camera" in node:
+            camera = _camera(self.header, node["camera"], world)
+            if camera is None:
+                self.skipped.append(f"{label} (camera)")
+            else:
+                self.cameras.append(camera)
+
+    def _instance(self, world, normal_matrix, det, vertices, faces, vn, primitive, at) -> None:
+        linear = world[:3, :3]
+        placed = vertices @ linear.T + world[:3, 3]
+        if det < 0:
+            faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
+        self.corners.append(placed[faces])
+        self.counts.append(len(faces))
+        material_index = primitive["material"] if "material" in primitive else None
+        attributes = primitive["attributes"]
+        if material_index is not None and "normal_tex" in self.rows[material_index] and "TANGENT" in attributes:
+            tan = self._attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
+            xyz = tan[:, :3] @ linear.T
+            w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
+            self.tangents.append(np.concatenate([xyz, w], axis=1)[faces])
+        else:
+            self.tangents.append(None)
+        for k, parts in self.uvs.items():
+            accessor = attributes.get(f"TEXCOORD_{k}")
+            if accessor is None and material_index is not None and k in self.sets_read[material_index] \
+                    and f"{at} TEXCOORD_{k}" not in self.missing_uv:
+                self.missing_uv.append(f"{at} TEXCOORD_{k}")
+            parts.append(self._attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
+                         else np.full((len(faces), 3, 2), np.nan))
+        self.normals.append((vn @ normal_matrix.T)[faces] if vn is not None else None)  # normalised by build_scene
+        if material_index is None:
+            if self.default_slot is None:  # the specification's default material
+                self.default_slot = len(self.rows)
+                self.rows.append({"name": "default", "kind": KIND_GLTF, "albedo": (1.0, 1.0, 1.0),
+                                  "metallic": 1.0, "roughness": 1.0})
+            material_index = self.default_slot
+        self.face_material.append(np.full(len(faces), material_index, dtype=np.int32))
+
+    def scene(self, textures: list):
+        """The Scene of everything placed (warnings for what was skipped or is missing)."""
+        path = self.path
+        if self.missing_uv:
+            warnings.warn(f"{path}: textures read texture coordinates that their primitives lack (looked up at uv "
+                          f"(0, 0)): {_listed(self.missing_uv)}", stacklevel=3)
+        if self.skipped:
+            warnings.warn(f"{path}: cameras and lights whose node gives them no usable frame (a zero or non-finite "
+                          "direction, e.g. a node scaled to 0, or a non-finite position) are skipped: "
+                          f"{_listed(self.skipped)}", stacklevel=3)
+        if not self.corners:
+            raise SceneError(f"{path}: the glTF scene has no triangles")
+        return build_scene(np.concatenate(self.corners), np.concatenate(self.face_material),
+                           Materials.from_rows(self.rows), self.cameras, source=path, lights=self.lights,
+                           textures=textures,
+                           corner_data=CornerData(normals=_corner_data(self.normals, self.counts, 3),
+                                                  uvs={k: np.concatenate(v) for k, v in self.uvs.items()},
+                                                  tangents=_corner_data(self.tangents, self.counts, 4)))
 
 
 def _direction(v: np.ndarray) -> bool:
