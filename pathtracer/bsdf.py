@@ -17,7 +17,8 @@ import numpy as np
 
 from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, estimator_weight
-from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal
+from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal, \
+    visible_normal_reflection_pdf_sa
 from .sampling import INV_PI, LUMINANCE, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
     dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
@@ -221,7 +222,7 @@ class GltfPBR:
         valid = (cos_o > 0) & (cos_i > 0)
         h = _normalized(wo + wi)
         with np.errstate(divide="ignore", invalid="ignore"):
-            vis = ggx_g1(wo, alpha) * ggx_d(h[2], alpha) / (np.float32(4.0) * cos_o)  # p_sa of GGX
+            vis = visible_normal_reflection_pdf_sa(ggx_g1(wo, alpha), ggx_d(h[2], alpha), cos_o)  # p_sa of GGX
             if convention is Convention.SOLID_ANGLE:
                 d = p_spec * vis + (F1_ - p_spec) * cos_i * INV_PI
             else:
@@ -434,10 +435,10 @@ class GltfTransmission:
         mirrored = wi * MIRROR_Z
         with np.errstate(divide="ignore", invalid="ignore"):
             g1 = ggx_g1(wo, alpha)
-            spec_sa = g1 * ggx_d(h[2], alpha) / (np.float32(4.0) * cos_o)   # reflection by VNDF
+            spec_sa = visible_normal_reflection_pdf_sa(g1, ggx_d(h[2], alpha), cos_o)  # reflection by VNDF
             o_h, i_h = dot(wo, ht), dot(wi, ht)
             d_t = ggx_d(ht[2], alpha)
-            thin_sa = g1 * d_t / (np.float32(4.0) * cos_o)                     # mirrored reflection
+            thin_sa = visible_normal_reflection_pdf_sa(g1, d_t, cos_o)  # the mirrored reflection
             denom = i_h + o_h / eta
             vol_sa = g1 * np.maximum(o_h, F0_) * d_t / cos_o * np.abs(i_h) / (denom * denom)
             trans_sa = np.where(thin, thin_sa, np.where(i_h < 0, vol_sa, F0_))

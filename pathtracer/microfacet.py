@@ -57,6 +57,12 @@ def sample_visible_normal(wo: np.ndarray, alpha: np.ndarray, u1: np.ndarray, u2:
     return h.astype(np.float32, copy=False)
 
 
+def visible_normal_reflection_pdf_sa(g1: np.ndarray, d: np.ndarray, cos_o: np.ndarray) -> np.ndarray:
+    """p_sa of wi = reflect(wo, h) for h ~ D_wo (sample_visible_normal): G1(wo) D(h) / (4 cos_o),
+    given g1 = G1(wo) and d = D(h) (Heitz 2018; the 1 / (4 wo.h) Jacobian cancels D_wo's wo.h)."""
+    return g1 * d / (np.float32(4.0) * cos_o)
+
+
 def reflect(wo: np.ndarray, h: np.ndarray) -> np.ndarray:
     """wi = 2 (wo.h) h - wo."""
     return (np.float32(2.0) * dot(wo, h)) * h - wo

@@ -51,6 +51,11 @@ def square_to_uniform_triangle(u1: np.ndarray, u2: np.ndarray):
     return np.float32(1.0) - s, u2 * s
 
 
+def uniform_triangle_pdf_area(area: np.ndarray) -> np.ndarray:
+    """The density of square_to_uniform_triangle's points: 1 / area per unit area."""
+    return (np.float32(1.0) / np.asarray(area, dtype=np.float32)).astype(np.float32)
+
+
 def orthonormal_basis(n: np.ndarray):
     """Tangents (t, b) (3, m) with (t, b, n) right-handed, for unit normals n (3, m).
 

@@ -6,7 +6,8 @@ import pytest
 from pathtracer.bsdf import Diffuse
 from pathtracer.lights import EmitterTable
 from pathtracer.measures import Convention
-from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere
+from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere, \
+    square_to_uniform_triangle, uniform_triangle_pdf_area
 
 from conftest import chi2_test, make_scene
 
@@ -30,6 +31,25 @@ def test_cosine_hemisphere_chi2():
     expected = np.outer(p_cos, np.full(n_phi, 2 * np.pi / n_phi / np.pi)) * N
     p, dof = chi2_test(observed, expected)
     assert dof > 1000
+    assert p > SIGNIFICANCE, p
+
+
+def test_uniform_triangle_chi2_against_its_density():
+    """square_to_uniform_triangle against its twin uniform_triangle_pdf_area on the triangle
+    (0, 0), (1, 0), (0, 1): the point is (b1, b2); a 40 x 40 grid of cells, those on the diagonal
+    exactly half inside, expected count = N pdf_area x (cell area inside)."""
+    rng = np.random.default_rng(4)
+    u = rng.random((2, N), dtype=np.float32)
+    b1, b2 = square_to_uniform_triangle(u[0], u[1])
+    assert np.all((b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1 + 1e-6))
+    n = 40
+    i, j = np.minimum((b1 * n).astype(int), n - 1), np.minimum((b2 * n).astype(int), n - 1)
+    observed = np.bincount(i * n + j, minlength=n * n)
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    inside = np.where(ii + jj < n - 1, 1.0, np.where(ii + jj == n - 1, 0.5, 0.0))
+    expected = (N * float(uniform_triangle_pdf_area(np.float32(0.5))) * inside / n ** 2).ravel()
+    p, dof = chi2_test(observed, expected)
+    assert dof > 500
     assert p > SIGNIFICANCE, p
 
 
