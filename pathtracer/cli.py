@@ -195,6 +195,9 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     camera looks down -z at the centre of the bounding box and frames it.
     Ctrl-C stops at the end of the current pass and writes what it has
     (the header records the samples reached); a second Ctrl-C aborts.
+
+    Exit status: 0 done; 1 a file is missing, unreadable, malformed or unsafe, or
+    the scene cannot be rendered; 2 the command line is wrong; 130 aborted.
     """
     from .files import check_writable
     from .loader import load_scene
