@@ -23,10 +23,10 @@ def look_at(position, target, up=(0.0, 1.0, 0.0), fov_y: float = DEFAULT_FOV) ->
     position = np.asarray(position, dtype=np.float64)
     forward = np.asarray(target, dtype=np.float64) - position
     if not np.linalg.norm(forward) > 0:
-        raise PathtracerError("--look-from and --look-at are the same point")
+        raise PathtracerError("the camera position and the point it looks at are the same point")
     up = np.asarray(up, dtype=np.float64)
     if not np.linalg.norm(np.cross(forward, up)) > 1e-12 * np.linalg.norm(forward) * np.linalg.norm(up):
-        raise PathtracerError("--up is parallel to the viewing direction (or zero)")
+        raise PathtracerError("the up direction is parallel to the viewing direction (or zero)")
     return Camera(position=position, forward=forward, up=up, fov_y=float(fov_y), name="look-at")
 
 

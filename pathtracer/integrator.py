@@ -27,7 +27,8 @@ from .visibility import Visibility
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
 LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low-discrepancy sampler
-NEE_LD_ROWS, BSDF_LD_ROWS = (1, 2), (0, 1)  # the rows of a bounce's u (3, m) that a sampler pair fills
+# the rows of a bounce's u (3, m) that a sampler pair fills, and the one left to the generator
+NEE_LD_ROWS, BSDF_LD_ROWS = ((1, 2), 0), ((0, 1), 2)
 Lanes = np.ndarray    # (m,): one value per lane
 Vectors = np.ndarray  # (3, m) float32: one vector or colour per lane, component-major
 
@@ -142,7 +143,6 @@ class PathIntegrator:
         self.visibility = Visibility(scene, self.accel, self.triangles, self.offsets)
         self.frames = ShadingFrames(scene, self.triangles[9:12])
         self.lights = LightSampler(scene, settings.environment, self.offsets)
-        self.emitters, self.environment = self.lights.emitters, settings.environment
         self.background = np.asarray(settings.background, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         self._lobe_flags(scene)
@@ -160,11 +160,6 @@ class PathIntegrator:
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
             self.kind_solid_angle[kind] = lobe.natural is Convention.SOLID_ANGLE
-
-    def offset(self, p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-        """(m,) float32 distance to move origins at p (3, m) off their triangles (tri: their rows of
-        self.triangles, whose last row bounds the error of p = v0 + u e1 + v e2)."""
-        return self.offsets.at(p, tri[12])
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
@@ -200,21 +195,22 @@ class PathIntegrator:
 
     @staticmethod
     def _uniforms(rng, ld, pair: int, lane: np.ndarray, rows: tuple) -> np.ndarray:
-        """A bounce's u (3, m) float32 for one use (NEE or the BSDF): all from rng, or the two
-        `rows` from the low-discrepancy sampler's pair `pair` and the third from rng."""
+        """A bounce's u (3, m) float32 for one use (NEE or the BSDF): all from rng, or, with rows =
+        ((a, b), c), rows a and b from the low-discrepancy sampler's pair `pair` and row c from rng."""
         m = len(lane)
         if ld is None:
             return rng.random((3, m), dtype=np.float32)
+        (a, b), c = rows
         u = np.empty((3, m), dtype=np.float32)
-        u[3 - sum(rows)] = rng.random(m, dtype=np.float32)  # the row the pair leaves: 0 + 1 + 2 = 3
-        u[rows[0]], u[rows[1]] = ld.pair(pair, lane)
+        u[c] = rng.random(m, dtype=np.float32)
+        u[a], u[b] = ld.pair(pair, lane)
         return u
 
     # ----------------------------------------------------------------- escaped rays
     def _escaped(self, state: PathState, hits, result):
-        """Reads state (beta, direction, the last BSDF density), hits; adds the background and the
-        MIS-weighted environment to `result` for the rays that hit nothing; returns the state and
-        the hits of the others (the traced origin is dropped)."""
+        """Reads state (beta, direction, and for MIS density, density_sa, cos, no_mis) and hits; adds
+        the background and the MIS-weighted environment to `result` for the rays that hit nothing;
+        returns the state and the hits of the others (the traced origin is dropped)."""
         t, prim, bu, bv = hits
         state.origin = None
         hit = np.flatnonzero(prim >= 0)
@@ -223,17 +219,17 @@ class PathIntegrator:
         miss = np.flatnonzero(prim < 0)
         if self.has_background:
             add_columns(result, state.lane[miss], take(state.beta, miss) * self.background[:, None])
-        if self.environment is not None:
+        if self.lights.environment is not None:
             d = take(state.direction, miss)
             weight = np.ones(len(miss), dtype=np.float32)
             ns = np.flatnonzero(~state.no_mis[miss])
             if len(ns):  # MIS against NEE's sampling of the map
                 mn, ones = miss[ns], np.ones(len(ns), np.float32)
-                pdf_env = self.environment.pdf_sa(take(d, ns)) * self.lights.source_prob[1]
+                pdf_env = self.lights.environment_pdf_sa(take(d, ns))
                 density_env = light_density_in(pdf_env, ones, state.cos[mn], ones, self.convention,
                                                None if state.density_sa is None else state.density_sa[mn])
                 weight[ns] = power_heuristic(state.density[mn], density_env, self.convention)
-            add_columns(result, state.lane[miss], take(state.beta, miss) * self.environment.lookup(d) * weight)
+            add_columns(result, state.lane[miss], take(state.beta, miss) * self.lights.environment.lookup(d) * weight)
         return state.compact(hit), (t[hit], prim[hit], bu[hit], bv[hit])
 
     # ------------------------------------------------------------ hits and emission
@@ -249,10 +245,10 @@ class PathIntegrator:
 
     def _emission(self, state: PathState, it: Interaction, result) -> None:
         """Emitters hit on their front face add beta Le, MIS-weighted against NEE unless no_mis
-        (reads state: beta, density, cos, no_mis; it: t, prim, cos_o, mat)."""
-        if not self.emitters.count:
+        (reads state: beta, density, density_sa, cos, no_mis; it: t, prim, bu, bv, cos_o, mat)."""
+        if not self.lights.emitters.count:
             return
-        pdf_area = self.emitters.pdf_area_of_triangle[it.prim]
+        pdf_area = self.lights.area_pdf(it.prim)
         e = np.flatnonzero((pdf_area > 0) & (it.cos_o > 0))
         if not len(e):
             return
@@ -279,7 +275,7 @@ class PathIntegrator:
         if self.needs_wo:
             d = state.direction
             it.wo_local = stack3(-dot(d, it.tangent), -dot(d, it.bitangent), -dot(d, it.shade))
-        it.eps = self.offset(it.p, it.tri)
+        it.eps = self.offsets.at(it.p, it.tri[12])  # tri[12]: the error bound of p = v0 + u e1 + v e2
         it.origin = it.eps * it.normal  # p + eps n: leaves on the wo side (reflection and shadow rays)
         it.origin += it.p
         self._group_by_kind(it)
@@ -310,8 +306,6 @@ class PathIntegrator:
         BSDF sampling for area lights and the environment; unoccluded contributions beta f cos Le /
         p (weighted) are added to `result`. Delta lobes receive nothing."""
         ls = self.lights.sample(u, it.p, it.shade, it.normal, it.origin, it.eps, stratified)
-        if ls is None:
-            return
         if not self.all_smooth:
             ls = ls.select(np.flatnonzero(self.smooth_kind[self.scene.materials.kind[it.mat[ls.lane]]]))
         if not len(ls.lane):  # no lane has a light above its surface
@@ -371,13 +365,14 @@ class PathIntegrator:
         weight = np.empty((3, m), dtype=np.float32)
         density = np.empty(m, dtype=np.float32)
         delta = np.empty(m, dtype=bool)
+        eta2 = np.ones(m, dtype=np.float32) if state.eta_scale is not None else None  # (eta_t/eta_i)^2
         for lobe, idx, P in it.groups:
             wo = None if it.wo_local is None else it.wo_local if isinstance(idx, slice) else it.wo_local[:, idx]
             sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], self._measure(lobe),
                                  it.entering if isinstance(idx, slice) else it.entering[idx])
             wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = sample
-            if state.eta_scale is not None and getattr(lobe, "transmits", False):
-                state.eta_scale[idx] *= lobe.eta_squared(P, sample[0], it.entering[idx])
+            if eta2 is not None and getattr(lobe, "transmits", False):
+                eta2[idx] = lobe.eta_squared(P, sample[0], it.entering[idx])
         # unit to float32 rounding: the local direction is unit and the frame orthonormal
         direction = it.tangent * wi_local[0]
         direction += it.bitangent * wi_local[1]
@@ -386,6 +381,8 @@ class PathIntegrator:
             weight[:, (dot(direction, it.normal) > 0) != (wi_local[2] > 0)] = 0
         state.direction, state.beta, state.origin = direction, state.beta * weight, it.origin
         state.density, state.cos, state.no_mis = density, np.abs(wi_local[2]), delta
+        if eta2 is not None:
+            state.eta_scale = state.eta_scale * eta2
         if self.flagged:
             state.density_sa = self.kind_solid_angle[self.scene.materials.kind[it.mat]]
         if self.transmits:  # refracted rays leave from the other side
@@ -393,6 +390,7 @@ class PathIntegrator:
             # counted by BSDF sampling alone: full MIS weight, like a delta sample
             state.no_mis = delta | (wi_local[2] < 0)
             below = np.flatnonzero(wi_local[2] < 0)
+            state.origin = it.origin.copy()  # it.origin stays the wo-side point
             state.origin[:, below] = it.p[:, below] - it.eps[below] * it.normal[:, below]
 
     # ------------------------------------------------------- roulette and compaction

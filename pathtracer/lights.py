@@ -1,8 +1,10 @@
-"""Emitter sampling: pick an emissive triangle by power, then a uniform point on it.
+"""Light sampling for next-event estimation: LightSampler chooses a light by power among the area
+emitters (EmitterTable: an emissive triangle by power, then a uniform point on it), the environment
+map and the punctual lights (PunctualLights), and returns one LightSample struct whatever the kinds.
 
-Densities are per unit area (``pdf_area``); the integrator converts them to its
-convention with measures.light_density. Emission is one-sided: a triangle emits
-from its counter-clockwise front face only.
+Densities are per unit area (``pdf_area``; the environment's per solid angle); the integrator
+converts them to its convention with measures.light_density_in. Emission is one-sided: a triangle
+emits from its counter-clockwise front face only.
 """
 from __future__ import annotations
 
@@ -45,8 +47,8 @@ class EmitterTable:
 
     def __init__(self, scene, offsets=None, scale: float = 1.0) -> None:
         """offsets: the scene's accel.RayOffsets (shadow rays end off the emitter by it; None: 0);
-        scale: the probability with which NEE chooses the area emitters at all (punctual lights
-        take the rest); it multiplies every pdf_area."""
+        scale: the probability with which NEE chooses the area emitters at all (the environment and
+        the punctual lights take the rest); it multiplies every pdf_area."""
         self.index = scene.emissive_triangles()
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
@@ -329,25 +331,35 @@ class LightSampler:
             return area, env, punct, light, (u1, None, u2, u_area)
         return area, env, punct, light, (u_area, u1, u2, None)
 
-    def sample(self, u, p, shade, normal, origin, eps, stratified=False) -> LightSample | None:
+    def environment_pdf_sa(self, d: np.ndarray) -> np.ndarray:
+        """(m,) the density per solid angle with which NEE samples directions d (3, m) of the
+        environment map (the map's own density times its probability as a source), for MIS."""
+        return self.environment.pdf_sa(d) * self.source_prob[1]
+
+    def area_pdf(self, prim: np.ndarray) -> np.ndarray:
+        """(m,) the density per unit area with which NEE samples points on triangles prim (0 for
+        non-emitters), for MIS when a BSDF-sampled ray hits an emitter."""
+        return self.emitters.pdf_area_of_triangle[prim]
+
+    def sample(self, u, p, shade, normal, origin, eps, stratified=False) -> LightSample:
         """One light sample for each lane whose light lies above its surface, from u (3, m)
         float32: u[0] picks the source (and the triangle), u[1], u[2] the point on it. p (3, m)
         the shading points, shade and normal the shading and geometric normals (facing wo),
-        origin the offset points shadow rays start from, eps their offsets. None: no lane."""
-        area, env, punct, light, u_area = self._choose(u, stratified)
-        parts = []
+        origin the offset points shadow rays start from, eps their offsets."""
+        area, env, punct, light, area_u = self._choose(u, stratified)
+        mis, delta = [], []  # (lanes, wi, cos_x, value, length[, (pdf_area, dist2, cos_y)]) parts
         if area is None or len(area):
-            parts.append(self._area(area, u_area, p, shade, normal, origin))
+            mis.append(self._area(area, area_u, p, shade, normal, origin))
         if len(env):
-            parts.append(self._environment(env, u, shade, normal))
+            mis.append(self._environment(env, u, shade, normal))
         if len(punct):
-            parts.append(self._punctual(punct, light, p, shade, normal, eps))
-        parts = [part for part in parts if part is not None]
+            delta.append(self._punctual(punct, light, p, shade, normal, eps))
+        parts = mis + delta  # the MIS lanes first
         if not parts:
-            return None
-        mis = [part for part in parts if part[5] is not None]
-        return LightSample(_join([q[0] for q in parts]), _join([q[1] for q in parts]), _join([q[2] for q in parts]),
-                           _join([q[3] for q in parts]), _join([q[4] for q in parts]),
+            empty = np.zeros(0, np.float32)
+            return LightSample(np.zeros(0, np.int64), np.zeros((3, 0), np.float32), empty, np.zeros((3, 0), np.float32),
+                               empty, empty, empty, empty, 0)
+        return LightSample(*(_join([q[j] for q in parts]) for j in range(5)),
                            *(_join([q[5][j] for q in mis]) if mis else np.zeros(0, np.float32) for j in range(3)),
                            sum(len(q[0]) for q in mis))
 
@@ -359,10 +371,11 @@ class LightSampler:
             ok &= dot(wi, lanes_of(normal)) > 0
         return ok
 
-    def _area(self, area, u_area, p, shade, normal, origin):
-        """A point on an emitter: (lanes, shadow direction, cos_x, Le, length, (pdf_area, d^2, cos_y))."""
+    def _area(self, area, area_u, p, shade, normal, origin):
+        """A point on an emitter, from area_u = (u_select, u1, u2, reuse) (EmitterTable.sample):
+        (lanes, shadow direction, cos_x, Le, length, (pdf_area, d^2, cos_y))."""
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
-        y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(*u_area)
+        y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(*area_u)
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -401,4 +414,4 @@ class LightSampler:
         k = np.flatnonzero(ok)
         # a point light sits in free space: the segment ends at it; directional: far away
         length = np.where(np.isfinite(dist[k]), dist[k] - eps[punct[k]], np.float32(1e30)).astype(np.float32)
-        return punct[k], take(wi, k), cos_x[k], take(incident, k) / self.source_prob[2 + light[k]], length, None
+        return punct[k], take(wi, k), cos_x[k], take(incident, k) / self.source_prob[2 + light[k]], length

@@ -1,4 +1,5 @@
-"""Pdf conventions and the one place where densities change measure.
+"""Pdf conventions and the conversions of densities between measures (the lights' densities are
+converted here; the BSDF lobes still compute each measure themselves, see the README).
 
 A density of a direction w leaving x towards a point y on a surface can be
 stated per unit area at y, per unit solid angle at x, or per unit projected
@@ -67,18 +68,6 @@ def light_density(pdf_area: np.ndarray, dist2: np.ndarray, cos_x: np.ndarray,
     if convention is Convention.PROJECTED:
         return _safe_div(pdf_area * dist2, ax * ay)      # p_proj = p_A d^2 / (|cos x||cos y|)
     return _safe_div(ax * ay, pdf_area * dist2)          # 1/p_proj = |cos x||cos y| / (p_A d^2)
-
-
-def solid_angle_density(pdf_sa: np.ndarray, cos_x: np.ndarray, convention: Convention) -> np.ndarray:
-    """A per-solid-angle density (e.g. of an environment map) in the convention's measure:
-    p_sa, p_proj = p_sa / |cos x| or 1/p_proj = |cos x| / p_sa."""
-    assert convention is not Convention.FLAGGED
-    ax = np.abs(cos_x)
-    if convention is Convention.SOLID_ANGLE:
-        return pdf_sa.astype(np.float32)
-    if convention is Convention.PROJECTED:
-        return _safe_div(pdf_sa, ax)
-    return _safe_div(ax, pdf_sa)
 
 
 def estimator_weight(f: np.ndarray, cos_x: np.ndarray, density: np.ndarray,

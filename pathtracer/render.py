@@ -169,8 +169,6 @@ class _ProcessPool:
         _JOBS.pop(self.key, None)
 
 
-
-
 # --- set-up: what the settings resolve to for this scene -------------------------------------
 
 @dataclass
@@ -245,7 +243,7 @@ def _image_size(width, height, aspect) -> tuple:
         return width, height
     given = width if width is not None else height
     derived = given if not aspect else (given / aspect if height is None else given * aspect)
-    if not 0.5 <= derived <= MAX_DERIVED_SIZE:  # a finite, sane image (aspect ratios of 1e-300 exist in files)
+    if not 0 < derived <= MAX_DERIVED_SIZE:  # a finite, sane image (aspect ratios of 1e-300 exist in files)
         raise PathtracerError(f"the camera's aspect ratio {aspect:.4g} gives an image {derived:.4g} pixels "
                               f"{'high' if height is None else 'wide'}; give both --width and --height")
     derived = max(1, round(derived))

@@ -143,6 +143,8 @@ class RenderSettings:
         for name in ("time_limit", "target_error"):
             if getattr(self, name) is not None:
                 self._set(name, _real(getattr(self, name), name))
+        if not isinstance(self.aovs, (str, tuple, list)):
+            raise SettingsError("{0} must be a name or a sequence of names (got {got!r})", "aovs", got=self.aovs)
         aovs = (self.aovs,) if isinstance(self.aovs, str) else tuple(self.aovs)
         for aov in aovs:
             _choice(aov, "aovs", AOVS)
@@ -159,9 +161,11 @@ class RenderSettings:
             _choice(self.pdf_convention, "pdf_convention", [c.value for c in Convention])
         if self.background is not None:
             background = _triple(self.background, "background")
+            if not any(background):  # black: the same as none (so it may go with an environment)
+                background = None
             try:
                 check_power([4 * math.pi * c for c in background], "4 pi x radiance")
-            except PathtracerError as exc:
+            except (PathtracerError, TypeError) as exc:
                 raise SettingsError("{0}: {problem}", "background", problem=str(exc)) from None
             self._set("background", background)
         if not (self.environment is None or isinstance(self.environment, (str, bytes, os.PathLike, EnvironmentMap))):
@@ -190,7 +194,7 @@ class RenderSettings:
         try:
             self.look_at_camera()  # a view direction and an up direction that make a frame
         except PathtracerError as exc:
-            raise SettingsError("{problem}", "look_from", "look_at", problem=str(exc)) from None
+            raise SettingsError("{0}, {1}, {2}: {problem}", "look_from", "look_at", "up", problem=str(exc)) from None
 
     def _check_execution(self) -> None:
         if self.threads is not None:
