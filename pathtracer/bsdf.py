@@ -4,14 +4,19 @@ Every lobe works in a local frame whose +z is the shading normal turned towards 
 direction wo (so wo_z >= 0), directions and colours (3, m) component-major; ``entering`` (m,) bool says whether wo is on the front (outside)
 side of the surface, which dielectrics need. ``P`` is a dict of per-lane material columns ((m,) or (3, m)).
 
-- ``sample(P, wo, u, convention, entering)`` -> (wi (3, m), weight (3, m), density (m,), delta (m,))
-  weight is the estimator weight f |cos| / p_sa = f / p_proj; density is in the convention's
-  measure (p_sa, p_proj or 1/p_proj), or the discrete probability of the chosen delta component.
+The interface is ``Lobe`` (a Protocol, below):
+
+- ``sample(P, wo, u, convention, entering)`` -> BsdfSample(wi (3, m), weight (3, m), density (m,),
+  delta (m,)): weight is the estimator weight f |cos| / p_sa = f / p_proj; density is in the
+  convention's measure (p_sa, p_proj or 1/p_proj), or the discrete probability of the chosen delta
+  component.
 - ``eval(P, wo, wi, entering)`` -> f (3, m), *without* the cosine (0 for delta components).
 - ``density(P, wo, wi, convention, entering)`` -> (m,), what ``sample`` reports for wi.
 Lobes with ``smooth = False`` are purely delta: next-event estimation skips them.
 """
 from __future__ import annotations
+
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -22,6 +27,40 @@ from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visibl
 from .sampling import INV_PI, LUMINANCE, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
     dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
+
+class BsdfSample(NamedTuple):
+    """What a lobe's sample() returns, m lanes: wi (3, m) float32 the sampled direction in the
+    local frame; weight (3, m) float32 the estimator weight f |cos| / p_sa = f / p_proj; density
+    (m,) float32 its density in the measure sample() was asked for (p_sa, p_proj or 1/p_proj;
+    Lobe.natural under FLAGGED), or the discrete probability of a delta component; delta (m,) bool."""
+
+    wi: np.ndarray
+    weight: np.ndarray
+    density: np.ndarray
+    delta: np.ndarray
+
+
+class Lobe(Protocol):
+    """The interface every material kind's lobe implements (static methods, vectorised over lanes).
+
+    kind : the scene.KIND_* it renders; columns : the material columns its P dict holds;
+    smooth : False for purely delta lobes (next-event estimation skips them); needs_wo : whether
+    it reads wo; natural : the measure its sampling is exact in (what FLAGGED asks it for);
+    transmits : True if it can sample wi below the surface (then eta_squared() gives the
+    (eta_t / eta_i)^2 of refracted samples, for Russian roulette's eta scale)."""
+
+    kind: int
+    columns: tuple
+    smooth: bool
+    needs_wo: bool
+    natural: Convention
+
+    def sample(self, P: dict, wo, u, convention: Convention, entering) -> BsdfSample: ...
+
+    def eval(self, P: dict, wo, wi, entering) -> np.ndarray: ...  # f (3, m), without the cosine
+
+    def density(self, P: dict, wo, wi, convention: Convention, entering) -> np.ndarray: ...  # what sample reports
+
 
 F0_ = np.float32(0.0)
 F1_ = np.float32(1.0)
@@ -78,9 +117,9 @@ class Diffuse:
         delta = np.zeros(len(z), dtype=bool)
         if convention is Convention.PROJECTED:
             # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
-            return wi, albedo.astype(np.float32, copy=True), np.full(len(z), INV_PI, np.float32), delta
+            return BsdfSample(wi, albedo.astype(np.float32, copy=True), np.full(len(z), INV_PI, np.float32), delta)
         density = Diffuse.density(P, wo, wi, convention)
-        return wi, estimator_weight(Diffuse.eval(P, wo, wi), z, density, convention), density, delta
+        return BsdfSample(wi, estimator_weight(Diffuse.eval(P, wo, wi), z, density, convention), density, delta)
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -107,7 +146,7 @@ class Mirror:
     def sample(P, wo, u, convention, entering=None):
         wi = stack3(-wo[0], -wo[1], wo[2])
         m = wo.shape[1]
-        return wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool)
+        return BsdfSample(wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -142,7 +181,7 @@ class Dielectric:
         scale = np.where(refl, F1_, np.where(entering, F1_ / ior2, ior2))
         weight = P["specular"] * scale
         density = np.where(refl, f, F1_ - f).astype(np.float32)
-        return wi, weight.astype(np.float32), density, np.ones(wo.shape[1], bool)
+        return BsdfSample(wi, weight.astype(np.float32), density, np.ones(wo.shape[1], bool))
 
     eval = staticmethod(Mirror.eval)
     density = staticmethod(Mirror.density)
@@ -197,7 +236,7 @@ class GltfPBR:
         density = GltfPBR._density(P, wo, wi, convention, alpha, p_spec)
         weight = estimator_weight(f, wi[2], density, convention)
         weight[:, wi[2] <= 0] = 0
-        return wi, weight, density, np.zeros(wo.shape[1], bool)
+        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -270,7 +309,7 @@ class Phong:
         density = Phong._density(P, wo, wi, convention, p_spec)
         weight = estimator_weight(f, wi[2], density, convention)
         weight[:, wi[2] <= 0] = 0
-        return wi, weight, density, np.zeros(wo.shape[1], bool)
+        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
 
     @staticmethod
     def _cos_alpha(wo, wi):
@@ -373,7 +412,7 @@ class GltfTransmission:
         density = GltfTransmission._density(P, wo, wi, convention, entering, alpha, (p_spec, p_diff, p_trans))
         weight = estimator_weight(f, wi[2], density, convention)
         weight[:, (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))] = 0
-        return wi, weight, density, np.zeros(wo.shape[1], bool)
+        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
 
     @staticmethod
     def _transmission_half(wo, wi, eta, thin):
@@ -460,4 +499,4 @@ class GltfTransmission:
                                          GltfTransmission._probabilities(P, wo))
 
 
-LOBES = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission)}
+LOBES: dict = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission)}  # kind -> Lobe

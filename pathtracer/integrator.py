@@ -372,7 +372,7 @@ class PathIntegrator:
                                  it.entering if isinstance(idx, slice) else it.entering[idx])
             wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = sample
             if eta2 is not None and getattr(lobe, "transmits", False):
-                eta2[idx] = lobe.eta_squared(P, sample[0], it.entering[idx])
+                eta2[idx] = lobe.eta_squared(P, sample.wi, it.entering[idx])
         # unit to float32 rounding: the local direction is unit and the frame orthonormal
         direction = it.tangent * wi_local[0]
         direction += it.bitangent * wi_local[1]
