@@ -202,7 +202,7 @@ def _set_up(scene, settings: RenderSettings) -> _Setup:
     _check_film_memory(width, height, paired)
     return _Setup(settings=settings, camera=camera, width=width, height=height,
                   spp=settings.samples_per_pixel, background=settings.background_radiance,
-                  environment=environment, threads=max(1, int(settings.threads or os.cpu_count() or 1)),
+                  environment=environment, threads=settings.threads or os.cpu_count() or 1,
                   paired=paired)
 
 
