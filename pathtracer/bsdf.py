@@ -6,13 +6,14 @@ side of the surface, which dielectrics need. ``P`` is a dict of per-lane materia
 
 The interface is ``Lobe`` (a Protocol, below):
 
-- ``sample(P, wo, u, convention, entering)`` -> BsdfSample(wi (3, m), weight (3, m), density (m,),
-  delta (m,)): weight is the estimator weight f |cos| / p_sa = f / p_proj; density is in the
-  convention's measure (p_sa, p_proj or 1/p_proj), or the discrete probability of the chosen delta
-  component.
+- ``sample(P, wo, u, entering)`` -> BsdfSample: the direction, its density in the lobe's natural
+  measures (a measures.Density), and its weight where the lobe states it exactly (else f).
 - ``eval(P, wo, wi, entering)`` -> f (3, m), *without* the cosine (0 for delta components).
-- ``density(P, wo, wi, convention, entering)`` -> (m,), what ``sample`` reports for wi.
+- ``density(P, wo, wi, entering)`` -> the measures.Density of wi, what ``sample`` reports.
 Lobes with ``smooth = False`` are purely delta: next-event estimation skips them.
+
+Lobes know no pdf convention: ``sample_in`` and ``density_in`` below state a lobe's sample or
+density in one, by measures.sample_in / measures.density_in (the one place measures change).
 """
 from __future__ import annotations
 
@@ -21,23 +22,27 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from .fresnel import fresnel_dielectric, ior_to_f0, schlick
-from .measures import Convention, estimator_weight
+from .measures import Convention, Density, density_in as _density_in, reported as measures_reported, \
+    sample_in as _sample_in
 from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal, \
     visible_normal_reflection_pdf_sa
-from .sampling import INV_PI, LUMINANCE, PI, TWO_PI, cosine_hemisphere_pdf_proj, cosine_hemisphere_pdf_sa, \
-    dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
+from .sampling import INV_PI, LUMINANCE, TWO_PI, dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
 
 class BsdfSample(NamedTuple):
-    """What a lobe's sample() returns, m lanes: wi (3, m) float32 the sampled direction in the
-    local frame; weight (3, m) float32 the estimator weight f |cos| / p_sa = f / p_proj; density
-    (m,) float32 its density in the measure sample() was asked for (p_sa, p_proj or 1/p_proj;
-    Lobe.natural under FLAGGED), or the discrete probability of a delta component; delta (m,) bool."""
+    """A sample of m lanes: wi (3, m) float32 the sampled direction in the local frame; weight
+    (3, m) float32 the estimator weight f |cos| / p_sa = f / p_proj in the lobe's natural measure
+    (None: to be computed from f); density a measures.Density, or for delta components (m,) float32
+    the discrete probability of the component chosen; delta (m,) bool; f (3, m) the BSDF value
+    (None: weight given, or computed by eval if another measure asks for it); invalid (m,) bool
+    lanes whose sample failed (weight 0), or None."""
 
     wi: np.ndarray
-    weight: np.ndarray
-    density: np.ndarray
+    weight: np.ndarray | None
+    density: Density | np.ndarray
     delta: np.ndarray
+    f: np.ndarray | None = None
+    invalid: np.ndarray | None = None
 
 
 class Lobe(Protocol):
@@ -45,7 +50,7 @@ class Lobe(Protocol):
 
     kind : the scene.KIND_* it renders; columns : the material columns its P dict holds;
     smooth : False for purely delta lobes (next-event estimation skips them); needs_wo : whether
-    it reads wo; natural : the measure its sampling is exact in (what FLAGGED asks it for);
+    it reads wo; natural : the measure its sampling is exact in (the one FLAGGED keeps);
     transmits : True if it can sample wi below the surface (then eta_squared() gives the
     (eta_t / eta_i)^2 of refracted samples, for Russian roulette's eta scale)."""
 
@@ -55,11 +60,33 @@ class Lobe(Protocol):
     needs_wo: bool
     natural: Convention
 
-    def sample(self, P: dict, wo, u, convention: Convention, entering) -> BsdfSample: ...
+    def sample(self, P: dict, wo, u, entering) -> BsdfSample: ...
 
     def eval(self, P: dict, wo, wi, entering) -> np.ndarray: ...  # f (3, m), without the cosine
 
-    def density(self, P: dict, wo, wi, convention: Convention, entering) -> np.ndarray: ...  # what sample reports
+    def density(self, P: dict, wo, wi, entering) -> Density: ...  # what sample reports for wi
+
+
+class Sampled(NamedTuple):
+    """A BsdfSample stated in a pdf convention: wi, weight (3, m), density (m,) float32 in the
+    convention's measure (p_sa, p_proj or 1/p_proj; FLAGGED: the lobe's natural), delta (m,)."""
+
+    wi: np.ndarray
+    weight: np.ndarray
+    density: np.ndarray
+    delta: np.ndarray
+
+
+def sample_in(lobe, P: dict, wo, u, convention: Convention, entering=None) -> Sampled:
+    """lobe.sample stated in the convention (measures.sample_in converts)."""
+    s = lobe.sample(P, wo, u, entering)
+    weight, density = _sample_in(s, lobe.natural, convention, lambda: lobe.eval(P, wo, s.wi, entering))
+    return Sampled(s.wi, weight, density, s.delta)
+
+
+def density_in(lobe, P: dict, wo, wi, convention: Convention, entering=None) -> np.ndarray:
+    """lobe.density as (m,) float32 in the convention (FLAGGED: the lobe's natural measure)."""
+    return _density_in(lobe.density(P, wo, wi, entering), wi[2], measures_reported(lobe.natural, convention))
 
 
 F0_ = np.float32(0.0)
@@ -86,15 +113,6 @@ def dielectric_fresnel(P, cos):
     return np.broadcast_to(fr, (3, len(fr))).copy(), (F1_ - fr).astype(np.float32)
 
 
-def _from_proj(pdf_proj: np.ndarray, convention: Convention) -> np.ndarray:
-    """p_proj -> the convention's density (for the reciprocal: 1/p_proj, 0 where p_proj = 0)."""
-    if convention is Convention.RECIPROCAL:
-        out = np.zeros_like(pdf_proj)
-        np.divide(F1_, pdf_proj, out=out, where=pdf_proj > 0)
-        return out
-    return pdf_proj
-
-
 def _normalized(v):
     """v / |v| per lane (0 stays 0): half vectors."""
     return v / np.maximum(np.sqrt(dot(v, v)), np.float32(1e-30))
@@ -110,16 +128,11 @@ class Diffuse:
     natural = Convention.PROJECTED  # p_perp = 1/pi: the measure its sampling is exact in
 
     @staticmethod
-    def sample(P, wo, u, convention, entering=None):
-        albedo = P["albedo"]
+    def sample(P, wo, u, entering=None):
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = stack3(x, y, z)
-        delta = np.zeros(len(z), dtype=bool)
-        if convention is Convention.PROJECTED:
-            # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
-            return BsdfSample(wi, albedo.astype(np.float32, copy=True), np.full(len(z), INV_PI, np.float32), delta)
-        density = Diffuse.density(P, wo, wi, convention)
-        return BsdfSample(wi, estimator_weight(Diffuse.eval(P, wo, wi), z, density, convention), density, delta)
+        # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
+        return BsdfSample(stack3(x, y, z), P["albedo"].astype(np.float32, copy=True), Density(proj=INV_PI),
+                          np.zeros(len(z), dtype=bool))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -127,13 +140,8 @@ class Diffuse:
         return np.where((wi[2] > 0), P["albedo"] * INV_PI, F0_).astype(np.float32)
 
     @staticmethod
-    def density(P, wo, wi, convention, entering=None):
-        cos_i = wi[2]
-        if convention is Convention.SOLID_ANGLE:
-            return cosine_hemisphere_pdf_sa(cos_i)                       # cos/pi
-        if convention is Convention.PROJECTED:
-            return cosine_hemisphere_pdf_proj(cos_i)                     # 1/pi
-        return np.where(cos_i > 0, PI, F0_).astype(np.float32)            # 1/p_perp = pi
+    def density(P, wo, wi, entering=None):
+        return Density(proj=INV_PI, valid=wi[2] > 0)  # p_perp = 1/pi above the surface
 
 
 class Mirror:
@@ -143,7 +151,7 @@ class Mirror:
     natural = Convention.PROJECTED  # delta: the density is a discrete probability in every convention
 
     @staticmethod
-    def sample(P, wo, u, convention, entering=None):
+    def sample(P, wo, u, entering=None):
         wi = stack3(-wo[0], -wo[1], wo[2])
         m = wo.shape[1]
         return BsdfSample(wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool))
@@ -153,8 +161,8 @@ class Mirror:
         return np.zeros((3, wo.shape[1]), np.float32)
 
     @staticmethod
-    def density(P, wo, wi, convention, entering=None):
-        return np.zeros(wo.shape[1], np.float32)
+    def density(P, wo, wi, entering=None):
+        return Density(proj=F0_)  # no direction but the mirror one: 0 almost everywhere
 
 
 class Dielectric:
@@ -167,7 +175,7 @@ class Dielectric:
     transmits = True
 
     @staticmethod
-    def sample(P, wo, u, convention, entering):
+    def sample(P, wo, u, entering):
         ior = P["ior"]
         eta = np.where(entering, ior, F1_ / ior).astype(np.float32)
         f, cos_t = fresnel_dielectric(wo[2], eta)
@@ -221,7 +229,7 @@ class GltfPBR:
         return np.where(total > 0, w_spec / np.where(total > 0, total, F1_), F1_).astype(np.float32)
 
     @staticmethod
-    def sample(P, wo, u, convention, entering=None):
+    def sample(P, wo, u, entering=None):
         alpha = GltfPBR._alpha(P)
         p_spec = GltfPBR.spec_probability(P, wo)
         spec = u[2] < p_spec
@@ -232,11 +240,8 @@ class GltfPBR:
             wo_s = wo[:, s]
             h = sample_visible_normal(wo_s, alpha[s], u[0][s], u[1][s])
             wi[:, s] = reflect(wo_s, h)
-        f = GltfPBR.eval(P, wo, wi)
-        density = GltfPBR._density(P, wo, wi, convention, alpha, p_spec)
-        weight = estimator_weight(f, wi[2], density, convention)
-        weight[:, wi[2] <= 0] = 0
-        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
+        return BsdfSample(wi, None, GltfPBR._density(P, wo, wi, alpha, p_spec), np.zeros(wo.shape[1], bool),
+                          GltfPBR.eval(P, wo, wi), wi[2] <= 0)
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -256,22 +261,16 @@ class GltfPBR:
         return np.where(valid, f, F0_).astype(np.float32)
 
     @staticmethod
-    def _density(P, wo, wi, convention, alpha, p_spec):
-        cos_o, cos_i = wo[2], wi[2]
-        valid = (cos_o > 0) & (cos_i > 0)
+    def _density(P, wo, wi, alpha, p_spec):
+        """p_spec p_sa(GGX visible normals) + (1 - p_spec) p_perp(cosine, 1/pi)."""
         h = _normalized(wo + wi)
         with np.errstate(divide="ignore", invalid="ignore"):
-            vis = visible_normal_reflection_pdf_sa(ggx_g1(wo, alpha), ggx_d(h[2], alpha), cos_o)  # p_sa of GGX
-            if convention is Convention.SOLID_ANGLE:
-                d = p_spec * vis + (F1_ - p_spec) * cos_i * INV_PI
-            else:
-                d = p_spec * vis / cos_i + (F1_ - p_spec) * INV_PI
-        d = np.where(valid & np.isfinite(d), d, F0_).astype(np.float32)
-        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+            vis = visible_normal_reflection_pdf_sa(ggx_g1(wo, alpha), ggx_d(h[2], alpha), wo[2])  # p_sa of GGX
+            return Density(sa=p_spec * vis, proj=INV_PI, q=F1_ - p_spec, valid=(wo[2] > 0) & (wi[2] > 0))
 
     @staticmethod
-    def density(P, wo, wi, convention, entering=None):
-        return GltfPBR._density(P, wo, wi, convention, GltfPBR._alpha(P), GltfPBR.spec_probability(P, wo))
+    def density(P, wo, wi, entering=None):
+        return GltfPBR._density(P, wo, wi, GltfPBR._alpha(P), GltfPBR.spec_probability(P, wo))
 
 
 class Phong:
@@ -290,7 +289,7 @@ class Phong:
         return np.where(total > 0, ks / np.where(total > 0, total, F1_), F0_).astype(np.float32)
 
     @staticmethod
-    def sample(P, wo, u, convention, entering=None):
+    def sample(P, wo, u, entering=None):
         n = P["exponent"]
         p_spec = Phong._p_spec(P)
         spec = u[2] < p_spec
@@ -305,11 +304,8 @@ class Phong:
             t, b = orthonormal_basis(r)
             wi[:, s] = ((sin_a * np.cos(phi)) * t + (sin_a * np.sin(phi)) * b
                      + cos_a * r)
-        f = Phong.eval(P, wo, wi)
-        density = Phong._density(P, wo, wi, convention, p_spec)
-        weight = estimator_weight(f, wi[2], density, convention)
-        weight[:, wi[2] <= 0] = 0
-        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
+        return BsdfSample(wi, None, Phong._density(P, wo, wi, p_spec), np.zeros(wo.shape[1], bool),
+                          Phong.eval(P, wo, wi), wi[2] <= 0)
 
     @staticmethod
     def _cos_alpha(wo, wi):
@@ -324,21 +320,15 @@ class Phong:
         return np.where(valid, f, F0_).astype(np.float32)
 
     @staticmethod
-    def _density(P, wo, wi, convention, p_spec):
+    def _density(P, wo, wi, p_spec):
+        """p_spec p_sa(lobe) + (1 - p_spec) p_perp(cosine, 1/pi)."""
         n = P["exponent"]
-        cos_i = wi[2]
         lobe_sa = (n + F1_) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
-        if convention is Convention.SOLID_ANGLE:
-            d = p_spec * lobe_sa + (F1_ - p_spec) * cos_i * INV_PI
-        else:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                d = p_spec * lobe_sa / cos_i + (F1_ - p_spec) * INV_PI
-        d = np.where((cos_i > 0) & np.isfinite(d), d, F0_).astype(np.float32)
-        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+        return Density(sa=p_spec * lobe_sa, proj=INV_PI, q=F1_ - p_spec, valid=wi[2] > 0)
 
     @staticmethod
-    def density(P, wo, wi, convention, entering=None):
-        return Phong._density(P, wo, wi, convention, Phong._p_spec(P))
+    def density(P, wo, wi, entering=None):
+        return Phong._density(P, wo, wi, Phong._p_spec(P))
 
 
 def _refract(wo, h, eta):
@@ -387,7 +377,7 @@ class GltfTransmission:
         return np.where(entering, ior, F1_ / ior).astype(np.float32)
 
     @staticmethod
-    def sample(P, wo, u, convention, entering):
+    def sample(P, wo, u, entering):
         alpha = GltfPBR._alpha(P)
         p_spec, p_diff, p_trans = GltfTransmission._probabilities(P, wo)
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
@@ -408,11 +398,10 @@ class GltfTransmission:
                 wi[:, lanes] = np.where(thin, mirrored, refracted)
                 bad = lanes[~thin & ~ok]
                 wi[:, bad] = 0  # total internal reflection on this microfacet: no transmitted sample
-        f = GltfTransmission.eval(P, wo, wi, entering)
-        density = GltfTransmission._density(P, wo, wi, convention, entering, alpha, (p_spec, p_diff, p_trans))
-        weight = estimator_weight(f, wi[2], density, convention)
-        weight[:, (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))] = 0
-        return BsdfSample(wi, weight, density, np.zeros(wo.shape[1], bool))
+        density = GltfTransmission._density(P, wo, wi, entering, alpha, (p_spec, p_diff, p_trans))
+        invalid = (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))
+        return BsdfSample(wi, None, density, np.zeros(wo.shape[1], bool), GltfTransmission.eval(P, wo, wi, entering),
+                          invalid)
 
     @staticmethod
     def _transmission_half(wo, wi, eta, thin):
@@ -463,7 +452,8 @@ class GltfTransmission:
         return ((F1_ - m) * t * below * value) * base
 
     @staticmethod
-    def _density(P, wo, wi, convention, entering, alpha, probabilities):
+    def _density(P, wo, wi, entering, alpha, probabilities):
+        """Per solid angle: p_spec p(reflection) + p_diff cos/pi above, p_trans p(transmission) below."""
         p_spec, p_diff, p_trans = probabilities
         cos_o, cos_i = wo[2], wi[2]
         up = cos_i > 0
@@ -471,7 +461,6 @@ class GltfTransmission:
         thin = P["thin"] > 0
         eta = GltfTransmission._eta(P, entering)
         ht = GltfTransmission._transmission_half(wo, wi, eta, thin)
-        mirrored = wi * MIRROR_Z
         with np.errstate(divide="ignore", invalid="ignore"):
             g1 = ggx_g1(wo, alpha)
             spec_sa = visible_normal_reflection_pdf_sa(g1, ggx_d(h[2], alpha), cos_o)  # reflection by VNDF
@@ -482,10 +471,7 @@ class GltfTransmission:
             vol_sa = g1 * np.maximum(o_h, F0_) * d_t / cos_o * np.abs(i_h) / (denom * denom)
             trans_sa = np.where(thin, thin_sa, np.where(i_h < 0, vol_sa, F0_))
             sa = np.where(up, p_spec * spec_sa + p_diff * cos_i * INV_PI, p_trans * trans_sa)
-            d = sa if convention is Convention.SOLID_ANGLE else sa / np.abs(cos_i)
-        valid = (cos_o > 0) & (cos_i != 0) & np.isfinite(d)
-        d = np.where(valid, d, F0_).astype(np.float32)
-        return d if convention is Convention.SOLID_ANGLE else _from_proj(d, convention)
+        return Density(sa=sa, valid=(cos_o > 0) & (cos_i != 0))
 
     @staticmethod
     def eta_squared(P, wi, entering):
@@ -494,8 +480,8 @@ class GltfTransmission:
         return np.where((wi[2] < 0) & (P["thin"] <= 0), eta * eta, F1_).astype(np.float32)
 
     @staticmethod
-    def density(P, wo, wi, convention, entering):
-        return GltfTransmission._density(P, wo, wi, convention, entering, GltfPBR._alpha(P),
+    def density(P, wo, wi, entering):
+        return GltfTransmission._density(P, wo, wi, entering, GltfPBR._alpha(P),
                                          GltfTransmission._probabilities(P, wo))
 
 

@@ -19,7 +19,8 @@ import numpy as np
 from .accel import Accelerator, RayOffsets
 from .bsdf import LOBES
 from .lights import LightSampler
-from .measures import Convention, light_density_in, light_estimator_weight, power_heuristic
+from .measures import Convention, Reported, density_in, light_density_in, light_estimator_weight, power_heuristic, \
+    sample_in
 from .sampling import add_columns, dot, max3, orthonormal_basis, stack3, take
 from .shading import ShadingFrames, emission, params
 from .visibility import Visibility
@@ -75,14 +76,14 @@ class PathState:
     eta_scale: Lanes | None = None
 
     @staticmethod
-    def start(origin, direction, flagged: bool, refracts: bool) -> "PathState":
+    def start(origin, direction, per_lane_measure: bool, refracts: bool) -> "PathState":
         """Camera rays: throughput 1, emission counted with full weight."""
         n = direction.shape[1]
         return PathState(lane=np.arange(n), origin=np.asarray(origin, dtype=np.float32),
                          direction=np.ascontiguousarray(direction, dtype=np.float32),
                          beta=np.ones((3, n), dtype=np.float32), density=np.zeros(n, dtype=np.float32),
                          cos=np.ones(n, dtype=np.float32), no_mis=np.ones(n, dtype=bool),
-                         density_sa=np.zeros(n, dtype=bool) if flagged else None,
+                         density_sa=np.zeros(n, dtype=bool) if per_lane_measure else None,
                          eta_scale=np.ones(n, dtype=np.float32) if refracts else None)
 
     def compact(self, idx: np.ndarray) -> "PathState":
@@ -133,7 +134,7 @@ class PathIntegrator:
     def __init__(self, scene, settings: TraceSettings, accel: Accelerator | None = None) -> None:
         self.scene, self.settings = scene, settings
         self.convention = settings.convention
-        self.flagged = settings.convention is Convention.FLAGGED
+        self.measures = Reported(LOBES, settings.convention)  # the measure each lobe's densities are in
         self.accel = accel if accel is not None else Accelerator(scene.corners())
         self.offsets = RayOffsets(scene)
         # One gather per hit instead of five: rows [v0 | e1 | e2 | normal | err] of a component-major
@@ -156,10 +157,8 @@ class PathIntegrator:
         self.all_smooth = all(lobe.smooth for lobe in lobes)
         self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
         self.smooth_kind = np.zeros(max(LOBES) + 1, dtype=bool)
-        self.kind_solid_angle = np.zeros(max(LOBES) + 1, dtype=bool)  # FLAGGED: the lobe reports p_sa
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
-            self.kind_solid_angle[kind] = lobe.natural is Convention.SOLID_ANGLE
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
@@ -172,7 +171,7 @@ class PathIntegrator:
         2d - 1 and 2d at depth d), where stratification pays; every other number comes from rng.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
-        state = PathState.start(origin, direction, self.flagged, self.transmits)
+        state = PathState.start(origin, direction, self.measures.per_lane, self.transmits)
         max_depth, depth = self.settings.max_depth, 1
         while len(state.lane):
             hits = self.visibility.intersect(state.origin, state.direction, rng)
@@ -296,10 +295,6 @@ class PathIntegrator:
                 it.groups.append((lobe, idx, params(self.scene, lobe.columns, *(a[idx] for a in hit))))
                 it.position[idx] = np.arange(len(idx))
 
-    def _measure(self, lobe) -> Convention:
-        """The measure a lobe reports in: the run's convention, or the lobe's own when FLAGGED."""
-        return lobe.natural if self.flagged else self.convention
-
     # ------------------------------------------------------ next-event estimation
     def _next_event(self, state: PathState, it: Interaction, u, stratified: bool, rng, result) -> None:
         """One light sample per lane (lights.LightSampler), the BSDF evaluated for it, MIS against
@@ -314,7 +309,7 @@ class PathIntegrator:
         contrib = np.empty_like(f) if ls.n_mis < len(ls.lane) else None
         if ls.n_mis:
             k = slice(0, ls.n_mis)
-            sa = self.kind_solid_angle[self.scene.materials.kind[it.mat[ls.lane[k]]]] if self.flagged else None
+            sa = self.measures.lanes(lambda: self.scene.materials.kind[it.mat[ls.lane[k]]])
             density_light = light_density_in(ls.pdf_area, ls.dist2, ls.cos_x[k], ls.cos_y, self.convention, sa)
             mis = light_estimator_weight(f[:, k], ls.cos_x[k], density_light, self.convention, sa) * \
                 power_heuristic(density_light, density_bsdf[k], self.convention)
@@ -352,8 +347,9 @@ class PathIntegrator:
             at = lanes if isinstance(idx, slice) else it.position[lanes]
             P = {name: take(v, at) for name, v in P_group.items()}
             wo = take(it.wo_local, lanes) if it.wo_local is not None else None
-            f[:, rows] = lobe.eval(P, wo, wi_local[:, rows], it.entering[lanes])
-            density[rows] = lobe.density(P, wo, wi_local[:, rows], self._measure(lobe), it.entering[lanes])
+            wi = wi_local[:, rows]
+            f[:, rows] = lobe.eval(P, wo, wi, it.entering[lanes])
+            density[rows] = density_in(lobe.density(P, wo, wi, it.entering[lanes]), wi[2], self.measures.of(lobe))
         return f, density
 
     # ---------------------------------------------------------------- BSDF sampling
@@ -368,11 +364,13 @@ class PathIntegrator:
         eta2 = np.ones(m, dtype=np.float32) if state.eta_scale is not None else None  # (eta_t/eta_i)^2
         for lobe, idx, P in it.groups:
             wo = None if it.wo_local is None else it.wo_local if isinstance(idx, slice) else it.wo_local[:, idx]
-            sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], self._measure(lobe),
-                                 it.entering if isinstance(idx, slice) else it.entering[idx])
-            wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = sample
+            entering = it.entering if isinstance(idx, slice) else it.entering[idx]
+            sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], entering)
+            wi_local[:, idx], delta[idx] = sample.wi, sample.delta
+            weight[:, idx], density[idx] = sample_in(sample, lobe.natural, self.convention,
+                                                     lambda: lobe.eval(P, wo, sample.wi, entering))
             if eta2 is not None and getattr(lobe, "transmits", False):
-                eta2[idx] = lobe.eta_squared(P, sample.wi, it.entering[idx])
+                eta2[idx] = lobe.eta_squared(P, sample.wi, entering)
         # unit to float32 rounding: the local direction is unit and the frame orthonormal
         direction = it.tangent * wi_local[0]
         direction += it.bitangent * wi_local[1]
@@ -383,8 +381,7 @@ class PathIntegrator:
         state.density, state.cos, state.no_mis = density, np.abs(wi_local[2]), delta
         if eta2 is not None:
             state.eta_scale = state.eta_scale * eta2
-        if self.flagged:
-            state.density_sa = self.kind_solid_angle[self.scene.materials.kind[it.mat]]
+        state.density_sa = self.measures.lanes(lambda: self.scene.materials.kind[it.mat])
         if self.transmits:  # refracted rays leave from the other side
             # NEE samples lights on the wo side only, so light reached through a surface is
             # counted by BSDF sampling alone: full MIS weight, like a delta sample

@@ -1,5 +1,6 @@
-"""Pdf conventions and the conversions of densities between measures (the lights' densities are
-converted here; the BSDF lobes still compute each measure themselves, see the README).
+"""Pdf conventions and the conversions of densities between measures: the one place where a
+density changes measure (lights' densities for MIS, and every BSDF lobe's, which the lobes report
+in their natural measures, see ``Density``).
 
 A density of a direction w leaving x towards a point y on a surface can be
 stated per unit area at y, per unit solid angle at x, or per unit projected
@@ -22,6 +23,7 @@ reciprocal, where w_a = p_a^2/(p_a^2 + p_b^2) = q_b^2/(q_a^2 + q_b^2), q = 1/p.
 from __future__ import annotations
 
 import enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,6 +48,7 @@ class Convention(enum.Enum):
 
 
 INF32 = np.float32(np.inf)
+F0, F1 = np.float32(0.0), np.float32(1.0)
 
 
 def _safe_div(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -125,3 +128,93 @@ def light_estimator_weight(f, cos_x, density, convention: Convention, solid_angl
     if convention is Convention.FLAGGED:
         return flagged_estimator_weight(f, cos_x, density, solid_angle)
     return estimator_weight(f, cos_x, density, convention)
+
+
+class Density(NamedTuple):
+    """A lobe's density of directions in its natural measures (m lanes):
+
+        p = sa + q proj      sa per unit solid angle, proj per unit projected solid angle,
+                             the latter's component chosen with probability q
+
+    sa : (m,) float32 or None (no such part); proj : (m,) or scalar float32 or None; q : (m,)
+    float32 or None (= 1); valid : (m,) bool or None: lanes outside it have density 0. A part
+    per solid angle may overflow when divided by a cosine: non-finite results are 0 then.
+    Mixtures are stated this way (not summed first) so that each measure is one exact formula:
+    p_sa = sa + (q |cos|) proj and p_proj = sa / |cos| + q proj."""
+
+    sa: np.ndarray | None = None
+    proj: np.ndarray | float | None = None
+    q: np.ndarray | None = None
+    valid: np.ndarray | None = None
+
+
+def reported(natural: Convention, convention: Convention) -> Convention:
+    """The measure a lobe's densities are stated in under a convention: FLAGGED keeps the lobe's
+    natural one (PROJECTED or SOLID_ANGLE), the others impose theirs."""
+    return natural if convention is Convention.FLAGGED else convention
+
+
+def density_in(density: Density, cos: np.ndarray, measure: Convention) -> np.ndarray:
+    """A lobe's Density as (m,) float32 in `measure` (cos: cos theta of the m directions):
+    p_sa = sa + (q |cos|) proj, p_proj = sa / |cos| + q proj, reciprocal 1 / p_proj (0 where
+    p_proj = 0)."""
+    sa, proj, q, valid = density
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if measure is Convention.SOLID_ANGLE:
+            part = None if proj is None else (np.abs(cos) if q is None else q * np.abs(cos)) * proj
+            d = sa if part is None else part if sa is None else sa + part
+        else:
+            part = None if proj is None else proj if q is None else q * proj
+            d = part if sa is None else sa / np.abs(cos) if part is None else sa / np.abs(cos) + part
+    if np.ndim(d) == 0:
+        d = np.full(cos.shape, d, dtype=np.float32)
+    if sa is not None:
+        d = np.where(np.isfinite(d) if valid is None else valid & np.isfinite(d), d, F0)
+    elif valid is not None:
+        d = np.where(valid, d, F0)
+    d = d.astype(np.float32, copy=False)
+    if measure is Convention.RECIPROCAL:
+        out = np.zeros_like(d)
+        np.divide(F1, d, out=out, where=d > 0)
+        return out
+    return d
+
+
+def sample_in(sample, natural: Convention, convention: Convention, f_of_sample):
+    """A lobe's BsdfSample (natural measures) stated in the convention: (weight (3, m), density (m,)).
+
+    The lobe's own weight is kept where it is stated in the measure asked for (the Lambertian
+    lobe's exact albedo in the projected measure); otherwise weight = f |cos| / p_sa, f / p_proj or
+    f (1/p_proj) from the sample's f (or f_of_sample(), the lobe's eval, if it gave none), 0 on the
+    sample's invalid lanes. Delta samples (density a discrete probability) pass unchanged."""
+    if not isinstance(sample.density, Density):
+        return sample.weight, sample.density
+    measure = reported(natural, convention)
+    cos = sample.wi[2]
+    density = density_in(sample.density, cos, measure)
+    if sample.weight is not None and measure is natural:
+        return sample.weight, density
+    weight = estimator_weight(sample.f if sample.f is not None else f_of_sample(), cos, density, measure)
+    if sample.invalid is not None:
+        weight[:, sample.invalid] = 0
+    return weight, density
+
+
+class Reported:
+    """Which measure the BSDF densities of a path's lanes are in, for a convention and the lobes
+    (kind -> lobe): one measure for all lanes, or under FLAGGED a per-lane flag (True: p_sa)."""
+
+    def __init__(self, lobes: dict, convention: Convention) -> None:
+        self.convention = convention
+        self.per_lane = convention is Convention.FLAGGED
+        self.solid_angle = np.zeros(max(lobes) + 1, dtype=bool)  # kind -> reports p_sa under FLAGGED
+        for kind, lobe in lobes.items():
+            self.solid_angle[kind] = lobe.natural is Convention.SOLID_ANGLE
+
+    def of(self, lobe) -> Convention:
+        return reported(lobe.natural, self.convention)
+
+    def lanes(self, kind_of_lanes) -> np.ndarray | None:
+        """(m,) bool "density is p_sa" for lanes of material kinds kind_of_lanes() (a callable, so
+        that the kinds are looked up only when needed), or None when one measure holds for all."""
+        return self.solid_angle[kind_of_lanes()] if self.per_lane else None

@@ -161,13 +161,12 @@ class RenderSettings:
             _choice(self.pdf_convention, "pdf_convention", [c.value for c in Convention])
         if self.background is not None:
             background = _triple(self.background, "background")
-            if not any(background):  # black: the same as none (so it may go with an environment)
-                background = None
             try:
                 check_power([4 * math.pi * c for c in background], "4 pi x radiance")
             except (PathtracerError, TypeError) as exc:
                 raise SettingsError("{0}: {problem}", "background", problem=str(exc)) from None
-            self._set("background", background)
+            # black: the same as none (so it may go with an environment)
+            self._set("background", background if any(background) else None)
         if not (self.environment is None or isinstance(self.environment, (str, bytes, os.PathLike, EnvironmentMap))):
             raise SettingsError("{0} must be an EXR file's path or an EnvironmentMap (got {got!r})",
                                 "environment", got=self.environment)

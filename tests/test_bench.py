@@ -12,6 +12,7 @@ from pathtracer.bench.references import LOBES, lane_params, reference_weight
 from pathtracer.bench.scenes import BUNDLED, bundled_scene
 from pathtracer.errors import SceneError
 from pathtracer.cli import main
+from pathtracer.bsdf import sample_in
 from pathtracer.measures import Convention
 from conftest import ROOT
 
@@ -38,7 +39,7 @@ def test_references_agree_with_the_lobes():
         theta = rng.uniform(0, 80, m)
         wo = np.stack([np.sin(np.radians(theta)), 0 * theta, np.cos(np.radians(theta))]).astype(np.float32)
         u = rng.random((3, m), dtype=np.float32)
-        wi, weight, _, _ = lobe.sample(P, wo, u, Convention.PROJECTED, np.ones(m, bool))
+        wi, weight, _, _ = sample_in(lobe, P, wo, u, Convention.PROJECTED, np.ones(m, bool))
         ref = reference_weight(name, values, wo, wi, np.ones(m, bool))
         keep = (ref.max(axis=0) > 0) & (weight.max(axis=0) > 0)
         np.testing.assert_allclose(weight[:, keep], ref[:, keep], rtol=1e-4, err_msg=name)

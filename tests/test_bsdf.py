@@ -5,7 +5,7 @@ energy; delta lobes: Fresnel and the smooth dielectric's energy split. Direction
 import numpy as np
 import pytest
 
-from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirror, Phong
+from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirror, Phong, density_in, sample_in
 from pathtracer.fresnel import fresnel_dielectric, schlick
 from pathtracer.measures import Convention
 
@@ -53,7 +53,7 @@ def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_
     dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz]).reshape(3, -1).astype(np.float32)
     m = dirs.shape[1]
     P = _params(lobe, m, **values)
-    pdf = lobe.density(P, _wo(theta, m), dirs, Convention.SOLID_ANGLE, np.full(m, entering))
+    pdf = density_in(lobe, P, _wo(theta, m), dirs, Convention.SOLID_ANGLE, np.full(m, entering))
     pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
     weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
     return (pdf * weights).sum(axis=(1, 3))
@@ -82,7 +82,7 @@ def test_chi2_sampling_matches_density(lobe, values, theta):
     wo = _wo(theta, N)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    wi, weight, density, delta = lobe.sample(P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
+    wi, weight, density, delta = sample_in(lobe, P, wo, u, Convention.SOLID_ANGLE, np.full(N, entering))
     assert not delta.any()
     z_min = -1.0 if getattr(lobe, "transmits", False) else 0.0
     valid = (weight.max(axis=0) > 0) & (wi[2] != 0)
@@ -111,7 +111,7 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
     u = rng.random((3, m), dtype=np.float32)
     results = {}
     for conv in Convention.measures():
-        wi, weight, density, _ = lobe.sample(P, wo, u, conv, np.ones(m, bool))
+        wi, weight, density, _ = sample_in(lobe, P, wo, u, conv, np.ones(m, bool))
         results[conv] = (wi, weight, density)
     wi = results[Convention.PROJECTED][0]
     for conv in Convention.measures():
@@ -133,7 +133,7 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
         assert np.all(np.isfinite(results[conv][1])) and np.all(results[conv][1] >= 0)
     # density() reports what sample() reported
     for conv in Convention.measures():
-        np.testing.assert_allclose(lobe.density(P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
+        np.testing.assert_allclose(density_in(lobe, P, wo, wi, conv, np.ones(m, bool))[ok], results[conv][2][ok], rtol=1e-5)
 
 
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
@@ -182,7 +182,7 @@ def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     P = _params(lobe, N, **white)
     u = rng.random((3, N), dtype=np.float32)
     entering = values.get("_entering", True)
-    _, weight, _, _ = lobe.sample(P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
+    _, weight, _, _ = sample_in(lobe, P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
     weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
     mean, err = weight.mean(axis=1), weight.std(axis=1) / np.sqrt(N)
     quadrature = _albedo_quadrature(lobe, P, theta, entering=entering)
@@ -217,8 +217,8 @@ def test_smooth_dielectric_splits_energy_by_fresnel(entering):
     rng = np.random.default_rng(6)
     P = _params(Dielectric, m, specular=(1, 1, 1), ior=1.5)
     wo = _wo(40.0, m)
-    wi, weight, density, delta = Dielectric.sample(P, wo, rng.random((3, m), dtype=np.float32),
-                                                   Convention.PROJECTED, np.full(m, entering))
+    wi, weight, density, delta = sample_in(Dielectric, P, wo, rng.random((3, m), dtype=np.float32),
+                                           Convention.PROJECTED, np.full(m, entering))
     assert delta.all()
     eta = 1.5 if entering else 1 / 1.5
     f, cos_t = fresnel_dielectric(np.float32([np.cos(np.radians(40))]), np.float32([eta]))
@@ -235,7 +235,35 @@ def test_mirror_reflects():
     m = 10
     P = _params(Mirror, m, specular=(0.9, 0.8, 0.7))
     wo = _wo(30.0, m)
-    wi, weight, density, delta = Mirror.sample(P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
+    wi, weight, density, delta = sample_in(Mirror, P, wo, np.zeros((3, m), np.float32), Convention.PROJECTED, None)
     np.testing.assert_allclose(wi, wo * np.float32([[-1], [-1], [1]]))
     np.testing.assert_allclose(weight, np.repeat(np.float32([[0.9], [0.8], [0.7]]), m, axis=1))
     assert delta.all()
+
+
+def test_density_conversions_are_one_formula_per_measure():
+    """measures.density_in: p_sa = sa + (q |cos|) proj, p_proj = sa / |cos| + q proj, 1 / p_proj;
+    0 outside `valid`, and 0 where a solid-angle part divided by a grazing cosine overflows."""
+    from pathtracer.measures import Density, density_in as convert
+    rng = np.random.default_rng(3)
+    m = 10_000
+    sa, q = rng.random(m, dtype=np.float32), rng.random(m, dtype=np.float32)
+    cos = (rng.random(m, dtype=np.float32) * 2 - 1).astype(np.float32)
+    cos[:3] = 0, np.float32(1e-45), np.float32(-1e-45)  # grazing directions: sa / cos overflows
+    valid = rng.random(m) < 0.9
+    d = Density(sa=sa, proj=np.float32(1 / np.pi), q=q, valid=valid)
+    p_sa = convert(d, cos, Convention.SOLID_ANGLE)
+    p_proj = convert(d, cos, Convention.PROJECTED)
+    inv = convert(d, cos, Convention.RECIPROCAL)
+    c64, sa64, q64 = np.abs(cos.astype(np.float64)), sa.astype(np.float64), q.astype(np.float64)
+    ok = valid & (c64 > 1e-30)
+    np.testing.assert_allclose(p_sa[ok], (sa64 + q64 * c64 / np.pi)[ok], rtol=2e-7)
+    np.testing.assert_allclose(p_proj[ok], (sa64[ok] / c64[ok] + q64[ok] / np.pi), rtol=3e-7)
+    np.testing.assert_allclose(inv[ok], 1 / p_proj[ok].astype(np.float64), rtol=1e-7)
+    assert (p_sa[~valid] == 0).all() and (p_proj[~valid] == 0).all() and (inv[~valid] == 0).all()
+    assert np.isfinite(p_proj).all() and np.isfinite(inv).all() and (p_proj[:3][valid[:3]] == 0).all()
+    # a lobe with one part: the Lambertian p_perp = 1/pi exactly, its p_sa = |cos|/pi
+    lam = Density(proj=np.float32(1 / np.pi))
+    assert (convert(lam, cos, Convention.PROJECTED) == np.float32(1 / np.pi)).all()
+    assert (convert(lam, cos, Convention.SOLID_ANGLE) == np.abs(cos) * np.float32(1 / np.pi)).all()
+    assert (convert(lam, cos, Convention.RECIPROCAL) == np.float32(np.pi)).all()

@@ -100,6 +100,9 @@ def test_settings_are_normalised_and_validated_again_on_replace():
     assert RenderSettings().samples_per_pixel == 64 and RenderSettings(time_limit=1).samples_per_pixel == 2 ** 31 - 1
     assert RenderSettings(spp=3, target_error=0.1).samples_per_pixel == 3
     assert RenderSettings().background_radiance == (0.0, 0.0, 0.0)
+    # a black background is no background, and may then go with an environment (once an error)
+    assert RenderSettings(background=(0, 0, 0)).background is None
+    assert RenderSettings(background=(0, 0, 0), environment="e.exr").environment == "e.exr"
 
 
 def test_settings_object_and_keywords_render_the_same_image(cornell):

@@ -3,7 +3,7 @@ and colours are (3, m) component-major, as the renderer holds them."""
 import numpy as np
 import pytest
 
-from pathtracer.bsdf import Diffuse
+from pathtracer.bsdf import Diffuse, density_in, sample_in
 from pathtracer.lights import EmitterTable
 from pathtracer.measures import Convention
 from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere, \
@@ -65,9 +65,9 @@ def test_diffuse_densities_agree_across_conventions():
     """p_proj = p_sa / cos and reciprocal = 1 / p_proj for the Lambertian lobe."""
     cos = np.linspace(0.01, 1, 100, dtype=np.float32)
     wi = np.stack([np.sqrt(1 - cos * cos), 0 * cos, cos])
-    sa = Diffuse.density({}, None, wi, Convention.SOLID_ANGLE)
-    proj = Diffuse.density({}, None, wi, Convention.PROJECTED)
-    rec = Diffuse.density({}, None, wi, Convention.RECIPROCAL)
+    sa = density_in(Diffuse, {}, None, wi, Convention.SOLID_ANGLE)
+    proj = density_in(Diffuse, {}, None, wi, Convention.PROJECTED)
+    rec = density_in(Diffuse, {}, None, wi, Convention.RECIPROCAL)
     np.testing.assert_allclose(proj, sa / cos, rtol=1e-6)
     np.testing.assert_allclose(rec * proj, 1.0, rtol=1e-6)
     assert np.all(proj == INV_PI)
@@ -77,10 +77,10 @@ def test_diffuse_projected_weight_is_exactly_the_albedo():
     rng = np.random.default_rng(3)
     albedo = rng.random((3, 10_000), dtype=np.float32)
     u = rng.random((2, 10_000), dtype=np.float32)
-    _, weight, density, delta = Diffuse.sample({"albedo": albedo}, None, u, Convention.PROJECTED)
+    _, weight, density, delta = sample_in(Diffuse, {"albedo": albedo}, None, u, Convention.PROJECTED)
     assert np.array_equal(weight, albedo) and not delta.any()
     for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
-        _, weight, _, _ = Diffuse.sample({"albedo": albedo}, None, u, convention)
+        _, weight, _, _ = sample_in(Diffuse, {"albedo": albedo}, None, u, convention)
         np.testing.assert_allclose(weight, albedo, rtol=2e-6)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from pathtracer import __version__
 from pathtracer.camera import look_at
 from pathtracer.loader import load_scene
+from pathtracer.bsdf import sample_in
 from pathtracer.measures import Convention, flagged_light_density, light_density, power_heuristic
 from pathtracer.render import render
 from pathtracer.sampling import LUMINANCE
@@ -79,7 +80,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
                 times = []
                 for _ in range(repeats if case == "uniform" else 1):
                     start = time.perf_counter()
-                    wi, weight, density, delta = lobe.sample(P, wo, u, conv, entering)
+                    wi, weight, density, delta = sample_in(lobe, P, wo, u, conv, entering)
                     times.append(time.perf_counter() - start)
                 reference = reference_weight(name, values, wo, wi, entering, P)
                 kept = reference.max(axis=0) > 0
@@ -97,7 +98,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
                     t64 = []
                     for _ in range(repeats):
                         start = time.perf_counter()
-                        lobe.sample(P64, wo64, u64, conv, entering)
+                        sample_in(lobe, P64, wo64, u64, conv, entering)
                         t64.append(time.perf_counter() - start)
                     row["seconds_per_million_f64_inputs"] = statistics.median(t64) * 1e6 / n
                 rows.append(row)
