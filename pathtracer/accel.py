@@ -29,6 +29,15 @@ ERR_REL = np.float32(2.0 ** -21)
 EPS_REL = np.float32(2.0 ** -19)
 EPS_ABS = 1e-9
 
+# The Embree scene mode. True: RTC_SCENE_FLAG_ROBUST (embreex's default), False: RTC_SCENE_FLAG_NONE
+# (Mitsuba 3's). Measured (Embree 4 via embreex 4.4.0.post1, benchmarks/throughput.py): NONE casts
+# 1.1-1.4x more rays per second, but 5-17% of rays aimed exactly at a shared edge or vertex of a
+# closed mesh pass between its triangles (ROBUST: none at edges, <0.5% at vertices). Of rays cast as
+# the integrator casts them, from offset surface points, ROBUST leaked none and NONE 2 in 400,000
+# (grazing, from within 1e-4 of an edge); none escaped a closed Cornell box in 40M (tests/test_leaks.py).
+# Accelerator(robust=None) reads this when it is constructed.
+EMBREE_ROBUST = True
+
 
 class RayOffsets:
     """The ray-offset rule above, for one scene: err (n,) float32 is the per-triangle term
@@ -79,11 +88,16 @@ class Accelerator:
     """A BVH over the scene triangles.
 
     vertices : (n, 3, 3) float32, triangle corners in scene coordinates.
+    robust : the Embree scene mode of both intersect() and occluded() (one scene serves both):
+        True RTC_SCENE_FLAG_ROBUST, False RTC_SCENE_FLAG_NONE, None the module's EMBREE_ROBUST.
+        NONE is 1.1-1.4x faster per ray; ROBUST lets far fewer rays aimed exactly at shared
+        edges and vertices slip between triangles (see EMBREE_ROBUST).
     """
 
-    def __init__(self, vertices: np.ndarray) -> None:
+    def __init__(self, vertices: np.ndarray, robust: bool | None = None) -> None:
         vertices = np.ascontiguousarray(vertices, dtype=np.float32)
-        self._scene = rtcore_scene.EmbreeScene()
+        self.robust = bool(EMBREE_ROBUST if robust is None else robust)
+        self._scene = rtcore_scene.EmbreeScene(robust=self.robust)
         self._mesh = TriangleMesh(self._scene, vertices)
         self.timer = EmbreeTimer()
         # Embree builds the BVH lazily on the first query; build it now so

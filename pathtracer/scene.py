@@ -180,6 +180,8 @@ class Scene:
     """Triangles in recentred float32 coordinates plus their materials.
 
     v0, e1, e2 : (n, 3) float32, corner 0 and the edges v1 - v0, v2 - v0
+    vertices : (n, 3, 3) float32, the corners themselves (for the BVH: v0 + e1 is not v1 in float32,
+        and a corner shared by two triangles must be the same float in both, or rays leak)
     normal : (n, 3) float32, unit geometric normal e1 x e2 / |e1 x e2| (CCW front face)
     area : (n,) float32
     material : (n,) int32 index into ``materials``
@@ -207,6 +209,7 @@ class Scene:
     uv: dict = field(default_factory=dict)  # uv set -> (n, 6) float32 corner coordinates u0 v0 u1 v1 u2 v2
     tangent: np.ndarray | None = None  # (n, 12) float32 glTF TANGENT corners (xyz, w) x 3; w = 0: none
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
+    vertices: np.ndarray | None = None  # (n, 3, 3) float32 corners, or None: rebuilt from v0, e1, e2
 
     @property
     def n_triangles(self) -> int:
@@ -218,7 +221,9 @@ class Scene:
         return float(np.linalg.norm(self.bbox_max - self.bbox_min))
 
     def corners(self) -> np.ndarray:
-        """(n, 3, 3) float32 triangle corners in scene coordinates."""
+        """(n, 3, 3) float32 triangle corners in scene coordinates, shared corners bit-equal."""
+        if self.vertices is not None:
+            return self.vertices
         return np.stack([self.v0, self.v0 + self.e1, self.v0 + self.e2], axis=1)
 
     def emissive_triangles(self) -> np.ndarray:
@@ -305,6 +310,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         tangent=None if tangents is None else np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12)),
         textures=list(textures or []),
         v0=np.ascontiguousarray(geometry.v0[good]),
+        vertices=np.ascontiguousarray(geometry.local[good]),
         e1=np.ascontiguousarray(geometry.e1[good]),
         e2=np.ascontiguousarray(geometry.e2[good]),
         normal=geometric.astype(np.float32),
@@ -343,7 +349,7 @@ class _Recentred:
         self.bbox_min, self.bbox_max = flat.min(axis=0), flat.max(axis=0)
         self.center = 0.5 * (self.bbox_min + self.bbox_max)
         with np.errstate(over="ignore", invalid="ignore"):  # triangles beyond float32 are counted below
-            local = (corners - self.center).astype(np.float32)
+            self.local = local = (corners - self.center).astype(np.float32)
             self.v0 = local[:, 0]
             self.e1 = local[:, 1] - self.v0
             self.e2 = local[:, 2] - self.v0
