@@ -31,6 +31,7 @@ import numpy as np
 import pathtracer
 from pathtracer import accel
 from pathtracer.accel import Accelerator, RayOffsets
+from pathtracer.bench.scenes import icosphere
 from pathtracer.camera import RayGenerator, look_at
 from pathtracer.sampling import orthonormal_basis, square_to_cosine_hemisphere
 
@@ -55,28 +56,6 @@ def measure(scene, threads: int, spp: int, runs: int, parallel: str = "auto"):
 F32 = np.float32
 MODES = (True, False)  # Accelerator(robust=...)
 SPHERE_LEVEL = 8  # icosphere subdivisions: 20 x 4^8 = 1,310,720 triangles
-
-
-def icosphere(level: int):
-    """(vertices (m, 3) float64 on the unit sphere, faces (n, 3) int): a subdivided icosahedron,
-    vertices shared (a closed, watertight mesh), faces counter-clockwise seen from outside."""
-    t = (1 + 5 ** 0.5) / 2
-    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-                  (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)], dtype=np.float64)
-    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-                  (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
-                  (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)])
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for _ in range(level):
-        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1).astype(np.int64)
-        unique, inverse = np.unique(edges[:, 0] * len(v) + edges[:, 1], return_inverse=True)
-        mid = v[unique // len(v)] + v[unique % len(v)]
-        m = len(v) + inverse.reshape(3, -1)  # midpoints of edges 01, 12, 20 of each face
-        v = np.concatenate([v, mid / np.linalg.norm(mid, axis=1, keepdims=True)])
-        a, b, c = f.T
-        f = np.concatenate([np.stack(x, axis=1) for x in ((a, m[0], m[2]), (b, m[1], m[0]), (c, m[2], m[1]),
-                                                            (m[0], m[1], m[2]))])
-    return v, f
 
 
 def cornell_rays(scene, rng, spp: int = 4):
