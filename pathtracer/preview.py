@@ -1,12 +1,30 @@
-"""sRGB 8-bit PNG previews, written with zlib alone (no imaging dependency)."""
+"""8-bit sRGB previews of linear HDR images (PNG or JPEG through Pillow): exposure, a tone curve,
+the sRGB transfer function.
+
+    display = srgb(curve(2^EV x linear))
+
+Curves (TONEMAPS), applied per channel to linear Rec.709 radiance:
+
+- ``clip``: min(x, 1), values above 1 saturate (what a plain conversion does);
+- ``aces``: K. Narkowicz's fit of the ACES reference rendering and output transforms, "ACES
+  Filmic Tone Mapping Curve" (2016): f(x) = x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14) on
+  0.6 x (the fit's exposure, so that EV 0 matches the film's mid grey), clipped to [0, 1]: a toe,
+  a shoulder that rolls highlights off instead of clipping them, f(0) = 0.
+
+Non-finite and negative radiance (neither occurs in a render) map to black, +inf to white.
+"""
 from __future__ import annotations
 
-import struct
-import zlib
+import os
 
 import numpy as np
 
 from .files import atomic_write
+
+TONEMAPS = ("clip", "aces")
+FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}  # suffix -> Pillow format
+JPEG_QUALITY = 95
+ACES_EXPOSURE = 0.6  # Narkowicz's fit expects its input scaled by 0.6
 
 
 def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
@@ -15,25 +33,39 @@ def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
-def png_bytes(image: np.ndarray, exposure: float = 0.0) -> bytes:
-    """image : (H, W, 3) linear RGB -> PNG file contents (8-bit sRGB)."""
-    scaled = np.nan_to_num(np.asarray(image, dtype=np.float64), nan=0.0, posinf=1.0) * 2.0 ** exposure
-    rgb = np.round(linear_to_srgb(scaled) * 255.0).astype(np.uint8)
-    height, width = rgb.shape[:2]
-    raw = np.concatenate([np.zeros((height, 1), np.uint8), rgb.reshape(height, width * 3)], axis=1)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw.tobytes(), 6)) + chunk(b"IEND", b""))
+def aces_fitted(x: np.ndarray) -> np.ndarray:
+    """Narkowicz 2016: x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14), clipped to [0, 1]."""
+    x = ACES_EXPOSURE * x
+    with np.errstate(invalid="ignore"):  # inf / inf at +inf: white
+        y = x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14)
+    return np.where(np.isnan(y), 1.0, np.clip(y, 0.0, 1.0))
 
 
-def write_png(path: str, image: np.ndarray, exposure: float = 0.0) -> None:
-    data = png_bytes(image, exposure)
+def display(image: np.ndarray, exposure: float = 0.0, tonemap: str = "clip") -> np.ndarray:
+    """(H, W, 3) linear RGB -> (H, W, 3) uint8 sRGB: srgb(curve(2^exposure x image))."""
+    if tonemap not in TONEMAPS:
+        raise ValueError(f"tonemap must be one of {', '.join(TONEMAPS)} (got {tonemap!r})")
+    x = np.nan_to_num(np.asarray(image, dtype=np.float64), nan=0.0, posinf=np.inf, neginf=0.0)
+    x = np.maximum(x, 0.0) * 2.0 ** float(exposure)
+    mapped = aces_fitted(x) if tonemap == "aces" else np.minimum(x, 1.0)
+    return np.round(linear_to_srgb(mapped) * 255.0).astype(np.uint8)
 
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as handle:
-            handle.write(data)
 
-    atomic_write(path, write)
+def preview_format(path: str) -> str:
+    """The Pillow format a preview path's suffix asks for; ValueError for other suffixes."""
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in FORMATS:
+        raise ValueError(f"{path!r}: a preview must end in {', '.join(FORMATS)}")
+    return FORMATS[suffix]
+
+
+def write_preview(path: str, image: np.ndarray, exposure: float = 0.0, tonemap: str = "clip") -> None:
+    """Writes display(image, exposure, tonemap) to path atomically, in the format of its suffix."""
+    from PIL import Image
+    fmt = preview_format(path)
+    picture = Image.fromarray(display(image, exposure, tonemap), mode="RGB")
+    options = {"quality": JPEG_QUALITY, "subsampling": 0} if fmt == "JPEG" else {}  # 4:4:4 chroma
+    atomic_write(path, lambda tmp: picture.save(tmp, format=fmt, **options))
+
+
+write_png = write_preview  # the name cli.py used for the PNG-only writer

@@ -12,7 +12,6 @@ from pathtracer.exr import read_exr, write_exr
 from pathtracer.film import Film
 from pathtracer.files import atomic_write
 from pathtracer.measures import Convention
-from pathtracer.preview import png_bytes
 from pathtracer.render import view
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ
@@ -221,9 +220,6 @@ def test_failed_write_leaves_old_file_intact(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["keep.exr"]
 
 
-def test_png_preview_is_valid():
-    data = png_bytes(np.full((3, 4, 3), 0.5, np.float32))
-    assert data[:8] == b"\x89PNG\r\n\x1a\n" and b"IHDR" in data and data.endswith(b"IEND\xaeB`\x82")
 
 
 def test_relative_error_estimate_matches_the_actual_error(cornell):
