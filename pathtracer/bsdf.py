@@ -66,6 +66,8 @@ class Lobe(Protocol):
 
     def density(self, P: dict, wo, wi, entering) -> Density: ...  # what sample reports for wi
 
+    def albedo(self, P: dict) -> np.ndarray: ...  # (3, m) reflectance colour, for the albedo AOV
+
 
 class Sampled(NamedTuple):
     """A BsdfSample stated in a pdf convention: wi, weight (3, m), density (m,) float32 in the
@@ -143,6 +145,10 @@ class Diffuse:
     def density(P, wo, wi, entering=None):
         return Density(proj=INV_PI, valid=wi[2] > 0)  # p_perp = 1/pi above the surface
 
+    @staticmethod
+    def albedo(P):
+        return P["albedo"]
+
 
 class Mirror:
     """Perfect specular reflection, weight = tint (delta; density = discrete probability 1)."""
@@ -163,6 +169,10 @@ class Mirror:
     @staticmethod
     def density(P, wo, wi, entering=None):
         return Density(proj=F0_)  # no direction but the mirror one: 0 almost everywhere
+
+    @staticmethod
+    def albedo(P):
+        return P["specular"]
 
 
 class Dielectric:
@@ -193,6 +203,7 @@ class Dielectric:
 
     eval = staticmethod(Mirror.eval)
     density = staticmethod(Mirror.density)
+    albedo = staticmethod(Mirror.albedo)
 
     @staticmethod
     def eta_squared(P, wi, entering):
@@ -272,6 +283,10 @@ class GltfPBR:
     def density(P, wo, wi, entering=None):
         return GltfPBR._density(P, wo, wi, GltfPBR._alpha(P), GltfPBR.spec_probability(P, wo))
 
+    @staticmethod
+    def albedo(P):
+        return P["albedo"]  # the base colour: diffuse albedo of dielectrics, F0 of metals
+
 
 class Phong:
     """MTL Kd + Ks: f = Kd/pi + Ks (n + 2)/(2 pi) max(0, cos a)^n, a the angle between wi and the
@@ -329,6 +344,10 @@ class Phong:
     @staticmethod
     def density(P, wo, wi, entering=None):
         return Phong._density(P, wo, wi, Phong._p_spec(P))
+
+    @staticmethod
+    def albedo(P):
+        return np.minimum(P["albedo"] + P["specular"], F1_)  # Kd + Ks
 
 
 def _refract(wo, h, eta):
@@ -483,6 +502,8 @@ class GltfTransmission:
     def density(P, wo, wi, entering):
         return GltfTransmission._density(P, wo, wi, entering, GltfPBR._alpha(P),
                                          GltfTransmission._probabilities(P, wo))
+
+    albedo = staticmethod(GltfPBR.albedo)
 
 
 LOBES: dict = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission)}  # kind -> Lobe

@@ -30,6 +30,9 @@ RR_MAX = np.float32(0.95)
 LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low-discrepancy sampler
 # the rows of a bounce's u (3, m) that a sampler pair fills, and the one left to the generator
 NEE_LD_ROWS, BSDF_LD_ROWS = ((1, 2), 0), ((0, 1), 2)
+# rows of the (AOV_ROWS, n) array trace() fills when asked for AOVs
+AOV_LAYOUT = {"albedo": slice(0, 3), "normal": slice(3, 6), "depth": slice(6, 7), "position": slice(7, 10)}
+AOV_ROWS = 10
 Lanes = np.ndarray    # (m,): one value per lane
 Vectors = np.ndarray  # (3, m) float32: one vector or colour per lane, component-major
 
@@ -63,6 +66,8 @@ class PathState:
     density_sa (m,) bool     FLAGGED only (else None): density is p_sa, not p_proj
     eta_scale (m,) float32   product of (eta_t / eta_i)^2 over refractions, with which Russian
                              roulette undoes the 1/eta^2 radiance scaling (None: no refraction)
+    aov_pending (m,) bool    AOVs asked for (else None): the albedo and normal are still to be
+                             recorded (the camera ray, and delta bounces since it)
     """
 
     lane: Lanes
@@ -74,9 +79,10 @@ class PathState:
     no_mis: Lanes
     density_sa: Lanes | None = None
     eta_scale: Lanes | None = None
+    aov_pending: Lanes | None = None
 
     @staticmethod
-    def start(origin, direction, per_lane_measure: bool, refracts: bool) -> "PathState":
+    def start(origin, direction, per_lane_measure: bool, refracts: bool, aovs: bool = False) -> "PathState":
         """Camera rays: throughput 1, emission counted with full weight."""
         n = direction.shape[1]
         return PathState(lane=np.arange(n), origin=np.asarray(origin, dtype=np.float32),
@@ -84,7 +90,8 @@ class PathState:
                          beta=np.ones((3, n), dtype=np.float32), density=np.zeros(n, dtype=np.float32),
                          cos=np.ones(n, dtype=np.float32), no_mis=np.ones(n, dtype=bool),
                          density_sa=np.zeros(n, dtype=bool) if per_lane_measure else None,
-                         eta_scale=np.ones(n, dtype=np.float32) if refracts else None)
+                         eta_scale=np.ones(n, dtype=np.float32) if refracts else None,
+                         aov_pending=np.ones(n, dtype=bool) if aovs else None)
 
     def compact(self, idx: np.ndarray) -> "PathState":
         """The lanes idx of every field (fields that are None stay None)."""
@@ -162,16 +169,17 @@ class PathIntegrator:
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
-              sampler=None) -> np.ndarray:
+              sampler=None, aov: np.ndarray | None = None) -> np.ndarray:
         """Radiance along each primary ray: (3, n) float32, component-major.
 
         origin, direction : (3, n) float32 in scene coordinates, unit directions.
         sampler : a sampler.SobolSampler for the n lanes (pair 0 is the camera's), or None. It gives
         the point on the light and the BSDF direction of the first LD_BOUNCES bounces (pairs
         2d - 1 and 2d at depth d), where stratification pays; every other number comes from rng.
+        aov : (AOV_ROWS, n) float32 zeros to fill with the AOVs (AOV_LAYOUT), or None: no AOV work.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
-        state = PathState.start(origin, direction, self.measures.per_lane, self.transmits)
+        state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
         max_depth, depth = self.settings.max_depth, 1
         while len(state.lane):
             hits = self.visibility.intersect(state.origin, state.direction, rng)
@@ -180,9 +188,14 @@ class PathIntegrator:
                 break
             it = self._hit_points(state, hits)
             self._emission(state, it, result)
-            if 0 <= max_depth <= depth:
+            last = 0 <= max_depth <= depth
+            if last and aov is None:
                 break
             self._surface(state, it)
+            if aov is not None:
+                self._record_aovs(state, it, aov, depth)
+                if last:
+                    break
             ld = sampler if sampler is not None and depth <= LD_BOUNCES else None
             if self.lights.has_lights and self.any_smooth:
                 u = self._uniforms(rng, ld, 2 * depth - 1, state.lane, NEE_LD_ROWS)
@@ -294,6 +307,26 @@ class PathIntegrator:
                 lobe = LOBES[kind]
                 it.groups.append((lobe, idx, params(self.scene, lobe.columns, *(a[idx] for a in hit))))
                 it.position[idx] = np.arange(len(idx))
+
+    def _record_aovs(self, state: PathState, it: Interaction, aov: np.ndarray, depth: int) -> None:
+        """AOVs of the lanes' columns (reads it: t, p, shade, groups; state: beta, aov_pending):
+        depth (distance along the camera ray) and world position of the first hit; albedo (the
+        lobe's reflectance colour times the throughput of the delta bounces before it) and the
+        shading normal (world space, facing the camera side) of the first non-delta hit."""
+        if depth == 1:
+            aov[AOV_LAYOUT["depth"].start, state.lane] = it.t
+            aov[AOV_LAYOUT["position"], state.lane] = it.p + self.scene.center.astype(np.float32)[:, None]
+        for lobe, idx, P in it.groups:
+            if not lobe.smooth:
+                continue
+            lanes = np.arange(len(state.lane)) if isinstance(idx, slice) else idx
+            now = np.flatnonzero(state.aov_pending[lanes])  # positions within the group
+            if not len(now):
+                continue
+            rows = lanes[now]
+            aov[AOV_LAYOUT["albedo"], state.lane[rows]] = take(lobe.albedo(P), now) * take(state.beta, rows)
+            aov[AOV_LAYOUT["normal"], state.lane[rows]] = take(it.shade, rows)
+            state.aov_pending[rows] = False
 
     # ------------------------------------------------------ next-event estimation
     def _next_event(self, state: PathState, it: Interaction, u, stratified: bool, rng, result) -> None:
