@@ -208,7 +208,7 @@ def test_roulette_with_the_eta_scale_keeps_paths_inside_glass(monkeypatch):
     with_eta = furnace()
     start = integrator.PathState.start
     monkeypatch.setattr(integrator.PathState, "start",
-                        staticmethod(lambda o, d, flagged, refracts: start(o, d, flagged, False)))
+                        staticmethod(lambda o, d, flagged, refracts, aovs=False: start(o, d, flagged, False, aovs)))
     without = furnace()
     for result in (with_eta, without):
         stderr = np.sqrt(result.variance.mean() / result.image.size)
