@@ -1,6 +1,7 @@
 """Command-line interface: parses options and calls the library, nothing more."""
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import sys
@@ -184,6 +185,15 @@ def main():
 @click.option("--parallel", type=click.Choice(PARALLEL_MODES), default=RenderSettings.parallel, show_default=True,
               help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
                    "(processes for renders of 2^18 samples or more). The image is the same either way.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Render on a Dask cluster: the address of its scheduler (tcp://host:8786, or "
+                   "tls://host:8786 with Dask's own security configuration: the distributed.comm.tls "
+                   "settings or DASK_DISTRIBUTED__COMM__TLS__* variables). This process is the client: "
+                   "it sends the scene to the workers once and adds their samples to the image, which "
+                   "is the same as on this machine. Needs pip install 'pathtracer[distributed]' here "
+                   "and the same pathtracer, embreex and numpy versions on every worker.")
+@click.option("--scheduler-timeout", type=float, default=RenderSettings.scheduler_timeout, show_default=True,
+              metavar="SECONDS", help="How long to wait for the scheduler to answer and to have a worker.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 @_input_options
 @click.pass_context
@@ -265,6 +275,9 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
         stop["requested"] = True
         click.echo("\nstopping after this pass (Ctrl-C again to abort)", err=True)
 
+    if settings.scheduler is not None:  # Dask (and its event loop's asyncio) log to stderr; failures reach us as errors
+        for name in ("distributed", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     previous = signal.signal(signal.SIGINT, on_sigint)
     show_bar = not quiet and sys.stderr.isatty() and not settings.progressive
     try:
@@ -296,7 +309,8 @@ def _summary(output, result) -> str:
     rate = result.spp * width * height / max(result.seconds, 1e-9)
     stopped = {"spp": "", "interrupt": ", interrupted", "time-limit": ", stopped by --time-limit",
                "target-error": ", stopped by --target-error"}[result.stopped_by]
-    return (f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s "
+    cluster = f" on {result.settings['workers']} Dask worker(s)" if "workers" in result.settings else ""
+    return (f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s{cluster} "
             f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}{stopped}")
 
 

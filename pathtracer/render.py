@@ -120,6 +120,23 @@ class _BatchJob:
         return value, after[0] - before[0], after[1] - before[1]
 
 
+@dataclass(frozen=True)
+class JobRecipe:
+    """What a render's _BatchJob is built from: arrays and small objects that pickle (no Embree
+    scene), so that a cluster's workers can build the job (and its BVH) themselves (cluster.py)."""
+
+    scene: object
+    trace: TraceSettings
+    rays: RayGenerator
+    seed: int
+    sampler: str
+    replicates: int  # scrambled Sobol sequences per pixel (2 for a paired error estimate)
+
+    def build(self) -> _BatchJob:
+        """The job, with its integrator and the scene's BVH (Embree builds it here)."""
+        return _BatchJob(PathIntegrator(self.scene, self.trace), self.rays, self.seed, self.sampler, self.replicates)
+
+
 _JOBS = {}  # the jobs forked workers inherit, by key
 
 
@@ -251,8 +268,13 @@ def _image_size(width, height, aspect) -> tuple:
 
 
 def _pool(job, setup: _Setup):
-    """The workers: forked processes (settings.parallel "processes", or "auto" for renders of at
-    least PROCESS_MIN_SAMPLES samples with more than one worker where fork exists) or threads."""
+    """The workers: with settings.scheduler a Dask cluster's (cluster.DaskPool; job is then the
+    JobRecipe its workers build the job from), else forked processes (settings.parallel
+    "processes", or "auto" for renders of at least PROCESS_MIN_SAMPLES samples with more than one
+    worker where fork exists) or threads."""
+    if setup.settings.scheduler is not None:
+        from .cluster import DaskPool
+        return DaskPool(job, setup.settings)
     parallel = setup.settings.parallel
     use_processes = parallel == "processes" or (
         parallel == "auto" and setup.threads > 1 and FORK_OK
@@ -286,15 +308,18 @@ def _stop_reason(setup: _Setup, film: Film, start: float, should_stop) -> str | 
 def _run_passes(pool, job, film: Film, setup: _Setup, start: float, progress, should_stop) -> tuple:
     """Adds passes to film until setup.spp samples per pixel or a stop reason; two passes are in
     flight (the pool starts the next while this thread adds the last to the film, and a pass's
-    slowest batch does not leave the other workers idle), and batches are added in order.
-    Returns (stopped_by, Embree seconds, rays cast)."""
+    slowest batch does not leave the other workers idle; a cluster's pool asks for as many as
+    keep its workers busy, pool.passes_in_flight), and batches are added in order. On a stop
+    reason the next pass is kept and later ones are cancelled. Returns (stopped_by, Embree
+    seconds, rays cast)."""
     n_pixels, spp = setup.width * setup.height, setup.spp
     spp_per_pass = int(max(1, min(spp, setup.settings.batch_size // n_pixels)))
+    in_flight = pool.passes_in_flight(n_pixels * spp_per_pass) if hasattr(pool, "passes_in_flight") else 2
     pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
     submitted, pass_index = 0, 0  # samples per pixel handed to the pool; passes so far
     stopping, stopped_by, embree_seconds, rays_cast = False, "spp", 0.0, 0
     while True:
-        while not stopping and submitted < spp and len(pending) < 2:
+        while not stopping and submitted < spp and len(pending) < in_flight:
             count = min(spp_per_pass, spp - submitted)
             jobs = [(lo, hi, pool.submit(job, pass_index, b, count, submitted, lo, hi))
                     for b, (lo, hi) in enumerate(_batches(n_pixels, count, setup.settings.batch_size))]
@@ -316,13 +341,17 @@ def _run_passes(pool, job, film: Film, setup: _Setup, start: float, progress, sh
             reason = _stop_reason(setup, film, start, should_stop)
             if reason is not None:  # the pass already in flight is kept, no new one starts
                 stopping, stopped_by = True, reason
+                while len(pending) > 1:  # only with more than two passes in flight (a cluster)
+                    for _, _, future in pending.pop()[1]:
+                        future.cancel()
 
 
 # --- the result --------------------------------------------------------------------------------
 
 def _result(setup: _Setup, film: Film, seconds: float, stopped_by: str, embree_seconds: float,
-            rays: int) -> RenderResult:
-    """The film's image and variances, with the settings the EXR header records."""
+            rays: int, execution: dict) -> RenderResult:
+    """The film's image and variances, with the settings the EXR header records (and `execution`:
+    a cluster's scheduler and workers, cluster.DaskPool.header_fields)."""
     settings = setup.settings
     variance = film.variance_of_mean()
     return RenderResult(
@@ -334,7 +363,7 @@ def _result(setup: _Setup, film: Film, seconds: float, stopped_by: str, embree_s
                   "pdf_convention": settings.pdf_convention.value, "sampler": settings.sampler,
                   "width": setup.width, "height": setup.height, "background": setup.background,
                   "camera": setup.camera.name,
-                  "environment": getattr(setup.environment, "name", "") or "none"},
+                  "environment": getattr(setup.environment, "name", "") or "none", **execution},
         aovs={name: variance for name in settings.aovs},
     )
 
@@ -357,15 +386,16 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     settings = _settings_of(args, settings, options)
     setup = _set_up(scene, settings)
     rays = RayGenerator(setup.camera, setup.width, setup.height, scene.center)
-    integrator = PathIntegrator(scene, TraceSettings(max_depth=settings.max_depth, convention=settings.pdf_convention,
-                                                     background=setup.background, rr_depth=settings.rr_depth,
-                                                     environment=setup.environment))
-    job = _BatchJob(integrator, rays, settings.seed, settings.sampler, 2 if setup.paired else 1)
+    trace = TraceSettings(max_depth=settings.max_depth, convention=settings.pdf_convention,
+                          background=setup.background, rr_depth=settings.rr_depth, environment=setup.environment)
+    recipe = JobRecipe(scene, trace, rays, settings.seed, settings.sampler, 2 if setup.paired else 1)
+    job = recipe if settings.scheduler is not None else recipe.build()  # a cluster's workers build their own
     film = Film(setup.width, setup.height, setup.paired)
     start = time.perf_counter()
     with _pool(job, setup) as pool:
         outcome = _run_passes(pool, job, film, setup, start, progress, should_stop)
-    return _result(setup, film, time.perf_counter() - start, *outcome)
+        execution = pool.header_fields() if hasattr(pool, "header_fields") else {}
+    return _result(setup, film, time.perf_counter() - start, *outcome, execution)
 
 
 def _settings_of(args: tuple, settings: RenderSettings | None, options: dict) -> RenderSettings:

@@ -33,6 +33,9 @@ MAX_SPP = (1 << 31) - 1   # also the spp of a render that only a time limit or t
 MAX_SEED = (1 << 63) - 1
 MAX_THREADS = 1024
 DEFAULT_BATCH = 1 << 15   # paths per batch: amortises Python overhead, bounded memory, >1 batch per pass for threads
+DEFAULT_SCHEDULER_TIMEOUT = 10.0  # seconds to reach a Dask scheduler (and for it to have a worker)
+# Dask's communication schemes (distributed.comm): an address without one is tcp
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
 BLACK = (0.0, 0.0, 0.0)
 
 
@@ -96,6 +99,12 @@ class RenderSettings:
     parallel: str = "auto"
     #: paths per batch (>= 1); a pass is cut into batches of at most this many
     batch_size: int = DEFAULT_BATCH
+    #: render on a Dask cluster (cluster.py; needs the distributed extra): the scheduler's address
+    #: ("tcp://host:8786", "tls://..." with Dask's security configuration) or a distributed.Client;
+    #: None: on this machine. Not with threads or a parallel mode other than "auto".
+    scheduler: object = None
+    #: seconds (finite, > 0) to reach the scheduler and for it to have a worker, else a PathtracerError
+    scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT
 
     def __post_init__(self) -> None:
         self._check_image()
@@ -202,6 +211,27 @@ class RenderSettings:
         if self.parallel == "processes" and not FORK_OK:
             raise SettingsError("{0} 'processes' needs fork (Linux); use 'threads'", "parallel")
         self._set("batch_size", _integer(self.batch_size, "batch_size", 1))
+        self._check_scheduler()
+
+    def _check_scheduler(self) -> None:
+        self._set("scheduler_timeout", _real(self.scheduler_timeout, "scheduler_timeout"))
+        scheduler = self.scheduler
+        if scheduler is None:
+            return
+        if isinstance(scheduler, str):
+            scheme = scheduler.split("://", 1)[0] if "://" in scheduler else "tcp"
+            if not scheduler.strip() or scheduler != scheduler.strip() or " " in scheduler:
+                raise SettingsError("{0} must be an address such as tcp://host:8786 (got {got!r})", "scheduler",
+                                    got=scheduler)
+            if scheme not in SCHEDULER_SCHEMES:
+                raise SettingsError("{0}: unknown scheme {scheme!r} in {got!r} (Dask's are {schemes})", "scheduler",
+                                    scheme=scheme, got=scheduler, schemes=", ".join(SCHEDULER_SCHEMES))
+        elif not (hasattr(scheduler, "submit") and hasattr(scheduler, "gather")):
+            raise SettingsError("{0} must be an address or a distributed.Client (got {got!r})", "scheduler",
+                                got=scheduler)
+        if self.threads is not None or self.parallel != "auto":
+            raise SettingsError("{0} and {1} cannot be used together (the cluster's workers render)",
+                                "scheduler", "threads" if self.threads is not None else "parallel")
 
 
 def _whole(value, name: str) -> int:
