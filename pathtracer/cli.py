@@ -15,6 +15,7 @@ import numpy as np
 from . import __version__
 from .errors import PathtracerError, SettingsError
 from .measures import Convention
+from .preview import FORMATS as PREVIEW_FORMATS, TONEMAPS
 from .settings import AOVS, MAX_THREADS, PARALLEL_MODES, SAMPLERS, RenderSettings
 
 EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
@@ -146,8 +147,13 @@ def main():
               help="Render passes until the estimated relative RMS error of the image is this small "
                    "(with --sampler sobol, two independently scrambled sequences per pixel, so that "
                    "the spread of their means gives an unbiased estimate).")
-@click.option("--aov", "aovs", type=click.Choice(AOVS), multiple=True,
-              help="Extra EXR layers: 'variance' = per-pixel variance of the pixel estimate.")
+@click.option("--aov", "aovs", multiple=True, metavar="LIST",
+              help=f"Extra EXR layers, comma-separated (or --aov repeated), from {', '.join(AOVS)}: "
+                   "albedo (albedo.R/G/B: the reflectance of the first non-delta surface, seen through "
+                   "mirrors and glass), normal (normal.X/Y/Z: its shading normal, world space), depth "
+                   "(depth.Z: distance along the camera ray to the first hit), position (position.X/Y/Z: "
+                   "that hit, world space), variance (variance.R/G/B: of each pixel's mean). Averaged "
+                   "over the pixel's samples; computed only when asked for.")
 @click.option("--seed", type=int, default=RenderSettings.seed, show_default=True,
               help="Random seed (a non-negative integer): the same seed gives a bit-identical image.")
 @click.option("--sampler", type=click.Choice(SAMPLERS), default=RenderSettings.sampler, show_default=True,
@@ -179,8 +185,13 @@ def main():
               help="Camera up direction [default: 0,1,0].")
 @click.option("--fov", type=float, default=None,
               help="Vertical field of view in degrees, in (0, 180) [default: 40].")
-@click.option("--preview", default=None, metavar="FILE.png",
-              help="Also write an 8-bit sRGB PNG preview here.")
+@click.option("--preview", default=None, metavar="FILE.png|.jpg",
+              help="Also write an 8-bit sRGB preview here, PNG or JPEG by the suffix.")
+@click.option("--exposure", type=float, default=0.0, show_default=True, metavar="EV",
+              help="Preview exposure in stops: the image is scaled by 2^EV before the tone curve.")
+@click.option("--tonemap", type=click.Choice(TONEMAPS), default="clip", show_default=True,
+              help="Preview tone curve: clip (values above 1 saturate) or aces (Narkowicz's 2016 fit of "
+                   "the ACES filmic transform: highlights roll off instead of clipping).")
 @click.option("--threads", type=int, default=None, help=f"Workers, 1 to {MAX_THREADS} [default: every core].")
 @click.option("--parallel", type=click.Choice(PARALLEL_MODES), default=RenderSettings.parallel, show_default=True,
               help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
@@ -213,6 +224,7 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     from .loader import load_scene
 
     # the command line first (exit 2), before any file is read
+    look = _preview_look(options.pop("exposure"), options.pop("tonemap"))
     output = _output_names(scene_path, output, preview, options["environment"])
     limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
     settings = _settings(ctx, options, limits)
@@ -222,7 +234,7 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
             check_writable(preview)
         scene = load_scene(scene_path, limits)
         result = _render_until_stopped(scene, settings, quiet)
-        _write_outputs(scene_path, output, preview, result)
+        _write_outputs(scene_path, output, (preview, look), result)
         if not quiet:
             click.echo(_summary(output, result), err=True)
     except PathtracerError as exc:
@@ -243,8 +255,9 @@ def _output_names(scene_path, output, preview, environment) -> str:
     output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
     if not output.lower().endswith(".exr"):
         raise click.BadParameter(f"{output!r}: the output must be an .exr file", param_hint="'-o'")
-    if preview is not None and not preview.lower().endswith(".png"):
-        raise click.BadParameter(f"{preview!r}: the preview must be a .png file", param_hint="'--preview'")
+    if preview is not None and os.path.splitext(preview)[1].lower() not in PREVIEW_FORMATS:
+        raise click.BadParameter(f"{preview!r}: the preview must be a {' or '.join(PREVIEW_FORMATS)} file",
+                                 param_hint="'--preview'")
     named = [("-o", output), ("--preview", preview), ("--environment", environment), ("SCENE", scene_path)]
     for i, (name_a, path_a) in enumerate(named):
         for name_b, path_b in named[i + 1:]:
@@ -289,10 +302,20 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
         signal.signal(signal.SIGINT, previous)
 
 
-def _write_outputs(scene_path, output, preview, result) -> None:
-    """The EXR (settings and run in its header, the AOV layers asked for) and the PNG preview."""
+def _preview_look(exposure: float, tonemap: str) -> tuple:
+    """(exposure, tonemap) of the preview; a non-finite exposure is a wrong command line."""
+    if not np.isfinite(exposure) or abs(exposure) > 100:
+        raise click.BadParameter(f"{exposure!r}: the exposure must be finite, within +-100 stops",
+                                 param_hint="'--exposure'")
+    return float(exposure), tonemap
+
+
+def _write_outputs(scene_path, output, preview_look, result) -> None:
+    """The EXR (settings and run in its header, the AOV layers asked for) and the preview
+    (preview_look: its path or None, and (exposure, tonemap))."""
     from .exr import write_exr
-    from .preview import write_png
+    from .preview import write_preview
+    preview, (exposure, tonemap) = preview_look
     attributes = dict(result.settings)
     attributes.update({"scene": os.path.basename(scene_path), "seconds": f"{result.seconds:.3f}",
                        "version": __version__, "interrupted": str(result.interrupted).lower(),
@@ -300,7 +323,7 @@ def _write_outputs(scene_path, output, preview, result) -> None:
     attributes.update({"stopped_by": result.stopped_by, "relative_error": f"{result.relative_error:.6g}"})
     write_exr(output, result.image, attributes, result.aovs or None)
     if preview:
-        write_png(preview, result.image)
+        write_preview(preview, result.image, exposure, tonemap)
 
 
 def _summary(output, result) -> str:

@@ -21,16 +21,25 @@ from .files import InputLimits, atomic_write, read_regular
 HEADER_PREFIX = "pathtracer."
 
 
+# the channel letters of each named layer (conventional names: Cycles, pbrt's gbuffer, OIDN's
+# tools): colours R G B, vectors X Y Z, depth Z; any other layer is RGB
+LAYER_CHANNELS = {"albedo": "RGB", "normal": "XYZ", "depth": "Z", "position": "XYZ", "variance": "RGB", "noisy": "RGB"}
+
+
 def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, layers: dict | None = None) -> None:
-    """image : (H, W, 3) float32 linear RGB; layers : {name: (H, W, 3)} extra RGB layers."""
+    """image : (H, W, 3) float32 linear RGB (the R, G, B channels); layers : {name: (H, W, k)}
+    extra layers, channels name.X for the letters X of LAYER_CHANNELS (k of them)."""
     image = np.ascontiguousarray(image, dtype=np.float32)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for key, value in (attributes or {}).items():
         header[HEADER_PREFIX + key] = str(value)
     channels = {"RGB": image}
     for name, layer in (layers or {}).items():
-        layer = np.ascontiguousarray(layer, dtype=np.float32)
-        for c, letter in enumerate("RGB"):
+        layer = np.asarray(layer, dtype=np.float32).reshape(image.shape[0], image.shape[1], -1)
+        letters = LAYER_CHANNELS.get(name, "RGB")
+        if layer.shape[2] != len(letters):
+            raise ValueError(f"layer {name!r} has {layer.shape[2]} channels, {letters} expected")
+        for c, letter in enumerate(letters):
             channels[f"{name}.{letter}"] = np.ascontiguousarray(layer[:, :, c])
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 

@@ -15,24 +15,36 @@ import numpy as np
 
 class Film:
     """sum, sum_sq : (3, H*W) float64, component-major; samples : int, per pixel (every pixel gets
-    the same)."""
+    the same); aov_sum : (k, H*W) float64 sums of per-sample AOV rows, or None."""
 
-    def __init__(self, width: int, height: int, paired: bool = False) -> None:
-        """paired: also sum the samples with odd sample numbers (for paired_error_variance)."""
+    def __init__(self, width: int, height: int, paired: bool = False, aov_rows: int = 0) -> None:
+        """paired: also sum the samples with odd sample numbers (for paired_error_variance);
+        aov_rows: rows of per-sample AOV values to average (integrator.AOV_ROWS), 0 for none."""
         self.width, self.height = width, height
         n = width * height
         self.sum = np.zeros((3, n), dtype=np.float64)
         self.sum_sq = np.zeros((3, n), dtype=np.float64)
         self.sum_odd = np.zeros((3, n), dtype=np.float64) if paired else None
+        self.aov_sum = np.zeros((aov_rows, n), dtype=np.float64) if aov_rows else None
         self.samples = 0
+
+    def add_aov_lanes(self, lo: int, hi: int, count: int, aov: np.ndarray) -> None:
+        """Add lanes [lo, hi) of per-sample AOV rows aov (k, hi - lo) (as add_lanes adds radiance)."""
+        p0, p1, lanes = _pixel_lanes(lo, hi, count, aov)
+        if count > 1:  # in sample order, as add_lanes: the sums do not depend on the batch size
+            lanes = lanes.reshape(len(aov), p1 - p0, count).transpose(0, 2, 1).copy().sum(axis=1)
+        self.aov_sum[:, p0:p1] += lanes
+
+    def aov_image(self, rows: slice) -> np.ndarray:
+        """(H, W, k) float32 per-pixel mean of AOV rows `rows`."""
+        mean = self.aov_sum[rows] / max(self.samples, 1)
+        return np.ascontiguousarray(mean.T, dtype=np.float32).reshape(self.height, self.width, -1)
 
     def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray, first: int = 0) -> None:
         """Add the samples of lanes [lo, hi) of a pixel-major pass with `count` samples per pixel
         (lane l belongs to pixel l // count and is sample number first + l % count of it):
         value (3, hi - lo) float32, component-major. Touches only those pixels."""
-        p0, p1 = lo // count, (hi - 1) // count + 1
-        lanes = np.zeros((3, (p1 - p0) * count), dtype=np.float64)
-        lanes[:, lo - p0 * count:hi - p0 * count] = value
+        p0, p1, lanes = _pixel_lanes(lo, hi, count, value)
         if count == 1:
             self.sum[:, p0:p1] += lanes
             self.sum_sq[:, p0:p1] += lanes * lanes
@@ -76,3 +88,12 @@ class Film:
         mean = self.sum / k
         var = np.maximum(self.sum_sq / k - mean * mean, 0.0) * (k / (k - 1))
         return self._image(var / k)
+
+
+def _pixel_lanes(lo: int, hi: int, count: int, value: np.ndarray) -> tuple:
+    """(p0, p1, lanes): the pixels [p0, p1) that lanes [lo, hi) of a pass with `count` samples per
+    pixel touch, and value (k, hi - lo) as float64 (k, (p1 - p0) count), zeros outside [lo, hi)."""
+    p0, p1 = lo // count, (hi - 1) // count + 1
+    lanes = np.zeros((len(value), (p1 - p0) * count), dtype=np.float64)
+    lanes[:, lo - p0 * count:hi - p0 * count] = value
+    return p0, p1, lanes

@@ -66,6 +66,3 @@ def write_preview(path: str, image: np.ndarray, exposure: float = 0.0, tonemap: 
     picture = Image.fromarray(display(image, exposure, tonemap), mode="RGB")
     options = {"quality": JPEG_QUALITY, "subsampling": 0} if fmt == "JPEG" else {}  # 4:4:4 chroma
     atomic_write(path, lambda tmp: picture.save(tmp, format=fmt, **options))
-
-
-write_png = write_preview  # the name cli.py used for the PNG-only writer

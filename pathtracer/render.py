@@ -24,7 +24,7 @@ import numpy as np
 from .camera import DEFAULT_FOV, RayGenerator, frame_bbox
 from .errors import PathtracerError
 from .film import Film
-from .integrator import PathIntegrator, TraceSettings
+from .integrator import AOV_LAYOUT, AOV_ROWS, PathIntegrator, TraceSettings
 from .sampler import SobolSampler
 from .scene import Camera
 from .settings import DEFAULT_WIDTH, FORK_OK, RenderSettings
@@ -50,7 +50,7 @@ class RenderResult:
     settings: dict = field(default_factory=dict)
     stopped_by: str = "spp"  # what ended the render: spp, time-limit, target-error or interrupt
     paired_variance: np.ndarray | None = None  # Film.paired_error_variance: for stratified samples
-    aovs: dict = field(default_factory=dict)  # the layers RenderSettings.aovs asked for: name -> (H, W, 3) float32
+    aovs: dict = field(default_factory=dict)  # the layers RenderSettings.aovs asked for: name -> (H, W, k) float32
 
     @property
     def relative_error(self) -> float:
@@ -100,11 +100,12 @@ def _check_film_memory(width: int, height: int, paired: bool) -> None:
 
 class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
-    count - 1 of each pixel. Returns (radiance (3, hi - lo) float32, Embree seconds, rays)."""
+    count - 1 of each pixel. Returns (radiance (3, hi - lo) float32, Embree seconds, rays, the
+    per-sample AOV rows (integrator.AOV_ROWS, hi - lo) float32 or None when aovs is False)."""
 
-    def __init__(self, integrator, rays, seed: int, sampler: str, replicates: int = 1) -> None:
+    def __init__(self, integrator, rays, seed: int, sampler: str, replicates: int = 1, aovs: bool = False) -> None:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
-        self.replicates = replicates
+        self.replicates, self.aovs = replicates, aovs
 
     def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
         timer = self.integrator.accel.timer
@@ -115,9 +116,10 @@ class _BatchJob:
         ld = SobolSampler(pixel, first + lanes % count, self.seed, self.replicates) if self.sampler == "sobol" else None
         jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
-        value = self.integrator.trace(origin, direction, rng, ld)
+        aov = np.zeros((AOV_ROWS, hi - lo), dtype=np.float32) if self.aovs else None
+        value = self.integrator.trace(origin, direction, rng, ld, aov)
         after = timer.thread_totals()
-        return value, after[0] - before[0], after[1] - before[1]
+        return value, after[0] - before[0], after[1] - before[1], aov
 
 
 @dataclass(frozen=True)
@@ -131,10 +133,12 @@ class JobRecipe:
     seed: int
     sampler: str
     replicates: int  # scrambled Sobol sequences per pixel (2 for a paired error estimate)
+    aovs: bool = False  # record the first-hit AOVs (albedo, normal, depth, position)
 
     def build(self) -> _BatchJob:
         """The job, with its integrator and the scene's BVH (Embree builds it here)."""
-        return _BatchJob(PathIntegrator(self.scene, self.trace), self.rays, self.seed, self.sampler, self.replicates)
+        return _BatchJob(PathIntegrator(self.scene, self.trace), self.rays, self.seed, self.sampler, self.replicates,
+                         self.aovs)
 
 
 _JOBS = {}  # the jobs forked workers inherit, by key
@@ -330,8 +334,10 @@ def _run_passes(pool, job, film: Film, setup: _Setup, start: float, progress, sh
             return stopped_by, embree_seconds, rays_cast
         count, jobs = pending.popleft()
         for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
-            value, batch_embree, batch_rays = future.result()
+            value, batch_embree, batch_rays, aov = future.result()
             film.add_lanes(lo, hi, count, value, film.samples)
+            if aov is not None:
+                film.add_aov_lanes(lo, hi, count, aov)
             embree_seconds += batch_embree
             rays_cast += batch_rays
         film.samples += count
@@ -364,7 +370,7 @@ def _result(setup: _Setup, film: Film, seconds: float, stopped_by: str, embree_s
                   "width": setup.width, "height": setup.height, "background": setup.background,
                   "camera": setup.camera.name,
                   "environment": getattr(setup.environment, "name", "") or "none", **execution},
-        aovs={name: variance for name in settings.aovs},
+        aovs={name: variance if name == "variance" else film.aov_image(AOV_LAYOUT[name]) for name in settings.aovs},
     )
 
 
@@ -388,9 +394,10 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     rays = RayGenerator(setup.camera, setup.width, setup.height, scene.center)
     trace = TraceSettings(max_depth=settings.max_depth, convention=settings.pdf_convention,
                           background=setup.background, rr_depth=settings.rr_depth, environment=setup.environment)
-    recipe = JobRecipe(scene, trace, rays, settings.seed, settings.sampler, 2 if setup.paired else 1)
+    traced_aovs = [name for name in settings.aovs if name in AOV_LAYOUT]
+    recipe = JobRecipe(scene, trace, rays, settings.seed, settings.sampler, 2 if setup.paired else 1, bool(traced_aovs))
     job = recipe if settings.scheduler is not None else recipe.build()  # a cluster's workers build their own
-    film = Film(setup.width, setup.height, setup.paired)
+    film = Film(setup.width, setup.height, setup.paired, AOV_ROWS if traced_aovs else 0)
     start = time.perf_counter()
     with _pool(job, setup) as pool:
         outcome = _run_passes(pool, job, film, setup, start, progress, should_stop)

@@ -24,7 +24,8 @@ from .scene import Camera, check_power
 
 SAMPLERS = ("sobol", "independent")
 PARALLEL_MODES = ("auto", "threads", "processes")
-AOVS = ("variance",)
+# extra EXR layers: the first-hit AOVs (integrator.AOV_LAYOUT) and the variance of the pixel mean
+AOVS = ("albedo", "normal", "depth", "position", "variance")
 # Forked worker processes need fork: Linux only (fork is unsafe on macOS and absent on Windows).
 FORK_OK = sys.platform.startswith("linux")
 DEFAULT_WIDTH = 512       # pixels, when neither the width nor the height is given
@@ -61,7 +62,9 @@ class RenderSettings:
     time_limit: float | None = None
     #: relative RMS error (finite, > 0, see RenderResult.relative_error) that ends the render; None: none
     target_error: float | None = None
-    #: extra layers for RenderResult.aovs, from AOVS ("variance": of the pixel estimate)
+    #: extra layers for RenderResult.aovs, names from AOVS (a sequence, or one string of
+    #: comma-separated names): albedo, normal, depth, position of the first hit (README, "AOV
+    #: layers"), variance of the pixel estimate
     aovs: tuple = ()
     # --- light transport ---
     #: longest path as in Mitsuba 3: 1 = emitters seen directly, 2 = direct lighting, -1 = unlimited
@@ -154,10 +157,14 @@ class RenderSettings:
                 self._set(name, _real(getattr(self, name), name))
         if not isinstance(self.aovs, (str, tuple, list)):
             raise SettingsError("{0} must be a name or a sequence of names (got {got!r})", "aovs", got=self.aovs)
-        aovs = (self.aovs,) if isinstance(self.aovs, str) else tuple(self.aovs)
+        aovs = []
+        for item in (self.aovs,) if isinstance(self.aovs, str) else self.aovs:
+            if not isinstance(item, str):
+                raise SettingsError("{0} must be names (got {got!r})", "aovs", got=item)
+            aovs += [name.strip() for name in item.split(",") if name.strip()]
         for aov in aovs:
             _choice(aov, "aovs", AOVS)
-        self._set("aovs", aovs)
+        self._set("aovs", tuple(dict.fromkeys(aovs)))  # each once, in the order given
 
     def _check_transport(self) -> None:
         self._set("max_depth", _whole(self.max_depth, "max_depth"))

@@ -766,7 +766,7 @@ def option_cases():
         ["--look-from", "nan,0,0", "--look-at", "0,0,0"], ["--look-from", "1,1,1"], ["--look-at", "0,0,0"],
         ["--up", "0,0,0", "--look-from", "0,1,3", "--look-at", "0,1,0"],
         ["--look-from", "0,1,3", "--look-at", "0,1,3"],
-        ["--bogus-option"], ["--sampler", "halton"], ["--aov", "depth"], ["--pdf-convention", "area"],
+        ["--bogus-option"], ["--sampler", "halton"], ["--aov", "depthx"], ["--pdf-convention", "area"],
         ["--parallel", "gpu"], ["--camera", "x"],
         ["--environment", "env.exr", "--background", "1,1,1"],
     ]

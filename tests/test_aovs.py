@@ -71,3 +71,57 @@ def test_rays_that_miss_everything_have_zero_aovs():
     o, d = _rays(scene, 50, (0.0, 1.0, 0.0), (-1, 5, -1), (1, 5, 1), np.random.default_rng(3))  # up, away
     aov, radiance, _ = _trace(scene, o, d)
     assert (aov == 0).all() and np.allclose(radiance, 0.2)
+
+
+def test_render_aov_layers_have_their_channels_and_leave_the_image_unchanged(tmp_path):
+    """render(aovs=...) gives the layers asked for, (H, W, k), averaged over the samples; the
+    beauty image is bit-identical to the render without AOVs; the CLI writes them as named EXR
+    channels (albedo.R/G/B, normal.X/Y/Z, depth.Z, position.X/Y/Z, variance.R/G/B)."""
+    import OpenEXR
+
+    import pathtracer
+    from pathtracer.cli import main
+    from click.testing import CliRunner
+
+    from conftest import CORNELL_OBJ
+    scene = pathtracer.load_scene(CORNELL_OBJ)
+    kw = dict(width=20, height=12, spp=4, seed=3)
+    plain = pathtracer.render(scene, **kw)
+    with_aovs = pathtracer.render(scene, **kw, aovs="albedo,normal, depth,position,variance")
+    assert np.array_equal(plain.image, with_aovs.image)
+    shapes = {name: layer.shape for name, layer in with_aovs.aovs.items()}
+    assert shapes == {"albedo": (12, 20, 3), "normal": (12, 20, 3), "depth": (12, 20, 1),
+                      "position": (12, 20, 3), "variance": (12, 20, 3)}
+    # the image is wider than the box's opening: its sides see nothing (every AOV 0 there)
+    depth = with_aovs.aovs["depth"][..., 0]
+    normal_length = np.linalg.norm(with_aovs.aovs["normal"], axis=2)
+    assert (normal_length <= 1 + 1e-5).all() and (normal_length[depth == 0] == 0).all()
+    inside = normal_length > 1 - 1e-5  # every sample of the pixel hit one wall: a unit normal
+    assert inside.mean() > 0.15 and (depth[inside] > 0).all()
+    albedo = with_aovs.aovs["albedo"]
+    assert (albedo >= 0).all() and (albedo <= 1).all() and albedo.max() > 0.3 and (albedo[depth == 0] == 0).all()
+    # world positions of those pixels lie in the scene's bounding box
+    lo, hi = scene.bbox_min - 1e-3 * scene.extent, scene.bbox_max + 1e-3 * scene.extent
+    pos = with_aovs.aovs["position"][inside]
+    assert ((pos >= lo) & (pos <= hi)).all()
+
+    out = tmp_path / "a.exr"
+    result = CliRunner().invoke(main, ["render", CORNELL_OBJ, "-o", str(out), "--width", "20", "--height", "12",
+                                       "--spp", "4", "--seed", "3", "--aov", "albedo,normal", "--aov", "depth", "-q"])
+    assert result.exit_code == 0, result.output
+    channels = {c.name for c in OpenEXR.File(str(out)).parts[0].header["channels"]}
+    assert {"albedo.R", "albedo.G", "albedo.B", "normal.X", "normal.Y", "normal.Z", "depth.Z"} <= channels
+
+
+def test_bad_aov_names_are_refused_with_the_option_named():
+    from click.testing import CliRunner
+
+    from pathtracer.cli import main
+    from pathtracer.settings import RenderSettings, SettingsError
+
+    from conftest import CORNELL_OBJ
+    with pytest.raises(SettingsError, match="aovs"):
+        RenderSettings(aovs="albedo,colour")
+    assert RenderSettings(aovs=["depth,albedo", "depth"]).aovs == ("depth", "albedo")
+    result = CliRunner().invoke(main, ["render", CORNELL_OBJ, "--aov", "albedo,bogus"])
+    assert result.exit_code == 2 and "--aov" in result.output

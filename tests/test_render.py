@@ -45,7 +45,7 @@ def test_forked_workers_give_the_same_image_as_threads(cornell):
     ({"target_error": -0.1}, ("target_error",), "target_error must be in (0, inf)"),
     ({"target_error": float("nan")}, ("target_error",), "target_error is not a finite number"),
     ({"target_error": "0.1"}, ("target_error",), "target_error must be a number"),
-    ({"aovs": ("depth",)}, ("aovs",), "aovs must be one of variance (got 'depth')"),
+    ({"aovs": ("depth", "uv")}, ("aovs",), "aovs must be one of albedo, normal, depth, position, variance (got 'uv')"),
     ({"max_depth": 0}, ("max_depth",), "max_depth must be -1 (unlimited) or at least 1 (got 0)"),
     ({"max_depth": -2}, ("max_depth",), "max_depth must be -1 (unlimited) or at least 1 (got -2)"),
     ({"rr_depth": -1}, ("rr_depth",), "rr_depth must be at least 0"),
