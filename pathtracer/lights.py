@@ -128,6 +128,13 @@ class EmitterTable:
         For textured emitters the Le column holds the triangle's mean; callers evaluate the
         texture at (prim, b1, b2).
         """
+        point, normal, slot, where = self.sample_points(u_select, u1, u2, reuse)
+        return (point, normal, self.pdf_area[slot], take(self.le, slot), take(self.normal_eps, slot), where)
+
+    def sample_points(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray, reuse: np.ndarray | None = None):
+        """What sample() returns that every lane needs: (point, normal, the table rows `slot` (n,)
+        for gathering the rest (pdf_area, le, normal_eps) at the lanes that keep their sample,
+        (prim, b1, b2))."""
         slot = self._slot(u_select)
         if reuse is not None:
             lo = np.where(slot > 0, self.cdf[np.maximum(slot - 1, 0)], 0.0)
@@ -139,8 +146,7 @@ class EmitterTable:
         point *= b1
         point += take(self.v0, slot)
         point += b2 * take(self.e2, slot)
-        return (point, take(self.normal, slot), self.pdf_area[slot], take(self.le, slot),
-                take(self.normal_eps, slot), (self.index[slot], b1, b2))
+        return point, take(self.normal, slot), slot, (self.index[slot], b1, b2)
 
     def _slot(self, u_select: np.ndarray) -> np.ndarray:
         """Table rows picked by u_select: the number of cdf entries <= u (the last entry is 1 > u),
@@ -375,7 +381,8 @@ class LightSampler:
         """A point on an emitter, from area_u = (u_select, u1, u2, reuse) (EmitterTable.sample):
         (lanes, shadow direction, cos_x, Le, length, (pdf_area, d^2, cos_y))."""
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
-        y, ny, pdf_area_y, le, ny_eps, (lprim, b1, b2) = self.emitters.sample(*area_u)
+        table = self.emitters
+        y, ny, slot, (lprim, b1, b2) = table.sample_points(*area_u)
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -383,18 +390,18 @@ class LightSampler:
         cos_x, cos_y = dot(wi, lanes_of(shade)), -dot(wi, ny)
         ok = self._above(wi, cos_x, shade, normal, lanes_of) & (cos_y > 0) & (dist2 > 0)
         k = np.flatnonzero(ok)
-        lanes = k if area is None else area[k]
-        if self.emitters.textured:  # the texture only where the sample can light the point
+        lanes, slot_k = (k if area is None else area[k]), slot[k]  # gather the rest at these lanes only
+        if table.textured:  # the texture only where the sample can light the point
             lk = lprim[k]
             value = shading.emission(self.scene, self.scene.material[lk], lk, b1[k], b2[k])
         else:
-            value = take(le, k)
+            value = take(table.le, slot_k)
         seg = take(y, k)
-        seg += take(ny_eps, k)
+        seg += take(table.normal_eps, slot_k)
         seg -= take(origin, lanes)
         length = np.sqrt(dot(seg, seg))
         seg /= length  # aim the shadow ray between the offset end points
-        return lanes, seg, cos_x[k], value, length, (pdf_area_y[k], dist2[k], cos_y[k])
+        return lanes, seg, cos_x[k], value, length, (table.pdf_area[slot_k], dist2[k], cos_y[k])
 
     def _environment(self, env, u, shade, normal):
         """A direction of the environment map: its p_sa as an area density with d^2 = cos_y = 1."""
