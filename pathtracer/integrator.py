@@ -357,7 +357,7 @@ class PathIntegrator:
         live = np.flatnonzero(max3(contrib) > 0)
         lanes = ls.lane[live]
         free = np.flatnonzero(~self.visibility.occluded(take(it.origin, lanes), take(ls.wi, live), ls.length[live], rng))
-        add_columns(result, state.lane[lanes[free]], take(take(contrib, live), free))
+        add_columns(result, state.lane[lanes[free]], take(contrib, live[free]))
 
     def _eval_lobes(self, it: Interaction, ls):
         """f (3, k) and the BSDF density (k,) of the light sample directions, per kind."""
@@ -366,9 +366,8 @@ class PathIntegrator:
             wi_local = stack3(dot(ls.wi, take(it.tangent, ls.lane)), dot(ls.wi, take(it.bitangent, ls.lane)), ls.cos_x)
         else:
             wi_local = np.broadcast_to(ls.cos_x, (3, k))  # diffuse reads only z
-        f = np.zeros((3, k), dtype=np.float32)
-        density = np.zeros(k, dtype=np.float32)
         sub_kind = it.kind[ls.lane] if it.kind is not None else None
+        parts = []  # (rows, f, density) per kind
         for lobe, idx, P_group in it.groups:
             if not lobe.smooth:
                 continue
@@ -381,29 +380,20 @@ class PathIntegrator:
             P = {name: take(v, at) for name, v in P_group.items()}
             wo = take(it.wo_local, lanes) if it.wo_local is not None else None
             wi = wi_local[:, rows]
-            f[:, rows] = lobe.eval(P, wo, wi, it.entering[lanes])
-            density[rows] = density_in(lobe.density(P, wo, wi, it.entering[lanes]), wi[2], self.measures.of(lobe))
+            parts.append((rows, lobe.eval(P, wo, wi, it.entering[lanes]),
+                          density_in(lobe.density(P, wo, wi, it.entering[lanes]), wi[2], self.measures.of(lobe))))
+        if sub_kind is None and parts:  # one kind: its arrays are the result
+            return parts[0][1], parts[0][2]
+        f, density = np.zeros((3, k), dtype=np.float32), np.zeros(k, dtype=np.float32)
+        for rows, f_kind, density_kind in parts:
+            f[:, rows], density[rows] = f_kind, density_kind
         return f, density
 
     # ---------------------------------------------------------------- BSDF sampling
     def _sample_bsdf(self, state: PathState, it: Interaction, u) -> None:
         """Samples every lane's lobe: the next ray (origin, direction), beta *= weight, and the
         sample's density, cos, no_mis, measure and eta scale for the next hit."""
-        m = len(state.lane)
-        wi_local = np.empty((3, m), dtype=np.float32)
-        weight = np.empty((3, m), dtype=np.float32)
-        density = np.empty(m, dtype=np.float32)
-        delta = np.empty(m, dtype=bool)
-        eta2 = np.ones(m, dtype=np.float32) if state.eta_scale is not None else None  # (eta_t/eta_i)^2
-        for lobe, idx, P in it.groups:
-            wo = None if it.wo_local is None else it.wo_local if isinstance(idx, slice) else it.wo_local[:, idx]
-            entering = it.entering if isinstance(idx, slice) else it.entering[idx]
-            sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], entering)
-            wi_local[:, idx], delta[idx] = sample.wi, sample.delta
-            weight[:, idx], density[idx] = sample_in(sample, lobe.natural, self.convention,
-                                                     lambda: lobe.eval(P, wo, sample.wi, entering))
-            if eta2 is not None and getattr(lobe, "transmits", False):
-                eta2[idx] = lobe.eta_squared(P, sample.wi, entering)
+        wi_local, weight, density, delta, eta2 = self._sample_lobes(state, it, u)
         # unit to float32 rounding: the local direction is unit and the frame orthonormal
         direction = it.tangent * wi_local[0]
         direction += it.bitangent * wi_local[1]
@@ -422,6 +412,31 @@ class PathIntegrator:
             below = np.flatnonzero(wi_local[2] < 0)
             state.origin = it.origin.copy()  # it.origin stays the wo-side point
             state.origin[:, below] = it.p[:, below] - it.eps[below] * it.normal[:, below]
+
+    def _sample_lobes(self, state: PathState, it: Interaction, u) -> tuple:
+        """Each kind's lobe sampled at its lanes, stated in the convention: (wi_local (3, m),
+        weight (3, m), density (m,), delta (m,), eta2 (m,) the (eta_t/eta_i)^2 of the samples or
+        None when nothing refracts); one kind's arrays are used as they are."""
+        m = len(state.lane)
+        parts = []
+        for lobe, idx, P in it.groups:
+            wo = None if it.wo_local is None else it.wo_local if isinstance(idx, slice) else it.wo_local[:, idx]
+            entering = it.entering if isinstance(idx, slice) else it.entering[idx]
+            sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], entering)
+            weight, density = sample_in(sample, lobe.natural, self.convention, lambda: lobe.eval(P, wo, sample.wi, entering))
+            eta2 = lobe.eta_squared(P, sample.wi, entering) if getattr(lobe, "transmits", False) else None
+            parts.append((idx, sample.wi, weight, density, sample.delta, eta2))
+        if len(parts) == 1 and isinstance(parts[0][0], slice):
+            _, wi, weight, density, delta, eta2 = parts[0]
+            return wi, weight, density, delta, eta2 if state.eta_scale is not None else None
+        wi_local, weight = np.empty((3, m), dtype=np.float32), np.empty((3, m), dtype=np.float32)
+        density, delta = np.empty(m, dtype=np.float32), np.empty(m, dtype=bool)
+        eta2 = np.ones(m, dtype=np.float32) if state.eta_scale is not None else None
+        for idx, wi_k, weight_k, density_k, delta_k, eta2_k in parts:
+            wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = wi_k, weight_k, density_k, delta_k
+            if eta2 is not None and eta2_k is not None:
+                eta2[idx] = eta2_k
+        return wi_local, weight, density, delta, eta2
 
     # ------------------------------------------------------- roulette and compaction
     def _roulette(self, state: PathState, rng, depth: int) -> PathState:
