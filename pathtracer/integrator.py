@@ -27,8 +27,9 @@ from .visibility import Visibility
 
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
-LD_BOUNCES = 1  # bounces whose light point and BSDF direction come from the low-discrepancy sampler
-# the rows of a bounce's u (3, m) that a sampler pair fills, and the one left to the generator
+LD_BOUNCES = 1  # bounces whose light and BSDF samples come from the low-discrepancy sampler (more: +4-18% time, -1-6% relMSE)
+# the rows of a bounce's u (3, m) that a sampler triple's (0,2)-net pair fills, and the row its third
+# (1-D stratified) number fills: the point on the light, the BSDF direction; the light and lobe choice
 NEE_LD_ROWS, BSDF_LD_ROWS = ((1, 2), 0), ((0, 1), 2)
 # rows of the (AOV_ROWS, n) array trace() fills when asked for AOVs
 AOV_LAYOUT = {"albedo": slice(0, 3), "normal": slice(3, 6), "depth": slice(6, 7), "position": slice(7, 10)}
@@ -174,8 +175,8 @@ class PathIntegrator:
 
         origin, direction : (3, n) float32 in scene coordinates, unit directions.
         sampler : a sampler.SobolSampler for the n lanes (pair 0 is the camera's), or None. It gives
-        the point on the light and the BSDF direction of the first LD_BOUNCES bounces (pairs
-        2d - 1 and 2d at depth d), where stratification pays; every other number comes from rng.
+        every number of the light sample and of the BSDF sample of the first LD_BOUNCES bounces
+        (triples 2d - 1 and 2d at depth d), where stratification pays; the others come from rng.
         aov : (AOV_ROWS, n) float32 zeros to fill with the AOVs (AOV_LAYOUT), or None: no AOV work.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
@@ -208,14 +209,14 @@ class PathIntegrator:
     @staticmethod
     def _uniforms(rng, ld, pair: int, lane: np.ndarray, rows: tuple) -> np.ndarray:
         """A bounce's u (3, m) float32 for one use (NEE or the BSDF): all from rng, or, with rows =
-        ((a, b), c), rows a and b from the low-discrepancy sampler's pair `pair` and row c from rng."""
+        ((a, b), c), the low-discrepancy sampler's triple `pair`: its (0,2)-net pair in rows a and b,
+        its third number in row c."""
         m = len(lane)
         if ld is None:
             return rng.random((3, m), dtype=np.float32)
         (a, b), c = rows
         u = np.empty((3, m), dtype=np.float32)
-        u[c] = rng.random(m, dtype=np.float32)
-        u[a], u[b] = ld.pair(pair, lane)
+        u[a], u[b], u[c] = ld.triple(pair, lane)
         return u
 
     # ----------------------------------------------------------------- escaped rays

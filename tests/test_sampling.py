@@ -140,7 +140,7 @@ def test_emitter_point_sampling_chi2(reuse):
 
 
 # ---- low-discrepancy sampler ------------------------------------------------------------------
-from pathtracer.sampler import SobolSampler, reverse_bits, sobol1_reversed  # noqa: E402
+from pathtracer.sampler import SOBOL2, SobolSampler, owen_scramble, reverse_bits, sobol1_reversed  # noqa: E402
 
 
 def _sobol1_reference(i: int) -> int:
@@ -234,3 +234,120 @@ def test_sobol_replicates_are_nets_each_and_differ():
         u0, u1 = s.pair(d)
         assert _is_net(u0[0::2], u1[0::2]) and _is_net(u0[1::2], u1[1::2])
         assert not np.array_equal(np.sort(u0[0::2]), np.sort(u0[1::2]))
+
+
+def _is_t_net(points, t: int) -> bool:
+    """points (s, n) in [0, 1), n = 2^m: every elementary box of volume 2^(t - m) (all splits of
+    m - t binary digits over the s axes) holds exactly 2^t points: a (t,m,s)-net."""
+    import itertools
+    s, n = points.shape
+    m = n.bit_length() - 1
+    for digits in itertools.product(range(m - t + 1), repeat=s):
+        if sum(digits) != m - t:
+            continue
+        cell = np.zeros(n, dtype=np.int64)
+        for axis, a in enumerate(digits):
+            cell = cell * 2 ** a + np.floor(points[axis] * 2 ** a).astype(np.int64)
+        if not np.all(np.bincount(cell, minlength=2 ** (m - t)) == 2 ** t):
+            return False
+    return True
+
+
+def test_third_sobol_dimension_direction_numbers():
+    """x^2 + x + 1 with m = (1, 3): Joe and Kuo's third dimension, as in pbrt's SobolMatrices32."""
+    assert SOBOL2[:16] == [0x80000000, 0xC0000000, 0x60000000, 0x90000000, 0xE8000000, 0x5C000000, 0x8E000000,
+                           0xC5000000, 0x68800000, 0x9CC00000, 0xEE600000, 0x55900000, 0x80680000, 0xC09C0000,
+                           0x60EE0000, 0x90550000]
+
+
+def test_owen_scramble_is_nested_permutation_of_every_low_bit_block():
+    """In the reversed space, the low b bits of the result depend only on the low b bits of the
+    input, bijectively: a permutation of every aligned block of every size once reversed back."""
+    rng = np.random.default_rng(3)
+    v = np.arange(1 << 16, dtype=np.uint16)
+    for _ in range(3):
+        add, mul = (np.full(len(v), x, dtype=np.uint16) for x in rng.integers(0, 1 << 16, 2) | (0, 1))
+        out = owen_scramble(v.copy(), add, mul).astype(np.int64)
+        assert len(np.unique(out)) == len(v)
+        for b in (1, 2, 5, 9, 15):
+            low, low_out = v.astype(np.int64) % 2 ** b, out % 2 ** b
+            first = np.zeros(2 ** b, dtype=np.int64)
+            first[low] = low_out  # the function low -> low_out, which must be well defined
+            assert np.array_equal(first[low], low_out) and len(np.unique(first)) == 2 ** b
+
+
+def test_sobol_triples_are_nets_stratified_and_extend_the_pair():
+    """triple(d) is pair(d) and a third number: every aligned block of 2^m samples of a pixel is a
+    (1,m,3)-net, its third number alone one point per interval of length 2^-m, and every 2-D
+    projection a (0,m,2)-net (the pair) or a (1,m,2)-net."""
+    for pixel in (0, 99):
+        s = SobolSampler(np.full(64, pixel), np.arange(64), seed=8)
+        for d in range(4):
+            u = np.stack(s.triple(d))
+            assert u.dtype == np.float32 and 0 <= u.min() and u.max() < 1
+            assert all(np.array_equal(a, b) for a, b in zip(s.pair(d), u[:2]))
+            for lo, hi in ((0, 64), (16, 32), (32, 64), (8, 12)):
+                block = u[:, lo:hi]
+                assert _is_t_net(block, 1) and _is_t_net(block[:2], 0)
+                assert _is_t_net(block[[0, 2]], 1) and _is_t_net(block[[1, 2]], 1)
+                assert len(np.unique(np.floor(block[2] * (hi - lo)))) == hi - lo
+
+
+def test_sobol_triples_are_uniform_and_independent_across_pixels_chi2():
+    """One sample of 2^16 pixels: each triple uniform on the cube (8^3 cells), and its third number
+    independent of another pair's numbers; and within one pixel the third numbers of two
+    different triples jointly uniform over its samples."""
+    n = 1 << 16
+    s = SobolSampler(np.arange(n), np.full(n, 5), seed=12)
+    for d in (1, 2):
+        u = np.stack(s.triple(d))
+        observed, _ = np.histogramdd(u.T, bins=8, range=[[0, 1]] * 3)
+        p, _ = chi2_test(observed.ravel(), np.full(512, n / 512))
+        assert p > 1e-3, (d, p)
+    for a, b in ((s.triple(1)[2], s.pair(2)[0]), (s.triple(1)[2], s.triple(2)[2])):
+        observed, _, _ = np.histogram2d(a, b, bins=16, range=[[0, 1], [0, 1]])
+        p, _ = chi2_test(observed.ravel(), np.full(256, n / 256))
+        assert p > 1e-3, p
+    s = SobolSampler(np.full(4096, 3), np.arange(4096), seed=12)
+    observed, _, _ = np.histogram2d(s.triple(1)[2], s.triple(2)[2], bins=8, range=[[0, 1], [0, 1]])
+    p, _ = chi2_test(observed.ravel(), np.full(64, 4096 / 64))
+    assert p > 1e-3, p
+
+
+def test_sobol_lanes_select_the_same_values_and_24_bit_fractions():
+    """pair/triple of a subset of lanes are those lanes' values; values are multiples of 2^-24
+    whose low 8 bits vary (they are not a coarser grid)."""
+    n = 4096
+    s = SobolSampler(np.arange(n) // 16, np.arange(n) % 16, seed=2)
+    lanes = np.flatnonzero(np.random.default_rng(0).random(n) < 0.3)
+    for full, part in ((s.pair(3), s.pair(3, lanes)), (s.triple(4), s.triple(4, lanes))):
+        assert all(np.array_equal(a[lanes], b) for a, b in zip(full, part))
+    u = np.concatenate(s.triple(1)).astype(np.float64) * 2 ** 24
+    assert np.array_equal(u, np.floor(u)) and len(np.unique(u % 256)) == 256
+
+
+def test_sobol_blocks_beyond_two_to_the_sixteen_samples_are_nets_of_their_own():
+    """Sample indices >= 2^16 start independently scrambled sequences per block of 2^16."""
+    s = SobolSampler(np.full(128, 4), np.r_[np.arange(64), np.arange(1 << 16, (1 << 16) + 64)], seed=1)
+    u0, u1 = s.pair(2)
+    assert _is_net(u0[:64], u1[:64]) and _is_net(u0[64:], u1[64:])
+    assert not np.array_equal(np.sort(u0[:64]), np.sort(u0[64:]))
+
+
+def test_sobol_pairs_integrate_a_smooth_function_like_owen_scrambled_nets():
+    """exp(-3xy) at 64 samples in each of 4096 pixels: the RMS error of the pixel means is 0.040
+    of independent sampling's (an exact per-digit-hashed Owen scramble of the same nets: 0.040
+    too); a scramble as weak as a per-pixel XOR gives 0.13. Likewise exp(-x - y - z) with a
+    triple's third number (0.042; XOR 0.12)."""
+    n, spp = 4096, 64
+    s = SobolSampler(np.repeat(np.arange(n), spp), np.tile(np.arange(spp), n), seed=3)
+    x, y, z = (a.astype(np.float64) for a in s.triple(1))
+    xs, w = np.polynomial.legendre.leggauss(60)
+    xs, w = (xs + 1) / 2, w / 2
+    exact = np.sum(w[:, None] * w[None, :] * np.exp(-3 * xs[:, None] * xs[None, :]))
+    sigma = np.sqrt(np.sum(w[:, None] * w[None, :] * np.exp(-6 * xs[:, None] * xs[None, :])) - exact ** 2)
+    error = np.sqrt(np.mean((np.exp(-3 * x * y).reshape(n, spp).mean(axis=1) - exact) ** 2))
+    assert error < 0.06 * sigma / np.sqrt(spp), error / (sigma / np.sqrt(spp))
+    exact3, sigma3 = (1 - np.exp(-1)) ** 3, np.sqrt(((1 - np.exp(-2)) / 2) ** 3 - (1 - np.exp(-1)) ** 6)
+    error3 = np.sqrt(np.mean((np.exp(-x - y - z).reshape(n, spp).mean(axis=1) - exact3) ** 2))
+    assert error3 < 0.07 * sigma3 / np.sqrt(spp), error3 / (sigma3 / np.sqrt(spp))
