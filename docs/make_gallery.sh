@@ -14,8 +14,9 @@ render() {  # name scene [options...]
   pathtracer render "$scene" -o "$tmp/$name.exr" --preview "$out/$name.png" --width 256 -q "$@"
   echo "$out/$name.png"
 }
-render cornell-box scenes/cornell-box/cornell-box.obj --spp 256
-render cornell-spheres scenes/cornell-spheres/cornell-spheres.obj --spp 256
+cornell=(--look-from -278,273,800 --look-at -278,273,0 --fov 39.3)  # the original camera: the OBJ files have none
+render cornell-box scenes/cornell-box/cornell-box.obj --spp 256 "${cornell[@]}"
+render cornell-spheres scenes/cornell-spheres/cornell-spheres.obj --spp 256 "${cornell[@]}"
 render cornell-box-gltf scenes/cornell-box/cornell-box.gltf --spp 256
 render emissive-strength "$shared/EmissiveStrengthTest/EmissiveStrengthTest.glb" --spp 64 --background 0.05,0.05,0.05
 render lights-punctual-lamp "$shared/LightsPunctualLamp/glTF/LightsPunctualLamp.gltf" --spp 64 --background 0.2,0.2,0.2

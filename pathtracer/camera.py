@@ -30,15 +30,36 @@ def look_at(position, target, up=(0.0, 1.0, 0.0), fov_y: float = DEFAULT_FOV) ->
     return Camera(position=position, forward=forward, up=up, fov_y=float(fov_y), name="look-at")
 
 
-def frame_bbox(bbox_min, bbox_max, fov_y: float = DEFAULT_FOV, aspect: float = 1.0) -> Camera:
-    """A camera on +z looking down -z (the glTF convention) at the box centre,
-    far enough that the box's front face fills the view."""
+# The view of a scene without a camera: from the front (+z, the glTF convention), turned
+# DEFAULT_AZIMUTH degrees towards +x and raised DEFAULT_ELEVATION degrees, so that no face of an
+# axis-aligned scene is seen edge-on (a floor in the xz-plane, seen from the front, is a line).
+DEFAULT_AZIMUTH, DEFAULT_ELEVATION = 30.0, 25.0
+FRAME_MARGIN = 1.05  # the framed box spans 1/1.05 of the view across its wider extent
+
+
+def view_direction(azimuth: float = DEFAULT_AZIMUTH, elevation: float = DEFAULT_ELEVATION) -> np.ndarray:
+    """Unit vector from a scene's centre towards the camera: +z turned `azimuth` degrees about +y
+    towards +x, then raised `elevation` degrees towards +y."""
+    a, e = np.radians(azimuth), np.radians(elevation)
+    return np.array([np.cos(e) * np.sin(a), np.sin(e), np.cos(e) * np.cos(a)])
+
+
+def frame_bbox(bbox_min, bbox_max, fov_y: float = DEFAULT_FOV, aspect: float = 1.0, direction=None) -> Camera:
+    """A perspective camera (up +y) that looks at the box centre from `direction` (from the centre
+    towards the camera, not along +y; default view_direction()), at the nearest distance from which
+    all eight corners of the box lie in the view, with FRAME_MARGIN to spare."""
     lo, hi = np.asarray(bbox_min, dtype=np.float64), np.asarray(bbox_max, dtype=np.float64)
     center, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    tan_half = np.tan(np.radians(fov_y) / 2)
-    distance = max(half[1] / tan_half, half[0] / (tan_half * aspect), 1e-30) * 1.05 + half[2]
-    position = center + np.array([0.0, 0.0, distance])
-    return Camera(position=position, forward=np.array([0.0, 0.0, -1.0]), up=np.array([0.0, 1.0, 0.0]),
+    back = _unit(np.asarray(view_direction() if direction is None else direction, dtype=np.float64))
+    right = _unit(np.cross(-back, (0.0, 1.0, 0.0)))
+    up = np.cross(right, -back)
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    corners = signs * half  # relative to the centre
+    tan_y = np.tan(np.radians(fov_y) / 2) / FRAME_MARGIN
+    # a corner at depth distance - (corner . back) is inside the view when |x| <= depth tan_x, |y| <= depth tan_y
+    depth = np.maximum(np.abs(corners @ right) / (tan_y * aspect), np.abs(corners @ up) / tan_y)
+    distance = max(float(np.max(corners @ back + depth)), 1e-30)
+    return Camera(position=center + distance * back, forward=-back, up=np.array([0.0, 1.0, 0.0]),
                   fov_y=float(fov_y), name="framed")
 
 

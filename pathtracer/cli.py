@@ -16,7 +16,7 @@ from . import __version__
 from .errors import PathtracerError, SettingsError
 from .measures import Convention
 from .preview import FORMATS as PREVIEW_FORMATS, TONEMAPS
-from .settings import AOVS, MAX_THREADS, PARALLEL_MODES, SAMPLERS, RenderSettings
+from .settings import AOVS, MAX_THREADS, PARALLEL_MODES, SAMPLERS, IgnoredSetting, RenderSettings
 
 EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
 
@@ -53,8 +53,19 @@ class _Size(click.ParamType):
         return size
 
 
+_SHOWN_WARNINGS = set()  # the warning lines this command has printed: each is printed once
+
+
 def _warning_line(message, category, filename, lineno, file=None, line=None):
-    click.echo(f"warning: {message}", err=True)
+    """A warning as one 'warning:' line, once; a settings.IgnoredSetting names the command's options."""
+    if isinstance(message, IgnoredSetting):
+        ctx = click.get_current_context(silent=True)
+        hints = {param.name: param.get_error_hint(ctx) for param in ctx.command.params} if ctx else {}
+        message = message.named(lambda name: hints.get(name, name))
+    text = "warning: " + " ".join(str(message).split())
+    if text not in _SHOWN_WARNINGS:
+        _SHOWN_WARNINGS.add(text)
+        click.echo(text, err=True)
 
 
 def _error_line(message: str) -> None:
@@ -129,6 +140,7 @@ def main():
     failed); 2 the command line is wrong; 130 aborted by a second Ctrl-C.
     """
     warnings.showwarning = _warning_line
+    _SHOWN_WARNINGS.clear()
 
 
 @main.command()
@@ -157,9 +169,9 @@ def main():
 @click.option("--seed", type=int, default=RenderSettings.seed, show_default=True,
               help="Random seed (a non-negative integer): the same seed gives a bit-identical image.")
 @click.option("--sampler", type=click.Choice(SAMPLERS), default=RenderSettings.sampler, show_default=True,
-              help="sobol: pixel positions, and the light point and BSDF direction of the first "
-                   "bounce, from shuffled Owen-scrambled Sobol (0,2)-sequences (lower error at equal "
-                   "spp, unbiased); independent: pseudo-random numbers throughout.")
+              help="sobol: pixel positions, and every number of the first bounce's light and BSDF "
+                   "samples, from shuffled Owen-scrambled Sobol sequences (lower error at equal spp, "
+                   "unbiased); independent: pseudo-random numbers throughout.")
 @click.option("--max-depth", type=int, default=RenderSettings.max_depth, show_default=True,
               help="Longest path, counted as in Mitsuba 3: 1 = emitters seen directly, "
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
@@ -187,12 +199,17 @@ def main():
               help="Vertical field of view in degrees, in (0, 180) [default: 40].")
 @click.option("--preview", default=None, metavar="FILE.png|.jpg",
               help="Also write an 8-bit sRGB preview here, PNG or JPEG by the suffix.")
+@click.option("--denoise", is_flag=True,
+              help="Denoise the image with Intel Open Image Denoise on the CPU (HDR, guided by the albedo "
+                   "and normal layers, which are then rendered and written too); the EXR keeps the noisy "
+                   "image as noisy.R/G/B and the preview shows the denoised one. Needs pip install "
+                   "'pathtracer[denoise]'.")
 @click.option("--exposure", type=float, default=0.0, show_default=True, metavar="EV",
               help="Preview exposure in stops: the image is scaled by 2^EV before the tone curve.")
 @click.option("--tonemap", type=click.Choice(TONEMAPS), default="clip", show_default=True,
               help="Preview tone curve: clip (values above 1 saturate) or aces (Narkowicz's 2016 fit of "
                    "the ACES filmic transform: highlights roll off instead of clipping).")
-@click.option("--threads", type=int, default=None, help=f"Workers, 1 to {MAX_THREADS} [default: every core].")
+@click.option("-t", "--threads", type=int, default=None, help=f"Workers, 1 to {MAX_THREADS} [default: every core].")
 @click.option("--parallel", type=click.Choice(PARALLEL_MODES), default=RenderSettings.parallel, show_default=True,
               help="How workers run: forked processes (no shared GIL, faster; Linux), threads, or auto "
                    "(processes for renders of 2^18 samples or more). The image is the same either way.")
@@ -213,27 +230,36 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     """Render SCENE (.obj, .gltf or .glb) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
-    camera looks down -z at the centre of the bounding box and frames it.
+    camera looks at the centre of the bounding box from the front (+z), 30
+    degrees to the right (+x) and 25 degrees above, and frames the whole box.
     Ctrl-C stops at the end of the current pass and writes what it has
     (the header records the samples reached); a second Ctrl-C aborts.
 
     Exit status: 0 done; 1 a file is missing, unreadable, malformed or unsafe, or
     the scene cannot be rendered; 2 the command line is wrong; 130 aborted.
     """
+    from .denoise import NEEDED_AOVS, denoise as denoise_result, require_oidn
     from .files import check_writable
     from .loader import load_scene
 
     # the command line first (exit 2), before any file is read
+    denoise = options.pop("denoise")
+    if denoise:  # OIDN is guided by the albedo and normal layers: render them (and write them)
+        options["aovs"] = tuple(options["aovs"]) + NEEDED_AOVS
     look = _preview_look(options.pop("exposure"), options.pop("tonemap"))
     output = _output_names(scene_path, output, preview, options["environment"])
     limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
     settings = _settings(ctx, options, limits)
     try:
+        if denoise:
+            require_oidn()  # a missing `denoise` extra fails here, before the scene is read or rendered
         check_writable(output)
         if preview:
             check_writable(preview)
         scene = load_scene(scene_path, limits)
         result = _render_until_stopped(scene, settings, quiet)
+        if denoise:
+            result = denoise_result(result)  # the denoised image, the noisy one as layer "noisy"
         _write_outputs(scene_path, output, (preview, look), result)
         if not quiet:
             click.echo(_summary(output, result), err=True)
@@ -276,9 +302,14 @@ def _settings(ctx, options: dict, limits) -> RenderSettings:
         raise click.UsageError(exc.named(lambda name: hints.get(name, name)), ctx) from None
 
 
+def _stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()
+
+
 def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
-    """render() with a progress bar on a terminal (none for a progressive render: its length is
-    unknown) and Ctrl-C handled: the first stops after the current pass, a second aborts."""
+    """render() with its progress on a terminal (unless quiet) and Ctrl-C handled: the first stops
+    after the current pass, a second aborts. The progress is a bar of samples per pixel, or for a
+    time-limited or error-targeted render (whose length is not known) a status line (_StatusLine)."""
     from .render import render as run_render
     stop = {"requested": False}
 
@@ -292,14 +323,63 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
         for name in ("distributed", "asyncio"):
             logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     previous = signal.signal(signal.SIGINT, on_sigint)
-    show_bar = not quiet and sys.stderr.isatty() and not settings.progressive
+    show = not quiet and _stderr_is_terminal()
     try:
+        if settings.progressive:
+            line = _StatusLine(sys.stderr) if show else None
+            try:
+                return run_render(scene, settings, status=line, should_stop=lambda: stop["requested"])
+            finally:
+                if line is not None:
+                    line.close()
         with click.progressbar(length=settings.samples_per_pixel, label="rendering", file=sys.stderr,
-                               hidden=not show_bar) as bar:
+                               hidden=not show) as bar:
             return run_render(scene, settings, progress=lambda done, total: bar.update(done - bar.pos),
                               should_stop=lambda: stop["requested"])
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+class _StatusLine:
+    """The progress of a time-limited or error-targeted render: one line on `stream`, rewritten
+    after each pass (render's status callback) and ended by close()."""
+
+    def __init__(self, stream) -> None:
+        self.stream, self.width = stream, 0
+
+    def __call__(self, status) -> None:
+        text = status_text(status)
+        self.stream.write("\r" + text.ljust(self.width))
+        self.stream.flush()
+        self.width = len(text)
+
+    def close(self) -> None:
+        if self.width:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def status_text(status) -> str:
+    """The status line of a pass (render.PassStatus): how far the render is towards what ends it
+    first, then the samples, the time against the time limit and the error estimate against the
+    target. The error's share is (target / error)^2, the share of the samples needed if the error
+    falls as 1/sqrt(samples)."""
+    from .settings import MAX_SPP
+    shares = [status.samples / status.max_samples] if status.max_samples < MAX_SPP else []
+    parts = [f"{status.samples:,}" + (f" of {status.max_samples:,}" if shares else "") + " spp"]
+    seconds = f"{status.seconds:.1f} s"
+    if status.time_limit is not None:
+        shares.append(status.seconds / status.time_limit)
+        seconds += f" of {status.time_limit:g} s"
+    parts.append(seconds)
+    if status.target_error is not None:
+        error = status.relative_error
+        if error is not None and np.isfinite(error):
+            shares.append((status.target_error / error) ** 2 if error > 0 else 1.0)
+        shown = "-" if error is None else f"{error:.3g}"
+        parts.append(f"error {shown} (target {status.target_error:g})")
+    share = min(max(shares, default=0.0), 1.0)
+    return f"rendering {100 * share:3.0f}%  " + ", ".join(parts)
 
 
 def _preview_look(exposure: float, tonemap: str) -> tuple:
@@ -317,10 +397,10 @@ def _write_outputs(scene_path, output, preview_look, result) -> None:
     from .preview import write_preview
     preview, (exposure, tonemap) = preview_look
     attributes = dict(result.settings)
-    attributes.update({"scene": os.path.basename(scene_path), "seconds": f"{result.seconds:.3f}",
-                       "version": __version__, "interrupted": str(result.interrupted).lower(),
+    attributes.update({"scene": os.path.basename(scene_path), "seconds": round(result.seconds, 3),
+                       "version": __version__, "interrupted": result.interrupted,
                        "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-    attributes.update({"stopped_by": result.stopped_by, "relative_error": f"{result.relative_error:.6g}"})
+    attributes.update({"stopped_by": result.stopped_by, "relative_error": float(f"{result.relative_error:.6g}")})
     write_exr(output, result.image, attributes, result.aovs or None)
     if preview:
         write_preview(preview, result.image, exposure, tonemap)
@@ -330,8 +410,12 @@ def _summary(output, result) -> str:
     """The line every render ends with: size, spp, time, rate, error and what stopped it."""
     width, height = result.settings["width"], result.settings["height"]
     rate = result.spp * width * height / max(result.seconds, 1e-9)
-    stopped = {"spp": "", "interrupt": ", interrupted", "time-limit": ", stopped by --time-limit",
-               "target-error": ", stopped by --target-error"}[result.stopped_by]
+    stopped = {"spp": "", "interrupt": ", interrupted",
+               "time-limit": f", stopped by --time-limit {result.settings.get('time_limit', 0):g} s",
+               "target-error": f", stopped by --target-error {result.settings.get('target_error', 0):g}"
+               }[result.stopped_by]
+    if result.target_reached_at is not None:
+        stopped += f" (reached at {result.target_reached_at} spp; the pass already in flight was kept)"
     cluster = f" on {result.settings['workers']} Dask worker(s)" if "workers" in result.settings else ""
     return (f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s{cluster} "
             f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}{stopped}")
@@ -341,10 +425,10 @@ def _summary(output, result) -> str:
 @click.argument("scene_path", metavar="SCENE")
 @_input_options
 def info(scene_path, allow_outside_files, max_file_bytes, max_image_pixels):
-    """Print what SCENE contains: triangles, materials, emitters, cameras, bounds."""
+    """Print what SCENE contains: triangles, materials, emitters, punctual lights, cameras, bounds,
+    and what a render of it needs if it has no light."""
     from .lights import EmitterTable
     from .loader import load_scene
-    from .scene import KIND_NAMES
 
     try:
         scene = load_scene(scene_path, _limits(allow_outside_files, max_file_bytes, max_image_pixels))
@@ -356,31 +440,91 @@ def info(scene_path, allow_outside_files, max_file_bytes, max_image_pixels):
     click.echo(f"scene      {scene_path}")
     dropped = ", ".join(f"{n} {k}" for k, n in scene.dropped.items())
     click.echo(f"triangles  {scene.n_triangles:,}" + (f" ({dropped} dropped)" if dropped else ""))
+    for line in _material_lines(scene):
+        click.echo(line)
+    power = _numbers(emitters.total_power, 6)
+    click.echo(f"emitters   {emitters.count:,} triangle(s), total power (RGB) {power} (pi x area x radiance)")
+    for line in _light_lines(scene):
+        click.echo(line)
+    click.echo(f"cameras    {len(scene.cameras)}")
+    for i, cam in enumerate(scene.cameras):
+        aspect = f", aspect {_number(cam.aspect)}" if cam.aspect else ""
+        kind = (f"orthographic, half-height {_number(cam.ortho_height)}" if cam.ortho_height is not None
+                else f"perspective, fov_y {_number(cam.fov_y)} deg")
+        click.echo(f"  [{i}] {_label(cam.name)}: {kind}{aspect}, at ({_numbers(cam.position)})")
+    click.echo(f"bounds     ({_numbers(scene.bbox_min, 6)}) .. ({_numbers(scene.bbox_max, 6)})")
+    if emitters.count == 0 and (scene.lights is None or not len(scene.lights)):
+        click.echo("hint       " + (
+            f"its {scene.dropped_emitters} emissive triangle(s) were dropped (zero area or beyond float32): "
+            "only --environment FILE.exr can light it" if scene.dropped_emitters else
+            "no emitter and no light: render it with --background R,G,B or --environment FILE.exr "
+            "(--allow-dark renders it black)"))
+
+
+INFO_WIDTH = 100  # the longest line of a material list in `info`
+
+
+def _number(value, digits: int = 4) -> str:
+    """value with `digits` significant digits, and 0 for -0."""
+    return f"{float(value) + 0.0:.{digits}g}"
+
+
+def _numbers(values, digits: int = 4) -> str:
+    return ", ".join(_number(v, digits) for v in values)
+
+
+def _label(name: str, longest: int = 40) -> str:
+    """A name from a scene file on one line, at most `longest` characters."""
+    name = " ".join("".join(c if c.isprintable() else " " for c in str(name)).split())
+    return name if len(name) <= longest else name[:longest - 3] + "..."
+
+
+def _material_lines(scene) -> list:
+    """The materials line and one line per kind: the kind, how many, their names up to INFO_WIDTH."""
+    from .scene import KIND_NAMES
     used = np.unique(scene.material)
     kinds = {}
     for m in used:
-        kinds.setdefault(KIND_NAMES[int(scene.materials.kind[m])], []).append(scene.materials.names[m])
-    click.echo(f"materials  {len(used)} used of {len(scene.materials)}")
+        kinds.setdefault(KIND_NAMES[int(scene.materials.kind[m])], []).append(_label(scene.materials.names[m]))
+    lines = [f"materials  {len(used)} used of {len(scene.materials)}"]
+    column = max((len(kind) for kind in kinds), default=0)
+    digits = max((len(str(len(names))) for names in kinds.values()), default=1)
     for kind, names in kinds.items():
-        click.echo(f"  {kind:11s}{len(names)}: {', '.join(names[:8])}{' ...' if len(names) > 8 else ''}")
-    power = ", ".join(f"{p:.6g}" for p in emitters.total_power)
-    click.echo(f"emitters   {emitters.count} triangle(s), total power (RGB) {power}")
-    if scene.lights is not None:
-        from .lights import PUNCTUAL_NAMES
-        click.echo(f"lights     {len(scene.lights)} punctual")
-        for i in range(len(scene.lights)):
-            rgb = ", ".join(f"{c:.4g}" for c in scene.lights.intensity[i])
-            click.echo(f"  [{i}] {PUNCTUAL_NAMES[int(scene.lights.kind[i])]}: {rgb}")
-    click.echo(f"cameras    {len(scene.cameras)}")
-    for i, cam in enumerate(scene.cameras):
-        pos = ", ".join(f"{c:.4g}" for c in cam.position)
-        aspect = f", aspect {cam.aspect:.4g}" if cam.aspect else ""
-        kind = (f"orthographic, half-height {cam.ortho_height:.4g}" if cam.ortho_height is not None
-                else f"perspective, fov_y {cam.fov_y:.4g} deg")
-        click.echo(f"  [{i}] {cam.name}: {kind}{aspect}, at ({pos})")
-    lo = ", ".join(f"{c:.6g}" for c in scene.bbox_min)
-    hi = ", ".join(f"{c:.6g}" for c in scene.bbox_max)
-    click.echo(f"bounds     ({lo}) .. ({hi})")
+        head = f"  {kind:<{column}}  {len(names):>{digits}}  "
+        shown = []
+        for k, name in enumerate(names):
+            rest = f", ... (+{len(names) - k - 1} more)" if k < len(names) - 1 else ""
+            if shown and len(head + ", ".join(shown + [name]) + rest) > INFO_WIDTH:
+                shown.append(f"... (+{len(names) - k} more)")
+                break
+            shown.append(name)
+        lines.append(head + ", ".join(shown))
+    return lines
+
+
+def _light_lines(scene) -> list:
+    """The punctual lights, in world coordinates, with their units (glTF candela and lux map 1:1 to
+    W/sr and W/m^2)."""
+    from .lights import DIRECTIONAL, POINT, PUNCTUAL_NAMES, SPOT
+    lights = scene.lights
+    if lights is None or not len(lights):
+        return []
+    lines = [f"lights     {len(lights)} punctual"]
+    for i in range(len(lights)):
+        kind = int(lights.kind[i])
+        where = "" if kind == DIRECTIONAL else f" at ({_numbers(lights.position[i] + scene.center)})"
+        if kind != POINT:
+            where += f" towards ({_numbers(np.round(lights.direction[i], 6))})"  # unit: no 2e-16 noise
+        if kind == SPOT:
+            inner, outer = np.degrees(np.arccos(np.clip([lights.cos_inner[i], lights.cos_outer[i]], -1, 1)))
+            where += f", cone {_number(inner)}-{_number(outer)} deg"
+        if np.isfinite(lights.range[i]):
+            where += f", range {_number(lights.range[i])}"
+        amount = "irradiance" if kind == DIRECTIONAL else "intensity"
+        unit = "W/m^2 (lux)" if kind == DIRECTIONAL else "W/sr (candela)"
+        lines.append(f"  [{i}] {PUNCTUAL_NAMES[kind]} {_label(lights.names[i])}{where}, "
+                     f"{amount} (RGB) {_numbers(lights.intensity[i])} {unit}")
+    return lines
 
 
 @main.group()
@@ -391,7 +535,8 @@ def bench():
 @bench.command("conventions")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output directory.")
 @click.option("--quick", is_flag=True, help="Small sizes: a smoke test, not a measurement.")
-@click.option("--threads", type=click.IntRange(1, MAX_THREADS), default=None, help="Worker threads for the renders.")
+@click.option("-t", "--threads", type=click.IntRange(1, MAX_THREADS), default=None,
+              help="Worker threads for the renders.")
 def bench_conventions(out, quick, threads):
     """Compare the pdf conventions: kernel speed and float32 error, render error against time.
     Writes OUT/report.md, OUT/results.json and OUT/error_vs_time.png."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import numbers
 import os
 import sys
 
@@ -19,6 +20,7 @@ from .errors import PathtracerError
 from .files import InputLimits, atomic_write, read_regular
 
 HEADER_PREFIX = "pathtracer."
+INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1  # an EXR int attribute is 32 bits
 
 
 # the channel letters of each named layer (conventional names: Cycles, pbrt's gbuffer, OIDN's
@@ -32,7 +34,7 @@ def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, laye
     image = np.ascontiguousarray(image, dtype=np.float32)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for key, value in (attributes or {}).items():
-        header[HEADER_PREFIX + key] = str(value)
+        header[HEADER_PREFIX + key] = header_value(value)
     channels = {"RGB": image}
     for name, layer in (layers or {}).items():
         layer = np.asarray(layer, dtype=np.float32).reshape(image.shape[0], image.shape[1], -1)
@@ -42,6 +44,33 @@ def write_exr(path: str, image: np.ndarray, attributes: dict | None = None, laye
         for c, letter in enumerate(letters):
             channels[f"{name}.{letter}"] = np.ascontiguousarray(layer[:, :, c])
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
+
+
+def header_value(value):
+    """An attribute's value as the EXR header stores it, in its natural type: an int (EXR's are 32
+    bits: a larger one, such as a 63-bit seed, as its decimal string), a float (32 bits), three
+    numbers as a v3f (read back as a tuple of floats), a bool as "true" or "false", anything
+    else as its str()."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return int(value) if INT32_MIN <= value <= INT32_MAX else str(int(value))
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if (isinstance(value, (tuple, list, np.ndarray)) and len(value) == 3
+            and all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in value)):
+        return tuple(float(v) for v in value)
+    return str(value)
+
+
+def _typed(value):
+    """A header value as read_exr returns it: int and str as stored, a float (32 bits in the file)
+    as the shortest decimal that rounds to it (0.1 stays 0.1), a v3f as a tuple of such floats."""
+    if isinstance(value, (float, np.floating)):
+        return float(str(np.float32(value)))
+    if isinstance(value, np.ndarray):
+        return tuple(_typed(v) if value.dtype.kind == "f" else v.item() for v in value.ravel())
+    return value.item() if isinstance(value, np.generic) else value
 
 
 @contextlib.contextmanager
@@ -64,7 +93,8 @@ def _quiet_stderr():
 
 
 def read_exr(path: str, limits: InputLimits | None = None):
-    """(image (H, W, 3) float32, {attribute: str} of the pathtracer.* header entries).
+    """(image (H, W, 3) float32, {attribute: value} of the pathtracer.* header entries, typed as
+    write_exr stored them: int, float, str or a tuple of three floats, see _typed).
 
     Reads RGB or RGBA images (alpha dropped) and single-channel ones (as grey). The file must be
     a regular file within limits.max_file_bytes, its data window within limits.max_image_pixels
@@ -99,5 +129,5 @@ def read_exr(path: str, limits: InputLimits | None = None):
         raise PathtracerError(f"{path}: cannot read EXR ({exc})") from None
     if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] * image.shape[1] == 0:
         raise PathtracerError(f"{path}: expected an RGB EXR image, got an array of shape {image.shape}")
-    attributes = {k[len(HEADER_PREFIX):]: v for k, v in header.items() if k.startswith(HEADER_PREFIX)}
+    attributes = {k[len(HEADER_PREFIX):]: _typed(v) for k, v in header.items() if k.startswith(HEADER_PREFIX)}
     return image, attributes

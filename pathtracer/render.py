@@ -3,7 +3,7 @@ batches of paths, workers.
 
 render(scene, settings) runs three steps: the set-up (_set_up: what the settings resolve to for
 this scene: camera, image size, environment map, workers; the scene-dependent checks), the pass
-loop (_run_passes) and the result (_result). A pass adds ``spp_per_pass`` samples to every pixel.
+loop (_PassLoop) and the result (_result). A pass adds ``spp_per_pass`` samples to every pixel.
 Its lanes (pixel-major) are cut into fixed batches; batch b of pass k draws all of its random
 numbers from the stream (seed, k, b), and batches are accumulated in order, so the image is
 bit-identical for a seed whatever the number of threads.
@@ -27,7 +27,7 @@ from .film import Film
 from .integrator import AOV_LAYOUT, AOV_ROWS, PathIntegrator, TraceSettings
 from .sampler import SobolSampler
 from .scene import Camera
-from .settings import DEFAULT_WIDTH, FORK_OK, RenderSettings
+from .settings import DEFAULT_WIDTH, FORK_OK, IgnoredSetting, RenderSettings
 
 # Forked worker processes share the scene and BVH copy-on-write and run without a common GIL
 # (2 cores: ~1.2-1.3x the throughput of two threads). Below PROCESS_MIN_SAMPLES the pool's
@@ -51,6 +51,9 @@ class RenderResult:
     stopped_by: str = "spp"  # what ended the render: spp, time-limit, target-error or interrupt
     paired_variance: np.ndarray | None = None  # Film.paired_error_variance: for stratified samples
     aovs: dict = field(default_factory=dict)  # the layers RenderSettings.aovs asked for: name -> (H, W, k) float32
+    # stopped by a target error whose estimate was already reached at fewer samples per pixel than
+    # the render ended with (a pass in flight is kept): those samples per pixel, else None
+    target_reached_at: int | None = None
 
     @property
     def relative_error(self) -> float:
@@ -238,6 +241,7 @@ def view(scene, settings: RenderSettings) -> tuple:
         camera = frame_bbox(scene.bbox_min, scene.bbox_max, settings.fov or DEFAULT_FOV, aspect)
     elif camera is None:
         camera = _scene_camera(scene, settings.camera_index)
+    _warn_ignored(settings, camera)
     if settings.fov is not None and camera.ortho_height is None:
         camera = dataclasses.replace(camera, fov_y=settings.fov)
     width, height = _image_size(settings.width, settings.height, camera.aspect)
@@ -245,6 +249,19 @@ def view(scene, settings: RenderSettings) -> tuple:
         warnings.warn(f"image aspect {width / height:.4g} differs from the camera's "
                       f"{camera.aspect:.4g}; keeping the vertical field of view")
     return camera, width, height
+
+
+def _warn_ignored(settings: RenderSettings, camera: Camera) -> None:
+    """A warning (settings.IgnoredSetting) for each view setting that has no effect."""
+    if settings.up is not None and settings.look_from is None:
+        warnings.warn(IgnoredSetting("{0} has no effect without {1} and {2}", "up", "look_from", "look_at"))
+    if settings.camera_index is not None and (settings.camera is not None or settings.look_from is not None):
+        other = "camera" if settings.camera is not None else "look_from"
+        warnings.warn(IgnoredSetting("{0} has no effect with {1}, whose camera replaces the scene's",
+                                     "camera_index", other))
+    if settings.fov is not None and camera.ortho_height is not None:
+        warnings.warn(IgnoredSetting("{0} has no effect on the orthographic camera {name!r}", "fov",
+                                     name=camera.name))
 
 
 def _scene_camera(scene, index: int | None) -> Camera:
@@ -295,88 +312,146 @@ def _batches(n_pixels: int, count: int, batch_size: int) -> list:
     return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
 
 
-def _stop_reason(setup: _Setup, film: Film, start: float, should_stop) -> str | None:
-    """Why the render should start no new pass ("interrupt", "time-limit", "target-error"), or None."""
-    settings = setup.settings
-    if should_stop is not None and should_stop():
-        return "interrupt"
-    if settings.time_limit is not None and film.samples and time.perf_counter() - start >= settings.time_limit:
-        return "time-limit"
-    if settings.target_error is not None and film.samples >= 2 and relative_error(
-            film.image(), film.paired_error_variance() if setup.paired else film.variance_of_mean()
-    ) <= settings.target_error:
-        return "target-error"
-    return None
+@dataclass(frozen=True)
+class PassStatus:
+    """What render()'s `status` callback receives after each pass, for a progress display."""
+
+    samples: int                  # samples per pixel so far
+    max_samples: int              # the most the render may take (settings.samples_per_pixel)
+    seconds: float                # since the passes started
+    relative_error: float | None  # the estimate a target error is compared with (None without one, or < 2 spp)
+    time_limit: float | None      # settings.time_limit
+    target_error: float | None    # settings.target_error
 
 
-def _run_passes(pool, job, film: Film, setup: _Setup, start: float, progress, should_stop) -> tuple:
-    """Adds passes to film until setup.spp samples per pixel or a stop reason; two passes are in
-    flight (the pool starts the next while this thread adds the last to the film, and a pass's
-    slowest batch does not leave the other workers idle; a cluster's pool asks for as many as
-    keep its workers busy, pool.passes_in_flight), and batches are added in order. On a stop
-    reason the next pass is kept and later ones are cancelled. Returns (stopped_by, Embree
-    seconds, rays cast)."""
-    n_pixels, spp = setup.width * setup.height, setup.spp
-    spp_per_pass = int(max(1, min(spp, setup.settings.batch_size // n_pixels)))
-    in_flight = pool.passes_in_flight(n_pixels * spp_per_pass) if hasattr(pool, "passes_in_flight") else 2
-    pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
-    submitted, pass_index = 0, 0  # samples per pixel handed to the pool; passes so far
-    stopping, stopped_by, embree_seconds, rays_cast = False, "spp", 0.0, 0
-    while True:
-        while not stopping and submitted < spp and len(pending) < in_flight:
-            count = min(spp_per_pass, spp - submitted)
-            jobs = [(lo, hi, pool.submit(job, pass_index, b, count, submitted, lo, hi))
-                    for b, (lo, hi) in enumerate(_batches(n_pixels, count, setup.settings.batch_size))]
-            pending.append((count, jobs))
-            submitted += count
-            pass_index += 1
-        if not pending:
-            return stopped_by, embree_seconds, rays_cast
-        count, jobs = pending.popleft()
-        for lo, hi, future in jobs:  # accumulate in batch order: deterministic sums
+class _PassLoop:
+    """Adds passes to film until setup.spp samples per pixel or a stop; two passes are in flight
+    (the pool starts the next while this thread adds the last to the film, and a pass's slowest
+    batch does not leave the other workers idle; a cluster's pool asks for as many as keep its
+    workers busy, pool.passes_in_flight), and batches are added in order.
+
+    After each pass: an interrupt or a spent time limit starts no new pass (the next one, in
+    flight, is kept; later ones are cancelled). With a target error, the error predicted after the
+    next pass (the estimate now x sqrt(samples now / samples then), the 1/sqrt(N) of independent
+    samples) decides: at or below the target, no pass after it starts (`hold`). If the estimate
+    after it is still above the target (a wrong prediction), passes start again, so a render
+    stopped by its target error ends at or below it, usually with no pass more than it needed.
+    Every decision depends only on the film, so the image stays the same for a seed."""
+
+    def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple) -> None:
+        self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
+        self.progress, self.status, self.should_stop = callbacks
+        n_pixels = setup.width * setup.height
+        self.spp_per_pass = int(max(1, min(setup.spp, setup.settings.batch_size // n_pixels)))
+        self.in_flight = (pool.passes_in_flight(n_pixels * self.spp_per_pass)
+                          if hasattr(pool, "passes_in_flight") else 2)
+        self.pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
+        self.submitted, self.pass_index = 0, 0  # samples per pixel handed to the pool; passes so far
+        self.stopped_by, self.hold = None, False  # a final stop (interrupt, time-limit); the target reached
+        self.reached_at = None  # samples per pixel when the estimate reached the target, passes still in flight
+        self.embree_seconds, self.rays = 0.0, 0
+
+    def run(self) -> tuple:
+        """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
+        while True:
+            while (self.stopped_by is None and not self.hold and self.submitted < self.setup.spp
+                   and len(self.pending) < self.in_flight):
+                self._submit()
+            if not self.pending:
+                stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
+                return stopped_by, self.embree_seconds, self.rays, self.reached_at if stopped_by == "target-error" else None
+            self._accumulate(*self.pending.popleft())
+            self._decide()
+
+    def _submit(self) -> None:
+        count = min(self.spp_per_pass, self.setup.spp - self.submitted)
+        batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
+        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi))
+                for b, (lo, hi) in enumerate(batches)]
+        self.pending.append((count, jobs))
+        self.submitted += count
+        self.pass_index += 1
+
+    def _accumulate(self, count: int, jobs: list) -> None:
+        film = self.film
+        for lo, hi, future in jobs:  # in batch order: deterministic sums
             value, batch_embree, batch_rays, aov = future.result()
             film.add_lanes(lo, hi, count, value, film.samples)
             if aov is not None:
                 film.add_aov_lanes(lo, hi, count, aov)
-            embree_seconds += batch_embree
-            rays_cast += batch_rays
+            self.embree_seconds += batch_embree
+            self.rays += batch_rays
         film.samples += count
-        if progress is not None:
-            progress(film.samples, spp)
-        if not stopping and film.samples < spp:
-            reason = _stop_reason(setup, film, start, should_stop)
-            if reason is not None:  # the pass already in flight is kept, no new one starts
-                stopping, stopped_by = True, reason
-                while len(pending) > 1:  # only with more than two passes in flight (a cluster)
-                    for _, _, future in pending.pop()[1]:
-                        future.cancel()
+
+    def _decide(self) -> None:
+        """Reports the pass, then sets stopped_by or hold (see the class)."""
+        film, settings, spp = self.film, self.setup.settings, self.setup.spp
+        error = self._error()
+        seconds = time.perf_counter() - self.start
+        if self.progress is not None:
+            self.progress(film.samples, spp)
+        if self.status is not None:
+            self.status(PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error))
+        if self.stopped_by is not None:
+            return
+        if film.samples < spp and self.should_stop is not None and self.should_stop():
+            self.stopped_by = "interrupt"
+        elif film.samples < spp and settings.time_limit is not None and seconds >= settings.time_limit:
+            self.stopped_by = "time-limit"
+        elif error is not None:
+            then = film.samples + (self.pending[0][0] if self.pending else 0)
+            self.hold = error * np.sqrt(film.samples / then) <= settings.target_error
+            if not self.hold or error > settings.target_error:
+                self.reached_at = None
+            elif self.reached_at is None and self.pending:
+                self.reached_at = film.samples
+        if self.stopped_by is not None or self.hold:
+            self._cancel_beyond_next()
+
+    def _error(self) -> float | None:
+        """The film's estimated relative error, with a target error and at least 2 samples."""
+        film, setup = self.film, self.setup
+        if setup.settings.target_error is None or film.samples < 2:
+            return None
+        return relative_error(film.image(), film.paired_error_variance() if setup.paired else film.variance_of_mean())
+
+    def _cancel_beyond_next(self) -> None:
+        """Cancels the passes in flight after the next (only a cluster keeps more than two in flight)."""
+        while len(self.pending) > 1:
+            count, jobs = self.pending.pop()
+            for _, _, future in jobs:
+                future.cancel()
+            self.submitted -= count
+            self.pass_index -= 1
 
 
 # --- the result --------------------------------------------------------------------------------
 
-def _result(setup: _Setup, film: Film, seconds: float, stopped_by: str, embree_seconds: float,
-            rays: int, execution: dict) -> RenderResult:
+def _result(setup: _Setup, film: Film, seconds: float, outcome: tuple, execution: dict) -> RenderResult:
     """The film's image and variances, with the settings the EXR header records (and `execution`:
-    a cluster's scheduler and workers, cluster.DaskPool.header_fields)."""
+    a cluster's scheduler and workers, cluster.DaskPool.header_fields); outcome: _PassLoop.run's."""
     settings = setup.settings
+    stopped_by, embree_seconds, rays, reached_at = outcome
     variance = film.variance_of_mean()
     return RenderResult(
         image=film.image(), variance=variance, spp=film.samples, seconds=seconds,
         paired_variance=film.paired_error_variance() if setup.paired else None,
         embree_seconds=embree_seconds, rays=rays,
-        interrupted=stopped_by == "interrupt", stopped_by=stopped_by,
+        interrupted=stopped_by == "interrupt", stopped_by=stopped_by, target_reached_at=reached_at,
         settings={"spp": film.samples, "seed": settings.seed, "max_depth": settings.max_depth,
                   "pdf_convention": settings.pdf_convention.value, "sampler": settings.sampler,
                   "width": setup.width, "height": setup.height, "background": setup.background,
                   "camera": setup.camera.name,
-                  "environment": getattr(setup.environment, "name", "") or "none", **execution},
+                  "environment": getattr(setup.environment, "name", "") or "none",
+                  **{name: getattr(settings, name) for name in ("time_limit", "target_error")
+                     if getattr(settings, name) is not None}, **execution},
         aovs={name: variance if name == "variance" else film.aov_image(AOV_LAYOUT[name]) for name in settings.aovs},
     )
 
 
 # --- render ------------------------------------------------------------------------------------
 
-def render(scene, *args, settings: RenderSettings | None = None, progress=None, should_stop=None,
+def render(scene, *args, settings: RenderSettings | None = None, progress=None, should_stop=None, status=None,
            **options) -> RenderResult:
     """Render ``scene``; the result's image is (H, W, 3) float32 linear RGB.
 
@@ -385,8 +460,9 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     fields (width and height may come first, positionally); keywords given with a settings object
     replace its fields. A bad value raises SettingsError before anything is read; what cannot be
     rendered with this scene (see _set_up and view) raises PathtracerError.
-    progress(done_spp, total_spp) is called after each pass; should_stop() is polled between
-    passes (an interrupted render keeps the samples it has). The image is the same bit for bit
+    progress(done_spp, total_spp) and status(PassStatus) are called after each pass (the status
+    also has the seconds spent and, with a target error, the error estimate); should_stop() is
+    polled between passes (an interrupted render keeps the samples it has). The image is the same bit for bit
     whatever settings.threads and settings.parallel.
     """
     settings = _settings_of(args, settings, options)
@@ -400,9 +476,9 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     film = Film(setup.width, setup.height, setup.paired, AOV_ROWS if traced_aovs else 0)
     start = time.perf_counter()
     with _pool(job, setup) as pool:
-        outcome = _run_passes(pool, job, film, setup, start, progress, should_stop)
+        outcome = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop)).run()
         execution = pool.header_fields() if hasattr(pool, "header_fields") else {}
-    return _result(setup, film, time.perf_counter() - start, *outcome, execution)
+    return _result(setup, film, time.perf_counter() - start, outcome, execution)
 
 
 def _settings_of(args: tuple, settings: RenderSettings | None, options: dict) -> RenderSettings:

@@ -40,6 +40,19 @@ SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
 BLACK = (0.0, 0.0, 0.0)
 
 
+class IgnoredSetting(UserWarning):
+    """A setting that has no effect with the others or with the scene's camera (warned by
+    render.view). As SettingsError, the message is a template whose {0}, {1}, ... are the settings
+    concerned (`fields`); str() names them as in Python, named(rename) as a caller calls them."""
+
+    def __init__(self, template: str, *fields: str, **values) -> None:
+        self.template, self.fields, self.values = template, fields, values
+        super().__init__(self.named(str))
+
+    def named(self, rename) -> str:
+        return self.template.format(*map(rename, self.fields), **self.values)
+
+
 @dataclass(frozen=True)
 class RenderSettings:
     """Every option of a render, validated (and normalised: integers to int, colours and points

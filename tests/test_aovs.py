@@ -84,8 +84,10 @@ def test_render_aov_layers_have_their_channels_and_leave_the_image_unchanged(tmp
     from click.testing import CliRunner
 
     from conftest import CORNELL_OBJ
+    from pathtracer.camera import frame_bbox
     scene = pathtracer.load_scene(CORNELL_OBJ)
-    kw = dict(width=20, height=12, spp=4, seed=3)
+    front = frame_bbox(scene.bbox_min, scene.bbox_max, aspect=20 / 12, direction=(0, 0, 1))  # into the box's opening
+    kw = dict(width=20, height=12, spp=4, seed=3, camera=front)
     plain = pathtracer.render(scene, **kw)
     with_aovs = pathtracer.render(scene, **kw, aovs="albedo,normal, depth,position,variance")
     assert np.array_equal(plain.image, with_aovs.image)

@@ -23,8 +23,10 @@ def test_render_writes_exr_with_header_and_preview(tmp_path):
     assert result.exit_code == 0, result.output
     image, header = read_exr(str(out))
     assert image.shape == (16, 24, 3) and np.all(np.isfinite(image)) and image.max() > 0
-    assert header["spp"] == "4" and header["seed"] == "5" and header["max_depth"] == "3"
-    assert header["pdf_convention"] == "reciprocal" and "version" in header and "seconds" in header
+    assert header["spp"] == 4 and header["seed"] == 5 and header["max_depth"] == 3  # typed attributes
+    assert header["pdf_convention"] == "reciprocal" and "version" in header and header["seconds"] >= 0
+    assert header["interrupted"] == "false" and header["background"] == (0.0, 0.0, 0.0)
+    assert header["width"] == 24 and header["height"] == 16 and isinstance(header["relative_error"], float)
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 

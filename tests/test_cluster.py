@@ -169,7 +169,7 @@ def test_cli_time_limit_with_a_scheduler(cluster, tmp_path):
     assert run.returncode == 0, run.stderr
     assert "stopped by --time-limit" in run.stderr and "on 2 Dask worker(s)" in run.stderr
     image, header = read_exr(str(out))
-    assert header["scheduler"] == local.scheduler_address and header["workers"] == "2"
+    assert header["scheduler"] == local.scheduler_address and header["workers"] == 2
     assert header["stopped_by"] == "time-limit" and int(header["spp"]) > 0 and np.all(np.isfinite(image))
 
 

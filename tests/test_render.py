@@ -198,10 +198,14 @@ def test_exr_round_trip_with_header(tmp_path):
     rng = np.random.default_rng(0)
     image = rng.random((7, 5, 3), dtype=np.float32) * 100
     path = str(tmp_path / "x.exr")
-    write_exr(path, image, {"spp": 3, "pdf_convention": "projected"})
+    write_exr(path, image, {"spp": 3, "pdf_convention": "projected", "seconds": 0.1, "seed": 2 ** 40,
+                            "background": (0.5, 0, 1), "interrupted": True})
     back, attributes = read_exr(path)
     assert np.array_equal(back, image)
-    assert attributes["spp"] == "3" and attributes["pdf_convention"] == "projected"
+    # natural types: an int, a str, a float (32 bits in the file, read as the decimal written),
+    # a v3f; an int beyond EXR's 32 bits and a bool as strings
+    assert attributes == {"spp": 3, "pdf_convention": "projected", "seconds": 0.1, "seed": str(2 ** 40),
+                          "background": (0.5, 0.0, 1.0), "interrupted": "true"}
     assert [p.name for p in tmp_path.iterdir()] == ["x.exr"]  # no temporary left behind
 
 
