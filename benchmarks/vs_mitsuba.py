@@ -1,18 +1,37 @@
-"""Side-by-side with Mitsuba 3 on the bundled Cornell box: images agree, then time to equal error.
+"""Side-by-side with Mitsuba 3 on two Cornell scenes: images agree, then time to equal error.
 
     pip install -e '.[compare]'                    # mitsuba (and drjit) from PyPI
     apt-get install libllvm19                      # for the llvm_ad_rgb variant
-    python benchmarks/vs_mitsuba.py --out DIR [--quick]
+    python benchmarks/vs_mitsuba.py --out DIR [--quick] [--all-samplers]
 
-Both renderers get the same triangles and materials (scenes/cornell-box/cornell-box.obj, written
-to PLY files for Mitsuba), the original Cornell camera, 256x256, max depth 8, box filter, all cores.
-Each renderer runs with pseudo-random samples ("independent") and with a stratified sampler (this
-project's default "sobol", Mitsuba's "multijitter"). First the images must agree: the mean of every 16x16 block within 5 sigma of the other renderer's
-(sigma from this project's per-pixel variance, doubled for the two independent estimates). Then,
-for several spp, the median render time of repeated runs (scene loading and BVH build excluded),
-the relative MSE against one high-spp reference, and efficiency = 1 / (relMSE x seconds), whose
-ratio is the speed-up at equal error. Also the whole-process time of a small render (start-up,
-scene load and BVH build included). Writes DIR/report.md and DIR/results.json.
+Two scenes: the Lambertian Cornell box (scenes/cornell-box/cornell-box.obj) and the same measured
+walls and light with a mirror sphere and a glass sphere (scenes/cornell-spheres/cornell-spheres.obj).
+Both renderers get the same triangles (written to PLY files for Mitsuba, flat-shaded like the OBJ)
+and the same materials, mapped as this renderer reads the MTL: diffuse Kd -> `diffuse`; mirror
+(illum 3, Ns >= 1000: perfect reflection tinted by Ks) -> `conductor` with material "none" and
+specular_reflectance Ks; glass (smooth dielectric, exact Fresnel, index Ni, tint Tf, refracted
+radiance scaled by 1/eta^2) -> `dielectric` with int_ior Ni, ext_ior 1 and the tint as
+specular_reflectance and specular_transmittance (Mitsuba scales by 1/eta^2 in radiance mode too);
+emission Ke -> an `area` emitter. The original Cornell camera for both (the OBJ files have none),
+256x256, max depth 8, box filter, all cores.
+
+Samplers: this project's "sobol" (default) and "independent"; Mitsuba's "independent",
+"stratified" and "multijitter" (all in llvm_ad_rgb; in scalar_rgb independent and those
+llvm_ad_rgb found lowest-error, error being a property of the sampler, not of the variant).
+Mitsuba's other two are information only, with --all-samplers (llvm_ad_rgb, not in the choice of
+the best, their agreement reported but not required): "ldsampler" is biased here (the Cornell
+box's mean 0.2-0.3% dark at 16-256 spp in both variants, averaged over 4-16 seeds; some 16x16
+blocks 6-7 sigma off at 256 spp), "orthogonal" rounds 16, 64, 256 spp up to 25, 121, 289 and
+was less efficient than multijitter at those counts (0.1-0.8x, one shared-machine run).
+First the images must agree: the mean of every 16x16 block within 5 sigma of this project's
+default (sigma from this project's per-pixel variance, estimated from the reference's samples of
+this project and doubled for the two independent estimates). Then, for each spp, the median
+render time of repeated runs (scene loading and BVH build excluded), the relative MSE against
+one high-spp reference per scene, and efficiency =
+1 / (relMSE x seconds), whose ratio is the speed-up at equal error: first each renderer with its
+lowest-error sampler at that spp, then like for like (independent / independent). Also the
+whole-process time of a small render (start-up, scene load and BVH build included).
+Writes DIR/report.md and DIR/results.json.
 """
 from __future__ import annotations
 
@@ -29,11 +48,19 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SCENE = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")
+SCENES = {"cornell-box": os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj"),
+          "cornell-spheres": os.path.join(ROOT, "scenes", "cornell-spheres", "cornell-spheres.obj")}
+SCENE = SCENES["cornell-box"]
 FOV = 2 * math.degrees(math.atan(12.5 / 35))
 EYE, TARGET = (-278.0, 273.0, 800.0), (-278.0, 273.0, 0.0)
 LLVM_CANDIDATES = ["/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so",
                    "/usr/lib/aarch64-linux-gnu/libLLVM-19.so"]
+OURS_SAMPLERS = ("sobol", "independent")
+MITSUBA_SAMPLERS = ("independent", "stratified", "multijitter")  # exact at 16, 64, 256 spp
+# --all-samplers: ldsampler (biased here, see above) and orthogonal (rounds the sample count to a
+# prime squared: never at equal spp), information only
+INFO_SAMPLERS = ("ldsampler", "orthogonal")
+REF_SAMPLERS = ("sobol", "multijitter")  # reference: this project's and Mitsuba's stratified samplers
 
 
 def _write_ply(path: str, v: np.ndarray) -> None:
@@ -49,6 +76,22 @@ def _write_ply(path: str, v: np.ndarray) -> None:
         handle.write(header + v.astype("<f4").tobytes() + faces.tobytes())
 
 
+def mitsuba_bsdf(scene, m: int) -> dict:
+    """Material m of this renderer's scene as the Mitsuba BSDF that computes the same thing."""
+    from pathtracer.scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR
+    mats = scene.materials
+    kind = int(mats.kind[m])
+    rgb = lambda value: {"type": "rgb", "value": [float(x) for x in value]}
+    if kind == KIND_DIFFUSE:
+        return {"type": "diffuse", "reflectance": rgb(mats.albedo[m])}
+    if kind == KIND_MIRROR:  # perfect specular reflection, weight = tint
+        return {"type": "conductor", "material": "none", "specular_reflectance": rgb(mats.specular[m])}
+    if kind == KIND_DIELECTRIC:  # smooth, exact Fresnel, the tint on both lobes, 1/eta^2 in radiance mode
+        return {"type": "dielectric", "int_ior": float(mats.ior[m]), "ext_ior": 1.0,
+                "specular_reflectance": rgb(mats.specular[m]), "specular_transmittance": rgb(mats.specular[m])}
+    raise ValueError(f"material {mats.names[m]!r}: kind {kind} has no Mitsuba mapping here")
+
+
 def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independent") -> dict:
     corners = scene.corners().astype(np.float64) + scene.center
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": 8},
@@ -61,8 +104,7 @@ def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independe
         sel = np.flatnonzero(scene.material == m)
         path = os.path.join(tmp, f"m{m}.ply")
         _write_ply(path, corners[sel].reshape(-1, 3))
-        shape = {"type": "ply", "filename": path, "face_normals": True,
-                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": scene.materials.albedo[m].tolist()}}}
+        shape = {"type": "ply", "filename": path, "face_normals": True, "bsdf": mitsuba_bsdf(scene, m)}
         if scene.materials.emission[m].max() > 0:
             shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": scene.materials.emission[m].tolist()}}
         d[f"shape{m}"] = shape
@@ -82,8 +124,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True)
     parser.add_argument("--quick", action="store_true", help="small sizes: a smoke test, not a measurement")
+    parser.add_argument("--all-samplers", action="store_true",
+                        help="also Mitsuba's ldsampler and orthogonal (llvm_ad_rgb), for information")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    wall_start = time.perf_counter()
     if "DRJIT_LIBLLVM_PATH" not in os.environ:
         for candidate in LLVM_CANDIDATES:
             if os.path.exists(candidate):
@@ -97,121 +142,215 @@ def main() -> None:
     from pathtracer.camera import look_at
 
     size = 64 if args.quick else 256
-    spps = (4, 16) if args.quick else (4, 16, 64)
+    spps = (4, 16, 64) if args.quick else (16, 64, 256)
     repeats = 1 if args.quick else 3
-    scene = pathtracer.load_scene(SCENE)
+    check_spp = spps[-1]  # agreement: 16x16 block means at 256 spp (64 when quick)
+    # reference: this project's sobol + Mitsuba's multijitter (fastest variant), each as two halves
+    # with independent seeds (their difference estimates the reference's own noise)
+    ref_spp = (256, 2048) if args.quick else (1024, 8192)  # halves of squares: exact for multijitter
     camera = look_at(EYE, TARGET, (0, 1, 0), FOV)
-    tmp = tempfile.mkdtemp()
     variants = ["scalar_rgb"]
     if os.environ.get("DRJIT_LIBLLVM_PATH") and os.path.exists(os.environ["DRJIT_LIBLLVM_PATH"]):
         variants.append("llvm_ad_rgb")
     else:
         print("llvm_ad_rgb skipped: install Debian's libllvm19 and set DRJIT_LIBLLVM_PATH to libLLVM-19.so",
               file=sys.stderr)
+    fast = variants[-1]
+    info_samplers = INFO_SAMPLERS if args.all_samplers else ()
+
+    results = {}
+    for scene_name, scene_path in SCENES.items():
+        print(f"== {scene_name}", file=sys.stderr, flush=True)
+        results[scene_name] = measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, repeats,
+                                            check_spp, ref_spp, variants, fast, info_samplers, args.out)
+    measure_seconds = time.perf_counter() - wall_start
+    text = report(results, mi, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, measure_seconds)
+    with open(os.path.join(args.out, "report.md"), "w") as handle:
+        handle.write(text)
+    with open(os.path.join(args.out, "results.json"), "w") as handle:
+        json.dump({"scenes": {k: {key: v for key, v in r.items() if key != "images"} for k, r in results.items()},
+                   "agree": all(r["agree"] for r in results.values()), "size": size, "spps": list(spps),
+                   "repeats": repeats, "reference_spp": {"pathtracer sobol": ref_spp[0],
+                                                         f"mitsuba {fast} multijitter": ref_spp[1]},
+                   "variants": variants, "seconds_total": measure_seconds}, handle, indent=1)
+    print(text)
+    if not all(r["agree"] for r in results.values()):
+        sys.exit("the images disagree: the timings above compare different images")
+
+
+def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, repeats, check_spp, ref_spp,
+                  variants, fast, info_samplers, out) -> dict:
+    scene = pathtracer.load_scene(scene_path)
+    tmp = tempfile.mkdtemp()
 
     def ours(spp, seed, sampler="sobol"):
         r = pathtracer.render(scene, size, size, spp=spp, seed=seed, max_depth=8, camera=camera, sampler=sampler)
-        return r.image, r.seconds, r.variance
+        return r.image, r.seconds, r.variance, spp
 
-    # each renderer with pseudo-random samples and with its stratified sampler: this project's
-    # default "sobol", Mitsuba's "multijitter" (the lowest error of its samplers here at 16-64 spp)
-    renderers = {"pathtracer sobol": ours,
-                 "pathtracer independent": lambda spp, seed: ours(spp, seed, "independent")}
-    for warm in renderers.values():  # warm-up, as for Mitsuba below: first-call costs out of the timings
-        warm(4, 0)
-    for variant in variants:
+    def mitsuba_renderer(variant, sampler):
         mi.set_variant(variant)
-        for sampler in ("independent", "multijitter"):
-            mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp, sampler))
-            np.asarray(mi.render(mscene, spp=1))  # JIT warm-up and BVH
+        mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp, sampler))
+        np.asarray(mi.render(mscene, spp=1))  # JIT warm-up and BVH
 
-            def mitsuba(spp, seed, mscene=mscene, variant=variant):
-                mi.set_variant(variant)
-                start = time.perf_counter()
-                image = np.asarray(mi.render(mscene, spp=spp, seed=seed))
-                return image.astype(np.float32), time.perf_counter() - start, None
-            renderers[f"mitsuba {variant} {sampler}"] = mitsuba
+        def mitsuba(spp, seed):
+            mi.set_variant(variant)
+            start = time.perf_counter()
+            image = np.asarray(mi.render(mscene, spp=spp, seed=seed))
+            seconds = time.perf_counter() - start
+            return image.astype(np.float32), seconds, None, int(mscene.sensors()[0].sampler().sample_count())
+        return mitsuba
 
-    ref_spp = 256 if args.quick else 1024
-    cache = os.path.join(args.out, f"reference-{size}-{ref_spp}.npy")
+    renderers = {f"pathtracer {s}": (lambda spp, seed, s=s: ours(spp, seed, s)) for s in OURS_SAMPLERS}
+    for warm in renderers.values():  # warm-up, as for Mitsuba: first-call costs out of the timings
+        warm(4, 0)
+
+    # the reference, cached per scene, size and spp
+    cache = os.path.join(out, f"reference-{scene_name}-{size}-{ref_spp[0]}+{ref_spp[1]}.npz")
     if os.path.exists(cache):
-        reference = np.load(cache)
-    else:  # the average of this project and the fastest Mitsuba variant, independent seeds
-        other = renderers[f"mitsuba {variants[-1]} independent"]
-        reference = 0.5 * (ours(ref_spp, 777)[0].astype(np.float64) + other(ref_spp, 778)[0].astype(np.float64))
-        np.save(cache, reference)
+        with np.load(cache) as data:
+            reference, reference_noise, sample_variance = data["reference"], float(data["noise"]), data["sample_variance"]
+    else:
+        print(f"reference {ref_spp[0]} + {ref_spp[1]} spp", file=sys.stderr, flush=True)
+        ref_mitsuba = mitsuba_renderer(fast, REF_SAMPLERS[1])
+        halves = [ours(ref_spp[0] // 2, 777 + k, REF_SAMPLERS[0]) for k in (0, 2)]
+        # this project's per-sample variance from its ref_spp[0] samples, for the agreement's sigma
+        sample_variance = 0.5 * (halves[0][2] + halves[1][2]) * (ref_spp[0] // 2)
+        mitsuba_halves = [ref_mitsuba(ref_spp[1] // 2, 778 + k) for k in (0, 2)]
+        if mitsuba_halves[0][3] != ref_spp[1] // 2:
+            raise ValueError(f"Mitsuba's {REF_SAMPLERS[1]} sampler rounds {ref_spp[1] // 2} spp to {mitsuba_halves[0][3]}")
+        parts = [(ref_spp[0], [h[0].astype(np.float64) for h in halves]),
+                 (ref_spp[1], [h[0].astype(np.float64) for h in mitsuba_halves])]
+        total = sum(n for n, _ in parts)
+        reference = sum(n * 0.5 * (a + b) for n, (a, b) in parts) / total
+        # variance of each part's mean from its two halves: (a - b)^2 / 4, weighted as in the reference
+        variance = sum((n / total) ** 2 * (a - b) ** 2 / 4 for n, (a, b) in parts)
+        reference_noise = float(np.mean(variance / (reference ** 2 + 1e-2)))  # its expected relMSE
+        np.savez(cache, reference=reference, noise=reference_noise, sample_variance=sample_variance)
 
-    # agreement: 16x16 block means at 256 spp (64 when quick)
-    check_spp = 64 if args.quick else 256
-    image, _, variance = ours(check_spp, 5)
-    ours_blocks, sigma = block_means(image), np.sqrt(block_means(variance) / 256.0 * 2.0)
-    agreement = {}
-    for name, fn in renderers.items():
-        if name == "pathtracer sobol":
-            continue
-        z = np.abs(block_means(fn(check_spp, 6)[0]) - ours_blocks) / np.maximum(sigma, 1e-12)
-        agreement[name] = float(z.max())
-    ok = all(z < 5.0 for z in agreement.values())
+    rows, images = [], {}
 
-    rows = []
-    for name, fn in renderers.items():
+    def measure(name, fn):
         for spp in spps:
             runs = [fn(spp, 10 + k) for k in range(repeats)]
+            if spp == check_spp:
+                images[name] = runs[0][0]
             seconds = statistics.median(r[1] for r in runs)
             err = statistics.median(relmse(r[0], reference) for r in runs)
-            rows.append({"renderer": name, "spp": spp, "seconds": seconds, "relmse": err,
-                         "samples_per_second": size * size * spp / seconds, "efficiency": 1.0 / (err * seconds)})
+            actual = runs[0][3]
+            rows.append({"renderer": name, "spp": spp, "actual_spp": actual, "seconds": seconds, "relmse": err,
+                         "samples_per_second": size * size * actual / seconds, "efficiency": 1.0 / (err * seconds)})
+            print(f"  {name} {spp} spp: {seconds:.3f} s relMSE {err:.4g}", file=sys.stderr, flush=True)
+
+    for name, fn in renderers.items():
+        measure(name, fn)
+    err = {(r["renderer"], r["spp"]): r["relmse"] for r in rows}
+    best_ours = {spp: min(OURS_SAMPLERS, key=lambda s: err[f"pathtracer {s}", spp]) for spp in spps}
+
+    # Mitsuba: every sampler in the fastest variant, which chooses the lowest-error one at each spp;
+    # the other variant(s) run independent and the chosen ones
+    for sampler in MITSUBA_SAMPLERS + info_samplers:
+        measure(f"mitsuba {fast} {sampler}", mitsuba_renderer(fast, sampler))
+    err = {(r["renderer"], r["spp"]): r["relmse"] for r in rows}
+    best_mitsuba = {spp: min(MITSUBA_SAMPLERS, key=lambda s: err[f"mitsuba {fast} {s}", spp]) for spp in spps}
+    for variant in variants:
+        if variant == fast:
+            continue
+        chosen = [s for s in MITSUBA_SAMPLERS if s == "independent" or s in best_mitsuba.values()]
+        for sampler in chosen:
+            measure(f"mitsuba {variant} {sampler}", mitsuba_renderer(variant, sampler))
+
+    # agreement at check_spp: this project's default (own seed) against every other renderer's first
+    # run; the variance of its pixels from the reference's ref_spp[0] samples of this project, scaled
+    # to check_spp (the image's own 256-sample estimate misses the rare caustic paths through the
+    # glass sphere often enough to fail blocks of this project's own independent render)
+    image = ours(check_spp, 5)[0]
+    ours_blocks, sigma = block_means(image), np.sqrt(block_means(sample_variance / check_spp) / 256.0 * 2.0)
+    agreement = {}
+    for name, other in images.items():
+        z = np.abs(block_means(other) - ours_blocks) / np.maximum(sigma, 1e-12)
+        agreement[name] = float(z.max())
+    info_names = {f"mitsuba {fast} {s}" for s in info_samplers}
+    ok = all(z < 5.0 for name, z in agreement.items() if name not in info_names)
 
     # whole process: start-up, scene load, BVH build and a 64x64 x 4 spp render
     out_exr = os.path.join(tmp, "small.exr")
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pathtracer.cli", "render", SCENE, "-o", out_exr, "--width", "64",
+    subprocess.run([sys.executable, "-m", "pathtracer.cli", "render", scene_path, "-o", out_exr, "--width", "64",
                     "--spp", "4", "-q", "--look-from", ",".join(map(str, EYE)), "--look-at", ",".join(map(str, TARGET)),
                     "--fov", str(FOV)], check=True)
     process = {"pathtracer": time.perf_counter() - start}  # default sampler (sobol)
     for variant in variants:
         code = (f"import mitsuba as mi, sys; mi.set_variant('{variant}'); sys.path.insert(0, {ROOT!r}); "
                 f"sys.path.insert(0, {os.path.join(ROOT, 'benchmarks')!r}); import vs_mitsuba as v, pathtracer; "
-                f"s = pathtracer.load_scene(v.SCENE); import numpy as np, tempfile; "
+                f"s = pathtracer.load_scene(v.SCENES[{scene_name!r}]); import numpy as np, tempfile; "
                 f"np.asarray(mi.render(mi.load_dict(v.mitsuba_scene_dict(mi, s, 64, tempfile.mkdtemp())), spp=4))")
         start = time.perf_counter()
         subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ))
         process[f"mitsuba {variant}"] = time.perf_counter() - start
+    return {"rows": rows, "agreement": agreement, "agree": ok, "best_ours": best_ours, "best_mitsuba": best_mitsuba,
+            "reference_noise_relmse": reference_noise, "process_seconds": process,
+            "materials": {scene.materials.names[m]: mitsuba_bsdf(scene, m)["type"] for m in np.unique(scene.material)}}
 
-    lines = ["# pathtracer vs Mitsuba 3 (Cornell box)", "",
-             f"{size}x{size}, max depth 8, box filter, reference {ref_spp} spp; {os.cpu_count()} cores; "
-             f"mitsuba {mi.__version__}; median of {repeats} run(s).", "",
-             f"Agreement (max |block mean difference| / sigma over 16x16 blocks, {check_spp} spp): " +
-             ", ".join(f"{k} {v:.2f}" for k, v in agreement.items()) + (" — agree" if ok else " — DISAGREE"), "",
-             "| renderer | spp | seconds | samples/s | relMSE | efficiency 1/(relMSE s) |",
-             "|---|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        lines.append(f"| {r['renderer']} | {r['spp']} | {r['seconds']:.3f} | {r['samples_per_second']:,.0f} | "
-                     f"{r['relmse']:.4g} | {r['efficiency']:.4g} |")
-    eff = {(r["renderer"], r["spp"]): r["efficiency"] for r in rows}
 
-    def ratios(ours_name, other):
-        return ", ".join(f"{spp} spp {eff[ours_name, spp] / eff[other, spp]:.2f}x" for spp in spps)
-    lines += ["", "Efficiency ratio (this project / Mitsuba at equal spp; > 1: this project reaches equal error sooner):", ""]
-    for variant in variants:
-        lines.append(f"- best sampler each (pathtracer sobol / mitsuba {variant} multijitter): "
-                     + ratios("pathtracer sobol", f"mitsuba {variant} multijitter"))
-        lines.append(f"- pseudo-random both (pathtracer independent / mitsuba {variant} independent): "
-                     + ratios("pathtracer independent", f"mitsuba {variant} independent"))
-        lines.append(f"- defaults (pathtracer sobol / mitsuba {variant} independent): "
-                     + ratios("pathtracer sobol", f"mitsuba {variant} independent"))
-    lines += ["",
-        "Whole process, 64x64 x 4 spp (start-up, load, BVH, render): " +
-        ", ".join(f"{k} {v:.2f} s" for k, v in process.items())]
-    text = "\n".join(lines) + "\n"
-    with open(os.path.join(args.out, "report.md"), "w") as handle:
-        handle.write(text)
-    with open(os.path.join(args.out, "results.json"), "w") as handle:
-        json.dump({"agreement": agreement, "agree": ok, "rows": rows, "process_seconds": process,
-                   "size": size, "reference_spp": ref_spp}, handle, indent=1)
-    print(text)
-    if not ok:
-        sys.exit("the images disagree: the timings above compare different images")
+def report(results, mi, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, seconds_total) -> str:
+    lines = ["# pathtracer vs Mitsuba 3 (Cornell box; Cornell box with a mirror and a glass sphere)", "",
+             f"{size}x{size}, max depth 8, box filter, original Cornell camera; {os.cpu_count()} cores; "
+             f"mitsuba {mi.__version__}; median of {repeats} run(s). Reference per scene: this project's sobol "
+             f"at {ref_spp[0]} spp and Mitsuba {fast} multijitter at {ref_spp[1]} spp, averaged weighted by spp "
+             "(each as two halves with independent seeds; their difference gives the reference's own noise, "
+             "which adds to every relMSE below and is listed per scene). "
+             f"Measured in {seconds_total / 60:.1f} min.", "",
+             "Efficiency ratio = (1/(relMSE s)) this project / Mitsuba, the speed-up at equal error "
+             "(> 1: this project reaches equal error sooner). \"best each\": each renderer with its lowest-error "
+             f"sampler at that spp (Mitsuba's chosen in {fast}, among {', '.join(MITSUBA_SAMPLERS)}; the other "
+             "variant runs independent and the chosen ones; Mitsuba's ldsampler is left out as biased here, "
+             "orthogonal as unable to take 16, 64 or 256 spp: see the script's docstring and --all-samplers).", "",
+             "| scene | comparison | variant | " + " | ".join(f"{spp} spp" for spp in spps) + " |",
+             "|---|---|---|" + "---:|" * len(spps)]
+    kinds = (("best each", lambda r, spp: (f"pathtracer {r['best_ours'][spp]}", r["best_mitsuba"][spp])),
+             ("independent / independent", lambda r, spp: ("pathtracer independent", "independent")),
+             ("defaults (sobol / independent)", lambda r, spp: ("pathtracer sobol", "independent")))
+    for label, pick in kinds:
+        for scene_name, r in results.items():
+            eff = {(row["renderer"], row["spp"]): row["efficiency"] for row in r["rows"]}
+            for variant in variants:
+                cells = []
+                for spp in spps:
+                    ours_name, sampler = pick(r, spp)
+                    ratio = eff[ours_name, spp] / eff[f"mitsuba {variant} {sampler}", spp]
+                    cells.append(f"{ratio:.2f}x" + (f" ({ours_name.split()[1]} / {sampler})" if label == "best each" else ""))
+                lines.append(f"| {scene_name} | {label} | {variant} | " + " | ".join(cells) + " |")
+    for scene_name, r in results.items():
+        smallest = min(row["relmse"] for row in r["rows"])
+        lines += ["", f"## {scene_name}", "",
+                  "Materials -> Mitsuba: " + ", ".join(f"{k} -> {v}" for k, v in r["materials"].items()) + ".", "",
+                  f"Agreement (max |block mean difference| / sigma over 16x16 blocks, {check_spp} spp, against this "
+                  f"project's sobol; sigma from its per-pixel variance over {ref_spp[0]} spp, x sqrt 2): " +
+                  ", ".join(f"{k} {v:.2f}" + (" (information only)" if k.split()[-1] in info_samplers else "")
+                            for k, v in r["agreement"].items()) +
+                  (" — agree" if r["agree"] else " — DISAGREE"), "",
+                  f"Reference noise (its expected relMSE, included in each relMSE below): "
+                  f"{r['reference_noise_relmse']:.3g}, {100 * r['reference_noise_relmse'] / smallest:.1f}% of the "
+                  "smallest relMSE measured.", "",
+                  "| renderer | spp | seconds | samples/s | relMSE | efficiency 1/(relMSE s) |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for row in r["rows"]:
+            spp = str(row["spp"]) if row["actual_spp"] == row["spp"] else f"{row['actual_spp']} (asked {row['spp']})"
+            lines.append(f"| {row['renderer']} | {spp} | {row['seconds']:.3f} | {row['samples_per_second']:,.0f} | "
+                         f"{row['relmse']:.4g} | {row['efficiency']:.4g} |")
+        eff = {(row["renderer"], row["spp"]): row["efficiency"] for row in r["rows"]}
+        if info_samplers:
+            info = []
+            for s in info_samplers:
+                rel = [eff[f"mitsuba {fast} {s}", spp] / eff[f"mitsuba {fast} " + r["best_mitsuba"][spp], spp]
+                       for spp in spps]
+                info.append(f"{s} " + ", ".join(f"{x:.2f}x" for x in rel))
+            lines += ["", f"Information only, Mitsuba {fast} (orthogonal at its rounded sample counts): efficiency "
+                      f"relative to the chosen best sampler at {', '.join(map(str, spps))} spp: " + "; ".join(info) + "."]
+        lines += ["",
+                  "Whole process, 64x64 x 4 spp (start-up, load, BVH, render): " +
+                  ", ".join(f"{k} {v:.2f} s" for k, v in r["process_seconds"].items())]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
