@@ -3,7 +3,7 @@
     python benchmarks/distributed.py [--repeats 3] [--quick] [--out DIR]
 
 LocalClusters of 1 and 2 single-threaded worker processes (pathtracer.render(..., scheduler=client))
-against the local forked-process renderer (threads = all cores) on the Cornell box at 256x256 and
+against the local forked-process renderer (threads = all cores) on the Cornell box (its original camera) at 256x256 and
 1920x1080 x 16 spp, interleaved (local, 1 worker, 2 workers, then again) so that the load of a
 shared machine falls on all alike; medians of --repeats. Reports samples/s, the tasks (count, mean
 seconds of work, worker time not spent in a task per task: the overhead) from Dask's task stream,
@@ -33,6 +33,8 @@ from pathtracer.film import Film  # noqa: E402
 
 ROOT = os.path.dirname(HERE)
 CORNELL = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")
+# the original Cornell camera (the OBJ has none; the default view would see it from outside, mostly background)
+CAMERA = dict(look_from=(-278.0, 273.0, 800.0), look_at=(-278.0, 273.0, 0.0), fov=39.3)
 SHARED_1M = os.path.join(ROOT, "..", "shared", "scenes", "MetalRoughSpheresNoTextures", "MetalRoughSpheresNoTextures.glb")
 GBIT = 1e9 / 8  # bytes per second of a 1 Gbit/s link
 
@@ -42,10 +44,10 @@ def _render(scene, size, spp, client):
     from distributed import get_task_stream
     width, height = size
     if client is None:
-        result = pathtracer.render(scene, width, height, spp=spp, seed=1)
+        result = pathtracer.render(scene, width, height, spp=spp, seed=1, **CAMERA)
         return width * height * result.spp / result.seconds, None
     with get_task_stream(client) as stream:
-        result = pathtracer.render(scene, width, height, spp=spp, seed=1, scheduler=client)
+        result = pathtracer.render(scene, width, height, spp=spp, seed=1, scheduler=client, **CAMERA)
     return width * height * result.spp / result.seconds, _task_stats(stream.data, result.seconds,
                                                                      len(client.nthreads()))
 
