@@ -61,8 +61,10 @@ class RenderResult:
         fewer than 2 samples): var from the per-pixel sample variance, exact for independent
         samples and an overestimate for the Sobol sampler's (3-6x on the Cornell box); with
         paired_variance (Sobol renders with a target error) from the spread of two independent
-        sequences per pixel instead."""
-        return relative_error(self.image, self.variance if self.paired_variance is None else self.paired_variance)
+        sequences per pixel instead. After denoising (aovs["noisy"]), that of the noisy image the
+        variance belongs to: the denoiser gives no error estimate of its own."""
+        image = self.aovs.get("noisy", self.image)
+        return relative_error(image, self.variance if self.paired_variance is None else self.paired_variance)
 
 
 def relative_error(image: np.ndarray, variance: np.ndarray) -> float:

@@ -51,6 +51,8 @@ def test_denoising_moves_a_low_spp_render_closer_to_the_reference(cornell_refere
     assert np.all(np.isfinite(denoised.image))
     assert np.array_equal(denoised.aovs[NOISY_LAYER], noisy.image) and NOISY_LAYER not in noisy.aovs
     assert denoised.settings["denoised"] == "true" and denoised.settings["oidn_version"].count(".") == 2
+    # the error estimate stays the noisy render's own (its variance over its power)
+    assert denoised.relative_error == noisy.relative_error
 
 
 def test_denoise_needs_the_albedo_and_normal_layers_and_refuses_twice():
