@@ -26,8 +26,8 @@ at LD_BOUNCES = 1; same seeds, so a paired standard error), and seconds per rend
 the configurations interleaved seed by seed, so that a shared machine's load falls on all alike), as
 pathtracer.integrator.LD_BOUNCES (the bounces whose light sample and BSDF direction come from the
 sampler) goes 0, 1, 2, 3, all; "triple" also takes each bounce's third number (light source /
-lobe choice) from SobolSampler.triple, by replacing PathIntegrator._uniforms (the change proposed
-for integrator.py, see triple_uniforms). Scenes: "box", the Lambertian Cornell box (original camera);
+lobe choice) from SobolSampler.triple, as PathIntegrator._uniforms does (the default since this
+benchmark chose it); "pair" replaces _uniforms by pair_uniforms, the third number from the generator. Scenes: "box", the Lambertian Cornell box (original camera);
 "spheres", the Cornell box with a mirror and a glass sphere (default camera); "emissive", the textured
 glTF EmissiveStrengthTest from ../shared/scenes (a textured glTF PBR backdrop, roughness 0.5, lit by
 five emissive cubes; background 0.05 as in docs/make_gallery.sh); and, not by default, "lamp",
@@ -267,15 +267,16 @@ SCENES = {
 ALL = 99  # LD_BOUNCES above any depth: every bounce
 
 
-def triple_uniforms(rng, ld, pair: int, lane: np.ndarray, rows: tuple) -> np.ndarray:
-    """PathIntegrator._uniforms with the third row from the sampler too: all three numbers of a
-    bounce's u from SobolSampler.triple(pair, lane), the pair in rows a, b and the third in row c."""
+def pair_uniforms(rng, ld, pair: int, lane: np.ndarray, rows: tuple) -> np.ndarray:
+    """PathIntegrator._uniforms as it was before the triple: rows a, b from SobolSampler.pair(pair,
+    lane), the third row c from the generator (the "pair" configurations)."""
     m = len(lane)
     if ld is None:
         return rng.random((3, m), dtype=np.float32)
     (a, b), c = rows
     u = np.empty((3, m), dtype=np.float32)
-    u[a], u[b], u[c] = ld.triple(pair, lane)
+    u[c] = rng.random(m, dtype=np.float32)
+    u[a], u[b] = ld.pair(pair, lane)
     return u
 
 
@@ -324,8 +325,8 @@ CONFIGS = "independent:0,old pair:1,pair:0,pair:1,pair:2,pair:3,pair:all,triple:
 def _configs(spec: str = CONFIGS):
     """(label, sampler, LD_BOUNCES, _uniforms replacement, render SobolSampler replacement) for
     each label:bounces of spec; "pair:1" (the default renderer) is always included."""
-    kinds = {"independent": ("independent", None, None), "old pair": ("sobol", None, OldSobolSampler),
-             "pair": ("sobol", None, None), "triple": ("sobol", triple_uniforms, None)}
+    kinds = {"independent": ("independent", None, None), "old pair": ("sobol", pair_uniforms, OldSobolSampler),
+             "pair": ("sobol", pair_uniforms, None), "triple": ("sobol", None, None)}
     items = spec.split(",")
     for item in items if "pair:1" in items else ["pair:1"] + items:
         label, bounces = item.split(":")
