@@ -24,8 +24,11 @@ KIND_DIELECTRIC = 2  # smooth dielectric interface of index `ior`, tinted by `sp
 KIND_GLTF = 3        # glTF 2.0 metallic-roughness: albedo = baseColor, metallic, roughness, ior
 KIND_PHONG = 4       # MTL Kd + Ks with normalised modified Phong exponent Ns
 KIND_GLTF_TRANSMISSION = 5  # glTF metallic-roughness + KHR_materials_transmission (thin or volume)
+KIND_UNLIT = 6       # KHR_materials_unlit: emits its base colour (its `emission`), reflects nothing
+KIND_GLTF_LAYERED = 7  # glTF metallic-roughness (+ transmission) with clearcoat, sheen or anisotropy
 KIND_NAMES = {KIND_DIFFUSE: "diffuse", KIND_MIRROR: "mirror", KIND_DIELECTRIC: "dielectric",
-              KIND_GLTF: "gltf-pbr", KIND_PHONG: "phong", KIND_GLTF_TRANSMISSION: "gltf-transmission"}
+              KIND_GLTF: "gltf-pbr", KIND_PHONG: "phong", KIND_GLTF_TRANSMISSION: "gltf-transmission",
+              KIND_UNLIT: "unlit", KIND_GLTF_LAYERED: "gltf-layered"}
 
 DEFAULT_ALBEDO = (0.5, 0.5, 0.5)
 
@@ -45,7 +48,17 @@ COLUMNS = {
     "alpha": (1.0, 1),                      # coverage: glTF baseColorFactor alpha (times texture alpha)
     "alpha_mode": (0.0, 1),                 # ALPHA_OPAQUE / ALPHA_MASK / ALPHA_BLEND
     "alpha_cutoff": (0.5, 1),
+    "clearcoat": (0.0, 1),                  # KHR_materials_clearcoat clearcoatFactor / MTL Pc
+    "clearcoat_roughness": (0.0, 1),        # clearcoatRoughnessFactor / MTL Pcr (perceptual)
+    "sheen_color": ((0.0, 0.0, 0.0), 3),    # KHR_materials_sheen sheenColorFactor / MTL Ps
+    "sheen_roughness": (0.0, 1),            # sheenRoughnessFactor (perceptual)
+    "anisotropy": (0.0, 1),                 # KHR_materials_anisotropy anisotropyStrength / MTL aniso
+    "anisotropy_rotation": (0.0, 1),        # radians, counter-clockwise from the tangent / MTL anisor x 2 pi
+    "sigma_a": ((0.0, 0.0, 0.0), 3),        # absorption per unit length inside a refracting volume:
+                                            # -ln(attenuationColor) / attenuationDistance (Beer-Lambert)
+    "bump_scale": (1.0, 1),                 # MTL bump -bm: height texel x bump_scale, in uv units
 }
+SIGNED_COLUMNS = ("anisotropy_rotation", "bump_scale")  # finite, but may be negative
 ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 
 # The README's numeric rule for lights: radiance, intensities and powers must stay below
@@ -76,8 +89,21 @@ def check_power(values, what: str) -> None:
 #   transmission_tex      R multiplies transmission (KHR_materials_transmission)
 #   specular_tex          A multiplies spec_weight (KHR_materials_specular specularTexture)
 #   specular_color_tex    RGB multiplies spec_color (specularColorTexture, sRGB)
+#   clearcoat_tex         R multiplies clearcoat (clearcoatTexture)
+#   clearcoat_roughness_tex  G multiplies clearcoat_roughness (clearcoatRoughnessTexture)
+#   sheen_color_tex       RGB multiplies sheen_color (sheenColorTexture, sRGB)
+#   sheen_roughness_tex   A multiplies sheen_roughness (sheenRoughnessTexture)
+#   anisotropy_tex        RG: direction in tangent space (2 texel - 1), B multiplies anisotropy
+#   alpha_tex             channel 0 multiplies coverage `alpha` (MTL map_d; a one-channel texture)
+#   bump_tex              channel 0: height field, times bump_scale (MTL bump / map_bump)
+#   ks_tex                RGB multiplies specular (MTL map_Ks)
+#   exponent_tex          channel 0 multiplies exponent (MTL map_Ns)
+#   roughness_tex         channel 0 multiplies roughness (MTL map_Pr)
+#   metallic_tex          channel 0 multiplies metallic (MTL map_Pm)
 TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex", "transmission_tex", "specular_tex",
-                 "specular_color_tex")
+                 "specular_color_tex", "clearcoat_tex", "clearcoat_roughness_tex", "sheen_color_tex",
+                 "sheen_roughness_tex", "anisotropy_tex", "alpha_tex", "bump_tex", "ks_tex", "exponent_tex",
+                 "roughness_tex", "metallic_tex")
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
@@ -113,6 +139,14 @@ class Materials:
     alpha: np.ndarray = None
     alpha_mode: np.ndarray = None
     alpha_cutoff: np.ndarray = None
+    clearcoat: np.ndarray = None
+    clearcoat_roughness: np.ndarray = None
+    sheen_color: np.ndarray = None
+    sheen_roughness: np.ndarray = None
+    anisotropy: np.ndarray = None
+    anisotropy_rotation: np.ndarray = None
+    sigma_a: np.ndarray = None
+    bump_scale: np.ndarray = None
     normal_scale: np.ndarray = None
     slots: dict = field(default_factory=dict)
 
@@ -208,6 +242,7 @@ class Scene:
     textures: list = field(default_factory=list)  # textures.Texture, indexed by TextureSlot.index
     uv: dict = field(default_factory=dict)  # uv set -> (n, 6) float32 corner coordinates u0 v0 u1 v1 u2 v2
     tangent: np.ndarray | None = None  # (n, 12) float32 glTF TANGENT corners (xyz, w) x 3; w = 0: none
+    color: np.ndarray | None = None  # (n, 12) float32 linear RGBA vertex colours (glTF COLOR_0) r g b a x 3
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
     vertices: np.ndarray | None = None  # (n, 3, 3) float32 corners, or None: rebuilt from v0, e1, e2
 
@@ -241,12 +276,12 @@ def _check_materials(materials: Materials, used: np.ndarray, source: str) -> Non
     emitted radiance within check_power's limit."""
     for key in COLUMNS:
         column = getattr(materials, key).reshape(len(materials), -1)[used]
-        bad = ~np.all(np.isfinite(column) & (column >= 0), axis=1)
+        bad = ~np.all(np.isfinite(column) & ((column >= 0) | (key in SIGNED_COLUMNS)), axis=1)
         if bad.any():
             m = int(used[np.flatnonzero(bad)[0]])
             value = getattr(materials, key)[m]
             raise SceneError(f"{source}: material {materials.names[m]!r}: {key} {np.asarray(value).tolist()} "
-                             "is negative or not finite in float32")
+                             f"is {'' if key in SIGNED_COLUMNS else 'negative or '}not finite in float32")
     for m in used[np.any(materials.emission[used] > 0, axis=1)]:
         check_power(materials.emission[m], f"{source}: material {materials.names[m]!r}: emitted radiance")
 
@@ -260,11 +295,13 @@ def _finite32(values: np.ndarray) -> np.ndarray:
 @dataclass
 class CornerData:
     """Optional per-corner data of n triangles, float64 (NaN rows: none for that triangle):
-    normals (n, 3, 3) vertex normals, uvs {uv set: (n, 3, 2)}, tangents (n, 3, 4) glTF TANGENT."""
+    normals (n, 3, 3) vertex normals, uvs {uv set: (n, 3, 2)}, tangents (n, 3, 4) glTF TANGENT,
+    colors (n, 3, 4) linear RGBA vertex colours (glTF COLOR_0, alpha 1 for RGB; NaN rows: white)."""
 
     normals: np.ndarray | None = None
     uvs: dict | None = None
     tangents: np.ndarray | None = None
+    colors: np.ndarray | None = None
 
 
 def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials, cameras: list = (),
@@ -289,6 +326,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     data = corner_data or CornerData()
     material, normals, uvs, tangents = _per_triangle(finite, np.asarray(material, dtype=np.int32).reshape(-1),
                                                      data.normals, data.uvs, data.tangents)
+    colors = None if data.colors is None else np.asarray(data.colors, dtype=np.float64).reshape(-1, 3, 4)[finite]
     geometry = _Recentred(corners[finite])
     good = geometry.good
     dropped = {k: n for k, n in (("non-finite", int(np.count_nonzero(~finite))),
@@ -308,6 +346,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         uv={k: np.ascontiguousarray(_finite32(v[good]).reshape(-1, 6)) for k, v in uvs.items()},
         # rows without file tangents: all zero (w = 0 marks them)
         tangent=None if tangents is None else np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12)),
+        color=_vertex_colors(colors, good),
         textures=list(textures or []),
         v0=np.ascontiguousarray(geometry.v0[good]),
         vertices=np.ascontiguousarray(geometry.local[good]),
@@ -326,6 +365,17 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         dropped=dropped,
         dropped_emitters=int(np.count_nonzero(emits[material[~good]])),
     )
+
+
+def _vertex_colors(colors, good):
+    """(n, 12) float32 RGBA corners of the kept triangles, white where a corner has none (NaN) and
+    clamped to [0, 1]; None when there are none or all are white (then they cost nothing)."""
+    if colors is None:
+        return None
+    c = np.clip(np.nan_to_num(colors[good], nan=1.0), 0.0, 1.0)
+    if np.all(c == 1.0):
+        return None
+    return np.ascontiguousarray(c.reshape(-1, 12), dtype=np.float32)
 
 
 def _per_triangle(keep, material, normals, uvs, tangents) -> tuple:
