@@ -298,7 +298,7 @@ class PathIntegrator:
         hit = (it.mat, it.prim, it.bu, it.bv)
         if len(self.kinds) == 1:
             lobe = LOBES[self.kinds[0]]
-            it.groups = [(lobe, slice(None), params(self.scene, lobe.columns, *hit))]
+            it.groups = [(lobe, slice(None), self._params(lobe, it, hit))]
             return
         it.kind = self.scene.materials.kind[it.mat]
         it.groups, it.position = [], np.empty(len(it.mat), dtype=np.intp)
@@ -306,8 +306,17 @@ class PathIntegrator:
             idx = np.flatnonzero(it.kind == kind)
             if len(idx):
                 lobe = LOBES[kind]
-                it.groups.append((lobe, idx, params(self.scene, lobe.columns, *(a[idx] for a in hit))))
+                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), idx)))
                 it.position[idx] = np.arange(len(idx))
+
+    def _params(self, lobe, it: Interaction, hit: tuple, idx=slice(None)) -> dict:
+        """The lobe's parameters at the hits (shading.params), with the anisotropy direction in the
+        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some."""
+        P = params(self.scene, lobe.columns, *hit)
+        if "anisotropy" in P and np.any(P["anisotropy"] > 0):
+            frame = (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])
+            self.frames.anisotropy_directions(P, *hit, *frame)
+        return P
 
     def _record_aovs(self, state: PathState, it: Interaction, aov: np.ndarray, depth: int) -> None:
         """AOVs of the lanes' columns (reads it: t, p, shade, groups; state: beta, aov_pending):

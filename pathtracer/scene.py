@@ -326,7 +326,6 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     data = corner_data or CornerData()
     material, normals, uvs, tangents = _per_triangle(finite, np.asarray(material, dtype=np.int32).reshape(-1),
                                                      data.normals, data.uvs, data.tangents)
-    colors = None if data.colors is None else np.asarray(data.colors, dtype=np.float64).reshape(-1, 3, 4)[finite]
     geometry = _Recentred(corners[finite])
     good = geometry.good
     dropped = {k: n for k, n in (("non-finite", int(np.count_nonzero(~finite))),
@@ -346,7 +345,7 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
         uv={k: np.ascontiguousarray(_finite32(v[good]).reshape(-1, 6)) for k, v in uvs.items()},
         # rows without file tangents: all zero (w = 0 marks them)
         tangent=None if tangents is None else np.ascontiguousarray(_finite32(tangents[good]).reshape(-1, 12)),
-        color=_vertex_colors(colors, good),
+        color=_vertex_colors(data.colors, finite, good),
         textures=list(textures or []),
         v0=np.ascontiguousarray(geometry.v0[good]),
         vertices=np.ascontiguousarray(geometry.local[good]),
@@ -367,12 +366,12 @@ def build_scene(corners: np.ndarray, material: np.ndarray, materials: Materials,
     )
 
 
-def _vertex_colors(colors, good):
-    """(n, 12) float32 RGBA corners of the kept triangles, white where a corner has none (NaN) and
-    clamped to [0, 1]; None when there are none or all are white (then they cost nothing)."""
+def _vertex_colors(colors, finite, good):
+    """(n, 12) float32 RGBA corners of the triangles kept (finite, then good), white where a corner
+    has none (NaN) and clamped to [0, 1]; None when there are none or all are white (no cost then)."""
     if colors is None:
         return None
-    c = np.clip(np.nan_to_num(colors[good], nan=1.0), 0.0, 1.0)
+    c = np.clip(np.nan_to_num(np.asarray(colors, dtype=np.float64).reshape(-1, 3, 4)[finite][good], nan=1.0), 0.0, 1.0)
     if np.all(c == 1.0):
         return None
     return np.ascontiguousarray(c.reshape(-1, 12), dtype=np.float32)

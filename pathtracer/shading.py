@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .sampling import dot, take
+from .scene import KIND_UNLIT
 
 F32_1 = np.float32(1.0)
 
@@ -61,11 +62,35 @@ def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = Non
     return out
 
 
+# column <- texture slot, the channels read (one channel: a scalar factor; three: RGB)
+SLOT_FACTORS = (("transmission", "transmission_tex", (0,)), ("spec_weight", "specular_tex", (3,)),
+                ("spec_color", "specular_color_tex", (0, 1, 2)), ("clearcoat", "clearcoat_tex", (0,)),
+                ("clearcoat_roughness", "clearcoat_roughness_tex", (1,)), ("sheen_color", "sheen_color_tex", (0, 1, 2)),
+                ("sheen_roughness", "sheen_roughness_tex", (3,)), ("anisotropy", "anisotropy_tex", (2,)),
+                ("specular", "ks_tex", (0, 1, 2)), ("exponent", "exponent_tex", (0,)),
+                ("roughness", "roughness_tex", (0,)), ("metallic", "metallic_tex", (0,)))
+
+
+def vertex_color(scene, prim, bu, bv, rows=slice(0, 3)) -> np.ndarray:
+    """(k, m) float32 rows `rows` of the interpolated RGBA vertex colour (glTF COLOR_0):
+    (1 - bu - bv) c0 + bu c1 + bv c2, linear."""
+    table = scene.__dict__.get("_color_cm")
+    if table is None:
+        table = scene.__dict__["_color_cm"] = np.ascontiguousarray(scene.color.T)
+    corners = take(table, prim)
+    r = range(4)[rows]
+    c0, c1, c2 = corners[r.start:r.stop], corners[4 + r.start:4 + r.stop], corners[8 + r.start:8 + r.stop]
+    return (F32_1 - bu - bv) * c0 + bu * c1 + bv * c2
+
+
 def params(scene, columns, mat, prim, bu, bv) -> dict:
     """The columns a lobe reads, as per-lane arrays ((m,) or (3, m)), textures applied:
-    albedo x base_tex.rgb, roughness x mr_tex.g, metallic x mr_tex.b (glTF channel layout)."""
+    albedo x base_tex.rgb x vertex colour, roughness x mr_tex.g, metallic x mr_tex.b (glTF channel
+    layout), and the factors of SLOT_FACTORS."""
     materials = scene.materials
     P = {name: materials.gather(name, mat) for name in columns}
+    if "albedo" in P and scene.color is not None:
+        P["albedo"] = P["albedo"] * vertex_color(scene, prim, bu, bv)
     if not materials.slots:
         return P
     cache = {}
@@ -80,9 +105,7 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
                 P["roughness"] = P["roughness"] * mr[1]
             if "metallic" in P:
                 P["metallic"] = P["metallic"] * mr[2]
-    # extension textures: transmission x R, specular weight x A, specular colour x RGB
-    for column, slot, channels in (("transmission", "transmission_tex", (0,)), ("spec_weight", "specular_tex", (3,)),
-                                   ("spec_color", "specular_color_tex", (0, 1, 2))):
+    for column, slot, channels in SLOT_FACTORS:
         if column in P and slot in materials.slots:
             values = slot_values(scene, slot, mat, prim, bu, bv, cache, channels)
             if values is not None:
@@ -91,10 +114,17 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
 
 
 def emission(scene, mat, prim, bu, bv) -> np.ndarray:
-    """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb."""
+    """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb, and for unlit
+    materials (whose emission is their base colour) x the vertex colour too."""
     le = scene.materials.gather("emission", mat)
     tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv, channels=(0, 1, 2))
-    return le if tex is None else le * tex[:3]
+    if tex is not None:
+        le = le * tex[:3]
+    if scene.color is not None:
+        unlit = np.flatnonzero(scene.materials.kind[mat] == KIND_UNLIT)
+        if len(unlit):
+            le[:, unlit] *= vertex_color(scene, prim[unlit], bu[unlit], bv[unlit])
+    return le
 
 
 SHADE_MIN_COS = np.float32(0.01)  # smallest wo . n_s kept when bending shading normals
@@ -122,12 +152,17 @@ class ShadingFrames:
 
     def __init__(self, scene, geometric: np.ndarray) -> None:
         self.scene, self.geometric = scene, geometric
-        self.normal_maps = "normal_tex" in scene.materials.slots
-        self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if self.normal_maps else {}
+        slots = scene.materials.slots
+        self.normal_maps = "normal_tex" in slots
+        self.bump_maps = "bump_tex" in slots
+        strength = scene.materials.anisotropy
+        anisotropic = "anisotropy_tex" in slots or (strength is not None and bool(np.any(strength[np.unique(scene.material)] > 0)))
+        needs_tangents = self.normal_maps or self.bump_maps or anisotropic
+        self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if needs_tangents else {}
         self.corner_normals = None if scene.shading_normal is None else \
             np.ascontiguousarray(scene.shading_normal.T, dtype=np.float32)
         self.corner_tangents = None if scene.tangent is None else np.ascontiguousarray(scene.tangent.T, dtype=np.float32)
-        self.enabled = scene.shading_normal is not None or self.normal_maps  # else n_s = the geometric normal
+        self.enabled = scene.shading_normal is not None or self.normal_maps or self.bump_maps  # else n_s = n_g
 
     def normal(self, prim, bu, bv, side, normal, direction, mat) -> np.ndarray:
         """Interpolated vertex normal (the geometric one where there are none), tilted by the
@@ -142,6 +177,8 @@ class ShadingFrames:
             n = take(self.geometric, prim)
         if self.normal_maps:
             n = self._apply_normal_map(n, mat, prim, bu, bv)
+        if self.bump_maps:
+            n = self._apply_bump_map(n, mat, prim, bu, bv)
         n *= side
         wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
         low = np.flatnonzero(wo_n < SHADE_MIN_COS)
@@ -151,11 +188,12 @@ class ShadingFrames:
             n[:, low] = bent / np.sqrt(dot(bent, bent))
         return n
 
-    def _tangent_frames(self, nl, lanes, mat, prim, bu, bv) -> np.ndarray:
-        """(6, k) T and B of the lanes with a normal map: the file's TANGENT (B = w n x T) where it
-        has one, else the triangle's dP/du and -dP/dv (glTF's v runs down; normal maps are +Y up)."""
-        slot = self.scene.materials.slots["normal_tex"]
-        uv_set = slot.uv_set[mat[lanes]]
+    def _tangent_frames(self, nl, lanes, mat, prim, bu, bv, slot_name: str = "normal_tex") -> np.ndarray:
+        """(6, k) T and B of the lanes with a texture in slot_name (none: uv set 0): the file's
+        TANGENT (B = w n x T) where it has one, else the triangle's dP/du and -dP/dv (glTF's v runs
+        down; normal maps are +Y up); 0 where neither exists."""
+        slot = self.scene.materials.slots.get(slot_name)
+        uv_set = np.zeros(len(lanes), np.int8) if slot is None else slot.uv_set[mat[lanes]]
         tb = np.zeros((6, len(lanes)), dtype=np.float32)
         for k in np.unique(uv_set):
             rows = np.flatnonzero(uv_set == k)
@@ -197,3 +235,77 @@ class ShadingFrames:
         out = n.copy()
         out[:, lanes[good]] = bent[:, good] / length[good]
         return out
+
+    def _apply_bump_map(self, n, mat, prim, bu, bv):
+        """Bump mapping (MTL bump / map_bump): the surface displaced by d = s h(u, v) along n,
+        s = bump_scale x sqrt(|dP/du x dP/dv|) (the height is in units of the uv mapping's scale, so
+        a bump looks the same at any scene scale), n' = normalize((T + s h_u n) x (dP/dv + s h_v n))
+        on n's side, h_u, h_v forward differences one texel apart."""
+        slot = self.scene.materials.slots["bump_tex"]
+        lanes = np.flatnonzero(slot.index[mat] >= 0)
+        if not len(lanes):
+            return n
+        ml, pl, bul, bvl = mat[lanes], prim[lanes], bu[lanes], bv[lanes]
+        h_u, h_v = self._height_gradient(slot, ml, pl, bul, bvl)
+        nl = n[:, lanes]
+        tb = self._tangent_frames(nl, lanes, mat, prim, bu, bv, "bump_tex")
+        dp_du, dp_dv = tb[0:3], -tb[3:6]
+        cross = np.cross(dp_du, dp_dv, axis=0)
+        length_scale = np.sqrt(np.sqrt(dot(cross, cross)))  # sqrt |dP/du x dP/dv|
+        s = self.scene.materials.bump_scale[ml] * length_scale
+        bent = np.cross(dp_du + (s * h_u) * nl, dp_dv + (s * h_v) * nl, axis=0)
+        bent *= np.copysign(F32_1, dot(bent, nl))
+        length = np.sqrt(dot(bent, bent))
+        good = np.isfinite(length) & (length > 0) & (length_scale > 0)
+        out = n.copy()
+        out[:, lanes[good]] = bent[:, good] / length[good]
+        return out
+
+    def _height_gradient(self, slot, mat, prim, bu, bv) -> tuple:
+        """(dh/du, dh/dv) (k,) float32 of the bump texture at the lanes' uv, forward differences
+        of one texel (uv transform applied)."""
+        scene = self.scene
+        tex_ids, h_u, h_v = slot.index[mat], np.zeros(len(mat), np.float32), np.zeros(len(mat), np.float32)
+        uv = np.zeros((len(mat), 2), np.float32)
+        sets = slot.uv_set[mat]
+        for k in np.unique(sets):
+            rows = np.flatnonzero(sets == k)
+            uv[rows] = _uv(scene, k, prim[rows], bu[rows], bv[rows])
+        xf = np.take(slot.transform, mat, axis=0)
+        uv = np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
+                       xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
+        for t in np.unique(tex_ids):
+            rows = np.flatnonzero(tex_ids == t)
+            texture = scene.textures[int(t)]
+            du, dv = np.float32(1.0 / texture.width), np.float32(1.0 / texture.height)
+            at = uv[rows]
+            h0 = texture.lookup_cm(at, (0,))[0]
+            h_u[rows] = (texture.lookup_cm(at + np.float32([du, 0]), (0,))[0] - h0) / du
+            h_v[rows] = (texture.lookup_cm(at + np.float32([0, dv]), (0,))[0] - h0) / dv
+        return h_u, h_v
+
+    def anisotropy_directions(self, P: dict, mat, prim, bu, bv, shade, tangent, bitangent) -> None:
+        """P["aniso_cos"], P["aniso_sin"] (m,) float32: the KHR_materials_anisotropy direction in the
+        lobe's local frame (tangent, bitangent, shade): the tangent-space direction (anisotropyTexture
+        RG x 2 - 1, else (1, 0)) rotated by anisotropy_rotation, mapped by the mesh's (T, B), projected
+        onto the shading plane; where the mesh has no tangent frame, the rotated direction is taken
+        in the local frame itself."""
+        m = len(mat)
+        d = np.zeros((2, m), np.float32)
+        d[0] = F32_1
+        tex = slot_values(self.scene, "anisotropy_tex", mat, prim, bu, bv, channels=(0, 1))
+        if tex is not None:
+            d = np.float32(2.0) * tex[0:2] - F32_1
+        rotation = self.scene.materials.anisotropy_rotation[mat]
+        c, s = np.cos(rotation).astype(np.float32), np.sin(rotation).astype(np.float32)
+        dx, dy = c * d[0] - s * d[1], s * d[0] + c * d[1]
+        lanes = np.arange(m)
+        tb = self._tangent_frames(shade, lanes, mat, prim, bu, bv, "anisotropy_tex")
+        world = dx * tb[0:3] + dy * tb[3:6]
+        x, y = dot(world, tangent), dot(world, bitangent)
+        none = ~(x * x + y * y > np.float32(1e-24))  # no frame (or a degenerate one): the local frame
+        x, y = np.where(none, dx, x), np.where(none, dy, y)
+        length = np.sqrt(x * x + y * y)
+        ok = length > 0
+        P["aniso_cos"] = np.where(ok, x / np.where(ok, length, F32_1), F32_1).astype(np.float32)
+        P["aniso_sin"] = np.where(ok, y / np.where(ok, length, F32_1), np.float32(0.0)).astype(np.float32)

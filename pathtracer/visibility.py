@@ -28,7 +28,8 @@ class Visibility:
 
     def transparent(self, prim, bu, bv, rng) -> np.ndarray:
         """(m,) bool: hits a ray passes through. MASK: coverage < alphaCutoff; BLEND: transparent
-        with probability 1 - coverage; coverage = baseColorFactor alpha x base texture alpha."""
+        with probability 1 - coverage; coverage = baseColorFactor alpha x base texture alpha x
+        vertex colour alpha (glTF COLOR_0) x alpha_tex (MTL map_d)."""
         materials = self.scene.materials
         out = np.zeros(len(prim), dtype=bool)
         mat = self.scene.material[prim]
@@ -40,6 +41,11 @@ class Visibility:
         tex = shading.slot_values(self.scene, "base_tex", mc, prim[cand], bu[cand], bv[cand], channels=(3,))
         if tex is not None:
             coverage = coverage * tex[3]
+        cut = shading.slot_values(self.scene, "alpha_tex", mc, prim[cand], bu[cand], bv[cand], channels=(0,))
+        if cut is not None:
+            coverage = coverage * cut[0]
+        if self.scene.color is not None:
+            coverage = coverage * shading.vertex_color(self.scene, prim[cand], bu[cand], bv[cand], slice(3, 4))[0]
         mode = materials.alpha_mode[mc]
         u = rng.random(len(cand), dtype=np.float32)
         out[cand] = np.where(mode == ALPHA_MASK, coverage < materials.alpha_cutoff[mc], u >= coverage)
