@@ -145,6 +145,22 @@ def uv_tangents(scene, uv_set: int) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([t, b], axis=1).T, dtype=np.float32)
 
 
+def _through_uv_transform(tb, xf) -> None:
+    """T = dP/du, B = -dP/dv (6, k) restated, in place, for the texture's coordinates u' = a u + b v + c,
+    v' = d u + e v + f (rows of xf (k, 6)): [dP/du', dP/dv'] = [dP/du, dP/dv] M^-1, so T' = (e T + d B) / det,
+    B' = (b T + a B) / det, det = a e - b d (an MTL map's v flip turns B; identity rows are left as they are)."""
+    a, b, d, e = xf[:, 0], xf[:, 1], xf[:, 3], xf[:, 4]
+    lanes = np.flatnonzero((a != 1) | (b != 0) | (d != 0) | (e != 1))
+    if not len(lanes):
+        return
+    a, b, d, e = a[lanes], b[lanes], d[lanes], e[lanes]
+    det = a * e - b * d
+    inv = np.where(det != 0, F32_1 / np.where(det != 0, det, F32_1), np.float32(0.0))
+    t, bt = tb[0:3, lanes], tb[3:6, lanes]
+    tb[0:3, lanes] = (e * t + d * bt) * inv
+    tb[3:6, lanes] = (b * t + a * bt) * inv
+
+
 class ShadingFrames:
     """Shading normals of a scene: interpolated vertex normals (OBJ vn, glTF NORMAL), tilted by
     normal maps, kept facing the viewer. Tables component-major: corner normals (9, n), glTF
@@ -200,6 +216,8 @@ class ShadingFrames:
             table = self.tangents.get(int(k))
             if table is not None:
                 tb[:, rows] = take(table, prim[lanes[rows]])
+        if slot is not None:
+            _through_uv_transform(tb, np.take(slot.transform, mat[lanes], axis=0))
         if self.corner_tangents is not None:  # the file's tangents (glTF TANGENT) where it has them
             corners = take(self.corner_tangents, prim[lanes])
             has = np.flatnonzero(corners[3] != 0)

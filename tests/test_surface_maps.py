@@ -146,3 +146,23 @@ def test_anisotropy_direction_follows_the_uv_tangent_and_rotation(rotation):
     world = np.array([np.cos(rotation), -np.sin(rotation), 0.0])
     np.testing.assert_allclose(P["aniso_cos"], np.full(m, world @ [0, 1, 0]), atol=1e-6)
     np.testing.assert_allclose(P["aniso_sin"], np.full(m, world @ [-1, 0, 0]), atol=1e-6)
+
+
+def test_bump_map_normal_does_not_depend_on_how_the_uv_transform_flips_v():
+    """The same height field on the surface, once from uvs with v running down (identity transform),
+    once from OBJ-style uvs with v up and the map's flip v' = 1 - v: the same normal."""
+    corners, uv = _quad()
+    height = 64
+    ramp = (0.5 * (np.arange(height) + 0.5) / height).astype(np.float32).reshape(height, 1, 1)
+    texture = Texture(np.repeat(ramp, 4, axis=1), 33071, 33071)
+    normals = []
+    for stored, transform in ((np.stack([uv[..., 0], 1 - uv[..., 1]], -1), IDENTITY), (uv, (1, 0, 0, 0, -1, 1))):
+        rows = [{"name": "m", "bump_tex": (0, 0, transform), "bump_scale": 1.0}]
+        scene = build_scene(corners, np.zeros(2), Materials.from_rows(rows), [],
+                            corner_data=CornerData(uvs={0: stored}), textures=[texture])
+        frames = ShadingFrames(scene, np.ascontiguousarray(scene.normal.T))
+        normal = np.float32([[0], [0], [1]])
+        normals.append(frames.normal(np.array([0]), np.float32([0.4]), np.float32([0.3]), np.ones(1, np.float32),
+                                     normal, -normal, np.zeros(1, np.int32)))
+    np.testing.assert_allclose(normals[0], normals[1], atol=1e-6)
+    assert abs(normals[0][1, 0]) > 0.1  # the ramp along v tilts the normal in y
