@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Render the README gallery: 256-pixel-wide PNG previews of the shared glTF scenes and of the
-# bundled Cornell boxes. Run from the repository root: bash docs/make_gallery.sh
+# bundled Cornell boxes, and of the feature scenes that scenes/features/make_features.py writes. Run from the repository root: bash docs/make_gallery.sh
 # (scenes without lights get a grey constant environment so that they are visible).
 set -euo pipefail
 shared=${SHARED_SCENES:-../shared/scenes}
@@ -26,3 +26,8 @@ render transmission-roughness "$shared/TransmissionRoughnessTest/TransmissionRou
 render box-textured "$shared/BoxTextured/BoxTextured.glb" --spp 32 --background 0.8,0.8,0.8 --look-from 1.2,1.0,1.6 --look-at 0,0,0
 render specular "$shared/SpecularTest/SpecularTest.glb" --spp 64 --background 0.8,0.8,0.8
 render attenuation "$shared/AttenuationTest/AttenuationTest.glb" --spp 64 --background 0.8,0.8,0.8
+# the feature scenes (clearcoat, sheen, anisotropy, vertex colours, absorbing glass; bump map,
+# cut-outs, MTL PBR with clearcoat), written by scenes/features/make_features.py
+python scenes/features/make_features.py "$tmp/features" > /dev/null
+render materials "$tmp/features/materials.glb" --spp 256 --width 512 --background 0.02,0.02,0.02
+render maps "$tmp/features/maps.obj" --spp 256 --look-from 0,1.5,5 --look-at 0,1.2,0 --fov 40

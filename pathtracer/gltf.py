@@ -6,17 +6,25 @@ are read by gltf_data.GltfData through the scene's files.SceneFiles (regular fil
 scene's folder only, size-capped), and trimesh, given the same bytes and a resolver that reads
 through GltfData, decodes the triangle lists and strips into faces; its log is silenced (what
 matters is reported here, as warnings). Decoded index buffers are range-checked against their
-vertices before use. Triangle fans, which trimesh skips, are triangulated here.
+vertices before use. Triangle fans, which trimesh skips, are triangulated here. Geometry
+compressed by EXT_meshopt_compression or KHR_draco_mesh_compression (where the file requires the
+extension, or has no uncompressed fallback) is decoded first by gltf_compressed (the optional extra
+`compressed`), and trimesh is given the decoded geometry instead of the file.
 
 Everything whose precision or meaning matters is read from the JSON here, because trimesh drops
 it or gets it wrong:
-- vertex attributes (POSITION, NORMAL, TANGENT, TEXCOORD_n) through GltfData.accessor, which
-  applies sparse substitution and `normalized` (KHR_mesh_quantization: integer positions scaled by
-  their node, normalized integer normals); trimesh ignores both. NORMAL, TANGENT and the TEXCOORD
-  sets read must hold finite values: NaN or infinity there is an error naming the accessor;
-- materials: trimesh keeps baseColorFactor as 8-bit colour and drops
-  KHR_materials_emissive_strength; images are decoded once each, and only for the materials
-  that a triangle primitive of the scene uses;
+- vertex attributes (POSITION, NORMAL, TANGENT, TEXCOORD_n, COLOR_0) through GltfData.accessor,
+  which applies sparse substitution and `normalized` (KHR_mesh_quantization: integer positions
+  scaled by their node, normalized integer normals; normalized integer colours); trimesh ignores
+  both. NORMAL, TANGENT, COLOR_0 and the TEXCOORD sets read must hold finite values: NaN or
+  infinity there is an error naming the accessor. COLOR_0 is linear RGBA (RGB: alpha 1), per
+  corner in CornerData.colors (white for primitives without it);
+- materials (_material_row): trimesh keeps baseColorFactor as 8-bit colour and drops every
+  extension; here the core factors and KHR_materials_emissive_strength, _ior, _specular,
+  _transmission, _volume (absorption sigma_a), _clearcoat, _sheen, _anisotropy and _unlit become
+  material columns, kinds and texture slots; images (EXT_texture_webp's WebP in preference to the
+  fallback) are decoded once each, and only for the materials that a triangle primitive of the
+  scene uses;
 - cameras: trimesh derives the horizontal field of view incorrectly, and keeps
   only one camera; here every perspective camera node is kept, with its
   vertical field of view ``yfov`` and its ``aspectRatio``;
@@ -33,6 +41,7 @@ import copy
 import io
 import json
 import logging
+import math
 import posixpath
 import warnings
 
@@ -41,11 +50,12 @@ from trimesh.resolvers import Resolver
 
 from .errors import SceneError
 from .files import SceneFiles, read_regular
+from .gltf_compressed import decompress
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
 from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TRIANGLE_FAN, TRIANGLE_STRIP, \
     TRIANGLES, invalid, validate
-from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_TRANSMISSION, TEXTURE_SLOTS, Materials, \
-    build_scene
+from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, \
+    KIND_UNLIT, TEXTURE_SLOTS, Materials, build_scene
 
 # Primitive modes for which trimesh creates a geometry entry (points, lines, triangles, strips).
 _TRIMESH_MODES = (POINTS, LINES, TRIANGLES, TRIANGLE_STRIP)
@@ -87,6 +97,27 @@ class _GltfResolver(Resolver):
         raise NotImplementedError("a glTF is only read")
 
 
+class _DecodedResolver(Resolver):
+    """trimesh's access to the buffers of a decompressed file (gltf_compressed.geometry_document
+    names buffer i 'buffer{i}.bin'): GltfData's buffers, decoded ones included."""
+
+    def __init__(self, data: GltfData) -> None:
+        self.data = data
+
+    def get(self, name: str) -> bytes:
+        buffer = self.data.buffers[int(name[len("buffer"):-len(".bin")])]
+        return b"" if buffer is None else bytes(buffer)  # None: a fallback buffer, read by no view
+
+    def namespaced(self, namespace: str) -> "_DecodedResolver":
+        return self
+
+    def keys(self):
+        return iter(f"buffer{i}.bin" for i in range(len(self.data.buffers)))
+
+    def write(self, name: str, data) -> None:
+        raise NotImplementedError("a glTF is only read")
+
+
 def _node_matrix(node: dict) -> np.ndarray:
     """Local 4x4 transform of a node (float64): its matrix, or T * R * S."""
     if "matrix" in node:
@@ -116,65 +147,138 @@ def _normal_matrix(linear: np.ndarray) -> tuple:
     return (-cofactor if det < 0 else cofactor), det
 
 
-def _material_rows(header: dict) -> list:
-    """Every glTF material as a renderer row, exact floats from the JSON.
+# Texture slots of a glTF material: (slot, where its textureInfo's owner is in the material,
+# the textureInfo's key, sRGB colour?). Extension owners are always there (gltf_schema's defaults).
+_PBR, _EXT = ("pbrMetallicRoughness",), "extensions"
+_TEXTURE_INFOS = (
+    ("base_tex", _PBR, "baseColorTexture", True),
+    ("mr_tex", _PBR, "metallicRoughnessTexture", False),
+    ("emissive_tex", (), "emissiveTexture", True),
+    ("normal_tex", (), "normalTexture", False),
+    ("transmission_tex", (_EXT, "KHR_materials_transmission"), "transmissionTexture", False),
+    ("specular_tex", (_EXT, "KHR_materials_specular"), "specularTexture", False),
+    ("specular_color_tex", (_EXT, "KHR_materials_specular"), "specularColorTexture", True),
+    ("clearcoat_tex", (_EXT, "KHR_materials_clearcoat"), "clearcoatTexture", False),
+    ("clearcoat_roughness_tex", (_EXT, "KHR_materials_clearcoat"), "clearcoatRoughnessTexture", False),
+    ("sheen_color_tex", (_EXT, "KHR_materials_sheen"), "sheenColorTexture", True),
+    ("sheen_roughness_tex", (_EXT, "KHR_materials_sheen"), "sheenRoughnessTexture", False),
+    ("anisotropy_tex", (_EXT, "KHR_materials_anisotropy"), "anisotropyTexture", False),
+)
+# -ln(attenuationColor) for a colour of 0 (no light left at any distance): -ln(1e-30) = 69.08, a
+# large finite absorption (e^-69 = 1e-30 of the light is left after one attenuationDistance)
+_ZERO_COLOUR = 1e-30
 
-    metallic-roughness (core): baseColorFactor, metallicFactor, roughnessFactor (defaults 1, 1, 1),
-    KHR_materials_ior (default 1.5); emissiveFactor x KHR_materials_emissive_strength.
-    KHR_materials_transmission: the same BRDF with its diffuse part replaced, in proportion to the
-    transmission factor, by GGX transmission tinted by baseColor: thin-walled (the reflection
-    lobe mirrored through the surface) unless KHR_materials_volume gives a thickness, then
-    refracting with index ior. Volume attenuation is not modelled.
-    """
-    rows = []
-    ignored = set()
+
+def _material_rows(header: dict, path: str) -> list:
+    """Every glTF material as a renderer row (_material_row), with one warning naming the
+    features that are not rendered and one for clearcoat normal textures."""
+    ignored, coat_normals = set(), []
+    rows = [_material_row(index, material, ignored) for index, material in enumerate(header["materials"])]
     for index, material in enumerate(header["materials"]):
-        pbr = material["pbrMetallicRoughness"]
-        base = pbr["baseColorFactor"]
-        extensions = material["extensions"]
-        strength = extensions["KHR_materials_emissive_strength"]["emissiveStrength"]
-        ior = extensions["KHR_materials_ior"]["ior"]
-        transmission_info = extensions["KHR_materials_transmission"]
-        volume = extensions["KHR_materials_volume"]
-        specular = extensions["KHR_materials_specular"]
-        if "occlusionTexture" in material:
-            ignored.add("occlusionTexture (ambient occlusion is not light transport)")
-        ignored.update(key for key in extensions if key not in MATERIAL_EXTENSIONS)
-        row = {
-            "name": material["name"] if "name" in material else f"material{index}",
-            "kind": KIND_GLTF,
-            "albedo": tuple(base[:3]),
-            "metallic": pbr["metallicFactor"],
-            "roughness": pbr["roughnessFactor"],
-            "ior": ior if ior >= 1.0 else 1.5,  # ior 0 (allowed by KHR_materials_ior): the default
-            "spec_weight": specular["specularFactor"],
-            "spec_color": tuple(specular["specularColorFactor"]),
-            "emission": tuple(float(c) for c in np.array(material["emissiveFactor"]) * strength),
-            "normal_scale": material["normalTexture"]["scale"] if "normalTexture" in material else 1.0,
-        }
-        for slot, owner, key, srgb in (("base_tex", pbr, "baseColorTexture", True),
-                                       ("mr_tex", pbr, "metallicRoughnessTexture", False),
-                                       ("emissive_tex", material, "emissiveTexture", True),
-                                       ("normal_tex", material, "normalTexture", False),
-                                       ("transmission_tex", transmission_info, "transmissionTexture", False),
-                                       ("specular_tex", specular, "specularTexture", False),
-                                       ("specular_color_tex", specular, "specularColorTexture", True)):
-            if key in owner:
-                row[slot] = _texture_ref(owner[key], srgb)
-        if material["alphaMode"] in ("MASK", "BLEND"):
-            row["alpha"] = base[3]
-            row["alpha_mode"] = ALPHA_MASK if material["alphaMode"] == "MASK" else ALPHA_BLEND
-            row["alpha_cutoff"] = material["alphaCutoff"]
-        transmission = transmission_info["transmissionFactor"]
-        if transmission > 0:
-            row.update(kind=KIND_GLTF_TRANSMISSION, transmission=transmission,
-                       thin=0.0 if volume["thicknessFactor"] > 0 else 1.0)
-            if volume["attenuationDistance"] < np.inf and volume["attenuationColor"] != [1.0, 1.0, 1.0]:
-                ignored.add("KHR_materials_volume attenuation")
-        rows.append(row)
+        if "clearcoatNormalTexture" in material["extensions"]["KHR_materials_clearcoat"]:
+            coat_normals.append(f"materials[{index}]")
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
+    if coat_normals:
+        warnings.warn(f"{path}: KHR_materials_clearcoat clearcoatNormalTexture is not read: the coat uses the base "
+                      f"normal (at {_listed(coat_normals)})", stacklevel=3)
     return rows
+
+
+def _material_row(index: int, material: dict, ignored: set) -> dict:
+    """One glTF material as a renderer row, exact floats from the JSON (`ignored` collects what
+    is not rendered).
+
+    metallic-roughness (core): baseColorFactor, metallicFactor, roughnessFactor (defaults 1, 1, 1),
+    KHR_materials_ior (default 1.5), KHR_materials_specular; emissiveFactor x
+    KHR_materials_emissive_strength; the texture slots of _TEXTURE_INFOS.
+    KHR_materials_transmission: the diffuse part replaced, in proportion to the transmission
+    factor, by GGX transmission tinted by baseColor: thin-walled unless KHR_materials_volume gives
+    a thickness, then refracting with index ior and absorbing (_volume_absorption).
+    KHR_materials_clearcoat, _sheen, _anisotropy: their columns (_layers); a material with a
+    clearcoat, a sheen colour or an anisotropy strength > 0 is KIND_GLTF_LAYERED.
+    KHR_materials_unlit: KIND_UNLIT, emitting its base colour (_unlit).
+    """
+    pbr = material["pbrMetallicRoughness"]
+    base = pbr["baseColorFactor"]
+    extensions = material["extensions"]
+    strength = extensions["KHR_materials_emissive_strength"]["emissiveStrength"]
+    ior = extensions["KHR_materials_ior"]["ior"]
+    transmission_info = extensions["KHR_materials_transmission"]
+    specular = extensions["KHR_materials_specular"]
+    if "occlusionTexture" in material:
+        ignored.add("occlusionTexture (ambient occlusion is not light transport)")
+    ignored.update(key for key in extensions if key not in MATERIAL_EXTENSIONS)
+    row = {
+        "name": material["name"] if "name" in material else f"material{index}",
+        "kind": KIND_GLTF,
+        "albedo": tuple(base[:3]),
+        "metallic": pbr["metallicFactor"],
+        "roughness": pbr["roughnessFactor"],
+        "ior": ior if ior >= 1.0 else 1.5,  # ior 0 (allowed by KHR_materials_ior): the default
+        "spec_weight": specular["specularFactor"],
+        "spec_color": tuple(specular["specularColorFactor"]),
+        "emission": tuple(float(c) for c in np.array(material["emissiveFactor"]) * strength),
+        "normal_scale": material["normalTexture"]["scale"] if "normalTexture" in material else 1.0,
+    }
+    for slot, where, key, srgb in _TEXTURE_INFOS:
+        owner = material
+        for step in where:
+            owner = owner[step]
+        if key in owner:
+            row[slot] = _texture_ref(owner[key], srgb)
+    if material["alphaMode"] in ("MASK", "BLEND"):
+        row["alpha"] = base[3]
+        row["alpha_mode"] = ALPHA_MASK if material["alphaMode"] == "MASK" else ALPHA_BLEND
+        row["alpha_cutoff"] = material["alphaCutoff"]
+    transmission = transmission_info["transmissionFactor"]
+    if transmission > 0:
+        thin = 0.0 if extensions["KHR_materials_volume"]["thicknessFactor"] > 0 else 1.0
+        row.update(kind=KIND_GLTF_TRANSMISSION, transmission=transmission, thin=thin)
+        if thin == 0.0:
+            row["sigma_a"] = _volume_absorption(extensions["KHR_materials_volume"])
+    if _layers(extensions, row):
+        row["kind"] = KIND_GLTF_LAYERED
+    if "KHR_materials_unlit" in extensions:
+        _unlit(row, base)
+    return row
+
+
+def _volume_absorption(volume: dict) -> tuple:
+    """KHR_materials_volume's absorption coefficient per channel (Beer-Lambert: light left after
+    a distance d is attenuationColor^(d / attenuationDistance)): sigma_a = -ln(attenuationColor) /
+    attenuationDistance, per unit length of the scene. The extension gives attenuationDistance in
+    world space (unlike thicknessFactor, in the mesh's space), and the scene's units are the
+    world's (build_scene only recentres), so no node scale applies. An infinite distance (the
+    default) absorbs nothing; a colour channel of 0 absorbs -ln(_ZERO_COLOUR) per distance."""
+    distance = volume["attenuationDistance"]
+    if distance == math.inf:
+        return (0.0, 0.0, 0.0)
+    # float64 here: -ln(c) / d is then rounded to float32 once, by Materials.from_rows
+    return tuple(-math.log(max(c, _ZERO_COLOUR)) / distance for c in volume["attenuationColor"])
+
+
+def _layers(extensions: dict, row: dict) -> bool:
+    """The KHR_materials_clearcoat, _sheen and _anisotropy columns of a row (their texture slots
+    are set with the others); whether any layer is on: a clearcoat, a sheen colour or an
+    anisotropy strength > 0 (each texture multiplies its factor, so one with a factor of 0 is off)."""
+    coat = extensions["KHR_materials_clearcoat"]
+    sheen = extensions["KHR_materials_sheen"]
+    anisotropy = extensions["KHR_materials_anisotropy"]
+    row.update(clearcoat=coat["clearcoatFactor"], clearcoat_roughness=coat["clearcoatRoughnessFactor"],
+               sheen_color=tuple(sheen["sheenColorFactor"]), sheen_roughness=sheen["sheenRoughnessFactor"],
+               anisotropy=anisotropy["anisotropyStrength"], anisotropy_rotation=anisotropy["anisotropyRotation"])
+    return coat["clearcoatFactor"] > 0 or max(sheen["sheenColorFactor"]) > 0 or anisotropy["anisotropyStrength"] > 0
+
+
+def _unlit(row: dict, base: list) -> None:
+    """KHR_materials_unlit: the row emits its base colour (emission = baseColorFactor rgb, the
+    emissive texture = the base colour texture, so that emission is base colour x texture, as the
+    extension shows it) and reflects nothing; emissiveFactor and the other lobes are not used."""
+    row.update(kind=KIND_UNLIT, emission=tuple(base[:3]), albedo=tuple(base[:3]))
+    row.pop("emissive_tex", None)
+    if "base_tex" in row:
+        row["emissive_tex"] = row["base_tex"]
 
 
 def _texture_ref(info: dict, srgb: bool) -> tuple:
@@ -203,6 +307,16 @@ def _used_materials(header: dict, roots: list) -> set:
             if "material" in primitive and primitive["mode"] in _TRIANGLE_MODES}
 
 
+def _image_of(texture: dict) -> int | None:
+    """The image a texture reads: EXT_texture_webp's source when given (Pillow decodes WebP; the
+    texture's own `source` is then the fallback for viewers without WebP), else its source; None
+    for a texture whose only image is another extension's (KTX2 / Basis, DDS)."""
+    webp = texture["extensions"].get("EXT_texture_webp")
+    if webp is not None:
+        return webp["source"]
+    return texture["source"] if "source" in texture else None
+
+
 def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path: str, max_pixels: int) -> list:
     """Decode the images the used material rows read; rewrite their refs to (index, uv set,
     transform), and drop the refs of unused materials.
@@ -221,12 +335,12 @@ def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path:
                 continue
             tex_index, srgb, uv_set, matrix = ref
             tex = header["textures"][tex_index]
-            if material not in used or "source" not in tex:  # no source: an extension's image (KTX2, WebP...)
+            image = _image_of(tex)
+            if material not in used or image is None:
                 if material in used and f"texture {tex_index}" not in no_image:
                     no_image.append(f"texture {tex_index}")
                 row.pop(slot)
                 continue
-            image = tex["source"]
             wrap = header["samplers"][tex["sampler"]] if "sampler" in tex else DEFAULT_SAMPLER
             key = (image, srgb, wrap["wrapS"], wrap["wrapT"])
             if key not in made:
@@ -397,10 +511,15 @@ def load_gltf(path: str, files: SceneFiles | None = None):
     header = validate(raw, path, files.limits)
     del raw
     data = GltfData(path, header, files, bin_chunk, glb)
-    primitives = _primitives(header, _decode_geometry(raw_bytes, glb, _GltfResolver(data), path), data, path)
+    decoded = decompress(header, data, path)  # None: nothing compressed
+    if decoded is None:
+        geometry = _decode_geometry(raw_bytes, glb, _GltfResolver(data), path)
+    else:  # trimesh reads the decoded geometry, not the file's compressed views
+        geometry = _decode_geometry(json.dumps(decoded).encode(), False, _DecodedResolver(data), path)
     del raw_bytes
+    primitives = _primitives(header, geometry, data, path)
     roots = _scene_roots(header)
-    rows = _material_rows(header)
+    rows = _material_rows(header, path)
     textures = _resolve_textures(header, data, rows, _used_materials(header, roots), path,
                                  files.limits.max_image_pixels)
     walk = _SceneWalk(header, data, rows, primitives, path)
@@ -429,6 +548,7 @@ class _SceneWalk:
         self.skipped: list = []  # nodes whose camera or light has no usable frame
         self.default_slot = None
         self.corners, self.face_material, self.normals, self.tangents, self.counts = [], [], [], [], []
+        self.colors: list = []  # per instance: (f, 3, 4) COLOR_0 corners, or None
         self.cameras: list = []
         self.lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
                        "cos_outer": [], "light_range": [], "names": []}
@@ -437,6 +557,17 @@ class _SceneWalk:
         if index not in self.attributes_read:
             self.attributes_read[index] = _finite_attribute(self.data, index, self.path, at)
         return self.attributes_read[index]
+
+    def _vertex_colors(self, attributes: dict, faces: np.ndarray, at: str) -> np.ndarray | None:
+        """(f, 3, 4) linear RGBA corners of a primitive's COLOR_0 (VEC3: alpha 1; normalized
+        integers mapped to [0, 1] by GltfData.accessor), or None without one. glTF vertex colours
+        are linear (no sRGB decoding); other COLOR_n sets are not read."""
+        if "COLOR_0" not in attributes:
+            return None
+        rgba = self._attribute(attributes["COLOR_0"], f"{at}.attributes.COLOR_0")
+        if rgba.shape[1] == 3:
+            rgba = np.concatenate([rgba, np.ones((len(rgba), 1))], axis=1)
+        return rgba[faces]
 
     def node(self, index: int, world: np.ndarray) -> None:
         """Node `index` placed by `world` (4x4 float64): its mesh instance, light and camera."""
@@ -484,6 +615,7 @@ class _SceneWalk:
             parts.append(self._attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
                          else np.full((len(faces), 3, 2), np.nan))
         self.normals.append((vn @ normal_matrix.T)[faces] if vn is not None else None)  # normalised by build_scene
+        self.colors.append(self._vertex_colors(attributes, faces, at))
         if material_index is None:
             if self.default_slot is None:  # the specification's default material
                 self.default_slot = len(self.rows)
@@ -509,7 +641,8 @@ class _SceneWalk:
                            textures=textures,
                            corner_data=CornerData(normals=_corner_data(self.normals, self.counts, 3),
                                                   uvs={k: np.concatenate(v) for k, v in self.uvs.items()},
-                                                  tangents=_corner_data(self.tangents, self.counts, 4)))
+                                                  tangents=_corner_data(self.tangents, self.counts, 4),
+                                                  colors=_corner_data(self.colors, self.counts, 4)))
 
 
 def _direction(v: np.ndarray) -> bool:

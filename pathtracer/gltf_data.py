@@ -1,5 +1,5 @@
 """glTF binary data: the GLB container, the buffers, the accessors trimesh does not hand over
-(texture coordinates, tangents, sparse accessors) and image bytes.
+(texture coordinates, tangents, vertex colours, sparse accessors) and image bytes.
 
 The JSON has been validated by gltf_schema (every accessor lies inside its buffer view, every view
 inside its buffer's byteLength); what is checked here is what only the bytes can tell: the GLB
@@ -115,10 +115,12 @@ class GltfData:
                 self.by_uri[uri] = self.by_file[real]
         return self.by_uri[uri]
 
-    def _buffer(self, index: int, entry: dict, bin_chunk, glb: bool) -> memoryview:
+    def _buffer(self, index: int, entry: dict, bin_chunk, glb: bool) -> memoryview | None:
         at = f"buffers[{index}]"
         if "uri" in entry:
             data, source = self.uri(entry["uri"], "buffer", f"{at}.uri"), f"{entry['uri'][:40]!r}"
+        elif entry["extensions"]["EXT_meshopt_compression"]["fallback"]:
+            return None  # no bytes: each of its views is decoded from another buffer (gltf_compressed)
         elif glb and index == 0:
             if bin_chunk is None:
                 raise invalid(self.path, "the buffer has no uri and the GLB file no BIN chunk", at)

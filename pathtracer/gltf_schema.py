@@ -2,16 +2,19 @@
 
 ``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
 the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
-KHR_mesh_quantization, KHR_materials_emissive_strength, _ior, _transmission, _volume, _specular),
-and returns a copy in which every optional field the loader reads holds its value or the
+KHR_mesh_quantization, EXT_texture_webp, KHR_materials_emissive_strength, _ior, _transmission,
+_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit; and COMPRESSION_EXTENSIONS,
+EXT_meshopt_compression and KHR_draco_mesh_compression, when their decoders are installed), and
+returns a copy in which every optional field the loader reads holds its value or the
 specification's default. The loader then reads that copy without fallbacks: every field has the
 type and array length the schema gives it, every index names an existing element of its target
 array, the node hierarchy is a set of trees, every accessor fits in its buffer view and every
 buffer view in its buffer's byteLength, what the accessors decode to is bounded by the input
 limits, and every primitive attribute the loader reads has the type and component type its
-semantics needs. Keys the loader does not read (extras, doubleSided, znear, minVersion, occlusion
-textures, other extensions...) are not in the tables: they are kept as they are, unchecked but for
-the finiteness of their numbers, and never refuse a file. A file whose extensionsRequired names an
+semantics needs (COLOR_0 included; other COLOR_n sets are not read). Keys the loader does not read
+(extras, doubleSided, znear, minVersion, occlusion textures, other extensions...) are not in the
+tables: they are kept as they are, unchecked but for the finiteness of their numbers, and never
+refuse a file. A file whose extensionsRequired names an
 extension not implemented here is refused (its data cannot be read without it); extensions only
 listed in extensionsUsed are ignored.
 
@@ -25,8 +28,9 @@ Numeric rule (the project's, for every scene file):
 - a non-finite number (NaN, Infinity or 1e999, which Python's json reads as numbers) is an error
   anywhere in the document, read by the loader or not;
 - colours and factors that the specification bounds to [0, 1] (baseColorFactor, metallicFactor,
-  roughnessFactor, emissiveFactor, transmissionFactor, specularFactor, attenuationColor, light
-  color) are clamped to [0, 1], with one warning naming the fields;
+  roughnessFactor, emissiveFactor, transmissionFactor, specularFactor, attenuationColor,
+  clearcoatFactor, clearcoatRoughnessFactor, sheenColorFactor, sheenRoughnessFactor,
+  anisotropyStrength, light color) are clamped to [0, 1], with one warning naming the fields;
 - every other number the loader reads is stored as float32 by the renderer, so it must fit in
   float32 (|v| <= 3.4028235e38, the Number rule), and lie in its specified range, else an error:
   unbounded non-negative quantities (emissiveStrength, light intensity, specularColorFactor,
@@ -368,7 +372,10 @@ PRIMITIVE = Object({
     "indices": Index("accessors"),
     "material": Index("materials"),
     "mode": Integer(TRIANGLES, maximum=TRIANGLE_FAN),
-    "extensions": Object(),  # trimesh runs its handlers (e.g. KHR_draco_mesh_compression) on them
+    # KHR_draco_mesh_compression: attribute semantic -> Draco attribute id, decoded by gltf_compressed
+    "extensions": Object({"KHR_draco_mesh_compression": Object({
+        "bufferView": Index("bufferViews", REQUIRED),
+        "attributes": Object(values=Integer(minimum=0), default=REQUIRED)})}, default={}),
 })
 
 MESH = Object({"name": String(), "primitives": Array(PRIMITIVE, default=REQUIRED)})
@@ -389,10 +396,23 @@ ACCESSOR = Object({
     }),
 })
 
-BUFFER_VIEW = Object({"buffer": Index("buffers", REQUIRED), "byteOffset": Integer(0),
-                      "byteLength": Integer(REQUIRED, minimum=1), "byteStride": Integer(minimum=4, maximum=252)})
+# EXT_meshopt_compression: the view's bytes are `count` elements of `byteStride` bytes, encoded in
+# bytes [byteOffset, byteOffset + byteLength) of `buffer` (gltf_compressed decodes them)
+MESHOPT_VIEW = Object({"buffer": Index("buffers", REQUIRED), "byteOffset": Integer(0),
+                       "byteLength": Integer(REQUIRED, minimum=1),
+                       "byteStride": Integer(REQUIRED, minimum=1, maximum=256),
+                       "count": Integer(REQUIRED, minimum=1),
+                       "mode": String(REQUIRED, enum=("ATTRIBUTES", "TRIANGLES", "INDICES")),
+                       "filter": String("NONE", enum=("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL", "COLOR"))})
 
-BUFFER = Object({"uri": String(), "byteLength": Integer(REQUIRED, minimum=1)})
+BUFFER_VIEW = Object({"buffer": Index("buffers", REQUIRED), "byteOffset": Integer(0),
+                      "byteLength": Integer(REQUIRED, minimum=1), "byteStride": Integer(minimum=4, maximum=252),
+                      "extensions": Object({"EXT_meshopt_compression": MESHOPT_VIEW}, default={})})
+
+# a buffer marked fallback by EXT_meshopt_compression may have no uri: its views are all decoded
+BUFFER = Object({"uri": String(), "byteLength": Integer(REQUIRED, minimum=1),
+                 "extensions": Object({"EXT_meshopt_compression": Object({"fallback": Boolean(False)}, default={})},
+                                      default={})})
 
 # The material extensions the loader reads (any other is reported as not rendered).
 MATERIAL_EXTENSIONS = {
@@ -407,6 +427,17 @@ MATERIAL_EXTENSIONS = {
     "KHR_materials_specular": Object({"specularFactor": _unit(1.0), "specularTexture": _texture_info(),
                                       "specularColorFactor": Array(Number(minimum=0.0), 3, default=[1.0, 1.0, 1.0]),
                                       "specularColorTexture": _texture_info()}, default={}),
+    "KHR_materials_clearcoat": Object({"clearcoatFactor": _unit(0.0), "clearcoatTexture": _texture_info(),
+                                       "clearcoatRoughnessFactor": _unit(0.0),
+                                       "clearcoatRoughnessTexture": _texture_info(),
+                                       "clearcoatNormalTexture": _texture_info(scale=Number(1.0))}, default={}),
+    "KHR_materials_sheen": Object({"sheenColorFactor": Array(_unit(), 3, default=[0.0, 0.0, 0.0]),
+                                   "sheenColorTexture": _texture_info(), "sheenRoughnessFactor": _unit(0.0),
+                                   "sheenRoughnessTexture": _texture_info()}, default={}),
+    "KHR_materials_anisotropy": Object({"anisotropyStrength": _unit(0.0),
+                                        "anisotropyRotation": Number(0.0),  # radians, counter-clockwise, signed
+                                        "anisotropyTexture": _texture_info()}, default={}),
+    "KHR_materials_unlit": Object(),  # no fields; absent unless the material has it (its presence is the switch)
 }
 
 MATERIAL = Object({
@@ -426,7 +457,10 @@ MATERIAL = Object({
     "extensions": Object(MATERIAL_EXTENSIONS, default={}),
 })
 
-TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images")})  # no source: an extension's image
+# no source: an extension's image; EXT_texture_webp's source, when given, is the one read (Pillow decodes WebP)
+TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images"),
+                  "extensions": Object({"EXT_texture_webp": Object({"source": Index("images", REQUIRED)})},
+                                       default={})})
 
 IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews")}, rules=(one_of("uri", "bufferView"),))
 
@@ -473,8 +507,13 @@ GLTF = Object({
 # A texture without a sampler samples with the specification's default sampler: SAMPLER's defaults.
 DEFAULT_SAMPLER = SAMPLER.check({}, "", _Context())
 
-IMPLEMENTED_EXTENSIONS = ("KHR_lights_punctual", "KHR_texture_transform", "KHR_mesh_quantization",
+IMPLEMENTED_EXTENSIONS = ("KHR_lights_punctual", "KHR_texture_transform", "KHR_mesh_quantization", "EXT_texture_webp",
                           *MATERIAL_EXTENSIONS)
+# Compressed geometry: extension -> (the Python module that decodes it, its PyPI name); read when
+# that module is installed (the optional extra `compressed`), else a file requiring it is refused
+COMPRESSION_EXTENSIONS = {"KHR_draco_mesh_compression": ("DracoPy", "DracoPy"),
+                          "EXT_meshopt_compression": ("meshopt", "meshopt")}
+COMPRESSED_EXTRA = "pip install 'pathtracer[compressed]'"
 
 # Index targets: name -> (what one element is called, where the array is in the document).
 TARGETS = {name: (name[:-1] if name != "meshes" else "mesh", (name,))
@@ -494,6 +533,7 @@ ATTRIBUTE_FORMATS = {
     "NORMAL": (("VEC3",), _FLOAT_ONLY),
     "TANGENT": (("VEC4",), _FLOAT_ONLY),
     "TEXCOORD": (("VEC2",), ((FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True))),
+    "COLOR_0": (("VEC3", "VEC4"), ((FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True))),
     "indices": (("SCALAR",), ((UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False), (UNSIGNED_INT, False))),
 }
 QUANTIZED_FORMATS = {
@@ -507,13 +547,27 @@ QUANTIZED_FORMATS = {
 
 # --- Checks across objects ------------------------------------------------------------------
 
+def decoder_installed(extension: str) -> bool:
+    """Whether the module that decodes a COMPRESSION_EXTENSIONS extension can be imported."""
+    import importlib.util
+    return importlib.util.find_spec(COMPRESSION_EXTENSIONS[extension][0]) is not None
+
+
 def _check_extensions(doc: dict) -> None:
-    """Every extension the file requires is implemented here (the others are only used: ignored)."""
-    missing = [name for name in doc["extensionsRequired"] if name not in IMPLEMENTED_EXTENSIONS]
+    """Every extension the file requires is implemented here (the others are only used: ignored);
+    a compression extension is implemented when its decoder is installed, and the error for one
+    that is not says what installs it."""
+    missing = [name for name in doc["extensionsRequired"] if name not in IMPLEMENTED_EXTENSIONS and not
+               (name in COMPRESSION_EXTENSIONS and decoder_installed(name))]
     if missing:
         names = ", ".join(repr(name) for name in missing)
-        raise _Invalid("extensionsRequired", f"the file requires the extension{'s' if len(missing) > 1 else ''} "
-                                             f"{names}, which this loader does not implement")
+        message = f"the file requires the extension{'s' if len(missing) > 1 else ''} {names}, which this loader " \
+                  "does not implement"
+        decoders = [f"{n} needs {COMPRESSION_EXTENSIONS[n][1]}" for n in missing if n in COMPRESSION_EXTENSIONS]
+        if decoders:  # the old message kept whole after the hint: what it says is still true without the decoder
+            them = "them" if len(decoders) > 1 else "it"
+            message = f"{' and '.join(decoders)}, not installed ({COMPRESSED_EXTRA} adds {them}): {message}"
+        raise _Invalid("extensionsRequired", message)
 
 
 def _check_references(doc: dict, ctx: _Context) -> None:
@@ -645,7 +699,7 @@ def _check_primitives(doc: dict) -> None:
             vertices = accessors[attributes["POSITION"]]["count"]
             for semantic, index in attributes.items():
                 if _semantic(semantic) not in formats:
-                    continue  # COLOR_n, JOINTS_n, custom attributes: not read by the loader
+                    continue  # COLOR_1..., JOINTS_n, custom attributes: not read by the loader
                 _check_format(f"{at}.attributes.{semantic}", _semantic(semantic), accessors[index], index, formats)
                 if accessors[index]["count"] != vertices:
                     raise _Invalid(f"{at}.attributes.{semantic}", f"accessor {index} has {accessors[index]['count']} "

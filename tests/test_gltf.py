@@ -415,12 +415,10 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
      "in float32 too (at materials[0].extensions.KHR_materials_volume.attenuationDistance)"),
     ("translation-1e39", _set("nodes[0].translation", [0, 1e39, 0]), "(at nodes[0].translation[1])"),
     # extensions the file requires and the loader does not implement
-    ("requires-draco", lambda d: _set("extensionsUsed", ["KHR_draco_mesh_compression"])(
-        _set("extensionsRequired", ["KHR_draco_mesh_compression"])(d)),
-     "the file requires the extension 'KHR_draco_mesh_compression', which this loader does not implement "
-     "(at extensionsRequired)"),
-    ("requires-two", _set("extensionsRequired", ["KHR_texture_transform", "EXT_meshopt_compression", "KHR_texture_basisu"]),
-     "requires the extensions 'EXT_meshopt_compression', 'KHR_texture_basisu', which this loader does not implement"),
+    ("requires-basisu", _set("extensionsRequired", ["KHR_texture_basisu"]),
+     "the file requires the extension 'KHR_texture_basisu', which this loader does not implement (at extensionsRequired)"),
+    ("requires-two", _set("extensionsRequired", ["KHR_texture_transform", "EXT_mesh_gpu_instancing", "KHR_texture_basisu"]),
+     "requires the extensions 'EXT_mesh_gpu_instancing', 'KHR_texture_basisu', which this loader does not implement"),
     ("extensions-used-string", _set("extensionsUsed", "KHR_lights_punctual"), "(at extensionsUsed)"),
     # accessor sizes (with the default 4 GiB limit on file bytes)
     ("zero-filled-accessor-huge", _set("accessors[2]", {"componentType": 5126, "count": 400_000_000, "type": "VEC3"}),

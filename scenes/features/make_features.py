@@ -160,7 +160,7 @@ newmtl floor
 Kd 0.2 0.25 0.4
 Pr 0.6
 Pm 0.0
-Pc 1.0
+Pc 4.0
 Pcr 0.05
 
 newmtl lamp
