@@ -9,6 +9,14 @@ The depth loop of ``PathIntegrator.trace``, in pbrt-v4's order:
 Every stage reads and writes struct-of-arrays data, vectors and colours component-major (3, m)
 (see sampling.py): ``PathState`` for the paths still alive, ``Interaction`` for their hits, and
 lights.LightSample for next-event estimation.
+
+Light through surfaces: for smooth lobes that transmit (rough glTF transmission), next-event
+estimation samples lights on both sides of the surface and MIS-weights them against the BSDF's
+transmitted samples as for reflection (issue 14). Refracting volumes may absorb (KHR_materials_volume,
+Beer-Lambert): each path carries the absorption coefficient sigma_a of the medium it travels in, set
+when a refracted ray enters a volume material and cleared when one leaves it, and every segment and
+shadow ray inside is attenuated by exp(-sigma_a length). One medium at a time: media nested in
+media, and cameras inside a medium, are not modelled (leaving any volume returns to vacuum).
 """
 from __future__ import annotations
 
@@ -34,8 +42,18 @@ NEE_LD_ROWS, BSDF_LD_ROWS = ((1, 2), 0), ((0, 1), 2)
 # rows of the (AOV_ROWS, n) array trace() fills when asked for AOVs
 AOV_LAYOUT = {"albedo": slice(0, 3), "normal": slice(3, 6), "depth": slice(6, 7), "position": slice(7, 10)}
 AOV_ROWS = 10
+# next-event estimation through smooth transmitting lobes (issue 14); False: lights on the wo side
+# only and transmitted BSDF samples weighted 1, as before (benchmarks/transmission_nee.py compares)
+NEE_THROUGH_TRANSMISSION = True
 Lanes = np.ndarray    # (m,): one value per lane
 Vectors = np.ndarray  # (3, m) float32: one vector or colour per lane, component-major
+
+
+def transmittance(sigma: Vectors, length: Lanes) -> Vectors:
+    """Beer-Lambert exp(-sigma length) per channel, (3, k) float32; exactly 1 where sigma = 0,
+    also for infinite lengths (0 x inf would be NaN)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.where(sigma > 0, np.exp(-sigma * length), F32_1).astype(np.float32)
 
 
 @dataclass
@@ -63,12 +81,14 @@ class PathState:
                              projected solid angle)
     cos (m,) float32         |cos theta| of that sample at its vertex (p_area -> the BSDF measure)
     no_mis (m,) bool         count the emission the ray finds with full weight: the camera ray, a
-                             delta lobe's sample, or a transmitted one (NEE lights the wo side only)
+                             delta lobe's sample, or a transmitted one where NEE lit the wo side only
     density_sa (m,) bool     FLAGGED only (else None): density is p_sa, not p_proj
     eta_scale (m,) float32   product of (eta_t / eta_i)^2 over refractions, with which Russian
                              roulette undoes the 1/eta^2 radiance scaling (None: no refraction)
     aov_pending (m,) bool    AOVs asked for (else None): the albedo and normal are still to be
                              recorded (the camera ray, and delta bounces since it)
+    sigma_a (3, m) float32   absorption coefficient per unit length of the medium the ray travels
+                             in (0: vacuum; None: no used material absorbs)
     """
 
     lane: Lanes
@@ -81,6 +101,7 @@ class PathState:
     density_sa: Lanes | None = None
     eta_scale: Lanes | None = None
     aov_pending: Lanes | None = None
+    sigma_a: Vectors | None = None
 
     @staticmethod
     def start(origin, direction, per_lane_measure: bool, refracts: bool, aovs: bool = False) -> "PathState":
@@ -112,6 +133,8 @@ class Interaction:
     tangent, bitangent (3, m)   the shading frame; wo_local (3, m) wo in it (None if no lobe needs it)
     entering (m,) bool          wo on the front face (outside a dielectric)
     eps (m,), origin (3, m)     the ray offset and p + eps n: where reflected and shadow rays start
+    below (3, m) or None        p - eps n: where refracted rays and shadow rays below start (None:
+                                no lobe transmits)
     kind (m,) int8 or None      material kind per lane (None: one kind in the scene)
     groups                      [(lobe, lanes (index array or slice), parameters P)] per kind
     position (m,) or None       each lane's index within its kind's group
@@ -133,6 +156,7 @@ class Interaction:
     entering: Lanes = None
     eps: Lanes = None
     origin: Vectors = None
+    below: Vectors = None
     kind: Lanes = None
     groups: list = None
     position: Lanes = None
@@ -167,6 +191,27 @@ class PathIntegrator:
         self.smooth_kind = np.zeros(max(LOBES) + 1, dtype=bool)
         for kind, lobe in LOBES.items():
             self.smooth_kind[kind] = lobe.smooth
+        self._media_flags(scene)
+
+    def _media_flags(self, scene) -> None:
+        """Per material (indexed by material): through_material, NEE on both sides (a smooth lobe
+        that transmits, and its transmission factor > 0 where it has one), and with `through` some
+        used material has it; volume_material, a lobe that refracts into a volume (transmits, not
+        thin-walled); sigma_material (3, n), the volumes' absorption (None: no used one absorbs)."""
+        materials, used = scene.materials, np.unique(scene.material)
+        lobe_of = [LOBES.get(int(k)) for k in materials.kind]
+        transmits = np.array([getattr(lobe, "transmits", False) for lobe in lobe_of], dtype=bool)
+        smooth = np.array([lobe is not None and lobe.smooth for lobe in lobe_of], dtype=bool)
+        factor = materials.transmission if materials.transmission is not None else np.ones(len(materials))
+        has_factor = np.array([lobe is not None and "transmission" in lobe.columns for lobe in lobe_of], dtype=bool)
+        self.through_material = transmits & smooth & (~has_factor | (factor > 0)) & NEE_THROUGH_TRANSMISSION
+        self.through = bool(self.through_material[used].any())
+        thin = materials.thin if materials.thin is not None else np.zeros(len(materials))
+        has_thin = np.array([lobe is not None and "thin" in lobe.columns for lobe in lobe_of], dtype=bool)
+        self.volume_material = transmits & ~(has_thin & (thin > 0))
+        sigma = materials.sigma_a if materials.sigma_a is not None else np.zeros((len(materials), 3))
+        sigma = np.where(self.volume_material[:, None], sigma, 0).astype(np.float32)
+        self.sigma_material = np.ascontiguousarray(sigma.T) if np.any(sigma[used] > 0) else None
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
@@ -181,9 +226,13 @@ class PathIntegrator:
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
+        if self.sigma_material is not None:  # the camera is in vacuum
+            state.sigma_a = np.zeros((3, direction.shape[1]), dtype=np.float32)
         max_depth, depth = self.settings.max_depth, 1
         while len(state.lane):
             hits = self.visibility.intersect(state.origin, state.direction, rng)
+            if state.sigma_a is not None:
+                self._absorb(state, hits)
             state, hits = self._escaped(state, hits, result)
             if not len(state.lane):
                 break
@@ -218,6 +267,26 @@ class PathIntegrator:
         u = np.empty((3, m), dtype=np.float32)
         u[a], u[b], u[c] = ld.triple(pair, lane)
         return u
+
+    # ------------------------------------------------------------------- absorption
+    @staticmethod
+    def _absorb(state: PathState, hits) -> None:
+        """Beer-Lambert along the segments just traced: beta *= exp(-sigma_a t) on the lanes in an
+        absorbing medium (a ray that escapes from one travels infinitely far: 0 where sigma_a > 0)."""
+        t, prim = hits[0], hits[1]
+        inside = np.flatnonzero(max3(state.sigma_a) > 0)
+        if not len(inside):
+            return
+        length = np.where(prim[inside] >= 0, t[inside], np.float32(np.inf))
+        state.beta[:, inside] *= transmittance(state.sigma_a[:, inside], length)
+
+    def _medium_across(self, sigma: Vectors, it: Interaction, lanes: np.ndarray) -> Vectors:
+        """(3, k) absorption coefficient on the far side of the surface at `lanes` for rays in the
+        medium `sigma` (3, k): a volume material's own entering it, 0 (vacuum) leaving it, the same
+        medium through thin walls and non-transmitting materials (no nesting)."""
+        mat = it.mat[lanes]
+        entered = np.where(it.entering[lanes], take(self.sigma_material, mat), np.float32(0.0))
+        return np.where(self.volume_material[mat], entered, sigma).astype(np.float32)
 
     # ----------------------------------------------------------------- escaped rays
     def _escaped(self, state: PathState, hits, result):
@@ -291,6 +360,8 @@ class PathIntegrator:
         it.eps = self.offsets.at(it.p, it.tri[12])  # tri[12]: the error bound of p = v0 + u e1 + v e2
         it.origin = it.eps * it.normal  # p + eps n: leaves on the wo side (reflection and shadow rays)
         it.origin += it.p
+        if self.transmits:
+            it.below = it.p - it.eps * it.normal  # refracted rays (and shadow rays below) leave from the other side
         self._group_by_kind(it)
 
     def _group_by_kind(self, it: Interaction) -> None:
@@ -341,12 +412,16 @@ class PathIntegrator:
     # ------------------------------------------------------ next-event estimation
     def _next_event(self, state: PathState, it: Interaction, u, stratified: bool, rng, result) -> None:
         """One light sample per lane (lights.LightSampler), the BSDF evaluated for it, MIS against
-        BSDF sampling for area lights and the environment; unoccluded contributions beta f cos Le /
-        p (weighted) are added to `result`. Delta lobes receive nothing."""
-        ls = self.lights.sample(u, it.p, it.shade, it.normal, it.origin, it.eps, stratified)
+        BSDF sampling for area lights and the environment; unoccluded contributions beta f |cos| Le /
+        p (weighted) are added to `result`. Delta lobes receive nothing. On lanes of through_material
+        lights below the surface count too (the BSDF evaluated for wi below, which transmits)."""
+        through = None
+        if self.through and (lanes_through := self.through_material[it.mat]).any():
+            through = (lanes_through, it.below)
+        ls = self.lights.sample(u, it.p, it.shade, it.normal, it.origin, it.eps, stratified, through)
         if not self.all_smooth:
             ls = ls.select(np.flatnonzero(self.smooth_kind[self.scene.materials.kind[it.mat[ls.lane]]]))
-        if not len(ls.lane):  # no lane has a light above its surface
+        if not len(ls.lane):  # no lane has a light above its surface (or below it, through it)
             return
         f, density_bsdf = self._eval_lobes(it, ls)
         contrib = np.empty_like(f) if ls.n_mis < len(ls.lane) else None
@@ -360,13 +435,30 @@ class PathIntegrator:
                 contrib = mis
             else:
                 contrib[:, k] = mis
-        if ls.n_mis < len(ls.lane):  # delta lights: f cos E / P, no MIS (BSDFs cannot hit them)
-            contrib[:, ls.n_mis:] = f[:, ls.n_mis:] * ls.cos_x[ls.n_mis:]
+        if ls.n_mis < len(ls.lane):  # delta lights: f |cos| E / P, no MIS (BSDFs cannot hit them)
+            cos = ls.cos_x[ls.n_mis:]
+            contrib[:, ls.n_mis:] = f[:, ls.n_mis:] * (cos if through is None else np.abs(cos))
         contrib *= take(state.beta, ls.lane)
         contrib *= ls.value
+        self._shadow_rays(state, it, ls, contrib, rng, result)
+
+    def _shadow_rays(self, state: PathState, it: Interaction, ls, contrib: Vectors, rng, result) -> None:
+        """Adds the contributions (3, k) of the light samples `ls` whose shadow rays are free to
+        `result`: rays from it.origin, or it.below for lights below the surface (cos_x < 0), through
+        the medium on their side, exp(-sigma_a length)."""
+        below = ls.cos_x < 0 if self.through else None
+        if state.sigma_a is not None:
+            sigma = take(state.sigma_a, ls.lane)
+            if below is not None and below.any():
+                sigma = np.where(below, self._medium_across(sigma, it, ls.lane), sigma)
+            contrib *= transmittance(sigma, ls.length)
         live = np.flatnonzero(max3(contrib) > 0)
         lanes = ls.lane[live]
-        free = np.flatnonzero(~self.visibility.occluded(take(it.origin, lanes), take(ls.wi, live), ls.length[live], rng))
+        start = take(it.origin, lanes)
+        if below is not None:
+            rows = np.flatnonzero(below[live])
+            start[:, rows] = take(it.below, lanes[rows])
+        free = np.flatnonzero(~self.visibility.occluded(start, take(ls.wi, live), ls.length[live], rng))
         add_columns(result, state.lane[lanes[free]], take(contrib, live[free]))
 
     def _eval_lobes(self, it: Interaction, ls):
@@ -416,12 +508,15 @@ class PathIntegrator:
             state.eta_scale = state.eta_scale * eta2
         state.density_sa = self.measures.lanes(lambda: self.scene.materials.kind[it.mat])
         if self.transmits:  # refracted rays leave from the other side
-            # NEE samples lights on the wo side only, so light reached through a surface is
+            # where NEE samples lights on the wo side only, light reached through a surface is
             # counted by BSDF sampling alone: full MIS weight, like a delta sample
-            state.no_mis = delta | (wi_local[2] < 0)
-            below = np.flatnonzero(wi_local[2] < 0)
+            down = wi_local[2] < 0
+            state.no_mis = delta | (down & ~self.through_material[it.mat] if self.through else down)
+            below = np.flatnonzero(down)
             state.origin = it.origin.copy()  # it.origin stays the wo-side point
-            state.origin[:, below] = it.p[:, below] - it.eps[below] * it.normal[:, below]
+            state.origin[:, below] = it.below[:, below]
+            if state.sigma_a is not None and len(below):  # entering or leaving a volume
+                state.sigma_a[:, below] = self._medium_across(state.sigma_a[:, below], it, below)
 
     def _sample_lobes(self, state: PathState, it: Interaction, u) -> tuple:
         """Each kind's lobe sampled at its lanes, stated in the convention: (wi_local (3, m),

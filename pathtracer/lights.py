@@ -268,7 +268,8 @@ class LightSample:
     lane (k,) int64        which lane of the bounce the sample lights
     wi (3, k) float32      unit direction of the shadow ray (for area emitters aimed between the
                            offset end points), also the direction the BSDF is evaluated for
-    cos_x (k,) float32     cos between the shading normal and the direction to the light
+    cos_x (k,) float32     cos between the shading normal and the direction to the light (< 0 on
+                           lanes `through` for a light below the surface: see LightSampler.sample)
     value (3, k) float32   what the estimator multiplies: Le (area, environment) or E / P(light)
     length (k,) float32    shadow-ray length (1e30 for the environment and directional lights)
     pdf_area, dist2, cos_y (n_mis,) float32: the density of the MIS lanes as an area density and
@@ -347,19 +348,22 @@ class LightSampler:
         non-emitters), for MIS when a BSDF-sampled ray hits an emitter."""
         return self.emitters.pdf_area_of_triangle[prim]
 
-    def sample(self, u, p, shade, normal, origin, eps, stratified=False) -> LightSample:
+    def sample(self, u, p, shade, normal, origin, eps, stratified=False, through=None) -> LightSample:
         """One light sample for each lane whose light lies above its surface, from u (3, m)
         float32: u[0] picks the source (and the triangle), u[1], u[2] the point on it. p (3, m)
         the shading points, shade and normal the shading and geometric normals (facing wo),
-        origin the offset points shadow rays start from, eps their offsets."""
+        origin the offset points shadow rays start from, eps their offsets. through: None, or
+        (lanes (m,) bool, origin_below (3, m)): on those lanes (smooth lobes that transmit) a light
+        below the surface (below both normals) counts too, its shadow ray leaving from origin_below
+        (p - eps n); the choice of light and point is the same, so the densities are too."""
         area, env, punct, light, area_u = self._choose(u, stratified)
         mis, delta = [], []  # (lanes, wi, cos_x, value, length[, (pdf_area, dist2, cos_y)]) parts
         if area is None or len(area):
-            mis.append(self._area(area, area_u, p, shade, normal, origin))
+            mis.append(self._area(area, area_u, (p, shade, normal, origin), through))
         if len(env):
-            mis.append(self._environment(env, u, shade, normal))
+            mis.append(self._environment(env, u, shade, normal, through))
         if len(punct):
-            delta.append(self._punctual(punct, light, p, shade, normal, eps))
+            delta.append(self._punctual(punct, light, (p, shade, normal, eps), through))
         parts = mis + delta  # the MIS lanes first
         if not parts:
             empty = np.zeros(0, np.float32)
@@ -370,16 +374,25 @@ class LightSampler:
                            sum(len(q[0]) for q in mis))
 
     @staticmethod
-    def _above(wi, cos_x, shade, normal, lanes_of):
-        """cos_x > 0, and the light above the actual surface too when the shading normal differs."""
+    def _above(wi, cos_x, shade, normal, lanes_of, through=None):
+        """cos_x > 0, and the light above the actual surface too when the shading normal differs;
+        on the lanes of `through` (sample()) below both surfaces counts too."""
         ok = cos_x > 0
-        if shade is not normal:
-            ok &= dot(wi, lanes_of(normal)) > 0
+        cos_g = dot(wi, lanes_of(normal)) if shade is not normal else None
+        if cos_g is not None:
+            ok &= cos_g > 0
+        if through is not None:
+            below = (cos_x < 0) & lanes_of(through[0])
+            if cos_g is not None:
+                below &= cos_g < 0
+            ok |= below
         return ok
 
-    def _area(self, area, area_u, p, shade, normal, origin):
-        """A point on an emitter, from area_u = (u_select, u1, u2, reuse) (EmitterTable.sample):
-        (lanes, shadow direction, cos_x, Le, length, (pdf_area, d^2, cos_y))."""
+    def _area(self, area, area_u, surface, through):
+        """A point on an emitter, from area_u = (u_select, u1, u2, reuse) (EmitterTable.sample), seen
+        from surface = (p, shade, normal, origin) (sample()): (lanes, shadow direction, cos_x, Le,
+        length, (pdf_area, d^2, cos_y))."""
+        p, shade, normal, origin = surface
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
         table = self.emitters
         y, ny, slot, (lprim, b1, b2) = table.sample_points(*area_u)
@@ -388,7 +401,7 @@ class LightSampler:
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
         wi = to_light * inv_dist
         cos_x, cos_y = dot(wi, lanes_of(shade)), -dot(wi, ny)
-        ok = self._above(wi, cos_x, shade, normal, lanes_of) & (cos_y > 0) & (dist2 > 0)
+        ok = self._above(wi, cos_x, shade, normal, lanes_of, through) & (cos_y > 0) & (dist2 > 0)
         k = np.flatnonzero(ok)
         lanes, slot_k = (k if area is None else area[k]), slot[k]  # gather the rest at these lanes only
         if table.textured:  # the texture only where the sample can light the point
@@ -398,26 +411,32 @@ class LightSampler:
             value = take(table.le, slot_k)
         seg = take(y, k)
         seg += take(table.normal_eps, slot_k)
-        seg -= take(origin, lanes)
+        start = take(origin, lanes)
+        if through is not None:  # lights below the surface: from p - eps n
+            below = np.flatnonzero(cos_x[k] < 0)
+            start[:, below] = take(through[1], lanes[below])
+        seg -= start
         length = np.sqrt(dot(seg, seg))
         seg /= length  # aim the shadow ray between the offset end points
         return lanes, seg, cos_x[k], value, length, (table.pdf_area[slot_k], dist2[k], cos_y[k])
 
-    def _environment(self, env, u, shade, normal):
+    def _environment(self, env, u, shade, normal, through):
         """A direction of the environment map: its p_sa as an area density with d^2 = cos_y = 1."""
         wi, radiance, pdf_sa = self.environment.sample(u[1][env], u[2][env])
         cos_x = dot(wi, take(shade, env))
-        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, env)) & (pdf_sa > 0)
+        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, env), through) & (pdf_sa > 0)
         k = np.flatnonzero(ok)
         ones = np.ones(len(k), np.float32)
         return (env[k], take(wi, k), cos_x[k], take(radiance, k), np.full(len(k), 1e30, dtype=np.float32),
                 (pdf_sa[k] * self.source_prob[1], ones, ones))
 
-    def _punctual(self, punct, light, p, shade, normal, eps):
-        """A delta light: the irradiance E it gives a surface facing it, divided by P(light)."""
+    def _punctual(self, punct, light, surface, through):
+        """A delta light: the irradiance E it gives a surface facing it, divided by P(light), seen
+        from surface = (p, shade, normal, eps)."""
+        p, shade, normal, eps = surface
         wi, dist, incident = self.scene.lights.illuminate(light, take(p, punct))
         cos_x = dot(wi, take(shade, punct))
-        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, punct)) & (max3(incident) > 0)
+        ok = self._above(wi, cos_x, shade, normal, lambda a: take(a, punct), through) & (max3(incident) > 0)
         k = np.flatnonzero(ok)
         # a point light sits in free space: the segment ends at it; directional: far away
         length = np.where(np.isfinite(dist[k]), dist[k] - eps[punct[k]], np.float32(1e30)).astype(np.float32)
