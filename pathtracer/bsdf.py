@@ -21,13 +21,15 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from .albedo import SHEEN_R_MIN, charlie_d, ggx_albedo, ggx_albedo_average, sheen_albedo, sheen_visibility
 from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, Density, density_in as _density_in, reported as measures_reported, \
     sample_in as _sample_in
-from .microfacet import ALPHA_MIN, ggx_d, ggx_g1, ggx_g2, reflect, sample_visible_normal, \
+from .microfacet import ALPHA_MIN, Isotropic, ggx_d, ggx_g1, gltf_ggx, reflect, sample_visible_normal, \
     visible_normal_reflection_pdf_sa
 from .sampling import INV_PI, LUMINANCE, TWO_PI, dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
-from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_TRANSMISSION, KIND_MIRROR, KIND_PHONG
+from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_MIRROR, \
+    KIND_PHONG, KIND_UNLIT
 
 class BsdfSample(NamedTuple):
     """A sample of m lanes: wi (3, m) float32 the sampled direction in the local frame; weight
@@ -101,18 +103,23 @@ def _luminance(rgb: np.ndarray) -> np.ndarray:
     return rgb[0] * _LUMINANCE32[0] + rgb[1] * _LUMINANCE32[1] + rgb[2] * _LUMINANCE32[2]
 
 
-def dielectric_fresnel(P, cos):
-    """The glTF dielectric Fresnel with KHR_materials_specular (weight s, colour c; 1, 1 without):
-    fr = f0 + (1 - f0)(1 - cos)^5 with f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel; the
-    specular layer gets s fr (3, m), the layer below it 1 - s max(fr) (m,)."""
+def _specular_f0(P):
+    """The dielectric specular layer's f0 and weight s: KHR_materials_specular (weight s, colour c)
+    f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel (3, m) and s (m,); without it f0 (m,), s = 1."""
     f0 = ior_to_f0(P["ior"])
     if "spec_color" in P:
-        f0 = np.minimum(f0 * P["spec_color"], F1_)
-        fr = schlick(f0, cos)
-        weight = P["spec_weight"]
-        return weight * fr, (F1_ - weight * max3(fr)).astype(np.float32)
+        return np.minimum(f0 * P["spec_color"], F1_), P["spec_weight"]
+    return f0, F1_
+
+
+def dielectric_fresnel(P, cos):
+    """The glTF dielectric Fresnel fr = f0 + (1 - f0)(1 - cos)^5 (f0, s: _specular_f0): the
+    specular layer gets s fr (3, m), the transmission below it 1 - s max(fr) (m,)."""
+    f0, weight = _specular_f0(P)
     fr = schlick(f0, cos)
-    return np.broadcast_to(fr, (3, len(fr))).copy(), (F1_ - fr).astype(np.float32)
+    if fr.ndim == 1:
+        fr = np.broadcast_to(fr, (3, len(fr)))
+    return (weight * fr).astype(np.float32), (F1_ - weight * max3(fr)).astype(np.float32)
 
 
 def _normalized(v):
@@ -213,12 +220,169 @@ class Dielectric:
         return np.where(wi[2] < 0, np.where(entering, ior2, F1_ / ior2), F1_).astype(np.float32)
 
 
+# ------------------------------------------------------------------------- glTF metallic-roughness
+# The base's parts take the GGX as a parameter `ggx` (microfacet.Isotropic or Anisotropic, methods
+# d, g1, g2, sample in the local frame) and never read roughness themselves: GltfPBR and
+# GltfTransmission pass GltfPBR._ggx(P), GltfLayered its _ggx(P) (anisotropic only in batches
+# with KHR_materials_anisotropy). Albedo tables are looked up at ggx.albedo_alpha.
+
+
+def _max_f0(P):
+    """(max3(f0), s) (m,): the specular layer's largest f0 channel and its weight (_specular_f0)."""
+    f0, weight = _specular_f0(P)
+    return (max3(f0) if f0.ndim == 2 else f0), weight
+
+
+def _diffuse_share(P, cos_o, cos_i, alpha):
+    """K = (1 - E_s(mu_o)) (1 - E_s(mu_i)) / (1 - E_s_avg) (m,): what of the diffuse layer the
+    specular layer above it lets through, in Kulla & Conty's reciprocal form (2017). Its
+    directional albedo is exactly 1 - E_s(mu_o) (albedo.py: E_s_avg integrates the lookup), so a
+    white dielectric reflects E_s + 1 - E_s = 1 (issue 14); the specification's 1 - F_d(v.h) gained
+    energy at grazing angles (1.36 at 89 degrees, roughness 0.3)."""
+    f0, weight = _max_f0(P)  # E_s = s (max3(f0) A + B): E_spec grows with f0, so 1 - E_s bounds every channel
+    a, b = ggx_albedo(np.stack([cos_o, cos_i]), alpha)
+    rest_o, rest_i = np.maximum(F1_ - weight * (f0 * a + b), F0_)
+    a_avg, b_avg = ggx_albedo_average(alpha)
+    rest_avg = F1_ - weight * (f0 * a_avg + b_avg)
+    ok = rest_avg > np.float32(1e-6)  # a white mirror lets nothing through (0 / 0)
+    return np.where(ok, rest_o * rest_i / np.where(ok, rest_avg, F1_), F0_).astype(np.float32)
+
+
+def _ggx_reflection(wo, wi, h, ggx):
+    """S = D G2 / (4 cos_o cos_i) (m,) for wo, wi above (h their half vector), else 0."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s = ggx.d(h) * ggx.g2(wo, wi) / (np.float32(4.0) * wo[2] * wi[2])
+    return np.where((wo[2] > 0) & (wi[2] > 0) & np.isfinite(s), s, F0_)
+
+
+def _base_reflection(P, wo, wi, ggx):
+    """(1 - m) [(1 - t) K base/pi + F_d S] + m F_m S (3, m) for wi above, 0 below (GltfPBR;
+    t the transmission, 0 without the column)."""
+    base, metallic = P["albedo"], P["metallic"]
+    h = _normalized(wo + wi)
+    v_dot_h = np.clip(dot(wo, h), 0, 1)
+    spec = _ggx_reflection(wo, wi, h, ggx)
+    layer, _ = dielectric_fresnel(P, v_dot_h)
+    share = _diffuse_share(P, wo[2], wi[2], ggx.albedo_alpha)
+    if "transmission" in P:
+        share = share * (F1_ - P["transmission"])
+    dielectric = (share * INV_PI) * base + layer * spec
+    f = (F1_ - metallic) * dielectric + (metallic * spec) * schlick(base, v_dot_h)
+    return np.where((wo[2] > 0) & (wi[2] > 0), f, F0_).astype(np.float32)
+
+
+def _base_eval(P, wo, wi, entering, ggx):
+    """f (3, m) of the metallic-roughness base: _base_reflection above, _btdf below (with a
+    transmission column)."""
+    f = _base_reflection(P, wo, wi, ggx)
+    down = np.flatnonzero(wi[2] < 0) if "transmission" in P else ()
+    if len(down):
+        sub = {k: v[..., down] for k, v in P.items()}
+        f[:, down] = _btdf(wo[:, down], wi[:, down], sub, entering[down], ggx.lanes(down))
+    return f
+
+
+def _base_probabilities(P, wo, ggx, entering):
+    """(p_spec, p_diff, p_trans, total) (m,): the base's components chosen by their albedos at
+    wo (albedo.py): GGX (1 - m) s (lum(f0) A + B) + m (lum(base) A + B); diffuse (1 - m) lum(base)
+    (1 - E_s) (1 - t); transmission the same times t, and seen from inside a volume times what a
+    smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored at 0.1, as rough
+    microfacets transmit there too); total their sum (a layer above weighs the base by it)."""
+    m, lum = P["metallic"], _luminance(P["albedo"])
+    alpha = ggx.albedo_alpha
+    a, b = ggx_albedo(wo[2], alpha)
+    f0, weight = _specular_f0(P)
+    f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, f0)
+    w_spec = (F1_ - m) * weight * (f0_lum * a + b) + m * (lum * a + b)
+    rest = (F1_ - m) * lum * np.maximum(F1_ - weight * (f0_max * a + b), F0_)
+    t = P["transmission"] if "transmission" in P else F0_
+    w_diff, w_trans = rest * (F1_ - t), rest * t
+    if "transmission" in P and entering is not None:
+        inside = ~entering & (P["thin"] <= 0)
+        if inside.any():
+            smooth = F1_ - fresnel_dielectric(wo[2], _eta(P, entering))[0]
+            w_trans = np.where(inside, w_trans * np.maximum(smooth, np.float32(0.1)), w_trans)
+    total = w_spec + w_diff + w_trans
+    safe = np.where(total > 0, total, F1_)
+    p_spec = np.where(total > 0, w_spec / safe, F1_).astype(np.float32)
+    p_trans = (w_trans / safe).astype(np.float32)
+    return p_spec, np.maximum(F1_ - p_spec - p_trans, F0_), p_trans, total.astype(np.float32)
+
+
+def _eta(P, entering):
+    """eta = eta_t / eta_i seen from wo: ior entering, 1 / ior leaving."""
+    ior = P["ior"]
+    return np.where(entering, ior, F1_ / ior).astype(np.float32)
+
+
+def _transmitted(P, wo, entering, h, refl, lanes):
+    """wi of GGX transmission through microfacets h (3, k) at lanes (k,): thin walls the reflection
+    refl mirrored through the surface, volumes refracted (Walter et al. 2007), 0 under total
+    internal reflection on that microfacet (no transmitted sample)."""
+    thin = P["thin"][lanes] > 0
+    refracted, ok = _refract(wo[:, lanes], h, _eta(P, entering)[lanes])
+    return np.where(thin, refl * MIRROR_Z, np.where(ok, refracted, F0_)).astype(np.float32)
+
+
+def _base_directions(P, wo, u, entering, ggx, probabilities, lanes=None):
+    """(wi (3, m), choice (m,)): the component u[2] chooses (0 GGX reflection by visible normals,
+    1 cosine-weighted diffuse, 2 GGX transmission) and its direction from (u[0], u[1]); lanes (m,)
+    bool those that take a base sample (None: all); every other lane keeps the cosine direction."""
+    p_spec, p_diff, p_trans = probabilities[:3]
+    x, y, z = square_to_cosine_hemisphere(u[0], u[1])
+    wi = stack3(x, y, z)
+    choice = np.where(u[2] < p_spec, 0, np.where((u[2] < p_spec + p_diff) | (p_trans <= 0), 1, 2))
+    micro = np.flatnonzero((choice != 1) if lanes is None else (choice != 1) & lanes)
+    if len(micro):
+        wo_m = wo[:, micro]
+        h = ggx.lanes(micro).sample(wo_m, u[0][micro], u[1][micro])
+        refl = reflect(wo_m, h)
+        wi[:, micro] = refl
+        tr = np.flatnonzero(choice[micro] == 2)
+        if len(tr):
+            wi[:, micro[tr]] = _transmitted(P, wo, entering, h[:, tr], refl[:, tr], micro[tr])
+    return wi, choice
+
+
+def _base_invalid(wi, choice):
+    """Samples on the side their component does not serve (weight 0: the density leaves them out)."""
+    return (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))
+
+
+def _base_density(P, wo, wi, entering, ggx, probabilities) -> Density:
+    """p_spec p_sa(GGX reflection) + p_diff (1/pi per projected solid angle) above the surface,
+    p_trans p_sa(GGX transmission) below."""
+    p_spec, p_diff, p_trans = probabilities[:3]
+    cos_o, cos_i = wo[2], wi[2]
+    up = cos_i > 0
+    h = _normalized(wo + wi)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        g1 = ggx.g1(wo)
+        sa = np.where(up, p_spec * visible_normal_reflection_pdf_sa(g1, ggx.d(h), cos_o), F0_)
+    down = np.flatnonzero(cos_i < 0) if "transmission" in P else ()
+    if len(down):
+        eta, thin = _eta(P, entering)[down], P["thin"][down] > 0
+        sa[down] = p_trans[down] * _transmission_pdf_sa(wo[:, down], wi[:, down], eta, thin, ggx.lanes(down), g1[down])
+    return Density(sa=sa, proj=INV_PI, q=np.where(up, p_diff, F0_), valid=(cos_o > 0) & (cos_i != 0))
+
+
+def _base_sample(P, wo, u, entering, ggx) -> BsdfSample:
+    """A sample of the metallic-roughness base (with transmission if P has the column)."""
+    probabilities = _base_probabilities(P, wo, ggx, entering)
+    wi, choice = _base_directions(P, wo, u, entering, ggx, probabilities)
+    return BsdfSample(wi, None, _base_density(P, wo, wi, entering, ggx, probabilities),
+                      np.zeros(wo.shape[1], bool), _base_eval(P, wo, wi, entering, ggx), _base_invalid(wi, choice))
+
+
 class GltfPBR:
-    """glTF 2.0 metallic-roughness (specification, appendix B):
-    f = (1 - metallic) [(1 - F_d) baseColor/pi + F_d S] + metallic F_m S,
-    S = D G2 / (4 wo_z wi_z) (GGX, alpha = roughness^2), F_d = Schlick(f0 = ((ior-1)/(ior+1))^2),
-    F_m = Schlick(f0 = baseColor), both at wo.h. Sampled by choosing the GGX lobe (visible normals)
-    with probability p_spec, else cosine-weighted diffuse; the density is the mixture's."""
+    """glTF 2.0 metallic-roughness (specification, appendix B), energy-conserving:
+    f = (1 - metallic) [K baseColor/pi + F_d S] + metallic F_m S,
+    S = D G2 / (4 wo_z wi_z) (GGX, alpha = roughness^2), F_d = Schlick(f0 = ((ior-1)/(ior+1))^2)
+    with KHR_materials_specular (dielectric_fresnel), F_m = Schlick(f0 = baseColor), both at
+    wo.h, and K = (1 - E_s(mu_o)) (1 - E_s(mu_i)) / (1 - E_s_avg) the diffuse layer's share under
+    the specular layer (_diffuse_share) in place of the specification's 1 - F_d(v.h), which gains
+    energy at grazing angles (KhronosGroup/glTF#1853). Sampled by choosing GGX (visible normals)
+    or cosine-weighted diffuse by their albedos at wo; the density is the mixture's."""
 
     kind, columns, smooth, needs_wo = KIND_GLTF, ("albedo", "metallic", "roughness", "ior", "spec_weight",
                                                   "spec_color"), True, True
@@ -230,58 +394,22 @@ class GltfPBR:
         return np.maximum(r * r, ALPHA_MIN)
 
     @staticmethod
-    def spec_probability(P, wo):
-        """p_spec from the lobes' approximate albedos at wo (Schlick at the normal)."""
-        metallic, base = P["metallic"], P["albedo"]
-        layer, below = dielectric_fresnel(P, wo[2])
-        w_spec = (F1_ - metallic) * _luminance(layer) + metallic * schlick(_luminance(base), wo[2])
-        w_diff = (F1_ - metallic) * _luminance(base) * below
-        total = w_spec + w_diff
-        return np.where(total > 0, w_spec / np.where(total > 0, total, F1_), F1_).astype(np.float32)
+    def _ggx(P):
+        """The isotropic GGX of alpha = roughness^2 (GltfPBR and GltfTransmission)."""
+        return Isotropic(GltfPBR._alpha(P))
 
     @staticmethod
     def sample(P, wo, u, entering=None):
-        alpha = GltfPBR._alpha(P)
-        p_spec = GltfPBR.spec_probability(P, wo)
-        spec = u[2] < p_spec
-        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = stack3(x, y, z)
-        s = np.flatnonzero(spec)
-        if len(s):
-            wo_s = wo[:, s]
-            h = sample_visible_normal(wo_s, alpha[s], u[0][s], u[1][s])
-            wi[:, s] = reflect(wo_s, h)
-        return BsdfSample(wi, None, GltfPBR._density(P, wo, wi, alpha, p_spec), np.zeros(wo.shape[1], bool),
-                          GltfPBR.eval(P, wo, wi), wi[2] <= 0)
+        return _base_sample(P, wo, u, entering, GltfPBR._ggx(P))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
-        alpha = GltfPBR._alpha(P)
-        base, metallic = P["albedo"], P["metallic"]
-        cos_o, cos_i = wo[2], wi[2]
-        valid = (cos_o > 0) & (cos_i > 0)
-        h = _normalized(wo + wi)
-        v_dot_h = np.clip(dot(wo, h), 0, 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            spec = ggx_d(h[2], alpha) * ggx_g2(wo, wi, alpha) / (np.float32(4.0) * cos_o * cos_i)
-        spec = np.where(valid & np.isfinite(spec), spec, F0_)
-        layer, below = dielectric_fresnel(P, v_dot_h)
-        f_m = schlick(base, v_dot_h)
-        dielectric = (below * INV_PI) * base + layer * spec
-        f = (F1_ - metallic) * dielectric + (metallic * spec) * f_m
-        return np.where(valid, f, F0_).astype(np.float32)
-
-    @staticmethod
-    def _density(P, wo, wi, alpha, p_spec):
-        """p_spec p_sa(GGX visible normals) + (1 - p_spec) p_perp(cosine, 1/pi)."""
-        h = _normalized(wo + wi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vis = visible_normal_reflection_pdf_sa(ggx_g1(wo, alpha), ggx_d(h[2], alpha), wo[2])  # p_sa of GGX
-            return Density(sa=p_spec * vis, proj=INV_PI, q=F1_ - p_spec, valid=(wo[2] > 0) & (wi[2] > 0))
+        return _base_eval(P, wo, wi, entering, GltfPBR._ggx(P))
 
     @staticmethod
     def density(P, wo, wi, entering=None):
-        return GltfPBR._density(P, wo, wi, GltfPBR._alpha(P), GltfPBR.spec_probability(P, wo))
+        ggx = GltfPBR._ggx(P)
+        return _base_density(P, wo, wi, entering, ggx, _base_probabilities(P, wo, ggx, entering))
 
     @staticmethod
     def albedo(P):
@@ -361,14 +489,59 @@ def _refract(wo, h, eta):
     return wi.astype(np.float32), valid
 
 
-class GltfTransmission:
+def _transmission_half(wo, wi, eta, thin):
+    """Half vector of a transmitted pair: thin -> that of wo and mirror(wi); volume ->
+    the generalised half vector normalize(wo + eta wi), turned to +z."""
+    h = _normalized(np.where(thin, wo + wi * MIRROR_Z, wo + eta * wi))
+    return h * np.copysign(F1_, h[2])
+
+
+def _btdf(wo, wi, P, entering, ggx):
+    """(1 - m) t base (1 - F) T(wo, wi) for wi below the surface."""
+    m, t, base = P["metallic"], P["transmission"], P["albedo"]
+    thin = P["thin"] > 0
+    eta = _eta(P, entering)
+    h = _transmission_half(wo, wi, eta, thin)
+    cos_o, cos_i = wo[2], -wi[2]
+    o_h, i_h = dot(wo, h), dot(wi, h)
+    _, below = dielectric_fresnel(P, np.clip(o_h, 0, 1))
+    mirrored = wi * MIRROR_Z
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d, g2 = ggx.d(h), ggx.g2(wo, mirrored)
+        thin_t = d * g2 / (np.float32(4.0) * cos_o * cos_i)
+        denom = i_h + o_h / eta
+        vol_t = (d * g2 * np.abs(i_h * o_h) / (cos_o * cos_i * denom * denom)
+                 / (eta * eta))
+    valid = (cos_o > 0) & (cos_i > 0) & (o_h > 0) & (thin | (i_h < 0))
+    value = np.where(thin, thin_t, vol_t)
+    value = np.where(valid & np.isfinite(value), value, F0_)
+    return ((F1_ - m) * t * below * value) * base
+
+
+def _transmission_pdf_sa(wo, wi, eta, thin, ggx, g1):
+    """p_sa of GGX transmission for wi below (g1 = G1(wo)): thin walls the mirrored reflection's
+    G1 D / (4 cos_o); volumes G1 (wo.h) D / cos_o |wi.h| / (wi.h + wo.h / eta)^2 at the
+    generalised half vector h (Walter et al. 2007, by visible normals)."""
+    ht = _transmission_half(wo, wi, eta, thin)
+    o_h, i_h = dot(wo, ht), dot(wi, ht)
+    d_t = ggx.d(ht)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        thin_sa = visible_normal_reflection_pdf_sa(g1, d_t, wo[2])  # the mirrored reflection
+        denom = i_h + o_h / eta
+        vol_sa = g1 * np.maximum(o_h, F0_) * d_t / wo[2] * np.abs(i_h) / (denom * denom)
+    return np.where(thin, thin_sa, np.where(i_h < 0, vol_sa, F0_))
+
+
+class GltfTransmission(GltfPBR):
     """glTF metallic-roughness with KHR_materials_transmission t (specification, extension text):
-    f = (1 - m) [F_d S + (1 - F_d) ((1 - t) base/pi + t base T)] + m F_m S,
-    where T is GGX transmission through the same microfacets: thin-walled (no KHR_materials_volume)
-    T(wo, wi) = S(wo, mirror(wi)), the reflection lobe mirrored through the surface, so light
-    passes without bending; with a volume, the Walter et al. (2007) BTDF with eta = ior (seen from
-    wo), radiance scaled by 1/eta^2. F_d is Schlick at the (generalised) half vector.
-    Three sampled components: GGX reflection, cosine diffuse, GGX transmission."""
+    f = (1 - m) [F_d S + (1 - t) K base/pi + t base (1 - F_d) T] + m F_m S (GltfPBR: K the
+    diffuse layer's energy-conserving share), where T is GGX transmission through the same
+    microfacets: thin-walled (no KHR_materials_volume) T(wo, wi) = S(wo, mirror(wi)), the
+    reflection lobe mirrored through the surface, so light passes without bending; with a volume,
+    the Walter et al. (2007) BTDF with eta = ior (seen from wo), radiance scaled by 1/eta^2. F_d is
+    Schlick at the (generalised) half vector: the transmission keeps its (1 - F_d) microfacet
+    weighting, which gains no energy. Three sampled components: GGX reflection, cosine diffuse,
+    GGX transmission."""
 
     kind, columns, smooth, needs_wo = KIND_GLTF_TRANSMISSION, ("albedo", "metallic", "roughness", "ior",
                                                               "spec_weight", "spec_color", "transmission",
@@ -377,133 +550,209 @@ class GltfTransmission:
     transmits = True
 
     @staticmethod
-    def _probabilities(P, wo):
-        """(p_spec, p_diff, p_trans) from the components' approximate albedos at wo."""
-        m, t, base = P["metallic"], P["transmission"], P["albedo"]
-        lum = _luminance(base)
-        layer, below = dielectric_fresnel(P, wo[2])
-        w_spec = (F1_ - m) * _luminance(layer) + m * schlick(lum, wo[2])
-        rest = (F1_ - m) * lum * below
-        w_diff, w_trans = rest * (F1_ - t), rest * t
-        total = w_spec + w_diff + w_trans
-        safe = np.where(total > 0, total, F1_)
-        return (np.where(total > 0, w_spec / safe, F1_).astype(np.float32),
-                (w_diff / safe).astype(np.float32), (w_trans / safe).astype(np.float32))
+    def eta_squared(P, wi, entering):
+        """Dielectric.eta_squared for the refracting (volume) lanes; thin walls do not bend light."""
+        eta = _eta(P, entering)
+        return np.where((wi[2] < 0) & (P["thin"] <= 0), eta * eta, F1_).astype(np.float32)
+
+
+# ------------------------------------------------------------------- clearcoat and sheen layers
+COAT_F0 = np.float32(0.04)  # KHR_materials_clearcoat: the coat's fixed ior of 1.5
+ONE_BELOW = np.float32(1.0 - 2.0 ** -24)  # the largest float32 below 1
+
+
+class _Layers(NamedTuple):
+    """The layers over a glTF base on m lanes, each None when no lane of the batch has it (then it
+    costs nothing): coat (m,) the clearcoat factor c, coat_alpha its GGX alpha; sheen (3, m) the
+    sheen colour, sheen_max its max3, sheen_alpha = sheenRoughness^2."""
+
+    coat: np.ndarray | None
+    coat_alpha: np.ndarray | None
+    sheen: np.ndarray | None
+    sheen_max: np.ndarray | None
+    sheen_alpha: np.ndarray | None
+
+
+def _layers(P, entering) -> _Layers:
+    """P's coat and sheen. They lie on the outside of a refracting volume: seen from inside
+    (transmission > 0, not thin, not entering) a lane has neither."""
+    inside = False if entering is None else (P["transmission"] > 0) & (P["thin"] <= 0) & ~entering
+    coat, coat_alpha = np.where(inside, F0_, P["clearcoat"]).astype(np.float32), None
+    if coat.max(initial=0) > 0:
+        r = P["clearcoat_roughness"]
+        coat_alpha = np.maximum(r * r, ALPHA_MIN)
+    else:
+        coat = None
+    sheen = np.where(inside, F0_, P["sheen_color"]).astype(np.float32)
+    sheen_max = max3(sheen)
+    if sheen_max.max(initial=0) > 0:
+        r = np.clip(P["sheen_roughness"], np.float32(SHEEN_R_MIN), F1_)  # D_charlie needs alpha > 0
+        return _Layers(coat, coat_alpha, sheen, sheen_max, r * r)
+    return _Layers(coat, coat_alpha, None, None, None)
+
+
+def _coat_albedo(mu, alpha):
+    """E_c = 0.04 A + B: the coat's directional albedo (albedo.py)."""
+    a, b = ggx_albedo(mu, alpha)
+    return COAT_F0 * a + b
+
+
+def _sheen_reflection(L, wo, wi):
+    """(f (3, m), scaling (m,)) of the sheen: f = sheenColor D_charlie V / max(1, E(mu_o), E(mu_i))
+    above the surface, scaling = min(1 - max3(sheenColor) min(1, E(mu_o)), same at |mu_i|), E the
+    sheen's albedo (albedo.py). The cap (reciprocal) keeps the layer's albedo <= 1 where the
+    specification's V = 1/(4 (n.l + n.v - n.l n.v)) exceeds 1 (up to 5.7 at grazing, roughness
+    0.07); where E <= 1 both are the specification's."""
+    cos_o, cos_i = wo[2], wi[2]
+    e_o, e_i = sheen_albedo(cos_o, L.sheen_alpha), sheen_albedo(np.abs(cos_i), L.sheen_alpha)
+    h = _normalized(wo + wi)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        lobe = charlie_d(h[2], L.sheen_alpha) * sheen_visibility(cos_o, cos_i) / np.maximum(np.maximum(e_o, e_i), F1_)
+    lobe = np.where((cos_o > 0) & (cos_i > 0) & np.isfinite(lobe), lobe, F0_)
+    scaling = np.minimum(F1_ - L.sheen_max * np.minimum(e_o, F1_), F1_ - L.sheen_max * np.minimum(e_i, F1_))
+    return L.sheen * lobe, np.maximum(scaling, F0_)
+
+
+def _coat_reflection(L, wo, wi):
+    """(f (m,), scaling (m,)) of the clearcoat: f = c F(v.h; f0 = 0.04) S(alpha_c) above the
+    surface, scaling = min(1 - c E_c(mu_o), 1 - c E_c(|mu_i|)) (reciprocal; the specification's
+    fresnel_coat weights by F(n.v), which is not)."""
+    h = _normalized(wo + wi)
+    f = L.coat * schlick(COAT_F0, np.clip(dot(wo, h), 0, 1)) * _ggx_reflection(wo, wi, h, Isotropic(L.coat_alpha))
+    e_o, e_i = _coat_albedo(wo[2], L.coat_alpha), _coat_albedo(np.abs(wi[2]), L.coat_alpha)
+    return f, np.maximum(np.minimum(F1_ - L.coat * e_o, F1_ - L.coat * e_i), F0_)
+
+
+def _layered_eval(P, wo, wi, entering, ggx, L):
+    """material = sheen + base * sheen scaling; coated = coat + material * coat scaling."""
+    f = _base_eval(P, wo, wi, entering, ggx)
+    if L.sheen is not None:
+        sheen, scaling = _sheen_reflection(L, wo, wi)
+        f = f * scaling + sheen
+    if L.coat is not None:
+        coat, scaling = _coat_reflection(L, wo, wi)
+        f = f * scaling + coat
+    return f.astype(np.float32)
+
+
+def _layer_probabilities(P, wo, ggx, entering, L):
+    """(p_coat, p_sheen, base probabilities) (m,): coat, sheen and base chosen by their approximate
+    albedos at wo, c E_c; lum(sheenColor) min(1, E_sheen) (1 - c E_c); the base's total (1 - max3
+    E_sheen) (1 - c E_c). The base takes the rest, 1 - p_coat - p_sheen."""
+    base = _base_probabilities(P, wo, ggx, entering)
+    w_base = base[3]
+    w_coat, w_sheen = np.zeros_like(w_base), np.zeros_like(w_base)
+    if L.sheen is not None:
+        e = np.minimum(sheen_albedo(wo[2], L.sheen_alpha), F1_)
+        w_sheen, w_base = _luminance(L.sheen) * e, w_base * np.maximum(F1_ - L.sheen_max * e, F0_)
+    if L.coat is not None:
+        w_coat = L.coat * _coat_albedo(wo[2], L.coat_alpha)
+        rest = np.maximum(F1_ - w_coat, F0_)
+        w_sheen, w_base = w_sheen * rest, w_base * rest
+    total = w_coat + w_sheen + w_base
+    safe = np.where(total > 0, total, F1_)
+    return (w_coat / safe).astype(np.float32), (w_sheen / safe).astype(np.float32), base
+
+
+def _layered_density(P, wo, wi, entering, ggx, L, probabilities) -> Density:
+    """p_coat p_sa(coat GGX) + p_sheen (1/pi per projected solid angle) above + p_base (base)."""
+    p_coat, p_sheen, base = probabilities
+    d = _base_density(P, wo, wi, entering, ggx, base)
+    p_base = np.maximum(F1_ - p_coat - p_sheen, F0_)
+    up = wi[2] > 0
+    sa, q = p_base * d.sa, p_base * d.q + np.where(up, p_sheen, F0_)
+    if L.coat is not None:
+        h = _normalized(wo + wi)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            coat_sa = visible_normal_reflection_pdf_sa(ggx_g1(wo, L.coat_alpha), ggx_d(h[2], L.coat_alpha), wo[2])
+        sa = sa + np.where(up & (p_coat > 0), p_coat * coat_sa, F0_)
+    return Density(sa=sa.astype(np.float32), proj=INV_PI, q=q.astype(np.float32), valid=d.valid)
+
+
+class GltfLayered(GltfTransmission):
+    """glTF metallic-roughness (+ KHR_materials_transmission, thin or volume, as GltfTransmission)
+    under KHR_materials_sheen and KHR_materials_clearcoat, in the specifications' order:
+        material = sheen + base * sheen_scaling,     coated = coat + material * coat_scaling,
+    sheen = sheenColor D_charlie V capped (_sheen_reflection), coat = c F(v.h; 0.04) S(alpha_c =
+    clearcoatRoughness^2) on the base's shading normal (_coat_reflection); the scalings are
+    reciprocal albedo scalings, so the white furnace stays <= 1. Sampled by choosing coat (GGX
+    visible normals), sheen (cosine-weighted) or base (its own sampling) by their albedos at wo;
+    the density is the mixture's. A layer no lane of a batch has costs nothing.
+    KHR_materials_anisotropy (strength P["anisotropy"], direction P["aniso_cos"], P["aniso_sin"]
+    in the local frame, from the integrator): the base's GGX reflection, metal and transmission
+    are anisotropic GGX (_ggx), with D, G2 and visible-normal sampling in the frame of that
+    direction; the diffuse share and the choice of components keep the isotropic albedo tables
+    at alpha_b = alpha (so near grazing incidence across the rough direction a white furnace
+    reaches 1.027, tests/test_anisotropic.py). A batch without anisotropy runs the isotropic code."""
+
+    kind = KIND_GLTF_LAYERED
+    # "anisotropy" (KHR_materials_anisotropy strength, added by the anisotropy helper): with it in
+    # columns the integrator also supplies aniso_cos, aniso_sin; test helpers that fill every column
+    # need a default for it, "anisotropy": 0.0 (tests/test_bsdf.py _params)
+    columns = GltfTransmission.columns + ("clearcoat", "clearcoat_roughness", "sheen_color", "sheen_roughness",
+                                          "anisotropy")
 
     @staticmethod
-    def _eta(P, entering):
-        ior = P["ior"]
-        return np.where(entering, ior, F1_ / ior).astype(np.float32)
+    def _ggx(P):
+        """The base's GGX, the one source of it for every base part: alpha = roughness^2, and
+        with KHR_materials_anisotropy (a lane of the batch with strength > 0; otherwise the
+        isotropic code, unchanged) alpha_t = mix(alpha, 1, strength^2) along P's unit
+        (aniso_cos, aniso_sin) of the local frame, alpha_b = alpha (microfacet.gltf_ggx)."""
+        return gltf_ggx(GltfPBR._alpha(P), P.get("anisotropy"), P.get("aniso_cos"), P.get("aniso_sin"))
 
     @staticmethod
     def sample(P, wo, u, entering):
-        alpha = GltfPBR._alpha(P)
-        p_spec, p_diff, p_trans = GltfTransmission._probabilities(P, wo)
-        x, y, z = square_to_cosine_hemisphere(u[0], u[1])
-        wi = stack3(x, y, z)
-        choice = np.where(u[2] < p_spec, 0, np.where(u[2] < p_spec + p_diff, 1, 2))
-        micro = np.flatnonzero(choice != 1)
-        if len(micro):
-            wo_m = wo[:, micro]
-            h = sample_visible_normal(wo_m, alpha[micro], u[0][micro], u[1][micro])
-            refl = reflect(wo_m, h)
-            wi[:, micro] = refl
-            tr = np.flatnonzero(choice[micro] == 2)
-            if len(tr):
-                lanes = micro[tr]
-                thin = P["thin"][lanes] > 0
-                mirrored = refl[:, tr] * MIRROR_Z
-                refracted, ok = _refract(wo[:, lanes], h[:, tr], GltfTransmission._eta(P, entering)[lanes])
-                wi[:, lanes] = np.where(thin, mirrored, refracted)
-                bad = lanes[~thin & ~ok]
-                wi[:, bad] = 0  # total internal reflection on this microfacet: no transmitted sample
-        density = GltfTransmission._density(P, wo, wi, entering, alpha, (p_spec, p_diff, p_trans))
-        invalid = (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))
-        return BsdfSample(wi, None, density, np.zeros(wo.shape[1], bool), GltfTransmission.eval(P, wo, wi, entering),
-                          invalid)
-
-    @staticmethod
-    def _transmission_half(wo, wi, eta, thin):
-        """Half vector of a transmitted pair: thin -> that of wo and mirror(wi); volume ->
-        the generalised half vector normalize(wo + eta wi), turned to +z."""
-        mirrored = wi * MIRROR_Z
-        h_thin = wo + mirrored
-        h_vol = wo + eta * wi
-        h = _normalized(np.where(thin, h_thin, h_vol))
-        return h * np.copysign(F1_, h[2])
+        ggx, L = GltfLayered._ggx(P), _layers(P, entering)
+        probabilities = _layer_probabilities(P, wo, ggx, entering, L)
+        p_coat, p_sheen, base = probabilities
+        p_base = np.maximum(F1_ - p_coat - p_sheen, F0_)
+        layer = np.where(u[2] < p_coat, 0, np.where(u[2] < p_coat + p_sheen, 1, 2))
+        u_base = np.clip((u[2] - p_coat - p_sheen) / np.where(p_base > 0, p_base, F1_), 0, ONE_BELOW)
+        # sheen lanes keep the cosine-weighted directions the base puts on lanes it does not sample
+        wi, choice = _base_directions(P, wo, (u[0], u[1], u_base), entering, ggx, base, layer == 2)
+        c = np.flatnonzero(layer == 0)
+        if len(c):
+            wo_c = wo[:, c]
+            wi[:, c] = reflect(wo_c, sample_visible_normal(wo_c, L.coat_alpha[c], u[0][c], u[1][c]))
+        invalid = np.where(layer == 2, _base_invalid(wi, choice), wi[2] <= 0)
+        return BsdfSample(wi, None, _layered_density(P, wo, wi, entering, ggx, L, probabilities),
+                          np.zeros(wo.shape[1], bool), _layered_eval(P, wo, wi, entering, ggx, L), invalid)
 
     @staticmethod
     def eval(P, wo, wi, entering):
-        alpha = GltfPBR._alpha(P)
-        m, t, base = P["metallic"], P["transmission"], P["albedo"]
-        f = GltfPBR.eval(P, wo, wi)
-        # the diffuse part keeps only (1 - t) of itself on the reflection side
-        up = wi[2] > 0
-        h = _normalized(wo + wi)
-        _, below = dielectric_fresnel(P, np.clip(dot(wo, h), 0, 1))
-        f = f - (((F1_ - m) * below * t * INV_PI) * base) * up
-        down = np.flatnonzero(wi[2] < 0)
-        if len(down):
-            f[:, down] = GltfTransmission._btdf(wo[:, down], wi[:, down], {k: v[..., down] for k, v in P.items()},
-                                             entering[down], alpha[down])
-        return np.maximum(f, F0_).astype(np.float32)
-
-    @staticmethod
-    def _btdf(wo, wi, P, entering, alpha):
-        """(1 - m) t base (1 - F) T(wo, wi) for wi below the surface."""
-        m, t, base = P["metallic"], P["transmission"], P["albedo"]
-        thin = P["thin"] > 0
-        eta = GltfTransmission._eta(P, entering)
-        h = GltfTransmission._transmission_half(wo, wi, eta, thin)
-        cos_o, cos_i = wo[2], -wi[2]
-        o_h, i_h = dot(wo, h), dot(wi, h)
-        _, below = dielectric_fresnel(P, np.clip(o_h, 0, 1))
-        mirrored = wi * MIRROR_Z
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d = ggx_d(h[2], alpha)
-            thin_t = d * ggx_g2(wo, mirrored, alpha) / (np.float32(4.0) * cos_o * cos_i)
-            denom = i_h + o_h / eta
-            vol_t = (d * ggx_g2(wo, mirrored, alpha) * np.abs(i_h * o_h) / (cos_o * cos_i * denom * denom)
-                     / (eta * eta))
-        valid = (cos_o > 0) & (cos_i > 0) & (o_h > 0) & (thin | (i_h < 0))
-        value = np.where(thin, thin_t, vol_t)
-        value = np.where(valid & np.isfinite(value), value, F0_)
-        return ((F1_ - m) * t * below * value) * base
-
-    @staticmethod
-    def _density(P, wo, wi, entering, alpha, probabilities):
-        """Per solid angle: p_spec p(reflection) + p_diff cos/pi above, p_trans p(transmission) below."""
-        p_spec, p_diff, p_trans = probabilities
-        cos_o, cos_i = wo[2], wi[2]
-        up = cos_i > 0
-        h = _normalized(wo + wi)
-        thin = P["thin"] > 0
-        eta = GltfTransmission._eta(P, entering)
-        ht = GltfTransmission._transmission_half(wo, wi, eta, thin)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g1 = ggx_g1(wo, alpha)
-            spec_sa = visible_normal_reflection_pdf_sa(g1, ggx_d(h[2], alpha), cos_o)  # reflection by VNDF
-            o_h, i_h = dot(wo, ht), dot(wi, ht)
-            d_t = ggx_d(ht[2], alpha)
-            thin_sa = visible_normal_reflection_pdf_sa(g1, d_t, cos_o)  # the mirrored reflection
-            denom = i_h + o_h / eta
-            vol_sa = g1 * np.maximum(o_h, F0_) * d_t / cos_o * np.abs(i_h) / (denom * denom)
-            trans_sa = np.where(thin, thin_sa, np.where(i_h < 0, vol_sa, F0_))
-            sa = np.where(up, p_spec * spec_sa + p_diff * cos_i * INV_PI, p_trans * trans_sa)
-        return Density(sa=sa, valid=(cos_o > 0) & (cos_i != 0))
-
-    @staticmethod
-    def eta_squared(P, wi, entering):
-        """Dielectric.eta_squared for the refracting (volume) lanes; thin walls do not bend light."""
-        eta = GltfTransmission._eta(P, entering)
-        return np.where((wi[2] < 0) & (P["thin"] <= 0), eta * eta, F1_).astype(np.float32)
+        return _layered_eval(P, wo, wi, entering, GltfLayered._ggx(P), _layers(P, entering))
 
     @staticmethod
     def density(P, wo, wi, entering):
-        return GltfTransmission._density(P, wo, wi, entering, GltfPBR._alpha(P),
-                                         GltfTransmission._probabilities(P, wo))
-
-    albedo = staticmethod(GltfPBR.albedo)
+        ggx, L = GltfLayered._ggx(P), _layers(P, entering)
+        return _layered_density(P, wo, wi, entering, ggx, L, _layer_probabilities(P, wo, ggx, entering, L))
 
 
-LOBES: dict = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission)}  # kind -> Lobe
+class Unlit:
+    """KHR_materials_unlit: the surface shows its base colour as emission (the loader sets
+    emission = base colour) and reflects nothing: a delta lobe of weight 0, so a path ends there,
+    and next-event estimation skips it."""
+
+    kind, columns, smooth, needs_wo = KIND_UNLIT, ("albedo",), False, False
+    natural = Convention.PROJECTED  # delta: the density is a discrete probability in every convention
+
+    @staticmethod
+    def sample(P, wo, u, entering=None):
+        m = u.shape[1]
+        wi = np.zeros((3, m), np.float32)
+        wi[2] = 1
+        return BsdfSample(wi, np.zeros((3, m), np.float32), np.ones(m, np.float32), np.ones(m, bool))
+
+    @staticmethod
+    def eval(P, wo, wi, entering=None):
+        return np.zeros((3, wi.shape[1]), np.float32)
+
+    density = staticmethod(Mirror.density)
+
+    @staticmethod
+    def albedo(P):
+        return P["albedo"]
+
+
+LOBES: dict = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission,
+                                             GltfLayered, Unlit)}  # kind -> Lobe

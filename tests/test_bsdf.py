@@ -19,7 +19,8 @@ def _params(lobe, m, **values):
     """The lobe's per-lane columns: (m,) scalars, (3, m) colours."""
     defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
                 "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0,
-                "spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}
+                "spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0), "clearcoat": 0.0, "clearcoat_roughness": 0.0,
+                "sheen_color": (0.0, 0.0, 0.0), "sheen_roughness": 0.0, "anisotropy": 0.0}
     values = {k: v for k, v in values.items() if not k.startswith("_")}
     defaults.update(values)
     P = {}
@@ -37,25 +38,30 @@ def _wo(theta_deg, m):
 
 def _expected_counts(lobe, values, theta, n_cos, n_phi, sub_z=96, sub_phi=48, z_min=0.0, entering=True):
     """Probability of each (cos theta, phi) bin, z from z_min to 1: p_sa integrated with
-    d omega = dz dphi. Inside a bin, z = edge + dz t^2 (Jacobian 2 t dz) puts the nodes near the
-    edge closer to the horizon, where GGX at grazing incidence peaks; a plain midpoint rule
-    misses that peak by 10%."""
+    d omega = dz dphi. Inside a bin, z = edge + dz (1 - cos(pi t)) / 2 puts the nodes close to
+    both edges, the horizon (GGX at grazing incidence peaks there) and the pole (narrow lobes at
+    normal incidence); a plain midpoint rule misses such peaks by 10% or more. Likewise
+    phi = edge -+ dphi t^2 towards the edge nearer pi, the mirror azimuth (wo is at phi = 0),
+    where narrow lobes at grazing incidence peak (roughness 0.15 at 89 degrees: uniform nodes
+    missed 40% of the two bins beside it)."""
     t = (np.arange(sub_z) + 0.5) / sub_z
     dz = (1.0 - z_min) / n_cos
     lower = z_min + np.arange(n_cos) * dz
-    toward_horizon = np.where(lower + dz <= 0, -1.0, 1.0)[:, None]  # bins below 0 grow from their top
-    start = np.where(lower + dz <= 0, lower + dz, lower)[:, None]
-    z = start + toward_horizon * t[None, :] ** 2 * dz                 # (n_cos, sub_z)
-    jac = (2 * t * dz / sub_z)[None, :].repeat(n_cos, axis=0)
-    ph = (np.arange(n_phi * sub_phi) + 0.5) / (n_phi * sub_phi) * 2 * np.pi
-    zz, pp = np.meshgrid(z.ravel(), ph, indexing="ij")
+    z = lower[:, None] + dz * (1 - np.cos(np.pi * t[None, :])) / 2  # (n_cos, sub_z)
+    jac = (dz * np.pi / 2 * np.sin(np.pi * t) / sub_z)[None, :].repeat(n_cos, axis=0)
+    dphi = 2 * np.pi / n_phi
+    low_phi = np.arange(n_phi)[:, None] * dphi
+    t_phi = (np.arange(sub_phi) + 0.5) / sub_phi
+    ph = np.where(low_phi < np.pi, low_phi + dphi - dphi * t_phi ** 2, low_phi + dphi * t_phi ** 2)  # (n_phi, sub_phi)
+    jac_phi = 2 * t_phi * dphi / sub_phi
+    zz, pp = np.meshgrid(z.ravel(), ph.ravel(), indexing="ij")
     s = np.sqrt(1 - zz ** 2)
     dirs = np.stack([s * np.cos(pp), s * np.sin(pp), zz]).reshape(3, -1).astype(np.float32)
     m = dirs.shape[1]
     P = _params(lobe, m, **values)
     pdf = density_in(lobe, P, _wo(theta, m), dirs, Convention.SOLID_ANGLE, np.full(m, entering))
     pdf = pdf.astype(np.float64).reshape(n_cos, sub_z, n_phi, sub_phi)
-    weights = jac[:, :, None, None] * (2 * np.pi / (n_phi * sub_phi))
+    weights = jac[:, :, None, None] * jac_phi[None, None, None, :]
     return (pdf * weights).sum(axis=(1, 3))
 
 
@@ -64,20 +70,26 @@ CASES = [
     (GltfPBR, {"roughness": 0.3}), (GltfPBR, {"roughness": 0.7, "metallic": 1.0}),
     (GltfPBR, {"roughness": 1.0, "metallic": 0.5}), (GltfPBR, {"roughness": 0.5, "ior": 2.5}),
     (GltfPBR, {"roughness": 0.4, "spec_weight": 0.5, "spec_color": (1.0, 0.5, 0.2)}),
+    (GltfPBR, {"roughness": 0.15, "metallic": 1.0}),  # narrow: at 89 degrees a few milliradians wide in phi
     (Phong, {"exponent": 2.0}), (Phong, {"exponent": 30.0, "specular": (0.6, 0.6, 0.6), "albedo": (0.1, 0.1, 0.1)}),
     (GltfTransmission, {"roughness": 0.4, "transmission": 1.0, "thin": 1.0}),
     (GltfTransmission, {"roughness": 0.5, "transmission": 0.6, "thin": 0.0}),
     (GltfTransmission, {"roughness": 0.5, "transmission": 1.0, "thin": 0.0, "_entering": False}),
 ]
 # Sidak correction: a 1% chance that any of the chi-square tests below fails by chance
-SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * 11))
+SIGNIFICANCE = 1 - 0.99 ** (1 / (len(ANGLES) * len(CASES)))
 IDS = [f"{lobe.__name__}-{'-'.join(f'{k}{v}' for k, v in p.items())}" for lobe, p in CASES]
 
 
 @pytest.mark.parametrize("theta", ANGLES)
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
 def test_chi2_sampling_matches_density(lobe, values, theta):
-    rng = np.random.default_rng(int(theta * 10) + 1)
+    check_chi2(lobe, values, theta, SIGNIFICANCE)
+
+
+def check_chi2(lobe, values, theta, significance, seed=1):
+    """Chi-square of the lobe's sampled directions against its density, (cos theta, phi) bins."""
+    rng = np.random.default_rng(int(theta * 10) + seed)
     P = _params(lobe, N, **values)
     wo = _wo(theta, N)
     u = rng.random((3, N), dtype=np.float32)
@@ -96,13 +108,19 @@ def test_chi2_sampling_matches_density(lobe, values, theta):
     # the sampler may lose mass below the horizon: compare the mass it puts above, with that total
     assert observed.sum() <= N
     p, dof = chi2_test(observed, expected * observed.sum() / max(expected.sum(), 1e-300))
-    assert p > SIGNIFICANCE, (p, dof)
+    assert p > significance, (p, dof)
     # mass lost below the horizon must equal what the density misses (within 1%)
     assert abs(observed.sum() / N - expected.sum() / N) < 0.01
 
 
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
 def test_sample_eval_density_agree_in_every_convention(lobe, values):
+    check_conventions(lobe, values)
+
+
+def check_conventions(lobe, values):
+    """sample's directions, weights (f |cos| / p_sa) and densities agree in every convention, and
+    density() reports what sample() reported."""
     rng = np.random.default_rng(3)
     m = 20_000
     P = _params(lobe, m, **values)
@@ -138,6 +156,11 @@ def test_sample_eval_density_agree_in_every_convention(lobe, values):
 
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
 def test_reciprocity(lobe, values):
+    check_reciprocity(lobe, values)
+
+
+def check_reciprocity(lobe, values):
+    """f(a, b) = f(b, a) for directions a, b above the surface."""
     rng = np.random.default_rng(4)
     m = 5000
     P = _params(lobe, m, **values)
@@ -150,16 +173,24 @@ def test_reciprocity(lobe, values):
     np.testing.assert_allclose(lobe.eval(P, a, b, e), lobe.eval(P, b, a, e), rtol=1e-4, atol=1e-6)
 
 
+def _refined_midpoints(top, n, fine):
+    """Midpoints and widths of n uniform intervals on (0, top) and n/2 more within fine = (lo, hi)."""
+    edges = np.linspace(0, top, n + 1)
+    edges = np.union1d(edges, np.linspace(max(fine[0], 0), min(fine[1], top), n // 2 + 1))
+    return (edges[1:] + edges[:-1]) / 2, np.diff(edges)
+
+
 def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
     """Directional albedo: f |cos| integrated over the hemisphere, or the sphere for lobes that
     transmit, by the midpoint rule in (theta, phi), d omega = sin theta d theta d phi (nodes
-    dense at the poles, where lobes at normal incidence peak)."""
+    dense at the poles, where lobes at normal incidence peak, and within 0.1 of the horizon and
+    of the mirror azimuth pi, where narrow lobes at grazing incidence lie)."""
     top = np.pi if getattr(lobe, "transmits", False) else np.pi / 2
-    th = (np.arange(n) + 0.5) / n * top
-    ph = (np.arange(2 * n) + 0.5) / (2 * n) * 2 * np.pi
+    th, dth = _refined_midpoints(top, n, (np.pi / 2 - 0.1, np.pi / 2 + 0.1))
+    ph, dph = _refined_midpoints(2 * np.pi, 2 * n, (np.pi - 0.1, np.pi + 0.1))
     tt, pp = np.meshgrid(th, ph, indexing="ij")
     dirs = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)]).reshape(3, -1)
-    w = (np.sin(tt) * (top / n) * (np.pi / n)).reshape(-1)
+    w = (np.sin(tt) * np.outer(dth, dph)).reshape(-1)
     dirs = dirs.astype(np.float32)
     m = dirs.shape[1]
     P = {k: np.broadcast_to(v[..., :1], v.shape[:-1] + (m,)).copy() for k, v in P1.items()}
@@ -171,28 +202,40 @@ def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
 @pytest.mark.parametrize("lobe, values", CASES, ids=IDS)
 def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     """Furnace per lobe: with white parameters the mean weight (directional albedo) is <= 1 and
-    equals the quadrature of f |cos|. Exception, measured and kept: the glTF specification's
-    dielectric fresnel_mix (diffuse weighted by 1 - F(v.h)) is known not to conserve energy
-    (KhronosGroup/glTF#1853); there only the agreement with the quadrature is asserted."""
+    equals the quadrature of f |cos|. The glTF lobes included: their diffuse layer is scaled by the
+    specular layer's albedo (bsdf._diffuse_share), where the specification's fresnel_mix gained
+    up to 36% at grazing angles (KhronosGroup/glTF#1853, issue 14)."""
     white = dict(values)
     white.update({"albedo": (1, 1, 1)})
     if lobe is Phong:  # Kd + Ks <= 1 is the MTL energy condition
         white.update({"albedo": (0.5, 0.5, 0.5), "specular": (0.5, 0.5, 0.5)})
-    rng = np.random.default_rng(5)
-    P = _params(lobe, N, **white)
-    u = rng.random((3, N), dtype=np.float32)
+    check_furnace(lobe, white, theta, quadrature=True)
+
+
+def furnace(lobe, values, theta, n=N, seed=5):
+    """(mean, standard error) (3,) of the projected-measure weights at theta: the directional albedo."""
+    rng = np.random.default_rng(seed)
+    P = _params(lobe, n, **values)
+    u = rng.random((3, n), dtype=np.float32)
     entering = values.get("_entering", True)
-    _, weight, _, _ = sample_in(lobe, P, _wo(theta, N), u, Convention.PROJECTED, np.full(N, entering))
+    _, weight, _, _ = sample_in(lobe, P, _wo(theta, n), u, Convention.PROJECTED, np.full(n, entering))
     weight = weight.astype(np.float64)  # a float32 sum of 4e5 terms drifts by 1e-4
-    mean, err = weight.mean(axis=1), weight.std(axis=1) / np.sqrt(N)
-    quadrature = _albedo_quadrature(lobe, P, theta, entering=entering)
-    assert np.all(np.abs(mean - quadrature) < 5 * err + 2e-3 * quadrature), (mean, quadrature, err)
-    spec_mix = lobe in (GltfPBR, GltfTransmission) and white.get("metallic", 0.0) < 1 and theta > 30
-    # refraction out of a denser medium raises radiance by eta^2 (radiance / eta^2 is what is
-    # conserved), so the bound for a volume seen from inside is ior^2
-    bound = white.get("ior", 1.5) ** 2 if (lobe is GltfTransmission and not entering and not white.get("thin", 1)) else 1.0
-    if not spec_mix:
-        assert np.all(mean <= bound * (1 + 4 * err)), (mean, err)
+    return weight.mean(axis=1), weight.std(axis=1) / np.sqrt(n), P
+
+
+def check_furnace(lobe, values, theta, quadrature: bool):
+    """The directional albedo (sampled) is <= 1 (refraction out of a denser medium raises radiance
+    by eta^2, radiance / eta^2 is what is conserved: the bound seen from inside a volume is
+    ior^2), and equals the quadrature of f |cos| if asked."""
+    mean, err, P = furnace(lobe, values, theta)
+    entering = values.get("_entering", True)
+    if quadrature:
+        reference = _albedo_quadrature(lobe, P, theta, entering=entering)
+        assert np.all(np.abs(mean - reference) < 5 * err + 2e-3 * reference), (mean, reference, err)
+    inside = getattr(lobe, "transmits", False) and not entering and not values.get("thin", 1)
+    bound = values.get("ior", 1.5) ** 2 if inside else 1.0
+    assert np.all(mean <= bound * (1 + 4 * err)), (mean, err)
+    return mean, err
 
 
 def test_fresnel_against_analytic_values():

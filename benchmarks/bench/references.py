@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pathtracer.albedo import ggx_albedo, ggx_albedo_average
 from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, Mirror, Phong
 from pathtracer.sampling import LUMINANCE
 
@@ -53,6 +54,13 @@ def _ggx_d64(hz, alpha):
     return np.where(hz > 0, a2 / (np.pi * t * t), 0.0)
 
 
+def _tables(lookup, mu, alpha, m=None):
+    """albedo.py's (A, B) at (mu, alpha) (or at alpha for m lanes, mu None), as float64."""
+    if mu is None:
+        return (x.astype(np.float64) for x in lookup(np.full(m, alpha, np.float32)))
+    return (x.astype(np.float64) for x in lookup(mu.astype(np.float32), np.full(mu.shape, alpha, np.float32)))
+
+
 def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, entering: np.ndarray,
                      P: dict | None = None) -> np.ndarray:
     """(3, m) float64 estimator weight f |cos| / p_sa of the directions wi (3, m) sampled for wo
@@ -88,11 +96,17 @@ def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, en
         spec = d * g2 / (4 * cos_o * cos_i)
         fd = _schlick64(f0_d, vh)
         fm = _schlick64(base, vh)
-        f = (1 - metal) * ((1 - fd) * base / np.pi + fd * spec) + metal * fm * spec
+        # the diffuse layer's energy-conserving share (bsdf._diffuse_share): the model's own
+        # albedo tables (float32 lookups) as inputs, the arithmetic in float64
+        a_o, b_o = _tables(ggx_albedo, cos_o, alpha)
+        a_i, b_i = _tables(ggx_albedo, cos_i, alpha)
+        a_avg, b_avg = _tables(ggx_albedo_average, None, alpha, m)
+        e_o, e_i, e_avg = f0_d * a_o + b_o, f0_d * a_i + b_i, f0_d * a_avg + b_avg
+        share = np.maximum(1 - e_o, 0) * np.maximum(1 - e_i, 0) / (1 - e_avg)
+        f = (1 - metal) * (share * base / np.pi + fd * spec) + metal * fm * spec
         lum_base = float(LUMINANCE @ base[:, 0])
-        f0 = (1 - metal) * f0_d + metal * lum_base
-        w_spec = _schlick64(f0, cos_o)
-        w_diff = (1 - metal) * lum_base * (1 - _schlick64(f0_d, cos_o))
+        w_spec = (1 - metal) * e_o + metal * (lum_base * a_o + b_o)
+        w_diff = (1 - metal) * lum_base * np.maximum(1 - e_o, 0)
         p_spec = np.where(w_spec + w_diff > 0, w_spec / (w_spec + w_diff), 1.0)
         pdf_sa = p_spec * g1 * d / (4 * cos_o) + (1 - p_spec) * cos_i / np.pi
         w = f * (cos_i / pdf_sa)
