@@ -48,6 +48,8 @@ class Convention(enum.Enum):
 
 
 INF32 = np.float32(np.inf)
+MIS_DENSITY_MAX = np.float32(1e18)  # p^2 <= 1e36, and the sum of two, below float32's 3.4e38
+MIS_RECIPROCAL_MIN = np.float32(1e-18)  # q^2 >= 1e-36, above float32's smallest normal 1.2e-38
 F0, F1 = np.float32(0.0), np.float32(1.0)
 
 
@@ -106,11 +108,17 @@ def flagged_estimator_weight(f, cos_x, density, solid_angle: np.ndarray) -> np.n
 
 
 def power_heuristic(density_a: np.ndarray, density_b: np.ndarray, convention: Convention) -> np.ndarray:
-    """MIS weight of strategy a against b (beta = 2), both densities in the convention."""
+    """MIS weight of strategy a against b (beta = 2), both densities in the convention. Densities
+    are first bounded to [0, MIS_DENSITY_MAX] (reciprocals to [1/MIS_DENSITY_MAX, MIS_DENSITY_MAX]) so that their
+    squares stay finite and normal in float32 (a near-delta GGX lobe reaches 1e30): both strategies
+    apply the same bound, so the weights still sum to 1."""
     if convention is Convention.RECIPROCAL:
-        num, other = density_b * density_b, density_a * density_a  # q_b^2 / (q_a^2 + q_b^2)
+        q_a = np.clip(density_a, MIS_RECIPROCAL_MIN, MIS_DENSITY_MAX)  # 1/0 = inf: bounded too
+        q_b = np.clip(density_b, MIS_RECIPROCAL_MIN, MIS_DENSITY_MAX)
+        num, other = q_b * q_b, q_a * q_a  # q_b^2 / (q_a^2 + q_b^2)
     else:
-        num, other = density_a * density_a, density_b * density_b
+        p_a, p_b = np.minimum(density_a, MIS_DENSITY_MAX), np.minimum(density_b, MIS_DENSITY_MAX)
+        num, other = p_a * p_a, p_b * p_b
     return _safe_div(num, num + other)
 
 

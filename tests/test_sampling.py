@@ -351,3 +351,19 @@ def test_sobol_pairs_integrate_a_smooth_function_like_owen_scrambled_nets():
     exact3, sigma3 = (1 - np.exp(-1)) ** 3, np.sqrt(((1 - np.exp(-2)) / 2) ** 3 - (1 - np.exp(-1)) ** 6)
     error3 = np.sqrt(np.mean((np.exp(-x - y - z).reshape(n, spp).mean(axis=1) - exact3) ** 2))
     assert error3 < 0.07 * sigma3 / np.sqrt(spp), error3 / (sigma3 / np.sqrt(spp))
+
+
+@pytest.mark.parametrize("convention", [Convention.PROJECTED, Convention.SOLID_ANGLE, Convention.RECIPROCAL])
+def test_power_heuristic_weights_sum_to_one_for_near_delta_densities(convention):
+    """Densities of near-delta lobes (1e30) or reciprocals of them (1e-30): no overflow, no NaN,
+    and the two strategies' weights still sum to 1."""
+    from pathtracer.measures import power_heuristic
+    big = np.float32([1e30, 3e38, 1e20, 1e30, 1.0, 0.0])
+    other = np.float32([1e30, 1.0, 1e25, 0.0, 1e30, 5.0])
+    if convention is Convention.RECIPROCAL:
+        big, other = np.float32(1) / big, np.float32(1) / other
+    with np.errstate(over="raise", invalid="raise", divide="raise"):  # underflow to a weight of 0 is fine
+        w_a = power_heuristic(big, other, convention)
+        w_b = power_heuristic(other, big, convention)
+    assert np.all(np.isfinite(w_a)) and np.all(np.isfinite(w_b))
+    np.testing.assert_allclose(w_a + w_b, 1.0, atol=1e-6)
