@@ -361,7 +361,8 @@ def test_power_heuristic_weights_sum_to_one_for_near_delta_densities(convention)
     big = np.float32([1e30, 3e38, 1e20, 1e30, 1.0, 0.0])
     other = np.float32([1e30, 1.0, 1e25, 0.0, 1e30, 5.0])
     if convention is Convention.RECIPROCAL:
-        big, other = np.float32(1) / big, np.float32(1) / other
+        with np.errstate(divide="ignore"):  # 1/0 = inf: an impossible strategy, in the reciprocal's measure
+            big, other = np.float32(1) / big, np.float32(1) / other
     with np.errstate(over="raise", invalid="raise", divide="raise"):  # underflow to a weight of 0 is fine
         w_a = power_heuristic(big, other, convention)
         w_b = power_heuristic(other, big, convention)

@@ -165,11 +165,24 @@ def _relmse(image, reference):
     return float(np.mean((image.astype(np.float64) - reference) ** 2 / (reference ** 2 + 1e-2)))
 
 
+def _code_digest() -> str:
+    """12 hex digits of the SHA-1 of the renderer's sources (pathtracer/*.py), so that a cached
+    reference is only reused by the code that rendered it."""
+    import hashlib
+    import pathtracer
+    folder = os.path.dirname(pathtracer.__file__)
+    digest = hashlib.sha1()
+    for name in sorted(n for n in os.listdir(folder) if n.endswith(".py")):
+        with open(os.path.join(folder, name), "rb") as handle:
+            digest.update(name.encode() + b"\0" + handle.read())
+    return digest.hexdigest()[:12]
+
+
 def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), reference_spp: int = 4096,
                      repeats: int = 3, threads=None) -> dict:
     results = {}
     for name, (scene, camera) in _scenes().items():
-        cache = os.path.join(out, f"reference-{name}-{size}-{reference_spp}.npy")
+        cache = os.path.join(out, f"reference-{name}-{size}-{reference_spp}-{_code_digest()}.npy")
         if os.path.exists(cache):
             reference = np.load(cache)
         else:
