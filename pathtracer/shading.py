@@ -26,6 +26,25 @@ def _uv(scene, uv_set: int, prim, bu, bv) -> np.ndarray:
     return (F32_1 - a - b) * c[:, 0:2] + a * c[:, 2:4] + b * c[:, 4:6]
 
 
+def slot_uv(scene, slot, has, mat, prim, bu, bv, uv_cache: dict | None = None) -> np.ndarray:
+    """(k, 2) float32 texture coordinates of the lanes `has` in a slot's uv set, its uv transform
+    applied; uv_cache (uv set -> coordinates of all lanes) shares the interpolation between slots."""
+    uv = np.empty((len(has), 2), dtype=np.float32)
+    sets = slot.uv_set[mat[has]]
+    for uv_set in np.unique(sets):
+        rows = np.flatnonzero(sets == uv_set)
+        lanes = has[rows]
+        if uv_cache is None:
+            uv[rows] = _uv(scene, uv_set, prim[lanes], bu[lanes], bv[lanes])
+        else:
+            if int(uv_set) not in uv_cache:
+                uv_cache[int(uv_set)] = _uv(scene, uv_set, prim, bu, bv)
+            uv[rows] = uv_cache[int(uv_set)][lanes]
+    xf = np.take(slot.transform, mat[has], axis=0)
+    return np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
+                     xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
+
+
 def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = None, channels=(0, 1, 2, 3)):
     """Texture values of slot `name` at the hits: ((4, m) float32 with 1 where a material has no
     such texture, or None when no lane has one). Only the rows of `channels` are looked up (the
@@ -39,20 +58,7 @@ def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = Non
     if not len(has):
         return None
     out = np.ones((4, len(mat)), dtype=np.float32)
-    uv = np.empty((len(has), 2), dtype=np.float32)
-    sets = slot.uv_set[mat[has]]
-    for uv_set in np.unique(sets):
-        rows = np.flatnonzero(sets == uv_set)
-        lanes = has[rows]
-        if uv_cache is None:
-            uv[rows] = _uv(scene, uv_set, prim[lanes], bu[lanes], bv[lanes])
-        else:
-            if int(uv_set) not in uv_cache:
-                uv_cache[int(uv_set)] = _uv(scene, uv_set, prim, bu, bv)
-            uv[rows] = uv_cache[int(uv_set)][lanes]
-    xf = np.take(slot.transform, mat[has], axis=0)
-    uv = np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
-                   xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
+    uv = slot_uv(scene, slot, has, mat, prim, bu, bv, uv_cache)
     ids = tex[has]
     for t in np.unique(ids):
         rows = np.flatnonzero(ids == t)
@@ -284,14 +290,7 @@ class ShadingFrames:
         of one texel (uv transform applied)."""
         scene = self.scene
         tex_ids, h_u, h_v = slot.index[mat], np.zeros(len(mat), np.float32), np.zeros(len(mat), np.float32)
-        uv = np.zeros((len(mat), 2), np.float32)
-        sets = slot.uv_set[mat]
-        for k in np.unique(sets):
-            rows = np.flatnonzero(sets == k)
-            uv[rows] = _uv(scene, k, prim[rows], bu[rows], bv[rows])
-        xf = np.take(slot.transform, mat, axis=0)
-        uv = np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
-                       xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
+        uv = slot_uv(scene, slot, np.arange(len(mat)), mat, prim, bu, bv)
         for t in np.unique(tex_ids):
             rows = np.flatnonzero(tex_ids == t)
             texture = scene.textures[int(t)]
