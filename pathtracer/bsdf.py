@@ -54,7 +54,9 @@ class Lobe(Protocol):
     smooth : False for purely delta lobes (next-event estimation skips them); needs_wo : whether
     it reads wo; natural : the measure its sampling is exact in (the one FLAGGED keeps);
     transmits : True if it can sample wi below the surface (then eta_squared() gives the
-    (eta_t / eta_i)^2 of refracted samples, for Russian roulette's eta scale)."""
+    (eta_t / eta_i)^2 of refracted samples, for Russian roulette's eta scale); prepare(P, wo),
+    optional: adds to P what depends on wo alone (e.g. ALBEDO_WO), once per interaction, for the
+    sample, eval and density calls that follow at the same lanes and wo (P sub-gathered with them)."""
 
     kind: int
     columns: tuple
@@ -233,16 +235,44 @@ def _max_f0(P):
     return (max3(f0) if f0.ndim == 2 else f0), weight
 
 
-def _diffuse_share(P, cos_o, cos_i, alpha):
-    """K = (1 - E_s(mu_o)) (1 - E_s(mu_i)) / (1 - E_s_avg) (m,): what of the diffuse layer the
+ALBEDO_WO = "albedo_wo"  # P's cache (4, m): A(wo), B(wo), A_avg, B_avg of the lanes' GGX (prepare_albedo)
+
+
+def _specular_albedo(ggx, w):
+    """(A, B) at directions w (3, ...): the GGX layer's directional albedo E_spec = f0 A + B
+    (albedo.py's isotropic tables at ggx.albedo_alpha: they read w_z only)."""
+    return ggx_albedo(w[2], ggx.albedo_alpha)
+
+
+def _specular_albedo_average(ggx):
+    """(A_avg, B_avg) (m,): E_spec_avg = f0 A_avg + B_avg, the average of _specular_albedo."""
+    return ggx_albedo_average(ggx.albedo_alpha)
+
+
+def prepare_albedo(P, wo, ggx) -> None:
+    """Fills P[ALBEDO_WO], what every sample, eval and density at these lanes' wo looks up."""
+    P[ALBEDO_WO] = np.stack([*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx)])
+
+
+def _albedo_wo(P, wo, ggx):
+    """(A(wo), B(wo), A_avg, B_avg) (m,): P's cache when prepare_albedo filled it, else looked up."""
+    cache = P.get(ALBEDO_WO)
+    if cache is None:
+        return (*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx))
+    return cache[0], cache[1], cache[2], cache[3]
+
+
+def _diffuse_share(P, wo, wi, ggx):
+    """K = (1 - E_s(wo)) (1 - E_s(wi)) / (1 - E_s_avg) (m,): what of the diffuse layer the
     specular layer above it lets through, in Kulla & Conty's reciprocal form (2017). Its
-    directional albedo is exactly 1 - E_s(mu_o) (albedo.py: E_s_avg integrates the lookup), so a
+    directional albedo is exactly 1 - E_s(wo) (albedo.py: E_s_avg integrates the lookup), so a
     white dielectric reflects E_s + 1 - E_s = 1 (issue 14); the specification's 1 - F_d(v.h) gained
     energy at grazing angles (1.36 at 89 degrees, roughness 0.3)."""
     f0, weight = _max_f0(P)  # E_s = s (max3(f0) A + B): E_spec grows with f0, so 1 - E_s bounds every channel
-    a, b = ggx_albedo(np.stack([cos_o, cos_i]), alpha)
-    rest_o, rest_i = np.maximum(F1_ - weight * (f0 * a + b), F0_)
-    a_avg, b_avg = ggx_albedo_average(alpha)
+    a_o, b_o, a_avg, b_avg = _albedo_wo(P, wo, ggx)
+    a_i, b_i = _specular_albedo(ggx, wi)
+    rest_o = np.maximum(F1_ - weight * (f0 * a_o + b_o), F0_)
+    rest_i = np.maximum(F1_ - weight * (f0 * a_i + b_i), F0_)
     rest_avg = F1_ - weight * (f0 * a_avg + b_avg)
     ok = rest_avg > np.float32(1e-6)  # a white mirror lets nothing through (0 / 0)
     return np.where(ok, rest_o * rest_i / np.where(ok, rest_avg, F1_), F0_).astype(np.float32)
@@ -263,7 +293,7 @@ def _base_reflection(P, wo, wi, ggx):
     v_dot_h = np.clip(dot(wo, h), 0, 1)
     spec = _ggx_reflection(wo, wi, h, ggx)
     layer, _ = dielectric_fresnel(P, v_dot_h)
-    share = _diffuse_share(P, wo[2], wi[2], ggx.albedo_alpha)
+    share = _diffuse_share(P, wo, wi, ggx)
     if "transmission" in P:
         share = share * (F1_ - P["transmission"])
     dielectric = (share * INV_PI) * base + layer * spec
@@ -289,8 +319,7 @@ def _base_probabilities(P, wo, ggx, entering):
     smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored at 0.1, as rough
     microfacets transmit there too); total their sum (a layer above weighs the base by it)."""
     m, lum = P["metallic"], _luminance(P["albedo"])
-    alpha = ggx.albedo_alpha
-    a, b = ggx_albedo(wo[2], alpha)
+    a, b = _albedo_wo(P, wo, ggx)[:2]
     f0, weight = _specular_f0(P)
     f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, f0)
     w_spec = (F1_ - m) * weight * (f0_lum * a + b) + m * (lum * a + b)
@@ -397,6 +426,10 @@ class GltfPBR:
     def _ggx(P):
         """The isotropic GGX of alpha = roughness^2 (GltfPBR and GltfTransmission)."""
         return Isotropic(GltfPBR._alpha(P))
+
+    @staticmethod
+    def prepare(P, wo):
+        prepare_albedo(P, wo, GltfPBR._ggx(P))
 
     @staticmethod
     def sample(P, wo, u, entering=None):
@@ -571,24 +604,43 @@ class _Layers(NamedTuple):
     sheen: np.ndarray | None
     sheen_max: np.ndarray | None
     sheen_alpha: np.ndarray | None
+    coat_wo: np.ndarray | None = None   # E_c(mu_o), E_sheen(mu_o) (m,) from P's cache (GltfLayered.prepare),
+    sheen_wo: np.ndarray | None = None  # else None: looked up where needed
 
 
 def _layers(P, entering) -> _Layers:
     """P's coat and sheen. They lie on the outside of a refracting volume: seen from inside
     (transmission > 0, not thin, not entering) a lane has neither."""
     inside = False if entering is None else (P["transmission"] > 0) & (P["thin"] <= 0) & ~entering
-    coat, coat_alpha = np.where(inside, F0_, P["clearcoat"]).astype(np.float32), None
-    if coat.max(initial=0) > 0:
-        r = P["clearcoat_roughness"]
-        coat_alpha = np.maximum(r * r, ALPHA_MIN)
-    else:
-        coat = None
+    coat = np.where(inside, F0_, P["clearcoat"]).astype(np.float32)
+    coat, coat_alpha = (coat, _coat_alpha(P)) if coat.max(initial=0) > 0 else (None, None)
     sheen = np.where(inside, F0_, P["sheen_color"]).astype(np.float32)
     sheen_max = max3(sheen)
+    cached = (P.get(COAT_WO), P.get(SHEEN_WO))
     if sheen_max.max(initial=0) > 0:
-        r = np.clip(P["sheen_roughness"], np.float32(SHEEN_R_MIN), F1_)  # D_charlie needs alpha > 0
-        return _Layers(coat, coat_alpha, sheen, sheen_max, r * r)
-    return _Layers(coat, coat_alpha, None, None, None)
+        return _Layers(coat, coat_alpha, sheen, sheen_max, _sheen_alpha(P), *cached)
+    return _Layers(coat, coat_alpha, None, None, None, *cached)
+
+
+COAT_WO, SHEEN_WO = "coat_albedo_wo", "sheen_albedo_wo"  # P's cache of E_c(mu_o), E_sheen(mu_o)
+
+
+def _coat_alpha(P):
+    r = P["clearcoat_roughness"]
+    return np.maximum(r * r, ALPHA_MIN)
+
+
+def _sheen_alpha(P):
+    r = np.clip(P["sheen_roughness"], np.float32(SHEEN_R_MIN), F1_)  # D_charlie needs alpha > 0
+    return r * r
+
+
+def _prepare_layers(P, wo) -> None:
+    """P[COAT_WO], P[SHEEN_WO] where a lane has the layer (GltfLayered.prepare)."""
+    if np.max(P["clearcoat"], initial=0) > 0:
+        P[COAT_WO] = _coat_albedo(wo[2], _coat_alpha(P))
+    if np.max(P["sheen_color"], initial=0) > 0:
+        P[SHEEN_WO] = sheen_albedo(wo[2], _sheen_alpha(P))
 
 
 def _coat_albedo(mu, alpha):
@@ -604,7 +656,8 @@ def _sheen_reflection(L, wo, wi):
     specification's V = 1/(4 (n.l + n.v - n.l n.v)) exceeds 1 (up to 5.7 at grazing, roughness
     0.07); where E <= 1 both are the specification's."""
     cos_o, cos_i = wo[2], wi[2]
-    e_o, e_i = sheen_albedo(cos_o, L.sheen_alpha), sheen_albedo(np.abs(cos_i), L.sheen_alpha)
+    e_o = sheen_albedo(cos_o, L.sheen_alpha) if L.sheen_wo is None else L.sheen_wo
+    e_i = sheen_albedo(np.abs(cos_i), L.sheen_alpha)
     h = _normalized(wo + wi)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         lobe = charlie_d(h[2], L.sheen_alpha) * sheen_visibility(cos_o, cos_i) / np.maximum(np.maximum(e_o, e_i), F1_)
@@ -619,7 +672,8 @@ def _coat_reflection(L, wo, wi):
     fresnel_coat weights by F(n.v), which is not)."""
     h = _normalized(wo + wi)
     f = L.coat * schlick(COAT_F0, np.clip(dot(wo, h), 0, 1)) * _ggx_reflection(wo, wi, h, Isotropic(L.coat_alpha))
-    e_o, e_i = _coat_albedo(wo[2], L.coat_alpha), _coat_albedo(np.abs(wi[2]), L.coat_alpha)
+    e_o = _coat_albedo(wo[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo
+    e_i = _coat_albedo(np.abs(wi[2]), L.coat_alpha)
     return f, np.maximum(np.minimum(F1_ - L.coat * e_o, F1_ - L.coat * e_i), F0_)
 
 
@@ -643,10 +697,10 @@ def _layer_probabilities(P, wo, ggx, entering, L):
     w_base = base[3]
     w_coat, w_sheen = np.zeros_like(w_base), np.zeros_like(w_base)
     if L.sheen is not None:
-        e = np.minimum(sheen_albedo(wo[2], L.sheen_alpha), F1_)
+        e = np.minimum(sheen_albedo(wo[2], L.sheen_alpha) if L.sheen_wo is None else L.sheen_wo, F1_)
         w_sheen, w_base = _luminance(L.sheen) * e, w_base * np.maximum(F1_ - L.sheen_max * e, F0_)
     if L.coat is not None:
-        w_coat = L.coat * _coat_albedo(wo[2], L.coat_alpha)
+        w_coat = L.coat * (_coat_albedo(wo[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo)
         rest = np.maximum(F1_ - w_coat, F0_)
         w_sheen, w_base = w_sheen * rest, w_base * rest
     total = w_coat + w_sheen + w_base
@@ -699,6 +753,11 @@ class GltfLayered(GltfTransmission):
         isotropic code, unchanged) alpha_t = mix(alpha, 1, strength^2) along P's unit
         (aniso_cos, aniso_sin) of the local frame, alpha_b = alpha (microfacet.gltf_ggx)."""
         return gltf_ggx(GltfPBR._alpha(P), P.get("anisotropy"), P.get("aniso_cos"), P.get("aniso_sin"))
+
+    @staticmethod
+    def prepare(P, wo):
+        prepare_albedo(P, wo, GltfLayered._ggx(P))
+        _prepare_layers(P, wo)
 
     @staticmethod
     def sample(P, wo, u, entering):

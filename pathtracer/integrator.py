@@ -382,11 +382,14 @@ class PathIntegrator:
 
     def _params(self, lobe, it: Interaction, hit: tuple, idx=slice(None)) -> dict:
         """The lobe's parameters at the hits (shading.params), with the anisotropy direction in the
-        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some."""
+        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some, and
+        what the lobe's prepare adds (bsdf.Lobe)."""
         P = params(self.scene, lobe.columns, *hit)
         if "anisotropy" in P and np.any(P["anisotropy"] > 0):
             frame = (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])
             self.frames.anisotropy_directions(P, *hit, *frame)
+        if hasattr(lobe, "prepare"):  # what depends on wo alone, once for NEE's eval and the sample
+            lobe.prepare(P, it.wo_local[:, idx])
         return P
 
     def _record_aovs(self, state: PathState, it: Interaction, aov: np.ndarray, depth: int) -> None:
