@@ -606,6 +606,7 @@ class _Layers(NamedTuple):
     sheen_alpha: np.ndarray | None
     coat_wo: np.ndarray | None = None   # E_c(mu_o), E_sheen(mu_o) (m,) from P's cache (GltfLayered.prepare),
     sheen_wo: np.ndarray | None = None  # else None: looked up where needed
+    coat_frame: tuple | None = None     # (t, b, n) (3, m): the coat's own frame in the local one (None: the same)
 
 
 def _layers(P, entering) -> _Layers:
@@ -616,10 +617,28 @@ def _layers(P, entering) -> _Layers:
     coat, coat_alpha = (coat, _coat_alpha(P)) if coat.max(initial=0) > 0 else (None, None)
     sheen = np.where(inside, F0_, P["sheen_color"]).astype(np.float32)
     sheen_max = max3(sheen)
-    cached = (P.get(COAT_WO), P.get(SHEEN_WO))
+    cached = (P.get(COAT_WO), P.get(SHEEN_WO), _coat_frame(P) if coat is not None else None)
     if sheen_max.max(initial=0) > 0:
         return _Layers(coat, coat_alpha, sheen, sheen_max, _sheen_alpha(P), *cached)
     return _Layers(coat, coat_alpha, None, None, None, *cached)
+
+
+def _coat_frame(P):
+    """(t, b, n_c): an orthonormal frame about P's coat_normal n_c (3, m) in the lobe's local frame
+    (shading.ShadingFrames.coat_normals), or None where the coat has the shading normal."""
+    n = P.get("coat_normal")
+    if n is None:
+        return None
+    t, b = orthonormal_basis(n)
+    return t, b, n
+
+
+def _in_coat(frame, w):
+    """w (3, m) of the lobe's local frame in the coat's (frame from _coat_frame; None: w itself)."""
+    if frame is None:
+        return w
+    t, b, n = frame
+    return stack3(dot(w, t), dot(w, b), dot(w, n))
 
 
 COAT_WO, SHEEN_WO = "coat_albedo_wo", "sheen_albedo_wo"  # P's cache of E_c(mu_o), E_sheen(mu_o)
@@ -638,7 +657,7 @@ def _sheen_alpha(P):
 def _prepare_layers(P, wo) -> None:
     """P[COAT_WO], P[SHEEN_WO] where a lane has the layer (GltfLayered.prepare)."""
     if np.max(P["clearcoat"], initial=0) > 0:
-        P[COAT_WO] = _coat_albedo(wo[2], _coat_alpha(P))
+        P[COAT_WO] = _coat_albedo(_in_coat(_coat_frame(P), wo)[2], _coat_alpha(P))
     if np.max(P["sheen_color"], initial=0) > 0:
         P[SHEEN_WO] = sheen_albedo(wo[2], _sheen_alpha(P))
 
@@ -669,11 +688,19 @@ def _sheen_reflection(L, wo, wi):
 def _coat_reflection(L, wo, wi):
     """(f (m,), scaling (m,)) of the clearcoat: f = c F(v.h; f0 = 0.04) S(alpha_c) above the
     surface, scaling = min(1 - c E_c(mu_o), 1 - c E_c(|mu_i|)) (reciprocal; the specification's
-    fresnel_coat weights by F(n.v), which is not)."""
-    h = _normalized(wo + wi)
-    f = L.coat * schlick(COAT_F0, np.clip(dot(wo, h), 0, 1)) * _ggx_reflection(wo, wi, h, Isotropic(L.coat_alpha))
-    e_o = _coat_albedo(wo[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo
-    e_i = _coat_albedo(np.abs(wi[2]), L.coat_alpha)
+    fresnel_coat weights by F(n.v), which is not). With its own normal n_c (L.coat_frame) all of
+    it is taken in the coat's frame, mu = w.n_c, and f = c F D G2 / (4 (wo.n_c) wi_z): the
+    integrator's cosine is the shading normal's, wi_z, so f wi_z is the coat's own cosine-weighted
+    lobe, of albedo c E_c(wo.n_c) <= c (not reciprocal where n_c differs, as shading normals are not)."""
+    wo_c, wi_c = _in_coat(L.coat_frame, wo), _in_coat(L.coat_frame, wi)
+    h = _normalized(wo_c + wi_c)
+    s = _ggx_reflection(wo_c, wi_c, h, Isotropic(L.coat_alpha))
+    if L.coat_frame is not None:  # S wi.n_c / wi_z above the shading surface, 0 below it
+        up = wi[2] > 0
+        s = np.where(up, s * wi_c[2] / np.where(up, wi[2], F1_), F0_)
+    f = L.coat * schlick(COAT_F0, np.clip(dot(wo_c, h), 0, 1)) * s
+    e_o = _coat_albedo(wo_c[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo
+    e_i = _coat_albedo(np.abs(wi_c[2]), L.coat_alpha)
     return f, np.maximum(np.minimum(F1_ - L.coat * e_o, F1_ - L.coat * e_i), F0_)
 
 
@@ -700,7 +727,7 @@ def _layer_probabilities(P, wo, ggx, entering, L):
         e = np.minimum(sheen_albedo(wo[2], L.sheen_alpha) if L.sheen_wo is None else L.sheen_wo, F1_)
         w_sheen, w_base = _luminance(L.sheen) * e, w_base * np.maximum(F1_ - L.sheen_max * e, F0_)
     if L.coat is not None:
-        w_coat = L.coat * (_coat_albedo(wo[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo)
+        w_coat = L.coat * (_coat_albedo(_in_coat(L.coat_frame, wo)[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo)
         rest = np.maximum(F1_ - w_coat, F0_)
         w_sheen, w_base = w_sheen * rest, w_base * rest
     total = w_coat + w_sheen + w_base
@@ -715,12 +742,27 @@ def _layered_density(P, wo, wi, entering, ggx, L, probabilities) -> Density:
     p_base = np.maximum(F1_ - p_coat - p_sheen, F0_)
     up = wi[2] > 0
     sa, q = p_base * d.sa, p_base * d.q + np.where(up, p_sheen, F0_)
-    if L.coat is not None:
-        h = _normalized(wo + wi)
+    if L.coat is not None:  # in the coat's frame (its own normal), where it samples
+        wo_c, wi_c = _in_coat(L.coat_frame, wo), _in_coat(L.coat_frame, wi)
+        h = _normalized(wo_c + wi_c)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            coat_sa = visible_normal_reflection_pdf_sa(ggx_g1(wo, L.coat_alpha), ggx_d(h[2], L.coat_alpha), wo[2])
-        sa = sa + np.where(up & (p_coat > 0), p_coat * coat_sa, F0_)
+            coat_sa = visible_normal_reflection_pdf_sa(ggx_g1(wo_c, L.coat_alpha), ggx_d(h[2], L.coat_alpha), wo_c[2])
+        coat_up = up & (wi_c[2] > 0) & (wo_c[2] > 0) & (p_coat > 0)
+        sa = sa + np.where(coat_up & np.isfinite(coat_sa), p_coat * coat_sa, F0_)
     return Density(sa=sa.astype(np.float32), proj=INV_PI, q=q.astype(np.float32), valid=d.valid)
+
+
+def _sample_coat(L, wo, u, c):
+    """(wi (3, k), below (k,)) at lanes c: the coat's GGX visible-normal reflection, sampled in its
+    frame and stated in the local one; below: wi under the coat's horizon (or wo under it), no sample."""
+    frame = None if L.coat_frame is None else tuple(v[:, c] for v in L.coat_frame)
+    wo_c = _in_coat(frame, wo[:, c])
+    wi_c = reflect(wo_c, sample_visible_normal(wo_c, L.coat_alpha[c], *u))
+    below = (wi_c[2] <= 0) | (wo_c[2] <= 0)
+    if frame is None:
+        return wi_c, below
+    t, b, n = frame
+    return (t * wi_c[0] + b * wi_c[1] + n * wi_c[2]).astype(np.float32), below
 
 
 class GltfLayered(GltfTransmission):
@@ -770,10 +812,10 @@ class GltfLayered(GltfTransmission):
         # sheen lanes keep the cosine-weighted directions the base puts on lanes it does not sample
         wi, choice = _base_directions(P, wo, (u[0], u[1], u_base), entering, ggx, base, layer == 2)
         c = np.flatnonzero(layer == 0)
+        coat_below = np.zeros(len(layer), bool)
         if len(c):
-            wo_c = wo[:, c]
-            wi[:, c] = reflect(wo_c, sample_visible_normal(wo_c, L.coat_alpha[c], u[0][c], u[1][c]))
-        invalid = np.where(layer == 2, _base_invalid(wi, choice), wi[2] <= 0)
+            wi[:, c], coat_below[c] = _sample_coat(L, wo, (u[0][c], u[1][c]), c)
+        invalid = np.where(layer == 2, _base_invalid(wi, choice), (wi[2] <= 0) | coat_below)
         return BsdfSample(wi, None, _layered_density(P, wo, wi, entering, ggx, L, probabilities),
                           np.zeros(wo.shape[1], bool), _layered_eval(P, wo, wi, entering, ggx, L), invalid)
 

@@ -160,6 +160,7 @@ _TEXTURE_INFOS = (
     ("specular_color_tex", (_EXT, "KHR_materials_specular"), "specularColorTexture", True),
     ("clearcoat_tex", (_EXT, "KHR_materials_clearcoat"), "clearcoatTexture", False),
     ("clearcoat_roughness_tex", (_EXT, "KHR_materials_clearcoat"), "clearcoatRoughnessTexture", False),
+    ("coat_normal_tex", (_EXT, "KHR_materials_clearcoat"), "clearcoatNormalTexture", False),
     ("sheen_color_tex", (_EXT, "KHR_materials_sheen"), "sheenColorTexture", True),
     ("sheen_roughness_tex", (_EXT, "KHR_materials_sheen"), "sheenRoughnessTexture", False),
     ("anisotropy_tex", (_EXT, "KHR_materials_anisotropy"), "anisotropyTexture", False),
@@ -171,17 +172,11 @@ _ZERO_COLOUR = 1e-30
 
 def _material_rows(header: dict, path: str) -> list:
     """Every glTF material as a renderer row (_material_row), with one warning naming the
-    features that are not rendered and one for clearcoat normal textures."""
-    ignored, coat_normals = set(), []
+    features that are not rendered."""
+    ignored = set()
     rows = [_material_row(index, material, ignored) for index, material in enumerate(header["materials"])]
-    for index, material in enumerate(header["materials"]):
-        if "clearcoatNormalTexture" in material["extensions"]["KHR_materials_clearcoat"]:
-            coat_normals.append(f"materials[{index}]")
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
-    if coat_normals:
-        warnings.warn(f"{path}: KHR_materials_clearcoat clearcoatNormalTexture is not read: the coat uses the base "
-                      f"normal (at {_listed(coat_normals)})", stacklevel=3)
     return rows
 
 
@@ -266,6 +261,7 @@ def _layers(extensions: dict, row: dict) -> bool:
     sheen = extensions["KHR_materials_sheen"]
     anisotropy = extensions["KHR_materials_anisotropy"]
     row.update(clearcoat=coat["clearcoatFactor"], clearcoat_roughness=coat["clearcoatRoughnessFactor"],
+               coat_normal_scale=coat["clearcoatNormalTexture"]["scale"] if "clearcoatNormalTexture" in coat else 1.0,
                sheen_color=tuple(sheen["sheenColorFactor"]), sheen_roughness=sheen["sheenRoughnessFactor"],
                anisotropy=anisotropy["anisotropyStrength"], anisotropy_rotation=anisotropy["anisotropyRotation"])
     return coat["clearcoatFactor"] > 0 or max(sheen["sheenColorFactor"]) > 0 or anisotropy["anisotropyStrength"] > 0
@@ -600,7 +596,9 @@ class _SceneWalk:
         self.counts.append(len(faces))
         material_index = primitive["material"] if "material" in primitive else None
         attributes = primitive["attributes"]
-        if material_index is not None and "normal_tex" in self.rows[material_index] and "TANGENT" in attributes:
+        mapped = material_index is not None and ("normal_tex" in self.rows[material_index]
+                                                 or "coat_normal_tex" in self.rows[material_index])
+        if mapped and "TANGENT" in attributes:
             tan = self._attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
             xyz = tan[:, :3] @ linear.T
             w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent

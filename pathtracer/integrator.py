@@ -362,14 +362,14 @@ class PathIntegrator:
         it.origin += it.p
         if self.transmits:
             it.below = it.p - it.eps * it.normal  # refracted rays (and shadow rays below) leave from the other side
-        self._group_by_kind(it)
+        self._group_by_kind(it, state.direction)
 
-    def _group_by_kind(self, it: Interaction) -> None:
+    def _group_by_kind(self, it: Interaction, direction: Vectors) -> None:
         """it.groups: (lobe, lanes, parameters) per material kind present; it.position."""
         hit = (it.mat, it.prim, it.bu, it.bv)
         if len(self.kinds) == 1:
             lobe = LOBES[self.kinds[0]]
-            it.groups = [(lobe, slice(None), self._params(lobe, it, hit))]
+            it.groups = [(lobe, slice(None), self._params(lobe, it, hit, direction))]
             return
         it.kind = self.scene.materials.kind[it.mat]
         it.groups, it.position = [], np.empty(len(it.mat), dtype=np.intp)
@@ -377,17 +377,21 @@ class PathIntegrator:
             idx = np.flatnonzero(it.kind == kind)
             if len(idx):
                 lobe = LOBES[kind]
-                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), idx)))
+                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
                 it.position[idx] = np.arange(len(idx))
 
-    def _params(self, lobe, it: Interaction, hit: tuple, idx=slice(None)) -> dict:
+    def _params(self, lobe, it: Interaction, hit: tuple, direction: Vectors, idx=slice(None)) -> dict:
         """The lobe's parameters at the hits (shading.params), with the anisotropy direction in the
-        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some, and
-        what the lobe's prepare adds (bsdf.Lobe)."""
+        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some, the
+        clearcoat's own normal (coat_normal) when it reads clearcoat and a lane has one, and what
+        the lobe's prepare adds (bsdf.Lobe)."""
         P = params(self.scene, lobe.columns, *hit)
+        frame = (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])
         if "anisotropy" in P and np.any(P["anisotropy"] > 0):
-            frame = (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])
             self.frames.anisotropy_directions(P, *hit, *frame)
+        if "clearcoat" in P and np.any(P["clearcoat"] > 0):
+            side = np.copysign(F32_1, it.cos_o[idx])
+            self.frames.coat_normals(P, hit, side, it.normal[:, idx], direction[:, idx], frame)
         if hasattr(lobe, "prepare"):  # what depends on wo alone, once for NEE's eval and the sample
             lobe.prepare(P, it.wo_local[:, idx])
         return P

@@ -57,8 +57,9 @@ COLUMNS = {
     "sigma_a": ((0.0, 0.0, 0.0), 3),        # absorption per unit length inside a refracting volume:
                                             # -ln(attenuationColor) / attenuationDistance (Beer-Lambert)
     "bump_scale": (1.0, 1),                 # MTL bump -bm: height texel x bump_scale, in uv units
+    "coat_normal_scale": (1.0, 1),          # clearcoatNormalTexture.scale (x, y of the coat's normal map)
 }
-SIGNED_COLUMNS = ("anisotropy_rotation", "bump_scale")  # finite, but may be negative
+SIGNED_COLUMNS = ("anisotropy_rotation", "bump_scale", "coat_normal_scale")  # finite, but may be negative
 ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
 
 # The README's numeric rule for lights: radiance, intensities and powers must stay below
@@ -91,6 +92,8 @@ def check_power(values, what: str) -> None:
 #   specular_color_tex    RGB multiplies spec_color (specularColorTexture, sRGB)
 #   clearcoat_tex         R multiplies clearcoat (clearcoatTexture)
 #   clearcoat_roughness_tex  G multiplies clearcoat_roughness (clearcoatRoughnessTexture)
+#   coat_normal_tex       tangent-space normal map of the coat (clearcoatNormalTexture), strength
+#                         coat_normal_scale; without it the coat has the interpolated vertex normal
 #   sheen_color_tex       RGB multiplies sheen_color (sheenColorTexture, sRGB)
 #   sheen_roughness_tex   A multiplies sheen_roughness (sheenRoughnessTexture)
 #   anisotropy_tex        RG: direction in tangent space (2 texel - 1), B multiplies anisotropy
@@ -103,7 +106,7 @@ def check_power(values, what: str) -> None:
 TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex", "transmission_tex", "specular_tex",
                  "specular_color_tex", "clearcoat_tex", "clearcoat_roughness_tex", "sheen_color_tex",
                  "sheen_roughness_tex", "anisotropy_tex", "alpha_tex", "bump_tex", "ks_tex", "exponent_tex",
-                 "roughness_tex", "metallic_tex")
+                 "roughness_tex", "metallic_tex", "coat_normal_tex")
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
@@ -147,6 +150,7 @@ class Materials:
     anisotropy_rotation: np.ndarray = None
     sigma_a: np.ndarray = None
     bump_scale: np.ndarray = None
+    coat_normal_scale: np.ndarray = None
     normal_scale: np.ndarray = None
     slots: dict = field(default_factory=dict)
 

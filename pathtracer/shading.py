@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import dot, take
+from .sampling import dot, stack3, take
 from .scene import KIND_UNLIT
 
 F32_1 = np.float32(1.0)
@@ -177,9 +177,12 @@ class ShadingFrames:
         slots = scene.materials.slots
         self.normal_maps = "normal_tex" in slots
         self.bump_maps = "bump_tex" in slots
+        # the coat's own normal differs from the base's where either has a map (KHR_materials_clearcoat:
+        # without clearcoatNormalTexture the coat has no normal mapping, even where the base has)
+        self.coat_differs = "coat_normal_tex" in slots or self.normal_maps or self.bump_maps
         strength = scene.materials.anisotropy
         anisotropic = "anisotropy_tex" in slots or (strength is not None and bool(np.any(strength[np.unique(scene.material)] > 0)))
-        needs_tangents = self.normal_maps or self.bump_maps or anisotropic
+        needs_tangents = self.normal_maps or self.bump_maps or anisotropic or "coat_normal_tex" in slots
         self.tangents = {k: uv_tangents(scene, k) for k in scene.uv} if needs_tangents else {}
         self.corner_normals = None if scene.shading_normal is None else \
             np.ascontiguousarray(scene.shading_normal.T, dtype=np.float32)
@@ -191,16 +194,25 @@ class ShadingFrames:
         material's normal map, turned to the side of `normal` (the geometric normal facing wo)
         and bent towards `normal` where wo would be below its horizon (wo . n_s >= SHADE_MIN_COS):
         a shading normal facing away from the viewer would otherwise give black pixels."""
-        if self.corner_normals is not None:
-            corners = take(self.corner_normals, prim)
-            n = (F32_1 - bu - bv) * corners[0:3] + bu * corners[3:6] + bv * corners[6:9]
-            n /= np.sqrt(dot(n, n))
-        else:
-            n = take(self.geometric, prim)
+        n = self._interpolated(prim, bu, bv)
         if self.normal_maps:
             n = self._apply_normal_map(n, mat, prim, bu, bv)
         if self.bump_maps:
             n = self._apply_bump_map(n, mat, prim, bu, bv)
+        return self._facing(n, side, normal, direction)
+
+    def _interpolated(self, prim, bu, bv) -> np.ndarray:
+        """The unit interpolated vertex normal (3, m), the geometric one where there are none."""
+        if self.corner_normals is None:
+            return take(self.geometric, prim)
+        corners = take(self.corner_normals, prim)
+        n = (F32_1 - bu - bv) * corners[0:3] + bu * corners[3:6] + bv * corners[6:9]
+        n /= np.sqrt(dot(n, n))
+        return n
+
+    @staticmethod
+    def _facing(n, side, normal, direction) -> np.ndarray:
+        """n (3, m) turned to `side`, bent towards `normal` where wo . n < SHADE_MIN_COS (in place)."""
         n *= side
         wo_n, wo_g = -dot(direction, n), -dot(direction, normal)
         low = np.flatnonzero(wo_n < SHADE_MIN_COS)
@@ -235,16 +247,43 @@ class ShadingFrames:
                 tb[3:6, has] = np.cross(nl[:, has], t_file, axis=0) * np.copysign(F32_1, c[3])  # B = w (n x T)
         return tb
 
-    def _apply_normal_map(self, n, mat, prim, bu, bv):
-        """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times normalTexture.scale,
-        T, B from _tangent_frames made orthonormal to n, B keeping the handedness."""
-        values = slot_values(self.scene, "normal_tex", mat, prim, bu, bv, channels=(0, 1, 2))
+    def coat_normals(self, P: dict, hit: tuple, side, normal, direction, frame) -> None:
+        """P["coat_normal"] (3, m): the clearcoat's normal in the lobe's local frame (frame = shade,
+        tangent, bitangent (3, m) each): the interpolated vertex normal tilted by the coat's own
+        normal map (clearcoatNormalTexture, strength coat_normal_scale), facing wo as shading
+        normals do; left out where it would equal the shading normal (no map on either)."""
+        if not self.coat_differs:
+            return
+        slots = self.scene.materials.slots
+        mapped = np.zeros(len(hit[0]), bool)  # lanes whose coat or base has a map: elsewhere n_c = n_s
+        for name in ("normal_tex", "bump_tex", "coat_normal_tex"):
+            if name in slots:
+                mapped |= slots[name].index[hit[0]] >= 0
+        lanes = np.flatnonzero(mapped)
+        if not len(lanes):
+            return
+        mat, prim, bu, bv = (a[lanes] for a in hit)
+        n = self._interpolated(prim, bu, bv)
+        if "coat_normal_tex" in slots:
+            n = self._apply_normal_map(n, mat, prim, bu, bv, "coat_normal_tex", self.scene.materials.coat_normal_scale)
+        n = self._facing(n, side[lanes], normal[:, lanes], direction[:, lanes])
+        shade, tangent, bitangent = (v[:, lanes] for v in frame)
+        local = np.zeros((3, len(mapped)), np.float32)
+        local[2] = F32_1
+        local[:, lanes] = stack3(dot(n, tangent), dot(n, bitangent), dot(n, shade))
+        P["coat_normal"] = local
+
+    def _apply_normal_map(self, n, mat, prim, bu, bv, slot_name: str = "normal_tex", scales=None):
+        """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times the map's scale
+        (normalTexture.scale: materials.normal_scale, unless `scales` per material is given), T, B
+        from _tangent_frames made orthonormal to n, B keeping the handedness."""
+        values = slot_values(self.scene, slot_name, mat, prim, bu, bv, channels=(0, 1, 2))
         if values is None:
             return n
-        slot = self.scene.materials.slots["normal_tex"]
+        slot = self.scene.materials.slots[slot_name]
         lanes = np.flatnonzero(slot.index[mat] >= 0)
         nl = n[:, lanes]
-        tb = self._tangent_frames(nl, lanes, mat, prim, bu, bv)
+        tb = self._tangent_frames(nl, lanes, mat, prim, bu, bv, slot_name)
         t = tb[0:3] - dot(tb[0:3], nl) * nl
         t_len = np.sqrt(dot(t, t))
         ok = t_len > 0
@@ -252,7 +291,7 @@ class ShadingFrames:
         n_x_t = np.cross(nl, t, axis=0)
         b = n_x_t * np.copysign(F32_1, dot(n_x_t, tb[3:6]))
         xyz = np.float32(2.0) * values[:3, lanes] - F32_1
-        scale = self.scene.materials.normal_scale[mat[lanes]]
+        scale = (self.scene.materials.normal_scale if scales is None else scales)[mat[lanes]]
         bent = (xyz[0] * scale) * t + (xyz[1] * scale) * b + xyz[2] * nl
         length = np.sqrt(dot(bent, bent))
         good = ok & (length > 0)

@@ -277,21 +277,22 @@ def test_kind_of_layered_and_transmitting_materials(tmp_path, extensions, transm
     assert scene.materials.transmission[0] == np.float32(0.8 if transmits else 0.0)
 
 
-def test_clearcoat_defaults_and_the_coat_normal_warning(tmp_path):
+def test_clearcoat_defaults_and_the_coat_normal_texture(tmp_path):
     """The specification's defaults (clearcoat 0, roughness 0; sheen black, roughness 0;
-    anisotropy 0, rotation 0) fill an empty extension object; a clearcoatNormalTexture is named
-    in its own warning (the coat uses the base normal), not as 'not rendered yet'."""
+    anisotropy 0, rotation 0) fill an empty extension object; a clearcoatNormalTexture is read
+    into the coat's normal-map slot with its scale, without a warning."""
     doc = _material_doc({"extensions": {"KHR_materials_clearcoat": {}, "KHR_materials_sheen": {},
                                         "KHR_materials_anisotropy": {}}},
                         {"extensions": {"KHR_materials_clearcoat": {"clearcoatFactor": 1,
-                                                                    "clearcoatNormalTexture": {"index": 0}}}})
+                                                                    "clearcoatNormalTexture": {"index": 0, "scale": -0.5}}}})
     doc.texture((128, 128, 255, 255))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         scene = pathtracer.load_scene(doc.write(tmp_path))
-    messages = [str(w.message) for w in caught]
-    assert len(messages) == 1
-    assert "clearcoatNormalTexture is not read: the coat uses the base normal (at materials[1])" in messages[0]
+    assert [str(w.message) for w in caught] == []
+    slot = scene.materials.slots["coat_normal_tex"]
+    assert list(slot.index) == [-1, 0] and list(scene.materials.coat_normal_scale) == [1.0, -0.5]
+    assert "normal_tex" not in scene.materials.slots  # the base has no normal map
     m = scene.materials
     for column in ("clearcoat", "clearcoat_roughness", "sheen_roughness", "anisotropy", "anisotropy_rotation"):
         assert getattr(m, column)[0] == 0, column
