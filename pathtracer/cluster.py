@@ -73,8 +73,32 @@ _WORKER_JOBS: OrderedDict = OrderedDict()  # render id -> render._BatchJob built
 _WORKER_LOCK = threading.Lock()
 
 
+# glibc mallopt parameters (malloc.h): Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536,
+# which also freezes glibc's mmap threshold at 128 KiB, so every temporary array of a batch (a (3,
+# 32768) float32 is 384 KiB) is mmapped, page-faulted in and unmapped again: 25-30% slower renders.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 << 20  # glibc's own upper bound of its dynamic threshold (64-bit); trim at twice it, as glibc does
+
+
+@functools.lru_cache(maxsize=1)
+def _batch_friendly_malloc() -> bool:
+    """Restores, in this worker process, what glibc's dynamic thresholds reach for a renderer that
+    allocates and frees the same few-hundred-KiB arrays every bounce: reuse from the heap, no trim
+    after every free (the process keeps up to ~64 MiB of freed heap instead of returning it to the
+    system at once). False where the C library is not glibc (nothing to do)."""
+    import ctypes
+    import ctypes.util
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD))
+
+
 def _store_job(recipe, render_id: str):
     """The render's job on this worker, built (with its BVH) from the recipe unless it is already."""
+    _batch_friendly_malloc()
     with _WORKER_LOCK:
         job = _WORKER_JOBS.get(render_id)
         if job is None:

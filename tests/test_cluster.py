@@ -201,3 +201,42 @@ def test_cli_ctrl_c_with_a_scheduler_writes_the_samples_done(cluster, tmp_path):
     while _batches_seen(client):  # the passes no longer needed were cancelled, the client gone
         assert time.monotonic() < deadline, "render tasks were left on the cluster"
         time.sleep(0.1)
+
+
+FAULTS = """
+import resource, sys
+import numpy as np
+from pathtracer import cluster
+if sys.argv[1] == "fix":
+    assert cluster._batch_friendly_malloc()
+def faults():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+np.ones((3, 32768), np.float32)  # warm up
+before = faults()
+for _ in range(200):
+    a = np.ones((3, 32768), np.float32)  # 384 KiB, a batch's temporary
+    del a
+print(faults() - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_workers_undo_the_nannys_malloc_trim_threshold_for_batch_arrays():
+    """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which freezes glibc's mmap
+    threshold at 128 KiB: each 384 KiB temporary is then mapped and page-faulted in anew (~96
+    faults each). cluster._batch_friendly_malloc (run by every worker before its first render)
+    lets them be reused from the heap: almost no page faults."""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    counts = {mode: int(subprocess.run([sys.executable, "-c", FAULTS, mode], env=env, capture_output=True,
+                                       text=True, check=True).stdout) for mode in ("as-is", "fix")}
+    assert counts["as-is"] > 200 * 50 and counts["fix"] < 200, counts
+
+
+def test_cluster_workers_apply_the_malloc_setting(cluster, cornell):
+    """After a render, every worker (started by a nanny, with its MALLOC_TRIM_THRESHOLD_) has
+    applied _batch_friendly_malloc."""
+    _, client = cluster
+    pathtracer.render(cornell, 8, 8, spp=1, scheduler=client)
+    state = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+                                cluster_module._batch_friendly_malloc.cache_info().currsize))
+    assert state and all(s == ("65536", 1) for s in state.values()), state
