@@ -386,12 +386,12 @@ class PathIntegrator:
         clearcoat's own normal (coat_normal) when it reads clearcoat and a lane has one, and what
         the lobe's prepare adds (bsdf.Lobe)."""
         P = params(self.scene, lobe.columns, *hit)
-        frame = (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])
+        frame = lambda: (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])  # noqa: E731
         if "anisotropy" in P and np.any(P["anisotropy"] > 0):
-            self.frames.anisotropy_directions(P, *hit, *frame)
-        if "clearcoat" in P and np.any(P["clearcoat"] > 0):
+            self.frames.anisotropy_directions(P, *hit, *frame())
+        if "clearcoat" in P and self.frames.coat_differs and np.any(P["clearcoat"] > 0):
             side = np.copysign(F32_1, it.cos_o[idx])
-            self.frames.coat_normals(P, hit, side, it.normal[:, idx], direction[:, idx], frame)
+            self.frames.coat_normals(P, hit, side, it.normal[:, idx], direction[:, idx], frame())
         if hasattr(lobe, "prepare"):  # what depends on wo alone, once for NEE's eval and the sample
             lobe.prepare(P, it.wo_local[:, idx])
         return P
