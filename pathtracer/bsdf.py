@@ -22,10 +22,11 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from .albedo import SHEEN_R_MIN, charlie_d, ggx_albedo, ggx_albedo_average, sheen_albedo, sheen_visibility
+from .albedo_aniso import azimuth_cos, ggx_albedo_aniso, ggx_albedo_average_aniso
 from .fresnel import fresnel_dielectric, ior_to_f0, schlick
 from .measures import Convention, Density, density_in as _density_in, reported as measures_reported, \
     sample_in as _sample_in
-from .microfacet import ALPHA_MIN, Isotropic, ggx_d, ggx_g1, gltf_ggx, reflect, sample_visible_normal, \
+from .microfacet import ALPHA_MIN, Anisotropic, Isotropic, ggx_d, ggx_g1, gltf_ggx, reflect, sample_visible_normal, \
     visible_normal_reflection_pdf_sa
 from .sampling import INV_PI, LUMINANCE, TWO_PI, dot, max3, orthonormal_basis, square_to_cosine_hemisphere, stack3
 from .scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_MIRROR, \
@@ -226,7 +227,8 @@ class Dielectric:
 # The base's parts take the GGX as a parameter `ggx` (microfacet.Isotropic or Anisotropic, methods
 # d, g1, g2, sample in the local frame) and never read roughness themselves: GltfPBR and
 # GltfTransmission pass GltfPBR._ggx(P), GltfLayered its _ggx(P) (anisotropic only in batches
-# with KHR_materials_anisotropy). Albedo tables are looked up at ggx.albedo_alpha.
+# with KHR_materials_anisotropy). Albedo tables are read through _specular_albedo (albedo.py's at
+# ggx.albedo_alpha for Isotropic, albedo_aniso.py's for Anisotropic).
 
 
 def _max_f0(P):
@@ -239,13 +241,20 @@ ALBEDO_WO = "albedo_wo"  # P's cache (4, m): A(wo), B(wo), A_avg, B_avg of the l
 
 
 def _specular_albedo(ggx, w):
-    """(A, B) at directions w (3, ...): the GGX layer's directional albedo E_spec = f0 A + B
-    (albedo.py's isotropic tables at ggx.albedo_alpha: they read w_z only)."""
+    """(A, B) at directions w (3, ...): the GGX layer's directional albedo E_spec = f0 A + B.
+    Isotropic: albedo.py's tables at ggx.albedo_alpha (they read w_z only). Anisotropic:
+    albedo_aniso.py's table at w_z and |cos| of w's azimuth from the anisotropy direction, with
+    alpha_b = alpha_y, alpha_t = alpha_x (strength-0 lanes get the isotropic tables' values)."""
+    if isinstance(ggx, Anisotropic):
+        return ggx_albedo_aniso(w[2], azimuth_cos(w, ggx.cos, ggx.sin), ggx.alpha_y, ggx.alpha_x)
     return ggx_albedo(w[2], ggx.albedo_alpha)
 
 
 def _specular_albedo_average(ggx):
-    """(A_avg, B_avg) (m,): E_spec_avg = f0 A_avg + B_avg, the average of _specular_albedo."""
+    """(A_avg, B_avg) (m,): E_spec_avg = f0 A_avg + B_avg, the exact hemispherical average of
+    _specular_albedo's lookup (over the azimuth too for anisotropic GGX)."""
+    if isinstance(ggx, Anisotropic):
+        return ggx_albedo_average_aniso(ggx.alpha_y, ggx.alpha_x)
     return ggx_albedo_average(ggx.albedo_alpha)
 
 
@@ -267,7 +276,8 @@ def _diffuse_share(P, wo, wi, ggx):
     specular layer above it lets through, in Kulla & Conty's reciprocal form (2017). Its
     directional albedo is exactly 1 - E_s(wo) (albedo.py: E_s_avg integrates the lookup), so a
     white dielectric reflects E_s + 1 - E_s = 1 (issue 14); the specification's 1 - F_d(v.h) gained
-    energy at grazing angles (1.36 at 89 degrees, roughness 0.3)."""
+    energy at grazing angles (1.36 at 89 degrees, roughness 0.3). With anisotropic GGX, E_s(w)
+    depends on w's azimuth too and E_s_avg integrates over it (albedo_aniso.py, _specular_albedo)."""
     f0, weight = _max_f0(P)  # E_s = s (max3(f0) A + B): E_spec grows with f0, so 1 - E_s bounds every channel
     a_o, b_o, a_avg, b_avg = _albedo_wo(P, wo, ggx)
     a_i, b_i = _specular_albedo(ggx, wi)
@@ -314,7 +324,7 @@ def _base_eval(P, wo, wi, entering, ggx):
 
 def _base_probabilities(P, wo, ggx, entering):
     """(p_spec, p_diff, p_trans, total) (m,): the base's components chosen by their albedos at
-    wo (albedo.py): GGX (1 - m) s (lum(f0) A + B) + m (lum(base) A + B); diffuse (1 - m) lum(base)
+    wo (_specular_albedo): GGX (1 - m) s (lum(f0) A + B) + m (lum(base) A + B); diffuse (1 - m) lum(base)
     (1 - E_s) (1 - t); transmission the same times t, and seen from inside a volume times what a
     smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored at 0.1, as rough
     microfacets transmit there too); total their sum (a layer above weighs the base by it)."""
@@ -777,9 +787,11 @@ class GltfLayered(GltfTransmission):
     KHR_materials_anisotropy (strength P["anisotropy"], direction P["aniso_cos"], P["aniso_sin"]
     in the local frame, from the integrator): the base's GGX reflection, metal and transmission
     are anisotropic GGX (_ggx), with D, G2 and visible-normal sampling in the frame of that
-    direction; the diffuse share and the choice of components keep the isotropic albedo tables
-    at alpha_b = alpha (so near grazing incidence across the rough direction a white furnace
-    reaches 1.027, tests/test_anisotropic.py). A batch without anisotropy runs the isotropic code."""
+    direction; the diffuse share and the choice of components read the anisotropic albedo table
+    (albedo_aniso.py: E_s(wo) by polar angle and azimuth from the anisotropy direction, E_s_avg its
+    exact average), so a white anisotropic dielectric's furnace is 1 to the table's error at
+    0-89 degrees and every azimuth (tests/test_anisotropic.py; with the isotropic tables at alpha_b
+    it reached 1.027 at 89 degrees). A batch without anisotropy runs the isotropic code."""
 
     kind = KIND_GLTF_LAYERED
     # "anisotropy" (KHR_materials_anisotropy strength, added by the anisotropy helper): with it in

@@ -191,21 +191,14 @@ class Isotropic(NamedTuple):
 class Anisotropic(NamedTuple):
     """GGX of roughness alpha_x along the unit direction (cos, sin, 0) of the lobe's local frame and
     alpha_y across it (all (m,) float32): the same methods as Isotropic, taking and returning
-    directions in the lobe's frame (rotated into the anisotropy frame and back here)."""
+    directions in the lobe's frame (rotated into the anisotropy frame and back here). Its
+    directional albedo, by polar angle and azimuth from (cos, sin), is albedo_aniso.py's table
+    (what bsdf's energy-conserving diffuse layer reads for a lobe holding this GGX)."""
 
     alpha_x: np.ndarray
     alpha_y: np.ndarray
     cos: np.ndarray
     sin: np.ndarray
-
-    @property
-    def albedo_alpha(self):
-        """The alpha at which isotropic albedo tables stand in for this GGX: alpha_y, the smaller
-        one for glTF (the base roughness^2, so strength 0 looks up what Isotropic does). An
-        approximation: the anisotropic directional albedo is below the table's except beyond
-        ~80 degrees from the normal (tests/test_anisotropic.py measures what that does to the
-        glTF lobe's white furnace: at most 1.027)."""
-        return self.alpha_y
 
     def _local(self, w):
         return to_aniso_frame(w, self.cos, self.sin)

@@ -522,36 +522,72 @@ def test_the_rough_direction_is_the_anisotropy_direction():
     assert np.std(along) > 0.5 and np.std(across) < 0.05, (np.std(along), np.std(across))
 
 
-# measured with albedo_alpha = alpha_b (test_layered_anisotropic_furnace): the anisotropic specular's
-# directional albedo exceeds the isotropic table's only near grazing incidence across the rough
-# direction: white dielectric furnace 1.006 at 86 degrees, 1.027 at 89 (roughness 0.3, strength 0.6)
-GRAZING_EXCESS = 0.035
+FURNACE_ANGLES = [(0.0, 0.0), (30.0, 45.0), (60.0, 90.0), (80.0, 0.0), (80.0, 90.0), (86.0, 0.0), (86.0, 90.0),
+                  (89.0, 0.0), (89.0, 45.0), (89.0, 90.0)]
 
 
-@pytest.mark.parametrize("theta, phi", [(0.0, 0.0), (45.0, 30.0), (80.0, 0.0), (80.0, 90.0), (86.0, 90.0), (89.0, 0.0),
-                                        (89.0, 90.0)])
+def _layered_furnace(values, theta, phi, n=N):
+    """(mean (3,), standard error (3,)) of GltfLayered's sampled weights f |cos| / p_sa at wo
+    (theta, phi from the anisotropy direction, along the local x axis): its directional albedo."""
+    P = layered_params(n, 0.0, **values)
+    wo = _direction(theta, phi, n)
+    u = np.random.default_rng(int(theta * 10 + phi)).random((3, n), dtype=np.float32)
+    _, weight, _, _ = sample_in(GltfLayered, P, wo, u, Convention.PROJECTED, np.ones(n, bool))
+    weight = weight.astype(np.float64)
+    return weight.mean(axis=1), weight.std(axis=1) / np.sqrt(n)
+
+
+@pytest.mark.parametrize("theta, phi", FURNACE_ANGLES)
 @pytest.mark.parametrize("mix", ["dielectric", "metal", "thin-coat-sheen", "rough-dielectric"])
 def test_layered_anisotropic_furnace(mix, theta, phi):
-    """White base colour (grey sheen), strength 0.6 along 0 degrees: the mean sampled weight (the directional
-    albedo) equals the quadrature of f |cos| over the sphere, and is <= 1 up to 80 degrees; beyond,
-    the diffuse layer's share (isotropic albedo tables at alpha_b) lets the white furnace exceed
-    1 by at most GRAZING_EXCESS (measured 1.027 at 89 degrees, roughness 0.3)."""
+    """White base colour (grey sheen), strength 0.6 along 0 degrees: the mean sampled weight (the
+    directional albedo) equals the quadrature of f |cos| over the sphere, and is <= 1 (+ 3 standard
+    errors) at every angle up to 89 degrees and every azimuth (the diffuse share reads the
+    anisotropic albedo table; with the isotropic tables at alpha_b it reached 1.027 at 89 degrees)."""
     values = dict(LAYERED_MIXES.get(mix, {"roughness": 0.5}), albedo=(1, 1, 1), anisotropy=0.6)
     if "sheen_color" in values:
         values["sheen_color"] = (0.5, 0.5, 0.5)  # grey: the three channels agree
-    P = layered_params(N, 0.0, **values)
-    wo = _direction(theta, phi, N)
-    u = np.random.default_rng(int(theta + phi)).random((3, N), dtype=np.float32)
-    _, weight, _, _ = sample_in(GltfLayered, P, wo, u, Convention.PROJECTED, np.ones(N, bool))
-    weight = weight.astype(np.float64)
-    mean, err = weight.mean(axis=1), weight.std(axis=1) / np.sqrt(N)
+    mean, err = _layered_furnace(values, theta, phi)
+    wo = _direction(theta, phi)
 
     def f_cos(dirs):
         k = dirs.shape[1]
-        f = GltfLayered.eval(layered_params(k, 0.0, **values), wo[:, :1].repeat(k, axis=1), dirs, np.ones(k, bool))
+        f = GltfLayered.eval(layered_params(k, 0.0, **values), wo.repeat(k, axis=1), dirs, np.ones(k, bool))
         return f[1] * np.abs(dirs[2])  # white: the three channels agree
 
     quadrature = integrate_bins(f_cos, 40, 80, theta_max=np.pi, tol=1e-7, levels=8).sum()
     assert np.all(np.abs(mean - quadrature) < 5 * err + 3e-3 * quadrature), (mean, quadrature, err)
-    bound = 1 if theta <= 80 else 1 + GRAZING_EXCESS
-    assert np.all(mean <= bound + 4 * err), (mean, err)
+    assert np.all(mean <= 1 + 3 * err), (mean, err)
+
+
+@pytest.mark.parametrize("theta, phi", FURNACE_ANGLES)
+@pytest.mark.parametrize("roughness, strength", [(0.3, 0.6), (0.1, 0.9), (0.6, 0.3)])
+def test_white_anisotropic_dielectric_reflects_everything(roughness, strength, theta, phi):
+    """A white dielectric (ior 1.5, metallic 0, no transmission) with anisotropy conserves energy:
+    its directional albedo E_spec(wo) + (1 - E_s(wo)) is 1 to the albedo table's error (3e-3
+    allowed) plus 3 standard errors of the sampled mean, at 0-89 degrees, along, across and
+    between the anisotropy axes."""
+    mean, err = _layered_furnace({"roughness": roughness, "albedo": (1, 1, 1), "anisotropy": strength}, theta, phi)
+    assert np.all(np.abs(mean - 1) <= 3e-3 + 3 * err), (mean, err)
+
+
+@pytest.mark.parametrize("roughness, strength, direction", [(0.3, 0.6, 0.0), (0.05, 1.0, 40.0), (0.5, 0.2, -100.0)])
+def test_diffuse_share_integrates_to_what_the_specular_layer_leaves(roughness, strength, direction):
+    """(1/pi) int K(wo, wi) cos_i d omega_i = 1 - E_s(wo) for the anisotropic diffuse share K
+    (E_s_avg the exact average of the table's lookup): by quadrature over wi, at several wo."""
+    from pathtracer.bsdf import _diffuse_share, _specular_albedo  # the share and E_s themselves
+
+    for theta, phi in ((0.0, 0.0), (50.0, 30.0), (85.0, 90.0), (89.0, 10.0)):
+        wo = _direction(theta, phi + direction)  # phi from the anisotropy direction
+
+        def share_cos(dirs):
+            k = dirs.shape[1]
+            P = layered_params(k, direction, roughness=roughness, anisotropy=strength)
+            w = wo.repeat(k, axis=1)
+            return _diffuse_share(P, w, dirs, GltfLayered._ggx(P)) * dirs[2] / np.pi
+
+        albedo_diffuse = integrate_bins(share_cos, 30, 60, tol=1e-9, levels=6).sum()
+        P1 = layered_params(1, direction, roughness=roughness, anisotropy=strength)
+        a, b = _specular_albedo(GltfLayered._ggx(P1), wo)
+        e_s = 0.04 * a[0] + b[0]  # ior 1.5: f0 = 0.04, specular weight 1
+        assert abs(albedo_diffuse - (1 - e_s)) < 2e-4, (theta, phi, albedo_diffuse, 1 - e_s)
