@@ -9,8 +9,9 @@ The design (the README's "On a cluster" gives the figures):
   cache keyed by the render id) for all of that render's tasks. The scheduler keeps the task's
   bytes, so a recipe lost with a worker is rebuilt, not lost.
 - A task is a run of consecutive batches of the pass loop (_render_batches), at least TASK_LANES
-  lanes (~0.5 s of one worker thread), possibly from several passes; every batch still draws from
-  its own stream (seed, pass, batch), so the grouping changes no sample.
+  lanes (~0.3 s of one worker thread; 2^19 lanes measured no better), possibly from several
+  passes; every batch still draws from its own stream (seed, pass, batch), so the grouping changes
+  no sample.
 - Workers return each batch's per-lane radiance, (3, lanes) float32: 12 bytes a sample. The client
   adds them to the film with Film.add_lanes in batch order, as a local render does, so the image
   is bit-identical to the local render's whatever the number of workers and the order in which
@@ -36,7 +37,7 @@ from concurrent.futures import CancelledError
 
 from .errors import PathtracerError
 
-TASK_LANES = 1 << 18         # lanes a task renders at least: ~0.5 s of one worker thread (~0.5M samples/s)
+TASK_LANES = 1 << 18         # lanes a task renders at least: ~0.3 s of one worker thread on the Cornell box (~1M samples/s)
 TASKS_PER_THREAD = 2         # tasks in flight per worker thread: one running, one queued behind it
 LANE_BYTES = 12              # a lane's result: three float32
 MAX_BYTES_IN_FLIGHT = 1 << 30  # bound on the results of the passes in flight (held by workers and client)
