@@ -108,11 +108,12 @@ def _luminance(rgb: np.ndarray) -> np.ndarray:
 
 def _specular_f0(P):
     """The dielectric specular layer's f0 and weight s: KHR_materials_specular (weight s, colour c)
-    f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel (3, m) and s (m,); without it f0 (m,), s = 1."""
+    f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel (3, m) and s (m,); without a colour column (or
+    where prepare_albedo dropped an all-white one) f0 (m,), the same values; without a weight s = 1."""
     f0 = ior_to_f0(P["ior"])
-    if "spec_color" in P:
-        return np.minimum(f0 * P["spec_color"], F1_), P["spec_weight"]
-    return f0, F1_
+    if "spec_color" in P and bool(np.all(P["spec_color"] == F1_)):
+        f0 = np.minimum(f0 * P["spec_color"], F1_)
+    return f0, P.get("spec_weight", F1_)
 
 
 def dielectric_fresnel(P, cos):
@@ -259,8 +260,11 @@ def _specular_albedo_average(ggx):
 
 
 def prepare_albedo(P, wo, ggx) -> None:
-    """Fills P[ALBEDO_WO], what every sample, eval and density at these lanes' wo looks up."""
+    """Fills P[ALBEDO_WO], what every sample, eval and density at these lanes' wo looks up, and
+    drops an all-white spec_color (the default: f0 is then one channel, _specular_f0)."""
     P[ALBEDO_WO] = np.stack([*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx)])
+    if "spec_color" in P:
+        del P["spec_color"]
 
 
 def _albedo_wo(P, wo, ggx):
@@ -307,6 +311,8 @@ def _base_reflection(P, wo, wi, ggx):
     if "transmission" in P:
         share = share * (F1_ - P["transmission"])
     dielectric = (share * INV_PI) * base + layer * spec
+    if metallic.max(initial=0) <= 0:  # no metal lane: (1 - 0) x + 0 = x
+        return np.where((wo[2] > 0) & (wi[2] > 0), dielectric, F0_).astype(np.float32)
     f = (F1_ - metallic) * dielectric + (metallic * spec) * schlick(base, v_dot_h)
     return np.where((wo[2] > 0) & (wi[2] > 0), f, F0_).astype(np.float32)
 
@@ -331,7 +337,7 @@ def _base_probabilities(P, wo, ggx, entering):
     m, lum = P["metallic"], _luminance(P["albedo"])
     a, b = _albedo_wo(P, wo, ggx)[:2]
     f0, weight = _specular_f0(P)
-    f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, f0)
+    f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, _luminance((f0, f0, f0)))
     w_spec = (F1_ - m) * weight * (f0_lum * a + b) + m * (lum * a + b)
     rest = (F1_ - m) * lum * np.maximum(F1_ - weight * (f0_max * a + b), F0_)
     t = P["transmission"] if "transmission" in P else F0_

@@ -268,3 +268,26 @@ def test_renderer_white_dielectric_box_vanishes_and_layers_and_unlit_render():
     np.testing.assert_allclose(covered[..., 0], covered[..., 2], atol=1e-5)
     np.testing.assert_allclose(covered[..., 1], covered[..., 2], atol=1e-5)
     assert (covered[..., 2] > 1 - 1e-5).mean() > 0.2
+
+
+@pytest.mark.parametrize("lobe", [GltfPBR, GltfTransmission, GltfLayered])
+@pytest.mark.parametrize("values", [{}, {"spec_color": (1.0, 0.5, 0.2), "metallic": 0.6},
+                                    {"clearcoat": 0.5, "sheen_color": (0.5, 0.5, 0.5), "sheen_roughness": 0.3}])
+def test_prepare_changes_no_value(lobe, values):
+    """Lobe.prepare (the integrator's once-per-interaction lookups, and dropping an all-white
+    spec_color) gives the same f, densities and samples, bit for bit, as the lobe without it."""
+    rng = np.random.default_rng(17)
+    m = 4096
+    P = _params(lobe, m, **values, **({"transmission": 0.5} if lobe is not GltfPBR else {}))
+    theta, phi = rng.uniform(0, 89, (2, m)) * np.float32([[1], [4]])
+    wo = np.stack([np.sin(np.radians(theta)) * np.cos(np.radians(phi)), np.sin(np.radians(theta)) * np.sin(np.radians(phi)),
+                   np.cos(np.radians(theta))]).astype(np.float32)
+    u = rng.random((3, m), dtype=np.float32)
+    entering = np.ones(m, bool)
+    prepared = dict(P)
+    lobe.prepare(prepared, wo)
+    a, b = lobe.sample(P, wo, u, entering), lobe.sample(prepared, wo, u, entering)
+    assert np.array_equal(a.wi, b.wi) and np.array_equal(a.f, b.f)
+    for field in a.density._fields:
+        assert np.array_equal(np.broadcast_to(getattr(a.density, field), (m,)), np.broadcast_to(getattr(b.density, field), (m,)))
+    assert np.array_equal(lobe.eval(P, wo, a.wi, entering), lobe.eval(prepared, wo, a.wi, entering))
