@@ -645,6 +645,8 @@ def _coat_frame(P):
     n = P.get("coat_normal")
     if n is None:
         return None
+    if "coat_tangent" in P:  # made once per interaction (_prepare_layers)
+        return P["coat_tangent"], P["coat_bitangent"], n
     t, b = orthonormal_basis(n)
     return t, b, n
 
@@ -671,9 +673,13 @@ def _sheen_alpha(P):
 
 
 def _prepare_layers(P, wo) -> None:
-    """P[COAT_WO], P[SHEEN_WO] where a lane has the layer (GltfLayered.prepare)."""
+    """P[COAT_WO], P[SHEEN_WO] where a lane has the layer, and the coat's frame about its own
+    normal (GltfLayered.prepare)."""
     if np.max(P["clearcoat"], initial=0) > 0:
-        P[COAT_WO] = _coat_albedo(_in_coat(_coat_frame(P), wo)[2], _coat_alpha(P))
+        frame = _coat_frame(P)
+        if frame is not None:
+            P["coat_tangent"], P["coat_bitangent"] = frame[0], frame[1]
+        P[COAT_WO] = _coat_albedo(_in_coat(frame, wo)[2], _coat_alpha(P))
     if np.max(P["sheen_color"], initial=0) > 0:
         P[SHEEN_WO] = sheen_albedo(wo[2], _sheen_alpha(P))
 

@@ -272,7 +272,8 @@ def test_renderer_white_dielectric_box_vanishes_and_layers_and_unlit_render():
 
 @pytest.mark.parametrize("lobe", [GltfPBR, GltfTransmission, GltfLayered])
 @pytest.mark.parametrize("values", [{}, {"spec_color": (1.0, 0.5, 0.2), "metallic": 0.6},
-                                    {"clearcoat": 0.5, "sheen_color": (0.5, 0.5, 0.5), "sheen_roughness": 0.3}])
+                                    {"clearcoat": 0.5, "sheen_color": (0.5, 0.5, 0.5), "sheen_roughness": 0.3},
+                                    {"clearcoat": 0.8, "_coat_normal": (0.3, -0.2, 0.93)}])
 def test_prepare_changes_no_value(lobe, values):
     """Lobe.prepare (the integrator's once-per-interaction lookups, and dropping an all-white
     spec_color) gives the same f, densities and samples, bit for bit, as the lobe without it."""
@@ -284,6 +285,9 @@ def test_prepare_changes_no_value(lobe, values):
                    np.cos(np.radians(theta))]).astype(np.float32)
     u = rng.random((3, m), dtype=np.float32)
     entering = np.ones(m, bool)
+    if "_coat_normal" in values and "clearcoat" in P:  # the coat's own normal, as the integrator gives it
+        n = np.float32(values["_coat_normal"]) / np.float32(np.linalg.norm(values["_coat_normal"]))
+        P["coat_normal"] = np.repeat(n[:, None], m, axis=1)
     prepared = dict(P)
     lobe.prepare(prepared, wo)
     a, b = lobe.sample(P, wo, u, entering), lobe.sample(prepared, wo, u, entering)
