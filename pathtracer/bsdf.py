@@ -310,10 +310,9 @@ def _base_reflection(P, wo, wi, ggx):
     share = _diffuse_share(P, wo, wi, ggx)
     if "transmission" in P:
         share = share * (F1_ - P["transmission"])
-    dielectric = (share * INV_PI) * base + layer * spec
-    if metallic.max(initial=0) <= 0:  # no metal lane: (1 - 0) x + 0 = x
-        return np.where((wo[2] > 0) & (wi[2] > 0), dielectric, F0_).astype(np.float32)
-    f = (F1_ - metallic) * dielectric + (metallic * spec) * schlick(base, v_dot_h)
+    f = (share * INV_PI) * base + layer * spec  # the dielectric part
+    if metallic.max(initial=0) > 0:  # with no metal lane (1 - 0) f + 0 = f: skipped
+        f = (F1_ - metallic) * f + (metallic * spec) * schlick(base, v_dot_h)
     return np.where((wo[2] > 0) & (wi[2] > 0), f, F0_).astype(np.float32)
 
 

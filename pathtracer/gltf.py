@@ -170,7 +170,7 @@ _TEXTURE_INFOS = (
 _ZERO_COLOUR = 1e-30
 
 
-def _material_rows(header: dict, path: str) -> list:
+def _material_rows(header: dict) -> list:
     """Every glTF material as a renderer row (_material_row), with one warning naming the
     features that are not rendered."""
     ignored = set()
@@ -515,7 +515,7 @@ def load_gltf(path: str, files: SceneFiles | None = None):
     del raw_bytes
     primitives = _primitives(header, geometry, data, path)
     roots = _scene_roots(header)
-    rows = _material_rows(header, path)
+    rows = _material_rows(header)
     textures = _resolve_textures(header, data, rows, _used_materials(header, roots), path,
                                  files.limits.max_image_pixels)
     walk = _SceneWalk(header, data, rows, primitives, path)
