@@ -136,8 +136,9 @@ class Interaction:
     below (3, m) or None        p - eps n: where refracted rays and shadow rays below start (None:
                                 no lobe transmits)
     kind (m,) int8 or None      material kind per lane (None: one kind in the scene)
-    groups                      [(lobe, lanes (index array or slice), parameters P)] per kind
-    position (m,) or None       each lane's index within its kind's group
+    groups                      [(lobe, lanes (a slice where the lanes are in kind order, else an
+                                index array), parameters P)] per kind
+    position (m,) or None       each lane's index within its kind's group (index-array groups)
     """
 
     t: Lanes
@@ -183,6 +184,8 @@ class PathIntegrator:
     def _lobe_flags(self, scene) -> None:
         """What the kinds present need: the lobes' wo, NEE (smooth lobes), refraction, measures."""
         self.kinds = scene.kinds_present()
+        # per triangle, where several kinds are present: its material's kind (one gather per hit)
+        self.prim_kind = scene.materials.kind[scene.material] if len(self.kinds) > 1 else None
         lobes = [LOBES[k] for k in self.kinds]
         self.needs_wo = any(lobe.needs_wo for lobe in lobes)
         self.any_smooth = any(lobe.smooth for lobe in lobes)
@@ -312,6 +315,8 @@ class PathIntegrator:
                                                None if state.density_sa is None else state.density_sa[mn])
                 weight[ns] = power_heuristic(state.density[mn], density_env, self.convention)
             add_columns(result, state.lane[miss], take(state.beta, miss) * self.lights.environment.lookup(d) * weight)
+        if self.prim_kind is not None:  # the compaction also sorts by kind (stable): groups become slices
+            hit = hit[np.argsort(self.prim_kind[prim[hit]], kind="stable")]
         return state.compact(hit), (t[hit], prim[hit], bu[hit], bv[hit])
 
     # ------------------------------------------------------------ hits and emission
@@ -365,20 +370,29 @@ class PathIntegrator:
         self._group_by_kind(it, state.direction)
 
     def _group_by_kind(self, it: Interaction, direction: Vectors) -> None:
-        """it.groups: (lobe, lanes, parameters) per material kind present; it.position."""
+        """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice where
+        they are in kind order (as _escaped's compaction leaves them), else an index array (and
+        it.position)."""
         hit = (it.mat, it.prim, it.bu, it.bv)
-        if len(self.kinds) == 1:
+        if self.prim_kind is None:
             lobe = LOBES[self.kinds[0]]
             it.groups = [(lobe, slice(None), self._params(lobe, it, hit, direction))]
             return
-        it.kind = self.scene.materials.kind[it.mat]
-        it.groups, it.position = [], np.empty(len(it.mat), dtype=np.intp)
-        for kind in self.kinds:
-            idx = np.flatnonzero(it.kind == kind)
-            if len(idx):
-                lobe = LOBES[kind]
-                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
-                it.position[idx] = np.arange(len(idx))
+        it.kind, it.groups = self.prim_kind[it.prim], []
+        if np.all(it.kind[1:] >= it.kind[:-1]):
+            ends = np.searchsorted(it.kind, self.kinds, side="right")
+            groups = [slice(start, end) for start, end in zip([0, *ends[:-1]], ends)]
+        else:  # no lane escaped: no compaction sorted them
+            it.position = np.empty(len(it.mat), dtype=np.intp)
+            groups = [np.flatnonzero(it.kind == kind) for kind in self.kinds]
+        for kind, idx in zip(self.kinds, groups):
+            count = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
+            if not count:
+                continue
+            lobe = LOBES[kind]
+            it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
+            if not isinstance(idx, slice):
+                it.position[idx] = np.arange(count)
 
     def _params(self, lobe, it: Interaction, hit: tuple, direction: Vectors, idx=slice(None)) -> dict:
         """The lobe's parameters at the hits (shading.params), with the anisotropy direction in the
@@ -407,7 +421,7 @@ class PathIntegrator:
         for lobe, idx, P in it.groups:
             if not lobe.smooth:
                 continue
-            lanes = np.arange(len(state.lane)) if isinstance(idx, slice) else idx
+            lanes = np.arange(len(state.lane))[idx] if isinstance(idx, slice) else idx
             now = np.flatnonzero(state.aov_pending[lanes])  # positions within the group
             if not len(now):
                 continue
@@ -485,7 +499,7 @@ class PathIntegrator:
             if not len(lanes):
                 continue
             # the group's parameters at these lanes: P_group holds the kind's lanes in order
-            at = lanes if isinstance(idx, slice) else it.position[lanes]
+            at = lanes - (idx.start or 0) if isinstance(idx, slice) else it.position[lanes]
             P = {name: take(v, at) for name, v in P_group.items()}
             wo = take(it.wo_local, lanes) if it.wo_local is not None else None
             wi = wi_local[:, rows]
@@ -532,9 +546,9 @@ class PathIntegrator:
         m = len(state.lane)
         parts = []
         for lobe, idx, P in it.groups:
-            wo = None if it.wo_local is None else it.wo_local if isinstance(idx, slice) else it.wo_local[:, idx]
-            entering = it.entering if isinstance(idx, slice) else it.entering[idx]
-            sample = lobe.sample(P, wo, u if isinstance(idx, slice) else u[:, idx], entering)
+            wo = None if it.wo_local is None else it.wo_local[:, idx]  # a slice: views
+            entering = it.entering[idx]
+            sample = lobe.sample(P, wo, u[:, idx], entering)
             weight, density = sample_in(sample, lobe.natural, self.convention, lambda: lobe.eval(P, wo, sample.wi, entering))
             eta2 = lobe.eta_squared(P, sample.wi, entering) if getattr(lobe, "transmits", False) else None
             parts.append((idx, sample.wi, weight, density, sample.delta, eta2))
