@@ -188,6 +188,7 @@ class PathIntegrator:
         self.prim_kind = scene.materials.kind[scene.material] if len(self.kinds) > 1 else None
         lobes = [LOBES[k] for k in self.kinds]
         self.needs_wo = any(lobe.needs_wo for lobe in lobes)
+        self.eval_needs_wo = any(lobe.needs_wo for lobe in lobes if lobe.smooth)  # NEE evaluates smooth lobes only
         self.any_smooth = any(lobe.smooth for lobe in lobes)
         self.all_smooth = all(lobe.smooth for lobe in lobes)
         self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
@@ -485,10 +486,9 @@ class PathIntegrator:
     def _eval_lobes(self, it: Interaction, ls):
         """f (3, k) and the BSDF density (k,) of the light sample directions, per kind."""
         k = len(ls.lane)
-        if self.needs_wo:
+        wi_local = None  # no smooth lobe but diffuse, which reads only z = cos_x (and no wo)
+        if self.eval_needs_wo:
             wi_local = stack3(dot(ls.wi, take(it.tangent, ls.lane)), dot(ls.wi, take(it.bitangent, ls.lane)), ls.cos_x)
-        else:
-            wi_local = np.broadcast_to(ls.cos_x, (3, k))  # diffuse reads only z
         sub_kind = it.kind[ls.lane] if it.kind is not None else None
         parts = []  # (rows, f, density) per kind
         for lobe, idx, P_group in it.groups:
@@ -501,11 +501,11 @@ class PathIntegrator:
             # the group's parameters at these lanes: P_group holds the kind's lanes in order
             at = lanes - (idx.start or 0) if isinstance(idx, slice) else it.position[lanes]
             P = {name: take(v, at) for name, v in P_group.items()}
-            wo = take(it.wo_local, lanes) if it.wo_local is not None else None
-            wi = wi_local[:, rows]
+            wo = take(it.wo_local, lanes) if wi_local is not None else None
+            wi = wi_local[:, rows] if wi_local is not None else np.broadcast_to(ls.cos_x[rows], (3, len(lanes)))
             parts.append((rows, lobe.eval(P, wo, wi, it.entering[lanes]),
                           density_in(lobe.density(P, wo, wi, it.entering[lanes]), wi[2], self.measures.of(lobe))))
-        if sub_kind is None and parts:  # one kind: its arrays are the result
+        if len(parts) == 1 and len(parts[0][2]) == k:  # one kind at every sample: its arrays are the result
             return parts[0][1], parts[0][2]
         f, density = np.zeros((3, k), dtype=np.float32), np.zeros(k, dtype=np.float32)
         for rows, f_kind, density_kind in parts:
