@@ -135,10 +135,12 @@ class Interaction:
     eps (m,), origin (3, m)     the ray offset and p + eps n: where reflected and shadow rays start
     below (3, m) or None        p - eps n: where refracted rays and shadow rays below start (None:
                                 no lobe transmits)
-    kind (m,) int8 or None      material kind per lane (None: one kind in the scene)
+    rank (m,) int8 or None      per lane, the rank of its material's kind in the integrator's kinds
+                                (smooth kinds first; None: one kind in the scene)
     groups                      [(lobe, lanes (a slice where the lanes are in kind order, else an
                                 index array), parameters P)] per kind
     position (m,) or None       each lane's index within its kind's group (index-array groups)
+    smooth_end int or None      slice groups: the lanes [0, smooth_end) are those of smooth kinds
     """
 
     t: Lanes
@@ -158,9 +160,10 @@ class Interaction:
     eps: Lanes = None
     origin: Vectors = None
     below: Vectors = None
-    kind: Lanes = None
+    rank: Lanes = None
     groups: list = None
     position: Lanes = None
+    smooth_end: int | None = None
 
 
 class PathIntegrator:
@@ -183,9 +186,16 @@ class PathIntegrator:
 
     def _lobe_flags(self, scene) -> None:
         """What the kinds present need: the lobes' wo, NEE (smooth lobes), refraction, measures."""
-        self.kinds = scene.kinds_present()
-        # per triangle, where several kinds are present: its material's kind (one gather per hit)
-        self.prim_kind = scene.materials.kind[scene.material] if len(self.kinds) > 1 else None
+        # smooth kinds first: in kind order the lanes NEE serves are a prefix (views, no selection)
+        self.kinds = sorted(scene.kinds_present(), key=lambda k: (not LOBES[k].smooth, k))
+        self.n_smooth = sum(LOBES[k].smooth for k in self.kinds)
+        # per triangle, where several kinds are present: the rank of its material's kind in
+        # self.kinds (one gather per hit), the key lanes are sorted by
+        self.prim_rank = None
+        if len(self.kinds) > 1:
+            rank = np.zeros(max(LOBES) + 1, dtype=np.int8)
+            rank[self.kinds] = np.arange(len(self.kinds))
+            self.prim_rank = rank[scene.materials.kind[scene.material]]
         lobes = [LOBES[k] for k in self.kinds]
         self.needs_wo = any(lobe.needs_wo for lobe in lobes)
         self.eval_needs_wo = any(lobe.needs_wo for lobe in lobes if lobe.smooth)  # NEE evaluates smooth lobes only
@@ -316,8 +326,8 @@ class PathIntegrator:
                                                None if state.density_sa is None else state.density_sa[mn])
                 weight[ns] = power_heuristic(state.density[mn], density_env, self.convention)
             add_columns(result, state.lane[miss], take(state.beta, miss) * self.lights.environment.lookup(d) * weight)
-        if self.prim_kind is not None:  # the compaction also sorts by kind (stable): groups become slices
-            hit = hit[np.argsort(self.prim_kind[prim[hit]], kind="stable")]
+        if self.prim_rank is not None:  # the compaction also sorts by kind (stable): groups become slices
+            hit = hit[np.argsort(take(self.prim_rank, prim[hit]), kind="stable")]
         return state.compact(hit), (t[hit], prim[hit], bu[hit], bv[hit])
 
     # ------------------------------------------------------------ hits and emission
@@ -329,7 +339,7 @@ class PathIntegrator:
         p += tri[0:3]
         p += bv * tri[6:9]
         cos_o = -dot(state.direction, tri[9:12])  # > 0 when the ray hits the front face
-        return Interaction(t=t, prim=prim, bu=bu, bv=bv, tri=tri, p=p, cos_o=cos_o, mat=self.scene.material[prim])
+        return Interaction(t=t, prim=prim, bu=bu, bv=bv, tri=tri, p=p, cos_o=cos_o, mat=take(self.scene.material, prim))
 
     def _emission(self, state: PathState, it: Interaction, result) -> None:
         """Emitters hit on their front face add beta Le, MIS-weighted against NEE unless no_mis
@@ -372,20 +382,21 @@ class PathIntegrator:
 
     def _group_by_kind(self, it: Interaction, direction: Vectors) -> None:
         """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice where
-        they are in kind order (as _escaped's compaction leaves them), else an index array (and
-        it.position)."""
+        they are in kind order (as _escaped's compaction leaves them; it.smooth_end then ends the
+        smooth kinds' lanes), else an index array (and it.position)."""
         hit = (it.mat, it.prim, it.bu, it.bv)
-        if self.prim_kind is None:
+        if self.prim_rank is None:
             lobe = LOBES[self.kinds[0]]
             it.groups = [(lobe, slice(None), self._params(lobe, it, hit, direction))]
             return
-        it.kind, it.groups = self.prim_kind[it.prim], []
-        if np.all(it.kind[1:] >= it.kind[:-1]):
-            ends = np.searchsorted(it.kind, self.kinds, side="right")
+        it.rank, it.groups = take(self.prim_rank, it.prim), []
+        if np.all(it.rank[1:] >= it.rank[:-1]):
+            ends = np.searchsorted(it.rank, np.arange(len(self.kinds)), side="right")
             groups = [slice(start, end) for start, end in zip([0, *ends[:-1]], ends)]
+            it.smooth_end = int(ends[self.n_smooth - 1]) if self.n_smooth else 0
         else:  # no lane escaped: no compaction sorted them
             it.position = np.empty(len(it.mat), dtype=np.intp)
-            groups = [np.flatnonzero(it.kind == kind) for kind in self.kinds]
+            groups = [np.flatnonzero(it.rank == rank) for rank in range(len(self.kinds))]
         for kind, idx in zip(self.kinds, groups):
             count = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
             if not count:
@@ -437,11 +448,13 @@ class PathIntegrator:
         BSDF sampling for area lights and the environment; unoccluded contributions beta f |cos| Le /
         p (weighted) are added to `result`. Delta lobes receive nothing. On lanes of through_material
         lights below the surface count too (the BSDF evaluated for wi below, which transmits)."""
+        n = slice(None) if it.smooth_end is None else slice(0, it.smooth_end)  # the smooth lanes first
         through = None
-        if self.through and (lanes_through := self.through_material[it.mat]).any():
-            through = (lanes_through, it.below)
-        ls = self.lights.sample(u, it.p, it.shade, it.normal, it.origin, it.eps, stratified, through)
-        if not self.all_smooth:
+        if self.through and (lanes_through := self.through_material[it.mat[n]]).any():
+            through = (lanes_through, it.below[:, n])
+        ls = self.lights.sample(u[:, n], it.p[:, n], it.shade[:, n], it.normal[:, n], it.origin[:, n], it.eps[n],
+                                stratified, through)
+        if not self.all_smooth and it.smooth_end is None:
             ls = ls.select(np.flatnonzero(self.smooth_kind[self.scene.materials.kind[it.mat[ls.lane]]]))
         if not len(ls.lane):  # no lane has a light above its surface (or below it, through it)
             return
@@ -489,12 +502,12 @@ class PathIntegrator:
         wi_local = None  # no smooth lobe but diffuse, which reads only z = cos_x (and no wo)
         if self.eval_needs_wo:
             wi_local = stack3(dot(ls.wi, take(it.tangent, ls.lane)), dot(ls.wi, take(it.bitangent, ls.lane)), ls.cos_x)
-        sub_kind = it.kind[ls.lane] if it.kind is not None else None
+        sub_rank = take(it.rank, ls.lane) if it.rank is not None else None
         parts = []  # (rows, f, density) per kind
         for lobe, idx, P_group in it.groups:
             if not lobe.smooth:
                 continue
-            rows = slice(None) if sub_kind is None else np.flatnonzero(sub_kind == lobe.kind)
+            rows = slice(None) if sub_rank is None else np.flatnonzero(sub_rank == self.kinds.index(lobe.kind))
             lanes = ls.lane[rows]
             if not len(lanes):
                 continue

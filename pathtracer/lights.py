@@ -346,7 +346,7 @@ class LightSampler:
     def area_pdf(self, prim: np.ndarray) -> np.ndarray:
         """(m,) the density per unit area with which NEE samples points on triangles prim (0 for
         non-emitters), for MIS when a BSDF-sampled ray hits an emitter."""
-        return self.emitters.pdf_area_of_triangle[prim]
+        return take(self.emitters.pdf_area_of_triangle, prim)  # take: 2x faster than indexing by int32
 
     def sample(self, u, p, shade, normal, origin, eps, stratified=False, through=None) -> LightSample:
         """One light sample for each lane whose light lies above its surface, from u (3, m)

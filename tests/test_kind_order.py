@@ -55,15 +55,18 @@ def _interaction(integrator, state, hits):
 
 def test_compaction_sorts_by_kind_and_groups_become_slices(spheres):
     integrator = PathIntegrator(spheres, TraceSettings())
-    assert integrator.kinds == [KIND_DIFFUSE, KIND_DIELECTRIC, KIND_PHONG]
+    assert integrator.kinds == [KIND_DIFFUSE, KIND_PHONG, KIND_DIELECTRIC]  # smooth kinds first
     state, hits = _first_hits(integrator, 20000, 1)
-    kind = integrator.prim_kind[hits[1]]
-    assert np.all(np.diff(kind) >= 0)
+    kind = spheres.materials.kind[spheres.material[hits[1]]]
+    rank = np.array([integrator.kinds.index(k) for k in kind])
+    assert np.all(np.diff(rank) >= 0)
     for k in integrator.kinds:  # stable: lane order kept within a kind
         assert np.all(np.diff(state.lane[kind == k]) > 0)
     it = _interaction(integrator, state, hits)
-    assert len(it.groups) == 3 and all(isinstance(idx, slice) for _, idx, _ in it.groups)
+    assert [lobe.kind for lobe, _, _ in it.groups] == integrator.kinds
+    assert all(isinstance(idx, slice) for _, idx, _ in it.groups)
     assert sum(idx.stop - idx.start for _, idx, _ in it.groups) == len(state.lane)
+    assert it.smooth_end == np.sum(kind != KIND_DIELECTRIC) > 0  # NEE's lanes: a prefix
 
 
 def test_slice_groups_sample_and_evaluate_exactly_as_index_groups(spheres):
@@ -105,6 +108,16 @@ def test_slice_groups_sample_and_evaluate_exactly_as_index_groups(spheres):
     np.testing.assert_array_equal(f_a, f_b)
     np.testing.assert_array_equal(d_a, d_b)
 
+    # the whole NEE stage: with slice groups it samples lights at the smooth prefix of the lanes only
+    assert it_sorted.smooth_end < m and it_shuffled.smooth_end is None
+    results = []
+    for st, it, w in ((state, it_sorted, v), (shuffled, it_shuffled, v[:, perm])):
+        result = np.zeros((3, 20000), dtype=F32)
+        integrator._next_event(st, it, w, False, np.random.default_rng(8), result)
+        results.append(result)
+    assert np.sum(results[0][0] > 0) > 1000
+    np.testing.assert_array_equal(results[0], results[1])
+
 
 def test_aovs_of_slice_groups_follow_their_lanes(spheres):
     """The AOVs of a first hit on a smooth (non-delta) surface do not depend on random numbers:
@@ -124,7 +137,8 @@ def test_aovs_of_slice_groups_follow_their_lanes(spheres):
         integrator.trace(o, np.ascontiguousarray(w), np.random.default_rng(7), None, aov)
         aovs.append(aov)
     _, prim, _, _ = integrator.visibility.intersect(origin, d, rng)
-    smooth = np.flatnonzero((prim >= 0) & integrator.smooth_kind[integrator.prim_kind[np.maximum(prim, 0)]])
-    kinds = integrator.prim_kind[prim[smooth]]
+    kind_of_prim = spheres.materials.kind[spheres.material]
+    smooth = np.flatnonzero((prim >= 0) & integrator.smooth_kind[kind_of_prim[np.maximum(prim, 0)]])
+    kinds = kind_of_prim[prim[smooth]]
     assert np.sum(kinds == KIND_PHONG) > 100 and np.sum(kinds == KIND_DIFFUSE) > 1000
     np.testing.assert_array_equal(aovs[0][:, smooth], aovs[1][:, np.argsort(perm)][:, smooth])
