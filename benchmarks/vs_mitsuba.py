@@ -16,8 +16,8 @@ emission Ke -> an `area` emitter. The original Cornell camera for both (the OBJ 
 256x256, max depth 8, box filter, all cores.
 
 Samplers: this project's "sobol" (default) and "independent"; Mitsuba's "independent",
-"stratified" and "multijitter" (all in llvm_ad_rgb; in scalar_rgb independent and those
-llvm_ad_rgb found lowest-error, error being a property of the sampler, not of the variant).
+"stratified" and "multijitter" in both variants (the lowest-error one chosen in llvm_ad_rgb, error
+being a property of the sampler, not of the variant).
 Mitsuba's other two are information only, with --all-samplers (llvm_ad_rgb, not in the choice of
 the best, their agreement reported but not required): "ldsampler" is biased here (the Cornell
 box's mean 0.2-0.3% dark at 16-256 spp in both variants, averaged over 4-16 seeds; some 16x16
@@ -26,11 +26,14 @@ was less efficient than multijitter at those counts (0.1-0.8x, one shared-machin
 First the images must agree: the mean of every 16x16 block within 5 sigma of this project's
 default (sigma from this project's per-pixel variance, estimated from the reference's samples of
 this project and doubled for the two independent estimates). Then, for each spp, the median
-render time of repeated runs (scene loading and BVH build excluded), the relative MSE against
+render time of repeated runs (scene loading and BVH build excluded; the renderers interleaved, one
+run of each in turn, so that a shared machine's drift falls on all alike), the relative MSE against
 one high-spp reference per scene, and efficiency =
 1 / (relMSE x seconds), whose ratio is the speed-up at equal error: first each renderer with its
-lowest-error sampler at that spp, then like for like (independent / independent). Also the
-whole-process time of a small render (start-up, scene load and BVH build included).
+most efficient sampler at that spp (Mitsuba's per variant), then with its lowest-error one, then like
+for like (independent / independent); and the ceiling within embreex, the same ratio with this
+project's time cut to its Embree calls. Also the whole-process time of a small render (start-up,
+scene load and BVH build included). --report-only rewrites the report from results.json.
 Writes DIR/report.md and DIR/results.json.
 """
 from __future__ import annotations
@@ -126,7 +129,11 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small sizes: a smoke test, not a measurement")
     parser.add_argument("--all-samplers", action="store_true",
                         help="also Mitsuba's ldsampler and orthogonal (llvm_ad_rgb), for information")
+    parser.add_argument("--report-only", action="store_true",
+                        help="rewrite OUT/report.md from the OUT/results.json of an earlier run, measuring nothing")
     args = parser.parse_args()
+    if args.report_only:
+        return report_from(args.out)
     os.makedirs(args.out, exist_ok=True)
     wall_start = time.perf_counter()
     if "DRJIT_LIBLLVM_PATH" not in os.environ:
@@ -164,7 +171,8 @@ def main() -> None:
         results[scene_name] = measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, repeats,
                                             check_spp, ref_spp, variants, fast, info_samplers, args.out)
     measure_seconds = time.perf_counter() - wall_start
-    text = report(results, mi, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, measure_seconds)
+    text = report(results, mi.__version__, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers,
+                  measure_seconds)
     with open(os.path.join(args.out, "report.md"), "w") as handle:
         handle.write(text)
     with open(os.path.join(args.out, "results.json"), "w") as handle:
@@ -172,7 +180,8 @@ def main() -> None:
                    "agree": all(r["agree"] for r in results.values()), "size": size, "spps": list(spps),
                    "repeats": repeats, "reference_spp": {"pathtracer sobol": ref_spp[0],
                                                          f"mitsuba {fast} multijitter": ref_spp[1]},
-                   "variants": variants, "seconds_total": measure_seconds}, handle, indent=1)
+                   "variants": variants, "seconds_total": measure_seconds, "mitsuba": mi.__version__,
+                   "info_samplers": list(info_samplers)}, handle, indent=1)
     print(text)
     if not all(r["agree"] for r in results.values()):
         sys.exit("the images disagree: the timings above compare different images")
@@ -185,7 +194,9 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
 
     def ours(spp, seed, sampler="sobol"):
         r = pathtracer.render(scene, size, size, spp=spp, seed=seed, max_depth=8, camera=camera, sampler=sampler)
-        return r.image, r.seconds, r.variance, spp
+        # Embree's share of the wall time: its seconds summed over the workers (render's default:
+        # one per core) / the workers
+        return r.image, r.seconds, r.variance, spp, r.embree_seconds / (os.cpu_count() or 1)
 
     def mitsuba_renderer(variant, sampler):
         mi.set_variant(variant)
@@ -197,7 +208,7 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
             start = time.perf_counter()
             image = np.asarray(mi.render(mscene, spp=spp, seed=seed))
             seconds = time.perf_counter() - start
-            return image.astype(np.float32), seconds, None, int(mscene.sensors()[0].sampler().sample_count())
+            return image.astype(np.float32), seconds, None, int(mscene.sensors()[0].sampler().sample_count()), None
         return mitsuba
 
     renderers = {f"pathtracer {s}": (lambda spp, seed, s=s: ours(spp, seed, s)) for s in OURS_SAMPLERS}
@@ -229,35 +240,44 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
 
     rows, images = [], {}
 
-    def measure(name, fn):
-        for spp in spps:
-            runs = [fn(spp, 10 + k) for k in range(repeats)]
-            if spp == check_spp:
-                images[name] = runs[0][0]
-            seconds = statistics.median(r[1] for r in runs)
-            err = statistics.median(relmse(r[0], reference) for r in runs)
-            actual = runs[0][3]
-            rows.append({"renderer": name, "spp": spp, "actual_spp": actual, "seconds": seconds, "relmse": err,
-                         "samples_per_second": size * size * actual / seconds, "efficiency": 1.0 / (err * seconds)})
-            print(f"  {name} {spp} spp: {seconds:.3f} s relMSE {err:.4g}", file=sys.stderr, flush=True)
+    def record(name, spp, runs):
+        if spp == check_spp:
+            images[name] = runs[0][0]
+        seconds = statistics.median(r[1] for r in runs)
+        err = statistics.median(relmse(r[0], reference) for r in runs)
+        actual = runs[0][3]
+        rows.append({"renderer": name, "spp": spp, "actual_spp": actual, "seconds": seconds, "relmse": err,
+                     "samples_per_second": size * size * actual / seconds, "efficiency": 1.0 / (err * seconds)})
+        if runs[0][4] is not None:  # the ceiling: the efficiency if nothing but Embree took time
+            embree = statistics.median(r[4] for r in runs)
+            rows[-1].update(embree_seconds=embree, embree_efficiency=1.0 / (err * embree))
+        print(f"  {name} {spp} spp: {seconds:.3f} s relMSE {err:.4g}", file=sys.stderr, flush=True)
 
-    for name, fn in renderers.items():
-        measure(name, fn)
+    # every renderer and sampler, interleaved: for each spp and repeat, one run of each in turn, so
+    # that a shared machine's changes of speed fall on all of them alike
+    named = dict(renderers)
+    for variant in variants:
+        for sampler in MITSUBA_SAMPLERS + (info_samplers if variant == fast else ()):
+            named[f"mitsuba {variant} {sampler}"] = mitsuba_renderer(variant, sampler)
+    # a JIT variant compiles a kernel per sample count (its samplers bake it in): one untimed run at
+    # each spp first, so that no timing includes a compilation
+    jit = [fn for name, fn in named.items() if name.startswith("mitsuba llvm")]
+    runs = {(name, spp): [] for name in named for spp in spps}
+    for spp in spps:
+        for fn in jit:
+            fn(spp, 9)
+        for k in range(repeats):
+            for name, fn in named.items():
+                runs[name, spp].append(fn(spp, 10 + k))
+    for name in named:
+        for spp in spps:
+            record(name, spp, runs[name, spp])
+    del runs
     err = {(r["renderer"], r["spp"]): r["relmse"] for r in rows}
     best_ours = {spp: min(OURS_SAMPLERS, key=lambda s: err[f"pathtracer {s}", spp]) for spp in spps}
-
-    # Mitsuba: every sampler in the fastest variant, which chooses the lowest-error one at each spp;
-    # the other variant(s) run independent and the chosen ones
-    for sampler in MITSUBA_SAMPLERS + info_samplers:
-        measure(f"mitsuba {fast} {sampler}", mitsuba_renderer(fast, sampler))
-    err = {(r["renderer"], r["spp"]): r["relmse"] for r in rows}
+    # Mitsuba's lowest-error sampler at each spp, chosen in the fastest variant (error is a property of
+    # the sampler, not of the variant)
     best_mitsuba = {spp: min(MITSUBA_SAMPLERS, key=lambda s: err[f"mitsuba {fast} {s}", spp]) for spp in spps}
-    for variant in variants:
-        if variant == fast:
-            continue
-        chosen = [s for s in MITSUBA_SAMPLERS if s == "independent" or s in best_mitsuba.values()]
-        for sampler in chosen:
-            measure(f"mitsuba {variant} {sampler}", mitsuba_renderer(variant, sampler))
 
     # agreement at check_spp: this project's default (own seed) against every other renderer's first
     # run; the variance of its pixels from the reference's ref_spp[0] samples of this project, scaled
@@ -292,34 +312,78 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
             "materials": {scene.materials.names[m]: mitsuba_bsdf(scene, m)["type"] for m in np.unique(scene.material)}}
 
 
-def report(results, mi, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, seconds_total) -> str:
+def report_from(out: str) -> None:
+    """report.md again from results.json (e.g. after a change to the report), nothing measured."""
+    with open(os.path.join(out, "results.json")) as handle:
+        data = json.load(handle)
+    spps, variants = tuple(data["spps"]), data["variants"]
+    ref = data["reference_spp"]
+    ref_spp = (ref["pathtracer sobol"], ref[f"mitsuba {variants[-1]} multijitter"])
+    results = {name: dict(r, best_ours={int(k): v for k, v in r["best_ours"].items()},
+                          best_mitsuba={int(k): v for k, v in r["best_mitsuba"].items()})
+               for name, r in data["scenes"].items()}
+    text = report(results, data.get("mitsuba", "3.9.1"), data["size"], spps, data["repeats"], spps[-1], ref_spp,
+                  variants, variants[-1], tuple(data.get("info_samplers", ())), data["seconds_total"])
+    with open(os.path.join(out, "report.md"), "w") as handle:
+        handle.write(text)
+    print(text)
+
+
+def most_efficient(r: dict, prefix: str, samplers, spp: int) -> str:
+    """The sampler of `samplers` whose renderer `prefix sampler` reached the highest 1/(relMSE s) at spp."""
+    eff = {(row["renderer"], row["spp"]): row["efficiency"] for row in r["rows"]}
+    return max(samplers, key=lambda s: eff[f"{prefix} {s}", spp])
+
+
+def report(results, version, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, seconds_total) -> str:
     lines = ["# pathtracer vs Mitsuba 3 (Cornell box; Cornell box with a mirror and a glass sphere)", "",
              f"{size}x{size}, max depth 8, box filter, original Cornell camera; {os.cpu_count()} cores; "
-             f"mitsuba {mi.__version__}; median of {repeats} run(s). Reference per scene: this project's sobol "
+             f"mitsuba {version}; median of {repeats} run(s). Reference per scene: this project's sobol "
              f"at {ref_spp[0]} spp and Mitsuba {fast} multijitter at {ref_spp[1]} spp, averaged weighted by spp "
              "(each as two halves with independent seeds; their difference gives the reference's own noise, "
              "which adds to every relMSE below and is listed per scene). "
              f"Measured in {seconds_total / 60:.1f} min.", "",
              "Efficiency ratio = (1/(relMSE s)) this project / Mitsuba, the speed-up at equal error "
-             "(> 1: this project reaches equal error sooner). \"best each\": each renderer with its lowest-error "
-             f"sampler at that spp (Mitsuba's chosen in {fast}, among {', '.join(MITSUBA_SAMPLERS)}; the other "
-             "variant runs independent and the chosen ones; Mitsuba's ldsampler is left out as biased here, "
-             "orthogonal as unable to take 16, 64 or 256 spp: see the script's docstring and --all-samplers).", "",
+             "(> 1: this project reaches equal error sooner). \"most efficient each\": each renderer with its "
+             "sampler of the highest efficiency at that spp, Mitsuba's per variant; \"lowest error each\": each with "
+             f"its lowest-error sampler (Mitsuba's chosen in {fast}). Mitsuba's samplers: "
+             f"{', '.join(MITSUBA_SAMPLERS)}, each run in every variant; the renderers interleaved, one run of each "
+             "in turn; its ldsampler is left out as biased here, orthogonal as unable to take 16, 64 or 256 spp: "
+             "see the script's docstring and --all-samplers.", "",
              "| scene | comparison | variant | " + " | ".join(f"{spp} spp" for spp in spps) + " |",
              "|---|---|---|" + "---:|" * len(spps)]
-    kinds = (("best each", lambda r, spp: (f"pathtracer {r['best_ours'][spp]}", r["best_mitsuba"][spp])),
-             ("independent / independent", lambda r, spp: ("pathtracer independent", "independent")),
-             ("defaults (sobol / independent)", lambda r, spp: ("pathtracer sobol", "independent")))
+    def best(r, spp, variant):  # the most efficient sampler each
+        return ("pathtracer " + most_efficient(r, "pathtracer", OURS_SAMPLERS, spp),
+                most_efficient(r, f"mitsuba {variant}", MITSUBA_SAMPLERS, spp))
+    kinds = (("most efficient each", best),
+             ("lowest error each", lambda r, spp, v: (f"pathtracer {r['best_ours'][spp]}", r["best_mitsuba"][spp])),
+             ("independent / independent", lambda r, spp, v: ("pathtracer independent", "independent")),
+             ("defaults (sobol / independent)", lambda r, spp, v: ("pathtracer sobol", "independent")))
     for label, pick in kinds:
         for scene_name, r in results.items():
             eff = {(row["renderer"], row["spp"]): row["efficiency"] for row in r["rows"]}
             for variant in variants:
                 cells = []
                 for spp in spps:
-                    ours_name, sampler = pick(r, spp)
+                    ours_name, sampler = pick(r, spp, variant)
                     ratio = eff[ours_name, spp] / eff[f"mitsuba {variant} {sampler}", spp]
-                    cells.append(f"{ratio:.2f}x" + (f" ({ours_name.split()[1]} / {sampler})" if label == "best each" else ""))
+                    named = label.endswith(" each")
+                    cells.append(f"{ratio:.2f}x" + (f" ({ours_name.split()[1]} / {sampler})" if named else ""))
                 lines.append(f"| {scene_name} | {label} | {variant} | " + " | ".join(cells) + " |")
+    lines += ["", "The ceiling within embreex: the most-efficient-each ratio if this project's time were its Embree calls "
+              "alone (rtcIntersect1 / rtcOccluded1 per ray, the only calls embreex has), everything else free: "
+              "1 / (relMSE x Embree seconds of the wall time) this project / Mitsuba's efficiency. A target above "
+              "it cannot be met by less work outside Embree.", "",
+              "| scene | variant | " + " | ".join(f"{spp} spp" for spp in spps) + " | Embree share of our time |",
+              "|---|---|" + "---:|" * (len(spps) + 1)]
+    for scene_name, r in results.items():
+        by = {(row["renderer"], row["spp"]): row for row in r["rows"]}
+        ours = {spp: by[best(r, spp, fast)[0], spp] for spp in spps}
+        share = ", ".join(f"{ours[spp]['embree_seconds'] / ours[spp]['seconds']:.0%}" for spp in spps)
+        for variant in variants:
+            theirs = {spp: by[f"mitsuba {variant} " + best(r, spp, variant)[1], spp] for spp in spps}
+            cells = [f"{ours[spp]['embree_efficiency'] / theirs[spp]['efficiency']:.2f}x" for spp in spps]
+            lines.append(f"| {scene_name} | {variant} | " + " | ".join(cells) + f" | {share} |")
     for scene_name, r in results.items():
         smallest = min(row["relmse"] for row in r["rows"])
         lines += ["", f"## {scene_name}", "",
@@ -332,12 +396,13 @@ def report(results, mi, size, spps, repeats, check_spp, ref_spp, variants, fast,
                   f"Reference noise (its expected relMSE, included in each relMSE below): "
                   f"{r['reference_noise_relmse']:.3g}, {100 * r['reference_noise_relmse'] / smallest:.1f}% of the "
                   "smallest relMSE measured.", "",
-                  "| renderer | spp | seconds | samples/s | relMSE | efficiency 1/(relMSE s) |",
-                  "|---|---:|---:|---:|---:|---:|"]
+                  "| renderer | spp | seconds | samples/s | relMSE | efficiency 1/(relMSE s) | Embree seconds |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
         for row in r["rows"]:
             spp = str(row["spp"]) if row["actual_spp"] == row["spp"] else f"{row['actual_spp']} (asked {row['spp']})"
             lines.append(f"| {row['renderer']} | {spp} | {row['seconds']:.3f} | {row['samples_per_second']:,.0f} | "
-                         f"{row['relmse']:.4g} | {row['efficiency']:.4g} |")
+                         f"{row['relmse']:.4g} | {row['efficiency']:.4g} | " +
+                         (f"{row['embree_seconds']:.3f} |" if "embree_seconds" in row else " |"))
         eff = {(row["renderer"], row["spp"]): row["efficiency"] for row in r["rows"]}
         if info_samplers:
             info = []
