@@ -322,7 +322,14 @@ def report_from(out: str) -> None:
     results = {name: dict(r, best_ours={int(k): v for k, v in r["best_ours"].items()},
                           best_mitsuba={int(k): v for k, v in r["best_mitsuba"].items()})
                for name, r in data["scenes"].items()}
-    text = report(results, data.get("mitsuba", "3.9.1"), data["size"], spps, data["repeats"], spps[-1], ref_spp,
+    version = data.get("mitsuba")  # older results.json files lack it: the installed one's
+    if version is None:
+        try:
+            import mitsuba
+            version = mitsuba.__version__
+        except ImportError:
+            version = "unknown"
+    text = report(results, version, data["size"], spps, data["repeats"], spps[-1], ref_spp,
                   variants, variants[-1], tuple(data.get("info_samplers", ())), data["seconds_total"])
     with open(os.path.join(out, "report.md"), "w") as handle:
         handle.write(text)
