@@ -142,3 +142,31 @@ def test_aovs_of_slice_groups_follow_their_lanes(spheres):
     kinds = kind_of_prim[prim[smooth]]
     assert np.sum(kinds == KIND_PHONG) > 100 and np.sum(kinds == KIND_DIFFUSE) > 1000
     np.testing.assert_array_equal(aovs[0][:, smooth], aovs[1][:, np.argsort(perm)][:, smooth])
+
+
+def test_without_escapes_the_lanes_are_still_put_in_kind_order(spheres):
+    """Closed scenes: no lane escapes, so the escape stage compacts for the kind order alone (and
+    not at all when the lanes are in it already)."""
+    integrator = PathIntegrator(spheres, TraceSettings())
+    rng = np.random.default_rng(9)
+    n = 20000
+    centre = np.mean(spheres.v0, axis=0).astype(F32)
+    d = rng.normal(size=(3, n)).astype(F32)
+    d /= np.sqrt(np.sum(d * d, axis=0)).astype(F32)
+    d = np.ascontiguousarray(d[:, integrator.visibility.intersect(np.repeat(centre[:, None], n, axis=1), d, rng)[1] >= 0])
+    m = d.shape[1]
+    state = PathState.start(np.repeat(centre[:, None], m, axis=1), d, integrator.measures.per_lane,
+                            integrator.transmits)
+    hits = integrator.visibility.intersect(state.origin, state.direction, rng)
+    assert np.all(hits[1] >= 0)
+    kind = spheres.materials.kind[spheres.material[hits[1]]]
+    assert len(np.unique(kind)) == 3 and np.any(np.diff([integrator.kinds.index(k) for k in kind]) < 0)
+    sorted_state, sorted_hits = integrator._escaped(state, hits, np.zeros((3, m), dtype=F32))
+    assert len(sorted_state.lane) == m and sorted(sorted_state.lane) == list(range(m))
+    np.testing.assert_array_equal(sorted_hits[1], hits[1][sorted_state.lane])
+    rank = [integrator.kinds.index(k) for k in spheres.materials.kind[spheres.material[sorted_hits[1]]]]
+    assert np.all(np.diff(rank) >= 0)
+    it = _interaction(integrator, sorted_state, sorted_hits)
+    assert all(isinstance(idx, slice) for _, idx, _ in it.groups)
+    again, _ = integrator._escaped(sorted_state, sorted_hits, np.zeros((3, m), dtype=F32))
+    assert again is sorted_state  # already in kind order: no compaction
