@@ -111,7 +111,7 @@ def _specular_f0(P):
     f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel (3, m) and s (m,); without a colour column (or
     where prepare_albedo dropped an all-white one) f0 (m,), the same values; without a weight s = 1."""
     f0 = ior_to_f0(P["ior"])
-    if "spec_color" in P and bool(np.all(P["spec_color"] == F1_)):
+    if "spec_color" in P:
         f0 = np.minimum(f0 * P["spec_color"], F1_)
     return f0, P.get("spec_weight", F1_)
 
@@ -263,7 +263,7 @@ def prepare_albedo(P, wo, ggx) -> None:
     """Fills P[ALBEDO_WO], what every sample, eval and density at these lanes' wo looks up, and
     drops an all-white spec_color (the default: f0 is then one channel, _specular_f0)."""
     P[ALBEDO_WO] = np.stack([*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx)])
-    if "spec_color" in P:
+    if "spec_color" in P and bool(np.all(P["spec_color"] == F1_)):
         del P["spec_color"]
 
 

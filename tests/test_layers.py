@@ -295,3 +295,24 @@ def test_prepare_changes_no_value(lobe, values):
     for field in a.density._fields:
         assert np.array_equal(np.broadcast_to(getattr(a.density, field), (m,)), np.broadcast_to(getattr(b.density, field), (m,)))
     assert np.array_equal(lobe.eval(P, wo, a.wi, entering), lobe.eval(prepared, wo, a.wi, entering))
+
+
+@pytest.mark.parametrize("prepare", [False, True])
+@pytest.mark.parametrize("lobe", [GltfPBR, GltfTransmission, GltfLayered])
+def test_specular_colour_tints_the_dielectric_reflection(lobe, prepare):
+    """KHR_materials_specular's colour c tints f0 per channel: at normal incidence (h = n, F = f0)
+    a black base reflects f0 c, so f's channels stand as c's do; prepare keeps a coloured c and
+    drops only an all-white one (a dropped c once left every specular layer untinted)."""
+    m, c = 64, (1.0, 0.3, 0.1)
+    z = np.zeros((3, m), dtype=np.float32)
+    z[2] = 1
+    entering = np.ones(m, bool)
+    for colour in (c, (1.0, 1.0, 1.0)):
+        P = _params(lobe, m, albedo=(0.0, 0.0, 0.0), roughness=0.3, spec_color=colour)
+        if prepare:
+            lobe.prepare(P, z)
+            assert ("spec_color" in P) == (colour != (1.0, 1.0, 1.0))
+        f = lobe.eval(P, z, z, entering)
+        assert np.all(f[0] > 0)
+        np.testing.assert_allclose(f[1] / f[0], colour[1], rtol=1e-5)
+        np.testing.assert_allclose(f[2] / f[0], colour[2], rtol=1e-5)
