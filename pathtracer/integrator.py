@@ -137,10 +137,9 @@ class Interaction:
                                 no lobe transmits)
     rank (m,) int8 or None      per lane, the rank of its material's kind in the integrator's kinds
                                 (smooth kinds first; None: one kind in the scene)
-    groups                      [(lobe, lanes (a slice where the lanes are in kind order, else an
-                                index array), parameters P)] per kind
-    position (m,) or None       each lane's index within its kind's group (index-array groups)
-    smooth_end int or None      slice groups: the lanes [0, smooth_end) are those of smooth kinds
+    groups                      [(lobe, lanes (a slice: the escape stage leaves the lanes in kind
+                                order), parameters P)] per kind
+    smooth_end int or None      the lanes [0, smooth_end) are those of smooth kinds (None: all)
     """
 
     t: Lanes
@@ -162,7 +161,6 @@ class Interaction:
     below: Vectors = None
     rank: Lanes = None
     groups: list = None
-    position: Lanes = None
     smooth_end: int | None = None
 
 
@@ -202,9 +200,6 @@ class PathIntegrator:
         self.any_smooth = any(lobe.smooth for lobe in lobes)
         self.all_smooth = all(lobe.smooth for lobe in lobes)
         self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
-        self.smooth_kind = np.zeros(max(LOBES) + 1, dtype=bool)
-        for kind, lobe in LOBES.items():
-            self.smooth_kind[kind] = lobe.smooth
         self._media_flags(scene)
 
     def _media_flags(self, scene) -> None:
@@ -391,30 +386,22 @@ class PathIntegrator:
         self._group_by_kind(it, state.direction)
 
     def _group_by_kind(self, it: Interaction, direction: Vectors) -> None:
-        """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice where
-        they are in kind order (as _escaped's compaction leaves them; it.smooth_end then ends the
-        smooth kinds' lanes), else an index array (and it.position)."""
+        """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice of
+        the kind order _escaped leaves them in (it.smooth_end ends the smooth kinds' lanes)."""
         hit = (it.mat, it.prim, it.bu, it.bv)
         if self.prim_rank is None:
             lobe = LOBES[self.kinds[0]]
             it.groups = [(lobe, slice(None), self._params(lobe, it, hit, direction))]
             return
         it.rank, it.groups = take(self.prim_rank, it.prim), []
-        if np.all(it.rank[1:] >= it.rank[:-1]):
-            ends = np.searchsorted(it.rank, np.arange(len(self.kinds)), side="right")
-            groups = [slice(start, end) for start, end in zip([0, *ends[:-1]], ends)]
-            it.smooth_end = int(ends[self.n_smooth - 1]) if self.n_smooth else 0
-        else:  # lanes not in kind order (trace always sorts them; other callers may not)
-            it.position = np.empty(len(it.mat), dtype=np.intp)
-            groups = [np.flatnonzero(it.rank == rank) for rank in range(len(self.kinds))]
-        for kind, idx in zip(self.kinds, groups):
-            count = idx.stop - idx.start if isinstance(idx, slice) else len(idx)
-            if not count:
-                continue
-            lobe = LOBES[kind]
-            it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
-            if not isinstance(idx, slice):
-                it.position[idx] = np.arange(count)
+        if not np.all(it.rank[1:] >= it.rank[:-1]):
+            raise AssertionError("lanes not in kind order: they reach the surface stage through _escaped")
+        ends = np.searchsorted(it.rank, np.arange(len(self.kinds)), side="right")
+        it.smooth_end = int(ends[self.n_smooth - 1]) if self.n_smooth else 0
+        for kind, start, end in zip(self.kinds, [0, *ends[:-1]], ends):
+            if end > start:
+                lobe, idx = LOBES[kind], slice(int(start), int(end))
+                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
 
     def _params(self, lobe, it: Interaction, hit: tuple, direction: Vectors, idx=slice(None)) -> dict:
         """The lobe's parameters at the hits (shading.params), with the anisotropy direction in the
@@ -443,7 +430,7 @@ class PathIntegrator:
         for lobe, idx, P in it.groups:
             if not lobe.smooth:
                 continue
-            lanes = np.arange(len(state.lane))[idx] if isinstance(idx, slice) else idx
+            lanes = np.arange(len(state.lane))[idx]
             now = np.flatnonzero(state.aov_pending[lanes])  # positions within the group
             if not len(now):
                 continue
@@ -464,8 +451,6 @@ class PathIntegrator:
             through = (lanes_through, it.below[:, n])
         ls = self.lights.sample(u[:, n], it.p[:, n], it.shade[:, n], it.normal[:, n], it.origin[:, n], it.eps[n],
                                 stratified, through)
-        if not self.all_smooth and it.smooth_end is None:
-            ls = ls.select(np.flatnonzero(self.smooth_kind[self.scene.materials.kind[it.mat[ls.lane]]]))
         if not len(ls.lane):  # no lane has a light above its surface (or below it, through it)
             return
         f, density_bsdf = self._eval_lobes(it, ls)
@@ -522,7 +507,7 @@ class PathIntegrator:
             if not len(lanes):
                 continue
             # the group's parameters at these lanes: P_group holds the kind's lanes in order
-            at = lanes - (idx.start or 0) if isinstance(idx, slice) else it.position[lanes]
+            at = lanes - (idx.start or 0)
             P = {name: take(v, at) for name, v in P_group.items()}
             wo = take(it.wo_local, lanes) if wi_local is not None else None
             wi = wi_local[:, rows] if wi_local is not None else np.broadcast_to(ls.cos_x[rows], (3, len(lanes)))
@@ -575,7 +560,7 @@ class PathIntegrator:
             weight, density = sample_in(sample, lobe.natural, self.convention, lambda: lobe.eval(P, wo, sample.wi, entering))
             eta2 = lobe.eta_squared(P, sample.wi, entering) if getattr(lobe, "transmits", False) else None
             parts.append((idx, sample.wi, weight, density, sample.delta, eta2))
-        if len(parts) == 1 and isinstance(parts[0][0], slice):
+        if len(parts) == 1:  # one kind at every lane
             _, wi, weight, density, delta, eta2 = parts[0]
             return wi, weight, density, delta, eta2 if state.eta_scale is not None else None
         wi_local, weight = np.empty((3, m), dtype=np.float32), np.empty((3, m), dtype=np.float32)

@@ -288,13 +288,6 @@ class LightSample:
     cos_y: np.ndarray
     n_mis: int
 
-    def select(self, keep: np.ndarray) -> "LightSample":
-        """The lanes `keep` (increasing indices), MIS lanes still first."""
-        n_mis = int(np.count_nonzero(keep < self.n_mis))
-        mis = keep[:n_mis]
-        return LightSample(self.lane[keep], take(self.wi, keep), self.cos_x[keep], take(self.value, keep),
-                           self.length[keep], self.pdf_area[mis], self.dist2[mis], self.cos_y[mis], n_mis)
-
 
 def _join(parts: list, axis: int = -1) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)

@@ -1,6 +1,6 @@
-"""Lanes in kind order: where some rays escape, the integrator's compaction also sorts the lanes
-by material kind, so that each kind's group is a slice (views, no gathers). The slice groups must
-give exactly what the index-array groups give for the same lanes in any order."""
+"""Lanes in kind order: the integrator's escape stage sorts the lanes by material kind (smooth kinds
+first), so that each kind's group is a slice (views, no gathers). A lane's result must not depend
+on where in its kind's slice it sits."""
 from __future__ import annotations
 
 import os
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import pathtracer
+from pathtracer.bsdf import LOBES
 from pathtracer.integrator import PathIntegrator, PathState, TraceSettings
 from pathtracer.scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_PHONG
 
@@ -69,54 +70,62 @@ def test_compaction_sorts_by_kind_and_groups_become_slices(spheres):
     assert it.smooth_end == np.sum(kind != KIND_DIELECTRIC) > 0  # NEE's lanes: a prefix
 
 
-def test_slice_groups_sample_and_evaluate_exactly_as_index_groups(spheres):
-    """The same lanes, once in kind order (slices) and once shuffled (index arrays), with the same
-    random numbers per lane: sampled directions, weights, densities and NEE's f and density agree
-    bit for bit, lane by lane."""
+def test_lane_order_within_a_kind_changes_no_lane_result(spheres):
+    """The same lanes in two orders (the escape stage's, and a shuffle that the escape stage puts
+    back in kind order, lanes now in another order within each kind and so at other positions of
+    the slices), with the same random numbers per lane: sampled directions, weights, densities,
+    NEE's f and density and the whole NEE stage agree bit for bit, lane by lane."""
     integrator = PathIntegrator(spheres, TraceSettings())
-    state, hits = _first_hits(integrator, 20000, 2)
-    m = len(state.lane)
-    perm = np.random.default_rng(3).permutation(m)
-    shuffled = state.compact(perm)
-    it_sorted = _interaction(integrator, state, hits)
-    it_shuffled = _interaction(integrator, shuffled, tuple(h[perm] for h in hits))
-    assert all(not isinstance(idx, slice) for _, idx, _ in it_shuffled.groups)
+    n = 20000
+    state, hits = _first_hits(integrator, n, 2)
+    perm = np.random.default_rng(3).permutation(len(state.lane))
+    shuffled, shuffled_hits = integrator._escaped(state.compact(perm), tuple(h[perm] for h in hits),
+                                                  np.zeros((3, n), dtype=F32))
+    assert not np.array_equal(shuffled.lane, state.lane)
+    states = (state, shuffled)
+    its = (_interaction(integrator, state, hits), _interaction(integrator, shuffled, shuffled_hits))
 
-    u = np.random.default_rng(4).random((3, m), dtype=F32)
-    sorted_out = integrator._sample_lobes(state, it_sorted, u)
-    shuffled_out = integrator._sample_lobes(shuffled, it_shuffled, u[:, perm])
-    for a, b in zip(sorted_out[:4], shuffled_out[:4]):
-        np.testing.assert_array_equal(a[..., perm], b)
+    def by_lane(st, values, lanes=None):  # per-position values -> columns indexed by batch lane
+        lanes = st.lane if lanes is None else st.lane[lanes]
+        order = np.argsort(lanes)
+        return lanes[order], values[..., order]
 
-    v = np.random.default_rng(5).random((3, m), dtype=F32)
-    lights = integrator.lights
-    ls_sorted = lights.sample(v, it_sorted.p, it_sorted.shade, it_sorted.normal, it_sorted.origin, it_sorted.eps,
-                              False, None)
-    ls_shuffled = lights.sample(v[:, perm], it_shuffled.p, it_shuffled.shade, it_shuffled.normal,
-                                it_shuffled.origin, it_shuffled.eps, False, None)
-    f_sorted, density_sorted = integrator._eval_lobes(it_sorted, ls_sorted)
-    f_shuffled, density_shuffled = integrator._eval_lobes(it_shuffled, ls_shuffled)
-    # light sample rows -> batch lanes (state.lane), then compare per lane
-    by_lane = {}
-    for ls, f, density, st in ((ls_sorted, f_sorted, density_sorted, state),
-                               (ls_shuffled, f_shuffled, density_shuffled, shuffled)):
-        order = np.argsort(st.lane[ls.lane])
-        by_lane[id(ls)] = (st.lane[ls.lane][order], f[:, order], density[order])
-    (lanes_a, f_a, d_a), (lanes_b, f_b, d_b) = by_lane.values()
-    assert len(lanes_a) > 1000
-    np.testing.assert_array_equal(lanes_a, lanes_b)
-    np.testing.assert_array_equal(f_a, f_b)
-    np.testing.assert_array_equal(d_a, d_b)
+    u = np.random.default_rng(4).random((3, n), dtype=F32)  # per batch lane
+    samples = [integrator._sample_lobes(st, it, u[:, st.lane]) for st, it in zip(states, its)]
+    for a, b in zip(samples[0][:4], samples[1][:4]):
+        np.testing.assert_array_equal(by_lane(state, a)[1], by_lane(shuffled, b)[1])
 
-    # the whole NEE stage: with slice groups it samples lights at the smooth prefix of the lanes only
-    assert it_sorted.smooth_end < m and it_shuffled.smooth_end is None
+    v = np.random.default_rng(5).random((3, n), dtype=F32)
+    evals = []
+    for st, it in zip(states, its):
+        ls = integrator.lights.sample(v[:, st.lane], it.p, it.shade, it.normal, it.origin, it.eps, False, None)
+        f, density = integrator._eval_lobes(it, ls)
+        evals.append((by_lane(st, f, ls.lane), by_lane(st, density, ls.lane)))
+    (fa, da), (fb, db) = evals
+    assert len(fa[0]) > 1000
+    np.testing.assert_array_equal(fa[0], fb[0])
+    np.testing.assert_array_equal(fa[1], fb[1])
+    np.testing.assert_array_equal(da[1], db[1])
+
+    # the whole NEE stage, which samples lights at the smooth prefix of the lanes only
+    assert 0 < its[0].smooth_end < len(state.lane)
     results = []
-    for st, it, w in ((state, it_sorted, v), (shuffled, it_shuffled, v[:, perm])):
-        result = np.zeros((3, 20000), dtype=F32)
-        integrator._next_event(st, it, w, False, np.random.default_rng(8), result)
+    for st, it in zip(states, its):
+        result = np.zeros((3, n), dtype=F32)
+        integrator._next_event(st, it, v[:, st.lane], False, np.random.default_rng(8), result)
         results.append(result)
     assert np.sum(results[0][0] > 0) > 1000
     np.testing.assert_array_equal(results[0], results[1])
+
+
+def test_lanes_out_of_kind_order_are_refused(spheres):
+    """The surface stage relies on the escape stage's kind order; lanes out of it are an error,
+    not silently mis-grouped."""
+    integrator = PathIntegrator(spheres, TraceSettings())
+    state, hits = _first_hits(integrator, 2000, 2)
+    perm = np.random.default_rng(3).permutation(len(state.lane))
+    with pytest.raises(AssertionError, match="kind order"):
+        _interaction(integrator, state.compact(perm), tuple(h[perm] for h in hits))
 
 
 def test_aovs_of_slice_groups_follow_their_lanes(spheres):
@@ -138,7 +147,8 @@ def test_aovs_of_slice_groups_follow_their_lanes(spheres):
         aovs.append(aov)
     _, prim, _, _ = integrator.visibility.intersect(origin, d, rng)
     kind_of_prim = spheres.materials.kind[spheres.material]
-    smooth = np.flatnonzero((prim >= 0) & integrator.smooth_kind[kind_of_prim[np.maximum(prim, 0)]])
+    smooth_kind = np.array([LOBES[k].smooth if k in LOBES else False for k in range(max(LOBES) + 1)])
+    smooth = np.flatnonzero((prim >= 0) & smooth_kind[kind_of_prim[np.maximum(prim, 0)]])
     kinds = kind_of_prim[prim[smooth]]
     assert np.sum(kinds == KIND_PHONG) > 100 and np.sum(kinds == KIND_DIFFUSE) > 1000
     np.testing.assert_array_equal(aovs[0][:, smooth], aovs[1][:, np.argsort(perm)][:, smooth])
