@@ -144,6 +144,14 @@ _INV_WIDTH32 = (1 / np.diff(MU_NODES)).astype(np.float32)
 _SHRINK = 1 - 1e-6  # index scales just below the node count: the last node's interval takes mu = 1
 
 
+def power_cell(value, nodes32, inv_width32, root):
+    """(i, t) of value in [0, 1] on nodes (k/(n-1))^p (float32 nodes32, 1/widths inv_width32; root
+    takes the p-th root): i = floor(value^(1/p) (n-1)), t linear between nodes i and i + 1."""
+    value = np.clip(value, F0_, F1_)
+    i = (root(value) * np.float32((len(nodes32) - 1) * _SHRINK)).astype(np.intp)
+    return i, np.clip((value - nodes32.take(i)) * inv_width32.take(i), F0_, F1_)
+
+
 def _alpha_coordinate(alpha: np.ndarray, y0: float):
     """(j, s): the alpha interval of each lane and the position in it, linear in y = alpha^(1/3)
     clipped to [y0, 1]."""
@@ -157,9 +165,7 @@ def lookup(table: Table, mu: np.ndarray, alpha: np.ndarray) -> list:
     shape; alpha (m,) float32, mu (m,) or (n, m) (n cosines of the same lanes share the alpha
     coordinate). Gathers from each flattened table by one index (1-D takes: 5x faster than
     v[:, i, j] or a take along an axis)."""
-    mu = np.clip(mu, F0_, F1_)
-    i = (np.cbrt(mu) * np.float32((N_MU - 1) * _SHRINK)).astype(np.intp)
-    t = np.clip((mu - _MU32.take(i)) * _INV_WIDTH32.take(i), F0_, F1_)
+    i, t = power_cell(mu, _MU32, _INV_WIDTH32, np.cbrt)
     j, s = _alpha_coordinate(alpha, table.y0)
     f00 = i * N_ALPHA + j
     f01, f10, f11 = f00 + 1, f00 + N_ALPHA, f00 + (N_ALPHA + 1)

@@ -54,7 +54,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .albedo import _gauss, ggx_albedo, ggx_albedo_average
+from .albedo import _gauss, ggx_albedo, ggx_albedo_average, power_cell
 from .microfacet import ALPHA_MIN, ggx_g1_aniso, ggx_g2_aniso, reflect, sample_visible_normal_aniso
 
 N_MU, N_X, N_B, N_V = 48, 20, 32, 20
@@ -230,14 +230,6 @@ _INV_MU32, _INV_X32 = (1 / np.diff(MU_NODES)).astype(np.float32), (1 / np.diff(X
 _V32, _INV_V32 = V_NODES.astype(np.float32), (1 / np.diff(V_NODES)).astype(np.float32)
 
 
-def _power_cell(value, nodes32, inv_width32, root):
-    """(i, t) of value in [0, 1] on nodes (k/(n-1))^p: i = floor(value^(1/p) (n-1)) (root takes
-    the p-th root), t linear between nodes i and i + 1."""
-    value = np.clip(value, F0_, F1_)
-    i = (root(value) * np.float32((len(nodes32) - 1) * _SHRINK)).astype(np.intp)
-    return i, np.clip((value - nodes32.take(i)) * inv_width32.take(i), F0_, F1_)
-
-
 def _uniform_cell(value, n):
     """(i, t) of value in [0, 1] on n uniform nodes."""
     x = np.clip(value, F0_, F1_) * np.float32((n - 1) * _SHRINK)
@@ -253,7 +245,7 @@ def _roughness_cell(alpha_b, alpha_t):
     rest = F1_ - yb
     v = np.where(rest > 0, (yt - yb) / np.where(rest > 0, rest, F1_), F0_)  # alpha_b = 1: isotropic
     j, s = _uniform_cell((yb - y0) / (F1_ - y0), N_B)
-    l, r = _power_cell(v, _V32, _INV_V32, lambda t: np.cbrt(t * t))
+    l, r = power_cell(v, _V32, _INV_V32, lambda t: np.cbrt(t * t))
     return j, s, l, r
 
 
@@ -274,8 +266,8 @@ def ggx_albedo_aniso(mu, x, alpha_b, alpha_t):
     """(A, B) float32 of mu's shape: E_spec = f0 A + B of anisotropic GGX seen from wo with
     cos theta_o = mu and |cos phi_o| = x ((m,) or (n, m), n directions of the same lanes),
     alpha_b, alpha_t (m,) float32 (alpha_t >= alpha_b; clipped so)."""
-    i, t_mu = _power_cell(mu, _MU32, _INV_MU32, np.cbrt)
-    q, t_x = _power_cell(x, _X32, _INV_X32, np.sqrt)
+    i, t_mu = power_cell(mu, _MU32, _INV_MU32, np.cbrt)
+    q, t_x = power_cell(x, _X32, _INV_X32, np.sqrt)
     j, s, l, r = _roughness_cell(alpha_b, alpha_t)
     corners = [(0, (F1_ - s) * (F1_ - r)), (1, (F1_ - s) * r), (N_V, s * (F1_ - r)), (N_V + 1, s * r)]
     base = ((i * N_X + q) * N_B + j) * N_V + l
