@@ -28,6 +28,10 @@ it or gets it wrong:
 - cameras: trimesh derives the horizontal field of view incorrectly, and keeps
   only one camera; here every perspective camera node is kept, with its
   vertical field of view ``yfov`` and its ``aspectRatio``;
+- the static pose: morph targets blended by the node's (else the mesh's) default weights, and
+  skins applied by linear blend skinning (per-vertex matrices sum_k w_k world(joint_k)
+  inverseBind_k, the skinned node's own transform not used, as the specification requires);
+  animations are not played;
 - node transforms (matrix or TRS) are composed here, and a mirroring transform
   (negative determinant) reverses the winding, as the specification requires; normals
   transform by the cofactor matrix, defined for singular transforms too (a node scaled to 0).
@@ -52,8 +56,8 @@ from .errors import SceneError
 from .files import SceneFiles, read_regular
 from .gltf_compressed import decompress
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
-from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TRIANGLE_FAN, TRIANGLE_STRIP, \
-    TRIANGLES, invalid, validate
+from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TARGET_ATTRIBUTES, TRIANGLE_FAN, \
+    TRIANGLE_STRIP, TRIANGLES, invalid, validate
 from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, \
     KIND_UNLIT, TEXTURE_SLOTS, Materials, build_scene
 
@@ -145,6 +149,77 @@ def _normal_matrix(linear: np.ndarray) -> tuple:
     cofactor = np.array([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)])
     det = float(r0 @ cofactor[0])
     return (-cofactor if det < 0 else cofactor), det
+
+
+def _world_matrices(header: dict) -> list:
+    """The world 4x4 (float64) of every node, parent @ local down each tree (the walk's order of
+    products): a skin's joints need theirs even outside the scene rendered."""
+    nodes = header["nodes"]
+    parent = {child: i for i, node in enumerate(nodes) for child in node["children"]}
+    worlds: list = [None] * len(nodes)
+    for start in range(len(nodes)):
+        chain, i = [], start
+        while i is not None and worlds[i] is None:
+            chain.append(i)
+            i = parent.get(i)
+        world = np.eye(4) if i is None else worlds[i]
+        for i in reversed(chain):
+            world = world @ _node_matrix(nodes[i])
+            worlds[i] = world
+    return worlds
+
+
+class _Rigid:
+    """One node's transform for every vertex: points by world, normals by its cofactor matrix
+    (_normal_matrix), tangents by its linear part, faces reversed where it mirrors."""
+
+    def __init__(self, world: np.ndarray) -> None:
+        self.world = world
+        self.normal_matrix, self.det = _normal_matrix(world[:3, :3])
+
+    def points(self, v: np.ndarray) -> np.ndarray:
+        return v @ self.world[:3, :3].T + self.world[:3, 3]
+
+    def normals(self, n: np.ndarray) -> np.ndarray:
+        return n @ self.normal_matrix.T
+
+    def tangents(self, t: np.ndarray) -> np.ndarray:
+        """xyz by the linear part; w (handedness) flipped by a mirror, 0 where singular."""
+        return np.concatenate([t[:, :3] @ self.world[:3, :3].T, t[:, 3:4] * np.sign(self.det)], axis=1)
+
+    def faces(self, f: np.ndarray) -> np.ndarray:
+        return f[:, ::-1] if self.det < 0 else f
+
+
+class _Skinned(_Rigid):
+    """A matrix per vertex (v, 4, 4), linear blend skinning's: the same rules vertex by vertex (the
+    cofactor rows r1 x r2, r2 x r0, r0 x r1 times sign(det)); a face is reversed where its corners'
+    determinants sum below 0."""
+
+    def __init__(self, blend: np.ndarray) -> None:
+        self.linear, self.offset = blend[:, :3, :3], blend[:, :3, 3]
+        r0, r1, r2 = self.linear[:, 0], self.linear[:, 1], self.linear[:, 2]
+        cofactor = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=1)
+        self.det = np.einsum("vi,vi->v", r0, cofactor[:, 0])
+        self.normal_matrix = cofactor * np.where(self.det < 0, -1.0, 1.0)[:, None, None]
+
+    def points(self, v: np.ndarray) -> np.ndarray:
+        return np.einsum("vij,vj->vi", self.linear, v) + self.offset
+
+    def normals(self, n: np.ndarray) -> np.ndarray:
+        return np.einsum("vij,vj->vi", self.normal_matrix, n)
+
+    def tangents(self, t: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.einsum("vij,vj->vi", self.linear, t[:, :3]),
+                               t[:, 3:4] * np.sign(self.det)[:, None]], axis=1)
+
+    def faces(self, f: np.ndarray) -> np.ndarray:
+        flip = self.det[f].sum(axis=1) < 0
+        if not flip.any():
+            return f
+        f = f.copy()
+        f[flip] = f[flip, ::-1]
+        return f
 
 
 # Texture slots of a glTF material: (slot, where its textureInfo's owner is in the material,
@@ -546,6 +621,8 @@ class _SceneWalk:
         self.corners, self.face_material, self.normals, self.tangents, self.counts = [], [], [], [], []
         self.colors: list = []  # per instance: (f, 3, 4) COLOR_0 corners, or None
         self.cameras: list = []
+        self.worlds = None  # every node's world matrix, for the joints of skins (_world_matrices)
+        self.joint_matrices: dict = {}  # skin index -> (joints, 4, 4) world(joint) @ inverseBindMatrix
         self.lights = {"kind": [], "position": [], "direction": [], "intensity": [], "cos_inner": [],
                        "cos_outer": [], "light_range": [], "names": []}
 
@@ -568,14 +645,8 @@ class _SceneWalk:
     def node(self, index: int, world: np.ndarray) -> None:
         """Node `index` placed by `world` (4x4 float64): its mesh instance, light and camera."""
         node = self.header["nodes"][index]
-        linear = world[:3, :3]
-        normal_matrix, det = _normal_matrix(linear)
-        # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
-        # node scaled to 0, a valid way to hide a part), so the instance is left out
-        if "mesh" in node and normal_matrix.any():
-            for vertices, faces, vn, primitive, at in self.primitives.get(node["mesh"], []):
-                if len(faces):
-                    self._instance(world, normal_matrix, det, vertices, faces, vn, primitive, at)
+        if "mesh" in node:
+            self._mesh(node, world)
         label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
         if "KHR_lights_punctual" in node["extensions"]:
             if not _punctual_light(self.header, node["extensions"]["KHR_lights_punctual"]["light"], world, self.lights):
@@ -587,12 +658,85 @@ class _SceneWalk:
             else:
                 self.cameras.append(camera)
 
-    def _instance(self, world, normal_matrix, det, vertices, faces, vn, primitive, at) -> None:
-        linear = world[:3, :3]
-        placed = vertices @ linear.T + world[:3, 3]
-        if det < 0:
-            faces = faces[:, ::-1]  # mirrored: keep counter-clockwise front faces
-        self.corners.append(placed[faces])
+    def _mesh(self, node: dict, world: np.ndarray) -> None:
+        """The node's mesh instance in its static pose: morph targets blended by the node's weights
+        (else the mesh's), then, with a skin, each vertex moved by its joints (the node's own
+        transform is then not used, as the specification requires), else by `world`."""
+        mesh = self.header["meshes"][node["mesh"]]
+        weights = node.get("weights", mesh.get("weights", []))
+        rigid = _Rigid(world)
+        for vertices, faces, vn, primitive, at in self.primitives.get(node["mesh"], []):
+            if not len(faces):
+                continue
+            morph = self._morph(primitive, weights, at) if any(weights) else {}
+            if morph.get("POSITION") is not None:
+                vertices = vertices + morph["POSITION"]
+            if vn is not None and morph.get("NORMAL") is not None:
+                vn = vn + morph["NORMAL"]  # normalised by build_scene
+            pose = rigid
+            if "skin" in node and "JOINTS_0" in primitive["attributes"]:
+                pose = _Skinned(self._skin_blend(node["skin"], primitive, at))
+            # a zero cofactor matrix means rank <= 1: every triangle becomes a segment or a point (a
+            # node scaled to 0, a valid way to hide a part), so the instance is left out
+            if pose is not rigid or rigid.normal_matrix.any():
+                self._instance(pose, vertices, faces, vn, primitive, at, morph.get("TANGENT"))
+
+    def _morph(self, primitive: dict, weights: list, at: str) -> dict:
+        """semantic -> the blended displacement sum_t w_t target_t (v, 3), or None, for POSITION,
+        NORMAL and TANGENT (xyz; its handedness w is not morphed)."""
+        out = {}
+        for semantic in TARGET_ATTRIBUTES:
+            total = None
+            for t, (w, target) in enumerate(zip(weights, primitive["targets"])):
+                if w != 0 and semantic in target:
+                    d = w * self._attribute(target[semantic], f"{at}.targets[{t}].{semantic}")
+                    total = d if total is None else total + d
+            out[semantic] = total
+        return out
+
+    def _skin_blend(self, skin_index: int, primitive: dict, at: str) -> np.ndarray:
+        """(v, 4, 4) per-vertex matrices sum_k w_k J_(j_k) of linear blend skinning, J = world(joint)
+        inverseBindMatrix, over every JOINTS_n / WEIGHTS_n pair. Weights are normalised to sum 1
+        (exporters round); a vertex whose weights sum to 0 follows its first joint."""
+        joint_matrices = self._joint_matrices(skin_index)
+        attributes = primitive["attributes"]
+        sets = sorted(int(name[7:]) for name in attributes if name.startswith("JOINTS_") and name[7:].isdigit())
+        joints = np.concatenate([self.data.accessor(attributes[f"JOINTS_{k}"]) for k in sets], axis=1).astype(np.int64)
+        weights = np.concatenate([self.data.accessor(attributes[f"WEIGHTS_{k}"]) for k in sets], axis=1)
+        if joints.max() >= len(joint_matrices):
+            k = sets[int(np.argmax(joints.max(axis=0))) // 4]
+            raise invalid(self.path, f"joint {joints.max()} is out of range for the {len(joint_matrices)} joints of "
+                                     f"skins[{skin_index}]", f"{at}.attributes.JOINTS_{k}")
+        if not np.isfinite(weights).all():
+            raise invalid(self.path, "skin weights must be finite numbers", f"{at}.attributes.WEIGHTS_{sets[0]}")
+        total = weights.sum(axis=1)
+        none = total <= 0
+        weights[none] = 0.0
+        weights[none, 0], total[none] = 1.0, 1.0
+        weights /= total[:, None]
+        blend = np.zeros((len(weights), 4, 4))
+        for c in range(weights.shape[1]):
+            if weights[:, c].any():
+                blend += weights[:, c, None, None] * joint_matrices[joints[:, c]]
+        return blend
+
+    def _joint_matrices(self, skin_index: int) -> np.ndarray:
+        """(joints, 4, 4) world(joint) @ inverseBindMatrix (identity without the accessor), once a skin."""
+        if skin_index not in self.joint_matrices:
+            if self.worlds is None:
+                self.worlds = _world_matrices(self.header)
+            skin = self.header["skins"][skin_index]
+            matrices = np.stack([self.worlds[j] for j in skin["joints"]])
+            if "inverseBindMatrices" in skin:  # column-major MAT4 elements
+                inverse_bind = self.data.accessor(skin["inverseBindMatrices"])[:len(matrices)]
+                matrices = matrices @ inverse_bind.reshape(-1, 4, 4).transpose(0, 2, 1)
+            self.joint_matrices[skin_index] = matrices
+        return self.joint_matrices[skin_index]
+
+    def _instance(self, pose, vertices, faces, vn, primitive, at, tangent_delta) -> None:
+        """One placed primitive: pose (_Rigid or _Skinned) moves its vertices, normals and tangents."""
+        faces = pose.faces(faces)  # mirrored: counter-clockwise front faces kept
+        self.corners.append(pose.points(vertices)[faces])
         self.counts.append(len(faces))
         material_index = primitive["material"] if "material" in primitive else None
         attributes = primitive["attributes"]
@@ -600,9 +744,9 @@ class _SceneWalk:
                                                  or "coat_normal_tex" in self.rows[material_index])
         if mapped and "TANGENT" in attributes:
             tan = self._attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
-            xyz = tan[:, :3] @ linear.T
-            w = tan[:, 3:4] * np.sign(det)  # a mirror flips handedness; 0 (singular): no tangent
-            self.tangents.append(np.concatenate([xyz, w], axis=1)[faces])
+            if tangent_delta is not None:
+                tan = np.concatenate([tan[:, :3] + tangent_delta, tan[:, 3:4]], axis=1)
+            self.tangents.append(pose.tangents(tan)[faces])
         else:
             self.tangents.append(None)
         for k, parts in self.uvs.items():
@@ -612,7 +756,7 @@ class _SceneWalk:
                 self.missing_uv.append(f"{at} TEXCOORD_{k}")
             parts.append(self._attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
                          else np.full((len(faces), 3, 2), np.nan))
-        self.normals.append((vn @ normal_matrix.T)[faces] if vn is not None else None)  # normalised by build_scene
+        self.normals.append(pose.normals(vn)[faces] if vn is not None else None)  # normalised by build_scene
         self.colors.append(self._vertex_colors(attributes, faces, at))
         if material_index is None:
             if self.default_slot is None:  # the specification's default material

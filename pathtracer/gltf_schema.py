@@ -11,7 +11,9 @@ type and array length the schema gives it, every index names an existing element
 array, the node hierarchy is a set of trees, every accessor fits in its buffer view and every
 buffer view in its buffer's byteLength, what the accessors decode to is bounded by the input
 limits, and every primitive attribute the loader reads has the type and component type its
-semantics needs (COLOR_0 included; other COLOR_n sets are not read). Keys the loader does not read
+semantics needs (COLOR_0 included; other COLOR_n sets are not read), and so do morph targets
+(weights one per target) and skins (JOINTS_n / WEIGHTS_n pairs, enough inverse bind matrices).
+Keys the loader does not read
 (extras, doubleSided, znear, minVersion, occlusion textures, other extensions...) are not in the
 tables: they are kept as they are, unchecked but for the finiteness of their numbers, and never
 refuse a file. A file whose extensionsRequired names an
@@ -359,6 +361,8 @@ NODE = Object({
     "name": String(),  # trimesh names its scene-graph frames after nodes and meshes
     "children": Array(Index("nodes"), default=[], unique=True),
     "mesh": Index("meshes"),
+    "skin": Index("skins"),
+    "weights": Array(Number()),  # morph target weights of this instance (else the mesh's)
     "camera": Index("cameras"),
     "matrix": Array(Number(), 16),  # column-major; when given, the TRS fields below are not used
     "translation": Array(Number(), 3, default=[0.0, 0.0, 0.0]),
@@ -372,13 +376,20 @@ PRIMITIVE = Object({
     "indices": Index("accessors"),
     "material": Index("materials"),
     "mode": Integer(TRIANGLES, maximum=TRIANGLE_FAN),
+    "targets": Array(Object(values=Index("accessors")), default=[]),  # morph targets: semantic -> accessor
     # KHR_draco_mesh_compression: attribute semantic -> Draco attribute id, decoded by gltf_compressed
     "extensions": Object({"KHR_draco_mesh_compression": Object({
         "bufferView": Index("bufferViews", REQUIRED),
         "attributes": Object(values=Integer(minimum=0), default=REQUIRED)})}, default={}),
 })
 
-MESH = Object({"name": String(), "primitives": Array(PRIMITIVE, default=REQUIRED)})
+MESH = Object({"name": String(), "primitives": Array(PRIMITIVE, default=REQUIRED),
+               "weights": Array(Number())})  # default morph target weights
+
+# a skin: joint nodes, and MAT4 accessor inverseBindMatrices (default: identities)
+SKIN = Object({"joints": Array(Index("nodes"), default=REQUIRED, unique=True),
+               "inverseBindMatrices": Index("accessors")},
+              rules=(lambda given, out: None if out["joints"] else "a skin needs at least one joint",))
 
 _VIEW_PART = {"bufferView": Index("bufferViews", REQUIRED), "byteOffset": Integer(0)}
 ACCESSOR = Object({
@@ -492,6 +503,7 @@ GLTF = Object({
     "scenes": Array(SCENE, default=[]),
     "nodes": Array(NODE, default=[]),
     "meshes": Array(MESH, default=[]),
+    "skins": Array(SKIN, default=[]),
     "accessors": Array(ACCESSOR, default=[]),
     "bufferViews": Array(BUFFER_VIEW, default=[]),
     "buffers": Array(BUFFER, default=[]),
@@ -517,7 +529,7 @@ COMPRESSED_EXTRA = "pip install 'pathtracer[compressed]'"
 
 # Index targets: name -> (what one element is called, where the array is in the document).
 TARGETS = {name: (name[:-1] if name != "meshes" else "mesh", (name,))
-           for name in ("scenes", "nodes", "meshes", "accessors", "bufferViews", "buffers", "materials",
+           for name in ("scenes", "nodes", "meshes", "skins", "accessors", "bufferViews", "buffers", "materials",
                         "textures", "images", "samplers", "cameras")}
 TARGETS["lights"] = ("light", ("extensions", "KHR_lights_punctual", "lights"))
 
@@ -699,7 +711,7 @@ def _check_primitives(doc: dict) -> None:
             vertices = accessors[attributes["POSITION"]]["count"]
             for semantic, index in attributes.items():
                 if _semantic(semantic) not in formats:
-                    continue  # COLOR_1..., JOINTS_n, custom attributes: not read by the loader
+                    continue  # COLOR_1..., custom attributes: not read; JOINTS_n, WEIGHTS_n: _check_skins
                 _check_format(f"{at}.attributes.{semantic}", _semantic(semantic), accessors[index], index, formats)
                 if accessors[index]["count"] != vertices:
                     raise _Invalid(f"{at}.attributes.{semantic}", f"accessor {index} has {accessors[index]['count']} "
@@ -714,6 +726,80 @@ def _check_primitives(doc: dict) -> None:
                 raise _Invalid(where, f"{count} vertices do not make whole triangles (not a multiple of 3)")
             if mode in (TRIANGLE_STRIP, TRIANGLE_FAN) and count < 3:
                 raise _Invalid(where, f"a triangle strip or fan of {count} vertices (at least 3 are needed)")
+
+
+# Morph target displacements (POSITION, NORMAL, TANGENT xyz) and skinning attributes: (types,
+# (componentType, normalized) pairs); KHR_mesh_quantization adds integer displacements.
+DEFORMATION_FORMATS = {
+    "morph target": (("VEC3",), _FLOAT_ONLY),
+    "JOINTS": (("VEC4",), ((UNSIGNED_BYTE, False), (UNSIGNED_SHORT, False))),
+    "WEIGHTS": (("VEC4",), ((FLOAT, False), (UNSIGNED_BYTE, True), (UNSIGNED_SHORT, True))),
+    "inverseBindMatrices": (("MAT4",), _FLOAT_ONLY),
+}
+QUANTIZED_DEFORMATION = {**DEFORMATION_FORMATS, "morph target": (("VEC3",), _FLOAT_ONLY + _INTEGERS)}
+TARGET_ATTRIBUTES = ("POSITION", "NORMAL", "TANGENT")  # the morph displacements the loader reads
+
+
+def _check_morphs(doc: dict, formats: dict) -> None:
+    """Morph targets: every primitive of a mesh has as many (the specification's rule), mesh and
+    node weights one per target, and each POSITION / NORMAL / TANGENT displacement the format
+    DEFORMATION_FORMATS gives and POSITION's count."""
+    accessors = doc["accessors"]
+    targets_of = []
+    for m, mesh in enumerate(doc["meshes"]):
+        counts = {len(p["targets"]) for p in mesh["primitives"]}
+        if len(counts) > 1:
+            raise _Invalid(f"meshes[{m}].primitives", "the primitives have different numbers of morph targets")
+        n = counts.pop() if counts else 0
+        targets_of.append(n)
+        if "weights" in mesh and len(mesh["weights"]) != n:
+            raise _Invalid(f"meshes[{m}].weights", f"{len(mesh['weights'])} weights for {n} morph targets")
+        for p, primitive in enumerate(mesh["primitives"]):
+            vertices = accessors[primitive["attributes"]["POSITION"]]["count"]
+            for t, target in enumerate(primitive["targets"]):
+                for semantic in TARGET_ATTRIBUTES:
+                    if semantic in target:
+                        at = f"meshes[{m}].primitives[{p}].targets[{t}].{semantic}"
+                        _check_deformation(at, "morph target", target[semantic], accessors, formats, vertices)
+    for i, node in enumerate(doc["nodes"]):
+        if "weights" in node:
+            n = targets_of[node["mesh"]] if "mesh" in node else 0
+            if len(node["weights"]) != n:
+                raise _Invalid(f"nodes[{i}].weights", f"{len(node['weights'])} weights for {n} morph targets")
+
+
+def _check_skins(doc: dict) -> None:
+    """inverseBindMatrices: MAT4 float, at least one per joint; the meshes of skinned nodes have
+    JOINTS_n (unsigned byte or short VEC4) and WEIGHTS_n (float or normalized unsigned VEC4) in
+    pairs, each with POSITION's count."""
+    accessors = doc["accessors"]
+    for s, skin in enumerate(doc["skins"]):
+        if "inverseBindMatrices" in skin:
+            index = skin["inverseBindMatrices"]
+            _check_deformation(f"skins[{s}].inverseBindMatrices", "inverseBindMatrices", index, accessors,
+                               DEFORMATION_FORMATS, None)
+            if accessors[index]["count"] < len(skin["joints"]):
+                raise _Invalid(f"skins[{s}].inverseBindMatrices", f"accessor {index} has "
+                               f"{accessors[index]['count']} matrices for {len(skin['joints'])} joints")
+    for m in sorted({node["mesh"] for node in doc["nodes"] if "skin" in node and "mesh" in node}):
+        for p, primitive in enumerate(doc["meshes"][m]["primitives"]):
+            attributes = primitive["attributes"]
+            vertices = accessors[attributes["POSITION"]]["count"]
+            for name, index in attributes.items():
+                kind, _, k = name.partition("_")
+                if kind in ("JOINTS", "WEIGHTS") and k.isdigit():
+                    at = f"meshes[{m}].primitives[{p}].attributes.{name}"
+                    _check_deformation(at, kind, index, accessors, DEFORMATION_FORMATS, vertices)
+                    other = f"{'WEIGHTS' if kind == 'JOINTS' else 'JOINTS'}_{k}"
+                    if other not in attributes:
+                        raise _Invalid(f"meshes[{m}].primitives[{p}].attributes", f"{name} without {other}")
+
+
+def _check_deformation(at: str, semantic: str, index: int, accessors: list, formats: dict, count) -> None:
+    """The accessor `index` has the format `semantic` needs (formats) and, unless None, `count` items."""
+    _check_format(at, semantic, accessors[index], index, formats)
+    if count is not None and accessors[index]["count"] != count:
+        raise _Invalid(at, f"accessor {index} has {accessors[index]['count']} items, POSITION has {count}")
 
 
 def _check_format(at: str, semantic: str, accessor: dict, index: int, formats: dict) -> None:
@@ -770,6 +856,9 @@ def validate(doc, path: str, limits: InputLimits | None = None) -> dict:
         _check_layout(checked)
         _check_sizes(checked, limits.max_file_bytes)
         _check_primitives(checked)
+        quantized = "KHR_mesh_quantization" in checked["extensionsUsed"] + checked["extensionsRequired"]
+        _check_morphs(checked, QUANTIZED_DEFORMATION if quantized else DEFORMATION_FORMATS)
+        _check_skins(checked)
     except _Invalid as exc:
         raise invalid(path, exc.args[1], exc.args[0]) from None
     if ctx.clamped:
