@@ -310,6 +310,8 @@ def _base_reflection(P, wo, wi, ggx):
     share = _diffuse_share(P, wo, wi, ggx)
     if "transmission" in P:
         share = share * (F1_ - P["transmission"])
+    if "diffuse_transmission" in P:  # KHR_materials_diffuse_transmission takes its share of the rest
+        share = share * (F1_ - P["diffuse_transmission"])
     f = (share * INV_PI) * base + layer * spec  # the dielectric part
     if metallic.max(initial=0) > 0:  # with no metal lane (1 - 0) f + 0 = f: skipped
         f = (F1_ - metallic) * f + (metallic * spec) * schlick(base, v_dot_h)
@@ -318,39 +320,58 @@ def _base_reflection(P, wo, wi, ggx):
 
 def _base_eval(P, wo, wi, entering, ggx):
     """f (3, m) of the metallic-roughness base: _base_reflection above, _btdf below (with a
-    transmission column)."""
+    transmission column), plus _diffuse_btdf (with diffuse transmission columns)."""
     f = _base_reflection(P, wo, wi, ggx)
     down = np.flatnonzero(wi[2] < 0) if "transmission" in P else ()
     if len(down):
         sub = {k: v[..., down] for k, v in P.items()}
         f[:, down] = _btdf(wo[:, down], wi[:, down], sub, entering[down], ggx.lanes(down))
+        if "diffuse_transmission" in P:
+            f[:, down] += _diffuse_btdf(wo[:, down], wi[:, down], sub, ggx.lanes(down))
     return f
 
 
+def _diffuse_btdf(wo, wi, P, ggx):
+    """(1 - m)(1 - t) d K(wo, mirror(wi)) c/pi (3, k) for wi below: KHR_materials_diffuse_transmission
+    (d, colour c) as a Lambertian transmission under the specular layer, through it in the same
+    reciprocal share K (_diffuse_share) as the diffuse reflection, wi mirrored to its side, so it
+    transmits (1 - m)(1 - t) d c (1 - E_s(wo)) of the light."""
+    share = _diffuse_share(P, wo, wi * MIRROR_Z, ggx)
+    w = (F1_ - P["metallic"]) * (F1_ - P["transmission"]) * P["diffuse_transmission"] * share * INV_PI
+    return np.where((wo[2] > 0) & (wi[2] < 0), w * P["dt_color"], F0_).astype(np.float32)
+
+
 def _base_probabilities(P, wo, ggx, entering):
-    """(p_spec, p_diff, p_trans, total) (m,): the base's components chosen by their albedos at
+    """(p_spec, p_diff, p_trans, total, p_dt) (m,): the base's components chosen by their albedos at
     wo (_specular_albedo): GGX (1 - m) s (lum(f0) A + B) + m (lum(base) A + B); diffuse (1 - m) lum(base)
-    (1 - E_s) (1 - t); transmission the same times t, and seen from inside a volume times what a
-    smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored at 0.1, as rough
-    microfacets transmit there too); total their sum (a layer above weighs the base by it)."""
+    (1 - E_s) (1 - t) (1 - d); transmission (1 - m) lum(base) (1 - E_s) t, and seen from inside a
+    volume times what a smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored
+    at 0.1, as rough microfacets transmit there too); diffuse transmission (1 - m) lum(c) (1 - E_s)
+    (1 - t) d (0 without its columns); total their sum (a layer above weighs the base by it)."""
     m, lum = P["metallic"], _luminance(P["albedo"])
     a, b = _albedo_wo(P, wo, ggx)[:2]
     f0, weight = _specular_f0(P)
     f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, _luminance((f0, f0, f0)))
     w_spec = (F1_ - m) * weight * (f0_lum * a + b) + m * (lum * a + b)
-    rest = (F1_ - m) * lum * np.maximum(F1_ - weight * (f0_max * a + b), F0_)
+    under = np.maximum(F1_ - weight * (f0_max * a + b), F0_)  # what passes the specular layer
+    rest = (F1_ - m) * lum * under
     t = P["transmission"] if "transmission" in P else F0_
-    w_diff, w_trans = rest * (F1_ - t), rest * t
+    w_diff, w_trans, w_dt = rest * (F1_ - t), rest * t, F0_
+    if "diffuse_transmission" in P:
+        d = P["diffuse_transmission"]
+        w_dt = (F1_ - m) * _luminance(P["dt_color"]) * under * (F1_ - t) * d
+        w_diff = w_diff * (F1_ - d)
     if "transmission" in P and entering is not None:
         inside = ~entering & (P["thin"] <= 0)
         if inside.any():
             smooth = F1_ - fresnel_dielectric(wo[2], _eta(P, entering))[0]
             w_trans = np.where(inside, w_trans * np.maximum(smooth, np.float32(0.1)), w_trans)
-    total = w_spec + w_diff + w_trans
+    total = w_spec + w_diff + w_trans + w_dt
     safe = np.where(total > 0, total, F1_)
     p_spec = np.where(total > 0, w_spec / safe, F1_).astype(np.float32)
     p_trans = (w_trans / safe).astype(np.float32)
-    return p_spec, np.maximum(F1_ - p_spec - p_trans, F0_), p_trans, total.astype(np.float32)
+    p_dt = (w_dt / safe).astype(np.float32) if "diffuse_transmission" in P else F0_
+    return p_spec, np.maximum(F1_ - p_spec - p_trans - p_dt, F0_), p_trans, total.astype(np.float32), p_dt
 
 
 def _eta(P, entering):
@@ -370,13 +391,21 @@ def _transmitted(P, wo, entering, h, refl, lanes):
 
 def _base_directions(P, wo, u, entering, ggx, probabilities, lanes=None):
     """(wi (3, m), choice (m,)): the component u[2] chooses (0 GGX reflection by visible normals,
-    1 cosine-weighted diffuse, 2 GGX transmission) and its direction from (u[0], u[1]); lanes (m,)
-    bool those that take a base sample (None: all); every other lane keeps the cosine direction."""
+    1 cosine-weighted diffuse, 2 GGX transmission, 3 cosine-weighted diffuse transmission, below) and
+    its direction from (u[0], u[1]); lanes (m,) bool those that take a base sample (None: all);
+    every other lane keeps the cosine direction above."""
     p_spec, p_diff, p_trans = probabilities[:3]
     x, y, z = square_to_cosine_hemisphere(u[0], u[1])
     wi = stack3(x, y, z)
-    choice = np.where(u[2] < p_spec, 0, np.where((u[2] < p_spec + p_diff) | (p_trans <= 0), 1, 2))
-    micro = np.flatnonzero((choice != 1) if lanes is None else (choice != 1) & lanes)
+    if "diffuse_transmission" in P:  # [p_spec + p_diff, + p_dt): diffuse transmission, then GGX's
+        p_dt, below = probabilities[4], p_spec + p_diff
+        choice = np.where(u[2] < p_spec, 0, np.where((u[2] < below) | (p_trans + p_dt <= 0), 1,
+                                                     np.where((u[2] < below + p_dt) | (p_trans <= 0), 3, 2)))
+        dt = (choice == 3) if lanes is None else (choice == 3) & lanes
+        wi[2] = np.where(dt, -z, z)
+    else:
+        choice = np.where(u[2] < p_spec, 0, np.where((u[2] < p_spec + p_diff) | (p_trans <= 0), 1, 2))
+    micro = np.flatnonzero((choice & 1 == 0) if lanes is None else (choice & 1 == 0) & lanes)  # GGX: 0 and 2
     if len(micro):
         wo_m = wo[:, micro]
         h = ggx.lanes(micro).sample(wo_m, u[0][micro], u[1][micro])
@@ -389,13 +418,15 @@ def _base_directions(P, wo, u, entering, ggx, probabilities, lanes=None):
 
 
 def _base_invalid(wi, choice):
-    """Samples on the side their component does not serve (weight 0: the density leaves them out)."""
-    return (wi[2] == 0) | ((choice == 2) & (wi[2] >= 0)) | ((choice != 2) & (wi[2] <= 0))
+    """Samples on the side their component does not serve (weight 0: the density leaves them out);
+    components 2 and 3 transmit."""
+    down = choice >= 2
+    return (wi[2] == 0) | (down & (wi[2] >= 0)) | (~down & (wi[2] <= 0))
 
 
 def _base_density(P, wo, wi, entering, ggx, probabilities) -> Density:
     """p_spec p_sa(GGX reflection) + p_diff (1/pi per projected solid angle) above the surface,
-    p_trans p_sa(GGX transmission) below."""
+    p_trans p_sa(GGX transmission) + p_dt (1/pi per projected solid angle) below."""
     p_spec, p_diff, p_trans = probabilities[:3]
     cos_o, cos_i = wo[2], wi[2]
     up = cos_i > 0
@@ -407,7 +438,8 @@ def _base_density(P, wo, wi, entering, ggx, probabilities) -> Density:
     if len(down):
         eta, thin = _eta(P, entering)[down], P["thin"][down] > 0
         sa[down] = p_trans[down] * _transmission_pdf_sa(wo[:, down], wi[:, down], eta, thin, ggx.lanes(down), g1[down])
-    return Density(sa=sa, proj=INV_PI, q=np.where(up, p_diff, F0_), valid=(cos_o > 0) & (cos_i != 0))
+    below = probabilities[4] if "diffuse_transmission" in P else F0_
+    return Density(sa=sa, proj=INV_PI, q=np.where(up, p_diff, below), valid=(cos_o > 0) & (cos_i != 0))
 
 
 def _base_sample(P, wo, u, entering, ggx) -> BsdfSample:
@@ -589,11 +621,14 @@ class GltfTransmission(GltfPBR):
     the Walter et al. (2007) BTDF with eta = ior (seen from wo), radiance scaled by 1/eta^2. F_d is
     Schlick at the (generalised) half vector: the transmission keeps its (1 - F_d) microfacet
     weighting, which gains no energy. Three sampled components: GGX reflection, cosine diffuse,
-    GGX transmission."""
+    GGX transmission. KHR_materials_diffuse_transmission d (colour c; the optional columns, read
+    only where a material of the scene has d > 0) takes d of the diffuse part as the Lambertian
+    transmission (1 - t) d K c/pi below (_diffuse_btdf), a fourth component, cosine-weighted below."""
 
     kind, columns, smooth, needs_wo = KIND_GLTF_TRANSMISSION, ("albedo", "metallic", "roughness", "ior",
                                                               "spec_weight", "spec_color", "transmission",
                                                               "thin"), True, True
+    optional = (("diffuse_transmission", "dt_color"),)  # column groups read where the first is > 0
     natural = Convention.SOLID_ANGLE
     transmits = True
 
@@ -876,6 +911,18 @@ class Unlit:
     @staticmethod
     def albedo(P):
         return P["albedo"]
+
+
+def lobe_columns(lobe, materials, kind: int) -> tuple:
+    """The columns the integrator gathers for `lobe`: its columns, and each of its optional groups
+    whose first column is > 0 in some material of `kind` (a feature no material has costs no gather)."""
+    columns = lobe.columns
+    of_kind = materials.kind == kind
+    for group in getattr(lobe, "optional", ()):
+        values = getattr(materials, group[0], None)
+        if values is not None and np.any(values[of_kind] > 0):
+            columns = columns + group
+    return columns
 
 
 LOBES: dict = {lobe.kind: lobe for lobe in (Diffuse, Mirror, Dielectric, GltfPBR, Phong, GltfTransmission,

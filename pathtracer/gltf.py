@@ -21,7 +21,8 @@ it or gets it wrong:
   corner in CornerData.colors (white for primitives without it);
 - materials (_material_row): trimesh keeps baseColorFactor as 8-bit colour and drops every
   extension; here the core factors and KHR_materials_emissive_strength, _ior, _specular,
-  _transmission, _volume (absorption sigma_a), _clearcoat, _sheen, _anisotropy and _unlit become
+  _transmission, _diffuse_transmission, _volume (absorption sigma_a), _clearcoat, _sheen,
+  _anisotropy and _unlit become
   material columns, kinds and texture slots; images (EXT_texture_webp's WebP in preference to the
   fallback) are decoded once each, and only for the materials that a triangle primitive of the
   scene uses;
@@ -239,6 +240,8 @@ _TEXTURE_INFOS = (
     ("sheen_color_tex", (_EXT, "KHR_materials_sheen"), "sheenColorTexture", True),
     ("sheen_roughness_tex", (_EXT, "KHR_materials_sheen"), "sheenRoughnessTexture", False),
     ("anisotropy_tex", (_EXT, "KHR_materials_anisotropy"), "anisotropyTexture", False),
+    ("dt_tex", (_EXT, "KHR_materials_diffuse_transmission"), "diffuseTransmissionTexture", False),
+    ("dt_color_tex", (_EXT, "KHR_materials_diffuse_transmission"), "diffuseTransmissionColorTexture", True),
 )
 # -ln(attenuationColor) for a colour of 0 (no light left at any distance): -ln(1e-30) = 69.08, a
 # large finite absorption (e^-69 = 1e-30 of the light is left after one attenuationDistance)
@@ -265,6 +268,9 @@ def _material_row(index: int, material: dict, ignored: set) -> dict:
     KHR_materials_transmission: the diffuse part replaced, in proportion to the transmission
     factor, by GGX transmission tinted by baseColor: thin-walled unless KHR_materials_volume gives
     a thickness, then refracting with index ior and absorbing (_volume_absorption).
+    KHR_materials_diffuse_transmission: a Lambertian transmission taking that share of the diffuse
+    part, tinted by its colour (GltfTransmission; transmission 0 unless KHR_materials_transmission,
+    which takes its share first, as the extension says).
     KHR_materials_clearcoat, _sheen, _anisotropy: their columns (_layers); a material with a
     clearcoat, a sheen colour or an anisotropy strength > 0 is KIND_GLTF_LAYERED.
     KHR_materials_unlit: KIND_UNLIT, emitting its base colour (_unlit).
@@ -274,7 +280,6 @@ def _material_row(index: int, material: dict, ignored: set) -> dict:
     extensions = material["extensions"]
     strength = extensions["KHR_materials_emissive_strength"]["emissiveStrength"]
     ior = extensions["KHR_materials_ior"]["ior"]
-    transmission_info = extensions["KHR_materials_transmission"]
     specular = extensions["KHR_materials_specular"]
     if "occlusionTexture" in material:
         ignored.add("occlusionTexture (ambient occlusion is not light transport)")
@@ -301,17 +306,28 @@ def _material_row(index: int, material: dict, ignored: set) -> dict:
         row["alpha"] = base[3]
         row["alpha_mode"] = ALPHA_MASK if material["alphaMode"] == "MASK" else ALPHA_BLEND
         row["alpha_cutoff"] = material["alphaCutoff"]
-    transmission = transmission_info["transmissionFactor"]
-    if transmission > 0:
-        thin = 0.0 if extensions["KHR_materials_volume"]["thicknessFactor"] > 0 else 1.0
-        row.update(kind=KIND_GLTF_TRANSMISSION, transmission=transmission, thin=thin)
-        if thin == 0.0:
-            row["sigma_a"] = _volume_absorption(extensions["KHR_materials_volume"])
+    _transmission(extensions, row)
     if _layers(extensions, row):
         row["kind"] = KIND_GLTF_LAYERED
     if "KHR_materials_unlit" in extensions:
         _unlit(row, base)
     return row
+
+
+def _transmission(extensions: dict, row: dict) -> None:
+    """KHR_materials_transmission and _diffuse_transmission: a factor > 0 makes the row
+    KIND_GLTF_TRANSMISSION, thin-walled unless KHR_materials_volume gives a thickness (then a
+    volume, absorbing: _volume_absorption)."""
+    transmission = extensions["KHR_materials_transmission"]["transmissionFactor"]
+    diffuse = extensions["KHR_materials_diffuse_transmission"]
+    if transmission > 0 or diffuse["diffuseTransmissionFactor"] > 0:
+        thin = 0.0 if extensions["KHR_materials_volume"]["thicknessFactor"] > 0 else 1.0
+        row.update(kind=KIND_GLTF_TRANSMISSION, transmission=transmission, thin=thin)
+        if diffuse["diffuseTransmissionFactor"] > 0:
+            row.update(diffuse_transmission=diffuse["diffuseTransmissionFactor"],
+                       dt_color=tuple(diffuse["diffuseTransmissionColorFactor"]))
+        if thin == 0.0:
+            row["sigma_a"] = _volume_absorption(extensions["KHR_materials_volume"])
 
 
 def _volume_absorption(volume: dict) -> tuple:

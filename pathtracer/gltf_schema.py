@@ -3,7 +3,7 @@
 ``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
 the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
 KHR_mesh_quantization, EXT_texture_webp, KHR_materials_emissive_strength, _ior, _transmission,
-_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit; and COMPRESSION_EXTENSIONS,
+_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission; and COMPRESSION_EXTENSIONS,
 EXT_meshopt_compression and KHR_draco_mesh_compression, when their decoders are installed), and
 returns a copy in which every optional field the loader reads holds its value or the
 specification's default. The loader then reads that copy without fallbacks: every field has the
@@ -32,7 +32,7 @@ Numeric rule (the project's, for every scene file):
 - colours and factors that the specification bounds to [0, 1] (baseColorFactor, metallicFactor,
   roughnessFactor, emissiveFactor, transmissionFactor, specularFactor, attenuationColor,
   clearcoatFactor, clearcoatRoughnessFactor, sheenColorFactor, sheenRoughnessFactor,
-  anisotropyStrength, light color) are clamped to [0, 1], with one warning naming the fields;
+  anisotropyStrength, diffuseTransmissionFactor, diffuseTransmissionColorFactor, light color) are clamped to [0, 1], with one warning naming the fields;
 - every other number the loader reads is stored as float32 by the renderer, so it must fit in
   float32 (|v| <= 3.4028235e38, the Number rule), and lie in its specified range, else an error:
   unbounded non-negative quantities (emissiveStrength, light intensity, specularColorFactor,
@@ -449,6 +449,10 @@ MATERIAL_EXTENSIONS = {
                                         "anisotropyRotation": Number(0.0),  # radians, counter-clockwise, signed
                                         "anisotropyTexture": _texture_info()}, default={}),
     "KHR_materials_unlit": Object(),  # no fields; absent unless the material has it (its presence is the switch)
+    "KHR_materials_diffuse_transmission": Object({
+        "diffuseTransmissionFactor": _unit(0.0), "diffuseTransmissionTexture": _texture_info(),
+        "diffuseTransmissionColorFactor": Array(_unit(), 3, default=[1.0, 1.0, 1.0]),
+        "diffuseTransmissionColorTexture": _texture_info()}, default={}),
 }
 
 MATERIAL = Object({

@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .accel import Accelerator, RayOffsets
-from .bsdf import LOBES
+from .bsdf import LOBES, lobe_columns
 from .lights import LightSampler
 from .measures import Convention, Reported, density_in, light_density_in, light_estimator_weight, power_heuristic, \
     sample_in
@@ -195,6 +195,7 @@ class PathIntegrator:
             rank[self.kinds] = np.arange(len(self.kinds))
             self.prim_rank = rank[scene.materials.kind[scene.material]]
         lobes = [LOBES[k] for k in self.kinds]
+        self.columns = {k: lobe_columns(LOBES[k], scene.materials, k) for k in self.kinds}
         self.needs_wo = any(lobe.needs_wo for lobe in lobes)
         self.eval_needs_wo = any(lobe.needs_wo for lobe in lobes if lobe.smooth)  # NEE evaluates smooth lobes only
         self.any_smooth = any(lobe.smooth for lobe in lobes)
@@ -212,6 +213,8 @@ class PathIntegrator:
         transmits = np.array([getattr(lobe, "transmits", False) for lobe in lobe_of], dtype=bool)
         smooth = np.array([lobe is not None and lobe.smooth for lobe in lobe_of], dtype=bool)
         factor = materials.transmission if materials.transmission is not None else np.ones(len(materials))
+        if materials.diffuse_transmission is not None:  # KHR_materials_diffuse_transmission transmits too
+            factor = factor + materials.diffuse_transmission
         has_factor = np.array([lobe is not None and "transmission" in lobe.columns for lobe in lobe_of], dtype=bool)
         self.through_material = transmits & smooth & (~has_factor | (factor > 0)) & NEE_THROUGH_TRANSMISSION
         self.through = bool(self.through_material[used].any())
@@ -408,7 +411,7 @@ class PathIntegrator:
         local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some, the
         clearcoat's own normal (coat_normal) when it reads clearcoat and a lane has one, and what
         the lobe's prepare adds (bsdf.Lobe)."""
-        P = params(self.scene, lobe.columns, *hit)
+        P = params(self.scene, self.columns[lobe.kind], *hit)
         frame = lambda: (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])  # noqa: E731
         if "anisotropy" in P and np.any(P["anisotropy"] > 0):
             self.frames.anisotropy_directions(P, *hit, *frame())

@@ -58,6 +58,8 @@ COLUMNS = {
                                             # -ln(attenuationColor) / attenuationDistance (Beer-Lambert)
     "bump_scale": (1.0, 1),                 # MTL bump -bm: height texel x bump_scale, in uv units
     "coat_normal_scale": (1.0, 1),          # clearcoatNormalTexture.scale (x, y of the coat's normal map)
+    "diffuse_transmission": (0.0, 1),       # KHR_materials_diffuse_transmission diffuseTransmissionFactor
+    "dt_color": ((1.0, 1.0, 1.0), 3),       # diffuseTransmissionColorFactor
 }
 SIGNED_COLUMNS = ("anisotropy_rotation", "bump_scale", "coat_normal_scale")  # finite, but may be negative
 ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
@@ -106,7 +108,7 @@ def check_power(values, what: str) -> None:
 TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex", "transmission_tex", "specular_tex",
                  "specular_color_tex", "clearcoat_tex", "clearcoat_roughness_tex", "sheen_color_tex",
                  "sheen_roughness_tex", "anisotropy_tex", "alpha_tex", "bump_tex", "ks_tex", "exponent_tex",
-                 "roughness_tex", "metallic_tex", "coat_normal_tex")
+                 "roughness_tex", "metallic_tex", "coat_normal_tex", "dt_tex", "dt_color_tex")
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
@@ -151,6 +153,8 @@ class Materials:
     sigma_a: np.ndarray = None
     bump_scale: np.ndarray = None
     coat_normal_scale: np.ndarray = None
+    diffuse_transmission: np.ndarray = None
+    dt_color: np.ndarray = None
     normal_scale: np.ndarray = None
     slots: dict = field(default_factory=dict)
 

@@ -74,7 +74,8 @@ SLOT_FACTORS = (("transmission", "transmission_tex", (0,)), ("spec_weight", "spe
                 ("clearcoat_roughness", "clearcoat_roughness_tex", (1,)), ("sheen_color", "sheen_color_tex", (0, 1, 2)),
                 ("sheen_roughness", "sheen_roughness_tex", (3,)), ("anisotropy", "anisotropy_tex", (2,)),
                 ("specular", "ks_tex", (0, 1, 2)), ("exponent", "exponent_tex", (0,)),
-                ("roughness", "roughness_tex", (0,)), ("metallic", "metallic_tex", (0,)))
+                ("roughness", "roughness_tex", (0,)), ("metallic", "metallic_tex", (0,)),
+                ("diffuse_transmission", "dt_tex", (3,)), ("dt_color", "dt_color_tex", (0, 1, 2)))
 
 
 def vertex_color(scene, prim, bu, bv, rows=slice(0, 3)) -> np.ndarray:

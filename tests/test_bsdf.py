@@ -20,11 +20,13 @@ def _params(lobe, m, **values):
     defaults = {"albedo": (0.7, 0.5, 0.3), "specular": (0.25, 0.25, 0.25), "metallic": 0.0,
                 "roughness": 0.5, "ior": 1.5, "exponent": 10.0, "transmission": 0.0, "thin": 1.0,
                 "spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0), "clearcoat": 0.0, "clearcoat_roughness": 0.0,
-                "sheen_color": (0.0, 0.0, 0.0), "sheen_roughness": 0.0, "anisotropy": 0.0}
+                "sheen_color": (0.0, 0.0, 0.0), "sheen_roughness": 0.0, "anisotropy": 0.0,
+                "dt_color": (1.0, 1.0, 1.0)}
     values = {k: v for k, v in values.items() if not k.startswith("_")}
     defaults.update(values)
     P = {}
-    for name in lobe.columns:
+    optional = tuple(c for group in getattr(lobe, "optional", ()) if group[0] in values for c in group)
+    for name in lobe.columns + optional:  # an optional group when its first column is given
         v = np.asarray(defaults[name], dtype=np.float32)
         P[name] = np.broadcast_to(v[..., None], v.shape + (m,)).copy()
     return P
