@@ -33,6 +33,7 @@ it or gets it wrong:
   skins applied by linear blend skinning (per-vertex matrices sum_k w_k world(joint_k)
   inverseBind_k, the skinned node's own transform not used, as the specification requires);
   animations are not played;
+- EXT_mesh_gpu_instancing: a node's mesh once per instance, world @ T R S of the instance;
 - node transforms (matrix or TRS) are composed here, and a mirroring transform
   (negative determinant) reverses the winding, as the specification requires; normals
   transform by the cofactor matrix, defined for singular transforms too (a node scaled to 0).
@@ -127,18 +128,36 @@ def _node_matrix(node: dict) -> np.ndarray:
     """Local 4x4 transform of a node (float64): its matrix, or T * R * S."""
     if "matrix" in node:
         return np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T  # column-major
-    t = np.array(node["translation"], dtype=np.float64)
-    x, y, z, w = np.array(node["rotation"], dtype=np.float64)
-    s = np.array(node["scale"], dtype=np.float64)
-    rotation = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-    matrix = np.eye(4)
-    matrix[:3, :3] = rotation * s[None, :]
-    matrix[:3, 3] = t
+    return _trs_matrices(np.array([node["translation"]], dtype=np.float64), np.array([node["rotation"]], dtype=np.float64),
+                         np.array([node["scale"]], dtype=np.float64))[0]
+
+
+def _trs_matrices(t: np.ndarray, q: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) float64 T * R * S from translations t (n, 3), unit quaternions q (n, 4) (x, y, z, w)
+    and scales s (n, 3)."""
+    x, y, z, w = q.T
+    rotation = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)
+    matrix = np.repeat(np.eye(4)[None], len(t), axis=0)
+    matrix[:, :3, :3] = rotation * s[:, None, :]
+    matrix[:, :3, 3] = t
     return matrix
+
+
+def _instance_matrices(data: GltfData, attributes: dict) -> np.ndarray:
+    """(n, 4, 4) EXT_mesh_gpu_instancing transforms T * R * S of the n instances (a missing attribute:
+    identity; rotations normalised, a zero one the identity); one identity without any of them."""
+    read = {name: data.accessor(attributes[name]) for name in ("TRANSLATION", "ROTATION", "SCALE") if name in attributes}
+    n = len(next(iter(read.values()))) if read else 1
+    t = read.get("TRANSLATION", np.zeros((n, 3)))
+    s = read.get("SCALE", np.ones((n, 3)))
+    q = read.get("ROTATION", np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
+    length = np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.where(length > 1e-6, q / np.where(length > 0, length, 1.0), [0.0, 0.0, 0.0, 1.0])
+    return _trs_matrices(t, q, s)
 
 
 def _normal_matrix(linear: np.ndarray) -> tuple:
@@ -661,8 +680,12 @@ class _SceneWalk:
     def node(self, index: int, world: np.ndarray) -> None:
         """Node `index` placed by `world` (4x4 float64): its mesh instance, light and camera."""
         node = self.header["nodes"][index]
-        if "mesh" in node:
+        instancing = node["extensions"].get("EXT_mesh_gpu_instancing")
+        if "mesh" in node and instancing is None:
             self._mesh(node, world)
+        elif "mesh" in node:  # EXT_mesh_gpu_instancing: the mesh once per instance, world @ instance
+            for matrix in _instance_matrices(self.data, instancing["attributes"]):
+                self._mesh(node, world @ matrix)
         label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
         if "KHR_lights_punctual" in node["extensions"]:
             if not _punctual_light(self.header, node["extensions"]["KHR_lights_punctual"]["light"], world, self.lights):

@@ -2,7 +2,7 @@
 
 ``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
 the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
-KHR_mesh_quantization, EXT_texture_webp, KHR_materials_emissive_strength, _ior, _transmission,
+KHR_mesh_quantization, EXT_texture_webp, EXT_mesh_gpu_instancing, KHR_materials_emissive_strength, _ior, _transmission,
 _volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission; and COMPRESSION_EXTENSIONS,
 EXT_meshopt_compression and KHR_draco_mesh_compression, when their decoders are installed), and
 returns a copy in which every optional field the loader reads holds its value or the
@@ -368,7 +368,11 @@ NODE = Object({
     "translation": Array(Number(), 3, default=[0.0, 0.0, 0.0]),
     "rotation": Quaternion(),  # x, y, z, w
     "scale": Array(Number(), 3, default=[1.0, 1.0, 1.0]),
-    "extensions": Object({"KHR_lights_punctual": Object({"light": Index("lights", REQUIRED)})}, default={}),
+    "extensions": Object({"KHR_lights_punctual": Object({"light": Index("lights", REQUIRED)}),
+                          # per-instance TRANSLATION / ROTATION / SCALE accessors (_check_instancing)
+                          "EXT_mesh_gpu_instancing": Object({"attributes": Object(values=Index("accessors"),
+                                                                                  default=REQUIRED)})},
+                         default={}),
 }, notes=(overrides("matrix", "translation", "rotation", "scale"),))
 
 PRIMITIVE = Object({
@@ -524,7 +528,7 @@ GLTF = Object({
 DEFAULT_SAMPLER = SAMPLER.check({}, "", _Context())
 
 IMPLEMENTED_EXTENSIONS = ("KHR_lights_punctual", "KHR_texture_transform", "KHR_mesh_quantization", "EXT_texture_webp",
-                          *MATERIAL_EXTENSIONS)
+                          "EXT_mesh_gpu_instancing", *MATERIAL_EXTENSIONS)
 # Compressed geometry: extension -> (the Python module that decodes it, its PyPI name); read when
 # that module is installed (the optional extra `compressed`), else a file requiring it is refused
 COMPRESSION_EXTENSIONS = {"KHR_draco_mesh_compression": ("DracoPy", "DracoPy"),
@@ -799,6 +803,34 @@ def _check_skins(doc: dict) -> None:
                         raise _Invalid(f"meshes[{m}].primitives[{p}].attributes", f"{name} without {other}")
 
 
+# EXT_mesh_gpu_instancing: the instance attributes read, and their formats (the extension allows
+# normalized integer rotations; KHR_mesh_quantization's integer translations and scales too)
+INSTANCE_FORMATS = {
+    "TRANSLATION": (("VEC3",), _FLOAT_ONLY),
+    "ROTATION": (("VEC4",), _FLOAT_ONLY + _SIGNED_NORMALIZED),
+    "SCALE": (("VEC3",), _FLOAT_ONLY),
+}
+QUANTIZED_INSTANCES = {**INSTANCE_FORMATS, "TRANSLATION": (("VEC3",), _FLOAT_ONLY + _INTEGERS),
+                       "SCALE": (("VEC3",), _FLOAT_ONLY + _INTEGERS)}
+
+
+def _check_instancing(doc: dict, formats: dict) -> None:
+    """EXT_mesh_gpu_instancing: on a node with a mesh, TRANSLATION, ROTATION and SCALE (those
+    present; other attributes, e.g. _ID, are not read) have their formats and one count."""
+    accessors = doc["accessors"]
+    for i, node in enumerate(doc["nodes"]):
+        if "EXT_mesh_gpu_instancing" not in node["extensions"]:
+            continue
+        at = f"nodes[{i}].extensions.EXT_mesh_gpu_instancing.attributes"
+        counts = set()
+        for name, index in node["extensions"]["EXT_mesh_gpu_instancing"]["attributes"].items():
+            if name in formats:
+                _check_format(f"{at}.{name}", name, accessors[index], index, formats)
+                counts.add(accessors[index]["count"])
+        if len(counts) > 1:
+            raise _Invalid(at, f"the instance attributes have different counts ({', '.join(map(str, sorted(counts)))})")
+
+
 def _check_deformation(at: str, semantic: str, index: int, accessors: list, formats: dict, count) -> None:
     """The accessor `index` has the format `semantic` needs (formats) and, unless None, `count` items."""
     _check_format(at, semantic, accessors[index], index, formats)
@@ -863,6 +895,7 @@ def validate(doc, path: str, limits: InputLimits | None = None) -> dict:
         quantized = "KHR_mesh_quantization" in checked["extensionsUsed"] + checked["extensionsRequired"]
         _check_morphs(checked, QUANTIZED_DEFORMATION if quantized else DEFORMATION_FORMATS)
         _check_skins(checked)
+        _check_instancing(checked, QUANTIZED_INSTANCES if quantized else INSTANCE_FORMATS)
     except _Invalid as exc:
         raise invalid(path, exc.args[1], exc.args[0]) from None
     if ctx.clamped:

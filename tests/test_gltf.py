@@ -417,8 +417,8 @@ MALFORMED = [  # (id, mutation of _triangle_doc, fragment of the message)
     # extensions the file requires and the loader does not implement
     ("requires-basisu", _set("extensionsRequired", ["KHR_texture_basisu"]),
      "the file requires the extension 'KHR_texture_basisu', which this loader does not implement (at extensionsRequired)"),
-    ("requires-two", _set("extensionsRequired", ["KHR_texture_transform", "EXT_mesh_gpu_instancing", "KHR_texture_basisu"]),
-     "requires the extensions 'EXT_mesh_gpu_instancing', 'KHR_texture_basisu', which this loader does not implement"),
+    ("requires-two", _set("extensionsRequired", ["KHR_texture_transform", "EXT_lights_image_based", "KHR_texture_basisu"]),
+     "requires the extensions 'EXT_lights_image_based', 'KHR_texture_basisu', which this loader does not implement"),
     ("extensions-used-string", _set("extensionsUsed", "KHR_lights_punctual"), "(at extensionsUsed)"),
     # accessor sizes (with the default 4 GiB limit on file bytes)
     ("zero-filled-accessor-huge", _set("accessors[2]", {"componentType": 5126, "count": 400_000_000, "type": "VEC3"}),

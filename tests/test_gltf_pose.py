@@ -1,6 +1,6 @@
 """glTF meshes in their static pose: morph targets blended by the default weights (node, else
-mesh), skins applied by linear blend skinning (the skinned node's own transform not used), and the
-files that get either wrong refused with the JSON path."""
+mesh), skins applied by linear blend skinning (the skinned node's own transform not used),
+EXT_mesh_gpu_instancing's instances, and the files that get these wrong refused with the JSON path."""
 from __future__ import annotations
 
 import base64
@@ -238,4 +238,43 @@ def test_morph_targets_of_another_count_than_position_are_refused(tmp_path):
     d.doc["accessors"][0]["count"] = 2
     with pytest.raises(SceneError, match=r"accessor 0 has 2 items, POSITION has 3 \(at meshes\[0\]\.primitives\[0\]"
                                          r"\.targets\[0\]\.POSITION\)"):
+        _corners(d.write(tmp_path))
+
+
+# --- EXT_mesh_gpu_instancing -----------------------------------------------------------------
+
+def _instanced_doc(translations, rotations=None, scales=None, node=None) -> Doc:
+    d = Doc()
+    d.triangle_mesh()
+    attributes = {"TRANSLATION": d.add(translations)}
+    if rotations is not None:
+        attributes["ROTATION"] = d.add(rotations, FLOAT, "VEC4")
+    if scales is not None:
+        attributes["SCALE"] = d.add(scales)
+    d.doc["nodes"].append({"mesh": 0, **(node or {}), "extensions": {"EXT_mesh_gpu_instancing": {"attributes": attributes}}})
+    d.doc["extensionsUsed"] = d.doc["extensionsRequired"] = ["EXT_mesh_gpu_instancing"]
+    return d
+
+
+def test_gpu_instancing_places_the_mesh_once_per_instance_after_the_node_transform(tmp_path):
+    """Instances T(t_i) R(q_i) S(s_i) under the node's own translation (0, 0, 1): instance 1 turned by
+    90 degrees about z and scaled by 2, the others translated only; the file requires the extension."""
+    s = math.sin(math.pi / 4)
+    d = _instanced_doc([[0, 0, 0], [5, 0, 0], [0, 5, 0]], rotations=[[0, 0, 0, 1], [0, 0, s, s], [0, 0, 0, 1]],
+                       scales=[[1, 1, 1], [2, 2, 2], [1, 1, 1]], node={"translation": [0, 0, 1]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = pathtracer.load_scene(d.write(tmp_path))
+    corners = scene.corners().astype(np.float64) + scene.center
+    turned = np.stack([-TRIANGLE[:, 1], TRIANGLE[:, 0], TRIANGLE[:, 2]], axis=1) * 2
+    expected = [TRIANGLE + [0, 0, 1], turned + [5, 0, 1], TRIANGLE + [0, 5, 1]]
+    assert len(corners) == 3
+    for got, want in zip(corners, expected):
+        np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_instance_attributes_of_different_counts_are_refused(tmp_path):
+    d = _instanced_doc([[0, 0, 0], [5, 0, 0]], scales=[[1, 1, 1]])
+    with pytest.raises(SceneError, match=re.escape("the instance attributes have different counts (1, 2) (at "
+                                                   "nodes[0].extensions.EXT_mesh_gpu_instancing.attributes)")):
         _corners(d.write(tmp_path))
