@@ -121,6 +121,14 @@ class TextureSlot:
     uv_set: np.ndarray
     transform: np.ndarray
 
+    @property
+    def identity(self) -> bool:
+        """No material transforms this slot's uv (every row IDENTITY_UV), cached."""
+        cached = self.__dict__.get("_identity")
+        if cached is None:
+            cached = self.__dict__["_identity"] = bool(np.all(self.transform == np.float32(IDENTITY_UV)))
+        return cached
+
 
 @dataclass
 class Materials:

@@ -29,17 +29,25 @@ def _uv(scene, uv_set: int, prim, bu, bv) -> np.ndarray:
 def slot_uv(scene, slot, has, mat, prim, bu, bv, uv_cache: dict | None = None) -> np.ndarray:
     """(k, 2) float32 texture coordinates of the lanes `has` in a slot's uv set, its uv transform
     applied; uv_cache (uv set -> coordinates of all lanes) shares the interpolation between slots."""
-    uv = np.empty((len(has), 2), dtype=np.float32)
     sets = slot.uv_set[mat[has]]
-    for uv_set in np.unique(sets):
-        rows = np.flatnonzero(sets == uv_set)
-        lanes = has[rows]
-        if uv_cache is None:
-            uv[rows] = _uv(scene, uv_set, prim[lanes], bu[lanes], bv[lanes])
-        else:
-            if int(uv_set) not in uv_cache:
-                uv_cache[int(uv_set)] = _uv(scene, uv_set, prim, bu, bv)
-            uv[rows] = uv_cache[int(uv_set)][lanes]
+    if uv_cache is not None and len(has) == len(mat) and sets.min() == sets.max():  # one set, every lane
+        uv_set = int(sets[0])
+        if uv_set not in uv_cache:
+            uv_cache[uv_set] = _uv(scene, uv_set, prim, bu, bv)
+        uv = uv_cache[uv_set]
+    else:
+        uv = np.empty((len(has), 2), dtype=np.float32)
+        for uv_set in np.unique(sets):
+            rows = np.flatnonzero(sets == uv_set)
+            lanes = has[rows]
+            if uv_cache is None:
+                uv[rows] = _uv(scene, uv_set, prim[lanes], bu[lanes], bv[lanes])
+            else:
+                if int(uv_set) not in uv_cache:
+                    uv_cache[int(uv_set)] = _uv(scene, uv_set, prim, bu, bv)
+                uv[rows] = uv_cache[int(uv_set)][lanes]
+    if slot.identity:  # no material of the slot transforms its uv: 1 u + 0 v + 0 is u (uv are finite)
+        return uv
     xf = np.take(slot.transform, mat[has], axis=0)
     return np.stack([xf[:, 0] * uv[:, 0] + xf[:, 1] * uv[:, 1] + xf[:, 2],
                      xf[:, 3] * uv[:, 0] + xf[:, 4] * uv[:, 1] + xf[:, 5]], axis=1)
@@ -60,6 +68,12 @@ def slot_values(scene, name: str, mat, prim, bu, bv, uv_cache: dict | None = Non
     out = np.ones((4, len(mat)), dtype=np.float32)
     uv = slot_uv(scene, slot, has, mat, prim, bu, bv, uv_cache)
     ids = tex[has]
+    if len(has) == len(mat) and ids.min() == ids.max():  # one texture on every lane: rows, no scatter
+        texture = scene.textures[int(ids[0])]
+        wanted = [c for c in channels if c < texture.texels.shape[2]]
+        for row, values in zip(wanted, texture.lookup_cm(uv, wanted)):
+            out[row] = values
+        return out
     for t in np.unique(ids):
         rows = np.flatnonzero(ids == t)
         texture = scene.textures[int(t)]

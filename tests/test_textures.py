@@ -47,6 +47,18 @@ def test_wrap_modes_right_of_the_image(mode, expected):
     assert tex.lookup(_uv_of(5, 0))[0, 0] == expected
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 1000, 1024, 4096])
+def test_wrapped_indices_are_the_modulo_definitions_for_every_size(n):
+    """_wrap (a bit mask for power-of-two sizes) against the definitions: repeat i mod n, mirror
+    the period 2n folded back, clamp to [0, n - 1], for negative, in-range and far indices."""
+    from pathtracer.textures import _wrap
+    i = np.concatenate([np.arange(-3 * n - 2, 3 * n + 3), [-(2 ** 40) - 1, 2 ** 40 + 7]]).astype(np.int64)
+    np.testing.assert_array_equal(_wrap(i, n, REPEAT), i % n)
+    period = i % (2 * n)
+    np.testing.assert_array_equal(_wrap(i, n, MIRROR), np.where(period < n, period, 2 * n - 1 - period))
+    np.testing.assert_array_equal(_wrap(i, n, CLAMP), np.minimum(np.maximum(i, 0), n - 1))
+
+
 def test_srgb_decoding():
     np.testing.assert_allclose(srgb_to_linear(np.array([0.0, 0.04045, 0.5, 1.0])),
                                [0.0, 0.04045 / 12.92, ((0.5 + 0.055) / 1.055) ** 2.4, 1.0], rtol=1e-12)
