@@ -81,6 +81,19 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->j", a, b)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-lane cross product of (3, m) arrays: np.cross's products and differences, component by
+    component (np.cross(a, b, axis=0) moves the axis and costs 2x)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
+
+
 def max3(a: np.ndarray) -> np.ndarray:
     """Per-lane maximum of the three components of a (3, m) array."""
     return np.maximum(np.maximum(a[0], a[1]), a[2])

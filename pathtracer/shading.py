@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import dot, stack3, take
+from .sampling import cross, dot, stack3, take
 from .scene import KIND_UNLIT
 
 F32_1 = np.float32(1.0)
@@ -259,7 +259,7 @@ class ShadingFrames:
                 a, b = bu[lanes[has]], bv[lanes[has]]
                 t_file = (F32_1 - a - b) * c[0:3] + a * c[4:7] + b * c[8:11]
                 tb[0:3, has] = t_file
-                tb[3:6, has] = np.cross(nl[:, has], t_file, axis=0) * np.copysign(F32_1, c[3])  # B = w (n x T)
+                tb[3:6, has] = cross(nl[:, has], t_file) * np.copysign(F32_1, c[3])  # B = w (n x T)
         return tb
 
     def coat_normals(self, P: dict, hit: tuple, side, normal, direction, frame) -> None:
@@ -303,7 +303,7 @@ class ShadingFrames:
         t_len = np.sqrt(dot(t, t))
         ok = t_len > 0
         t = t / np.where(ok, t_len, F32_1)
-        n_x_t = np.cross(nl, t, axis=0)
+        n_x_t = cross(nl, t)
         b = n_x_t * np.copysign(F32_1, dot(n_x_t, tb[3:6]))
         xyz = np.float32(2.0) * values[:3, lanes] - F32_1
         scale = (self.scene.materials.normal_scale if scales is None else scales)[mat[lanes]]

@@ -368,3 +368,14 @@ def test_power_heuristic_weights_sum_to_one_for_near_delta_densities(convention)
         w_b = power_heuristic(other, big, convention)
     assert np.all(np.isfinite(w_a)) and np.all(np.isfinite(w_b))
     np.testing.assert_allclose(w_a + w_b, 1.0, atol=1e-6)
+
+
+def test_cross_is_numpys_cross_bit_for_bit():
+    """sampling.cross (component-major, the normal-map frames' hot path) gives np.cross's values
+    exactly, float32 and float64, broadcasting a (3, 1) operand."""
+    from pathtracer.sampling import cross
+    rng = np.random.default_rng(0)
+    for dtype in (np.float32, np.float64):
+        a, b = rng.normal(size=(3, 999)).astype(dtype), rng.normal(size=(3, 999)).astype(dtype)
+        assert np.array_equal(cross(a, b), np.cross(a, b, axis=0)) and cross(a, b).dtype == dtype
+        assert np.array_equal(cross(a[:, :1], b), np.cross(a[:, :1], b, axis=0))
