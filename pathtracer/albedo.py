@@ -60,7 +60,7 @@ class Table(NamedTuple):
 def charlie_d(hz: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """The "Charlie" sheen distribution (Estevez & Kulla 2017): D = (2 + 1/alpha) sin^(1/alpha) theta_h / (2 pi)."""
     inv = F1_ / alpha
-    sin2 = np.clip(F1_ - hz * hz, 0, 1)
+    sin2 = np.clip(F1_ - hz * hz, F0_, F1_)
     return (np.float32(2.0) + inv) * np.power(sin2, np.float32(0.5) * inv) * np.float32(0.5 / np.pi)
 
 

@@ -304,7 +304,7 @@ def _base_reflection(P, wo, wi, ggx):
     t the transmission, 0 without the column)."""
     base, metallic = P["albedo"], P["metallic"]
     h = _normalized(wo + wi)
-    v_dot_h = np.clip(dot(wo, h), 0, 1)
+    v_dot_h = np.clip(dot(wo, h), F0_, F1_)
     spec = _ggx_reflection(wo, wi, h, ggx)
     layer, _ = dielectric_fresnel(P, v_dot_h)
     share = _diffuse_share(P, wo, wi, ggx)
@@ -584,7 +584,7 @@ def _btdf(wo, wi, P, entering, ggx):
     h = _transmission_half(wo, wi, eta, thin)
     cos_o, cos_i = wo[2], -wi[2]
     o_h, i_h = dot(wo, h), dot(wi, h)
-    _, below = dielectric_fresnel(P, np.clip(o_h, 0, 1))
+    _, below = dielectric_fresnel(P, np.clip(o_h, F0_, F1_))
     mirrored = wi * MIRROR_Z
     with np.errstate(divide="ignore", invalid="ignore"):
         d, g2 = ggx.d(h), ggx.g2(wo, mirrored)
@@ -754,7 +754,7 @@ def _coat_reflection(L, wo, wi):
     if L.coat_frame is not None:  # S wi.n_c / wi_z above the shading surface, 0 below it
         up = wi[2] > 0
         s = np.where(up, s * wi_c[2] / np.where(up, wi[2], F1_), F0_)
-    f = L.coat * schlick(COAT_F0, np.clip(dot(wo_c, h), 0, 1)) * s
+    f = L.coat * schlick(COAT_F0, np.clip(dot(wo_c, h), F0_, F1_)) * s
     e_o = _coat_albedo(wo_c[2], L.coat_alpha) if L.coat_wo is None else L.coat_wo
     e_i = _coat_albedo(np.abs(wi_c[2]), L.coat_alpha)
     return f, np.maximum(np.minimum(F1_ - L.coat * e_o, F1_ - L.coat * e_i), F0_)

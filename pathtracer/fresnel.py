@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-F32_1 = np.float32(1.0)
+F32_0, F32_1 = np.float32(0.0), np.float32(1.0)
 
 
 def fresnel_dielectric(cos_i: np.ndarray, eta: np.ndarray):
-    cos_i = np.clip(cos_i, 0, 1)
+    cos_i = np.clip(cos_i, F32_0, F32_1)
     sin2_t = (F32_1 - cos_i * cos_i) / (eta * eta)
     tir = sin2_t >= F32_1
     cos_t = np.sqrt(np.maximum(F32_1 - sin2_t, np.float32(0.0)))
@@ -27,7 +27,7 @@ def fresnel_dielectric(cos_i: np.ndarray, eta: np.ndarray):
 
 def schlick(f0: np.ndarray, cos: np.ndarray) -> np.ndarray:
     """f0 (m,) or (3, m), cos (m,) -> same shape as f0."""
-    m = np.clip(F32_1 - cos, 0, 1)
+    m = np.clip(F32_1 - cos, F32_0, F32_1)  # float32 bounds: np.clip's int ones cost 2 us a call
     m5 = (m * m) * (m * m) * m
     return (f0 + (F32_1 - f0) * m5).astype(np.float32)
 

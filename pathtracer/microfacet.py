@@ -67,7 +67,7 @@ def _sample_stretched_cap(v: np.ndarray, u1: np.ndarray, u2: np.ndarray):
     uniform on the spherical cap z >= -v_z of the unit sphere plus v (Dupuy & Benyoub 2023)."""
     phi = TWO_PI * u1
     z = (np.float32(1.0) - u2) * (np.float32(1.0) + v[2]) - v[2]  # uniform on the spherical cap
-    sin_t = np.sqrt(np.clip(np.float32(1.0) - z * z, 0, 1))
+    sin_t = np.sqrt(np.clip(np.float32(1.0) - z * z, np.float32(0.0), np.float32(1.0)))
     return sin_t * np.cos(phi) + v[0], sin_t * np.sin(phi) + v[1], z + v[2]
 
 
