@@ -230,6 +230,41 @@ def tiny_gltf(texture=False, punctual=False, hidden=None, lamp_pos=None, room_po
     return header, blob
 
 
+def posed_gltf():
+    """tiny_gltf with the static-pose features: the room skinned to two joints (nodes 3 and 4,
+    inverse bind matrices, weights split between them), a morph target on the lamp (mesh weight
+    0.5) and the lamp drawn again by EXT_mesh_gpu_instancing (node 5, two instances)."""
+    header, blob = tiny_gltf()
+
+    def add(values, ctype, kind):
+        nonlocal blob
+        data = np.ascontiguousarray(values).tobytes()
+        header["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)})
+        blob += data + b"\x00" * (-len(data) % 4)
+        header["accessors"].append({"bufferView": len(header["bufferViews"]) - 1, "componentType": ctype,
+                                    "type": kind, "count": len(values)})
+        return len(header["accessors"]) - 1
+
+    joints = np.array([[0, 1, 0, 0]] * 8, np.uint8)
+    weights = np.array([[0.75, 0.25, 0, 0]] * 8, np.float32)
+    inverse_bind = np.array([np.eye(4).T.ravel(), np.eye(4).T.ravel()], np.float32)
+    room = header["meshes"][0]["primitives"][0]["attributes"]
+    room["JOINTS_0"], room["WEIGHTS_0"] = add(joints, 5121, "VEC4"), add(weights, 5126, "VEC4")
+    header["skins"] = [{"joints": [3, 4], "inverseBindMatrices": add(inverse_bind, 5126, "MAT4")}]
+    header["nodes"][0]["skin"] = 0
+    header["nodes"] += [{"name": "joint0", "translation": [0.0, 0.0, 0.1]},
+                        {"name": "joint1", "rotation": [0.0, 0.05, 0.0, 0.99875]}]
+    header["meshes"][1]["primitives"][0]["targets"] = [{"POSITION": add(np.full((4, 3), 0.01, np.float32), 5126, "VEC3")}]
+    header["meshes"][1]["weights"] = [0.5]
+    instances = add(np.array([[0.0, 0.0, 0.0], [0.0, -0.05, 0.0]], np.float32), 5126, "VEC3")
+    header["nodes"].append({"name": "lamps", "mesh": 1,
+                            "extensions": {"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": instances}}}})
+    header["extensionsUsed"].append("EXT_mesh_gpu_instancing")
+    header["scenes"][0]["nodes"] += [3, 4, 5]
+    header["buffers"][0]["byteLength"] = len(blob)
+    return header, blob
+
+
 def gltf_bytes(header, blob, uri=None) -> bytes:
     """A .gltf (JSON) with the buffer as a data: URI (or `uri`); NaN/Infinity literals allowed."""
     header = copy.deepcopy(header)
@@ -1105,6 +1140,8 @@ def mutant_bases() -> list:
                       "scene.gltf", ["scene.gltf", "scene.bin", "tex.png"]))
     bases.append(Base("tiny.obj", {**tiny_obj(texture="tex.png"), "tex.png": WHITE_PNG}, "scene.obj",
                       ["scene.obj", "scene.mtl", "tex.png"]))
+    header, blob = posed_gltf()
+    bases.append(Base("tiny-posed.gltf", {"scene.gltf": gltf_bytes(header, blob)}, "scene.gltf", ["scene.gltf"]))
     for rel, extra in (("Box/Box.glb", ("--background", "1,1,1")), ("BoxTextured/BoxTextured.glb", ("--background", "1,1,1")),
                        ("EmissiveStrengthTest/EmissiveStrengthTest.glb", ())):
         path = shared(rel)
