@@ -58,8 +58,8 @@ from .errors import SceneError
 from .files import SceneFiles, read_regular
 from .gltf_compressed import decompress
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
-from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, POINTS, TARGET_ATTRIBUTES, TRIANGLE_FAN, \
-    TRIANGLE_STRIP, TRIANGLES, invalid, validate
+from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, NEAREST, POINTS, TARGET_ATTRIBUTES, \
+    TRIANGLE_FAN, TRIANGLE_STRIP, TRIANGLES, invalid, validate
 from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, \
     KIND_UNLIT, TEXTURE_SLOTS, Materials, build_scene
 
@@ -448,12 +448,14 @@ def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path:
                 row.pop(slot)
                 continue
             wrap = header["samplers"][tex["sampler"]] if "sampler" in tex else DEFAULT_SAMPLER
-            key = (image, srgb, wrap["wrapS"], wrap["wrapT"])
+            nearest = wrap.get("magFilter") == NEAREST
+            key = (image, srgb, wrap["wrapS"], wrap["wrapT"], nearest)
             if key not in made:
                 same = next((i for k, i in made.items() if k[:2] == key[:2]), None)
-                if same is not None:  # the same texels (and colour space), other wrap modes
+                if same is not None:  # the same texels (and colour space), other wrap modes or filter
                     texture = copy.copy(textures[same])
                     texture.wrap_s, texture.wrap_t, texture.name = wrap["wrapS"], wrap["wrapT"], f"texture{tex_index}"
+                    texture.nearest = nearest
                 else:
                     if image not in decoded:
                         try:
@@ -461,7 +463,7 @@ def _resolve_textures(header: dict, data: GltfData, rows: list, used: set, path:
                         except SceneError as exc:
                             raise SceneError(f"{exc} (at images[{image}])") from None
                     texture = Texture(decoded[image], wrap["wrapS"], wrap["wrapT"], name=f"texture{tex_index}",
-                                      srgb=srgb)
+                                      srgb=srgb, nearest=nearest)
                 made[key] = len(textures)
                 textures.append(texture)
             row[slot] = (made[key], uv_set, matrix)

@@ -483,7 +483,11 @@ TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images"),
 
 IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews")}, rules=(one_of("uri", "bufferView"),))
 
-SAMPLER = Object({"wrapS": Integer(10497, enum=WRAP_MODES), "wrapT": Integer(10497, enum=WRAP_MODES)})
+# magFilter: NEAREST (9728) reconstructs the texture piecewise constant, anything else bilinearly
+# (LINEAR, or absent: the choice is the renderer's); minFilter is not read (point samples, no mipmaps)
+SAMPLER = Object({"wrapS": Integer(10497, enum=WRAP_MODES), "wrapT": Integer(10497, enum=WRAP_MODES),
+                  "magFilter": Integer()})
+NEAREST = 9728
 
 CAMERA = Object({
     "type": String(REQUIRED, enum=("perspective", "orthographic")),

@@ -78,7 +78,7 @@ class Texture:
     wrap_s, wrap_t : sampler modes. Bilinear blending happens on the decoded, linear values."""
 
     def __init__(self, texels: np.ndarray, wrap_s: int = REPEAT, wrap_t: int = REPEAT, name: str = "",
-                 srgb: bool = False):
+                 srgb: bool = False, nearest: bool = False):
         texels = np.asarray(texels)
         if texels.dtype == np.uint8:
             self.texels = np.ascontiguousarray(texels)
@@ -94,6 +94,7 @@ class Texture:
         self.height, self.width = self.texels.shape[:2]
         self.wrap_s, self.wrap_t = wrap_s, wrap_t
         self.name = name
+        self.nearest = nearest  # glTF magFilter NEAREST: the texel the point falls in, no blending
 
     def lookup(self, uv: np.ndarray) -> np.ndarray:
         """Bilinear lookup: uv (m, 2) float32 -> (m, C) float32."""
@@ -108,6 +109,8 @@ class Texture:
         # fmax/fmin also send NaN, from an overflowing uv transform, to the bound)
         x = np.fmin(np.fmax(uv[:, 0].astype(np.float64) * self.width - 0.5, -TEXEL_BOUND), TEXEL_BOUND)
         y = np.fmin(np.fmax(uv[:, 1].astype(np.float64) * self.height - 0.5, -TEXEL_BOUND), TEXEL_BOUND)
+        if self.nearest:
+            return self._nearest(x, y, channels)
         # float32 uv cannot hit a texel centre exactly: within 1e-4 texel, snap to it so that
         # centres return their texel's value, not a 1e-7 blend with the neighbour
         for a in (x, y):
@@ -135,3 +138,15 @@ class Texture:
         top = t[:, 0] * gx + t[:, 1] * fx
         bottom = t[:, 2] * gx + t[:, 3] * fx
         return top * (1 - fy) + bottom * fy
+
+    def _nearest(self, x: np.ndarray, y: np.ndarray, channels) -> np.ndarray:
+        """(C, m) the decoded texel containing each point: texel floor(x + 1/2), x = u W - 1/2 (its
+        centre at x + 1/2 = i + 1/2), wrapped by the sampler's modes."""
+        i = _wrap(np.floor(x + 0.5).astype(np.int64), self.width, self.wrap_s)
+        j = _wrap(np.floor(y + 0.5).astype(np.int64), self.height, self.wrap_t)
+        codes = np.take(self.texels.reshape(-1, self.texels.shape[2]), j * self.width + i, axis=0)
+        wanted = range(self.texels.shape[2]) if channels is None else channels
+        out = np.empty((len(wanted), len(x)), dtype=np.float32)
+        for row, c in enumerate(wanted):
+            out[row] = codes[:, c] if self.lut is None else np.take(self.lut[c], codes[:, c])
+        return out

@@ -59,6 +59,32 @@ def test_wrapped_indices_are_the_modulo_definitions_for_every_size(n):
     np.testing.assert_array_equal(_wrap(i, n, CLAMP), np.minimum(np.maximum(i, 0), n - 1))
 
 
+def test_nearest_filter_returns_the_texel_the_point_falls_in():
+    """magFilter NEAREST: any point inside texel (i, j), near its edges too, gives that texel's
+    value exactly; outside the image the wrap modes pick the texel (repeat, clamp)."""
+    texels = np.arange(4 * 3 * 1, dtype=np.float32).reshape(3, 4, 1)
+    tex = Texture(texels, REPEAT, CLAMP, nearest=True)
+    for j in range(3):
+        for i in range(4):
+            for du, dv in ((0.01, 0.01), (0.99, 0.5), (0.5, 0.99)):
+                uv = np.array([[(i + du) / 4, (j + dv) / 3]], np.float32)
+                assert tex.lookup(uv)[0, 0] == texels[j, i, 0]
+    uv = np.array([[-0.1 / 4, 0.5 / 3], [4.2 / 4, -0.5], [1.5 / 4, 9.0]], np.float32)
+    np.testing.assert_array_equal(tex.lookup(uv)[:, 0], [3.0, 0.0, 9.0])  # (3, 0), (0, 0), (1, 2)
+    assert Texture(texels).lookup(np.array([[0.99 / 4, 0.5 / 3]], np.float32))[0, 0] != texels[0, 0, 0]  # bilinear blends
+
+
+def test_gltf_mag_filter_nearest_keeps_texels_flat(tmp_path):
+    """A 2x2 texture over a quad that fills a 4x4 image: with magFilter NEAREST every sample of
+    pixel (0, 1) falls in the top-left texel (red, exactly); the default (bilinear) blends it."""
+    rgba = np.array([[[255, 0, 0, 255], [0, 0, 255, 255]], [[0, 255, 0, 255], [255, 255, 255, 255]]], np.uint8)
+    nearest = _render_emission(_textured_quad_gltf(tmp_path, rgba, {"index": 0}, {"magFilter": 9728}))
+    np.testing.assert_array_equal(nearest[0, 1], [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(nearest[1, 1], [1.0, 0.0, 0.0])
+    linear = _render_emission(_textured_quad_gltf(tmp_path, rgba, {"index": 0}, {"magFilter": 9729}))
+    assert linear[1, 1, 2] > 0.01  # blue from the texel to its right
+
+
 def test_srgb_decoding():
     np.testing.assert_allclose(srgb_to_linear(np.array([0.0, 0.04045, 0.5, 1.0])),
                                [0.0, 0.04045 / 12.92, ((0.5 + 0.055) / 1.055) ** 2.4, 1.0], rtol=1e-12)
