@@ -59,7 +59,7 @@ from .files import SceneFiles, read_regular
 from .gltf_compressed import decompress
 from .gltf_data import GLB_MAGIC, GltfData, split_glb
 from .gltf_schema import DEFAULT_SAMPLER, FLOAT, LINES, MATERIAL_EXTENSIONS, NEAREST, POINTS, TARGET_ATTRIBUTES, \
-    TRIANGLE_FAN, TRIANGLE_STRIP, TRIANGLES, invalid, validate
+    TRIANGLE_FAN, TRIANGLE_STRIP, TRIANGLES, avif_supported, invalid, validate
 from .scene import ALPHA_BLEND, ALPHA_MASK, Camera, CornerData, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, \
     KIND_UNLIT, TEXTURE_SLOTS, Materials, build_scene
 
@@ -415,11 +415,13 @@ def _used_materials(header: dict, roots: list) -> set:
 
 def _image_of(texture: dict) -> int | None:
     """The image a texture reads: EXT_texture_webp's source when given (Pillow decodes WebP; the
-    texture's own `source` is then the fallback for viewers without WebP), else its source; None
-    for a texture whose only image is another extension's (KTX2 / Basis, DDS)."""
-    webp = texture["extensions"].get("EXT_texture_webp")
-    if webp is not None:
-        return webp["source"]
+    texture's own `source` is then the fallback for viewers without WebP), else EXT_texture_avif's
+    where the installed Pillow decodes AVIF, else its source; None for a texture whose only image
+    is another extension's (KTX2 / Basis, DDS, AVIF without a decoder)."""
+    for name in ("EXT_texture_webp", "EXT_texture_avif"):
+        ext = texture["extensions"].get(name)
+        if ext is not None and (name == "EXT_texture_webp" or avif_supported()):
+            return ext["source"]
     return texture["source"] if "source" in texture else None
 
 

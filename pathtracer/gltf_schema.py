@@ -3,7 +3,8 @@
 ``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
 the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
 KHR_mesh_quantization, EXT_texture_webp, EXT_mesh_gpu_instancing, KHR_materials_emissive_strength, _ior, _transmission,
-_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission; and COMPRESSION_EXTENSIONS,
+_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission; EXT_texture_avif when
+Pillow decodes AVIF; and COMPRESSION_EXTENSIONS,
 EXT_meshopt_compression and KHR_draco_mesh_compression, when their decoders are installed), and
 returns a copy in which every optional field the loader reads holds its value or the
 specification's default. The loader then reads that copy without fallbacks: every field has the
@@ -476,9 +477,11 @@ MATERIAL = Object({
     "extensions": Object(MATERIAL_EXTENSIONS, default={}),
 })
 
-# no source: an extension's image; EXT_texture_webp's source, when given, is the one read (Pillow decodes WebP)
+# no source: an extension's image; EXT_texture_webp's source, when given, is the one read (Pillow decodes WebP),
+# else EXT_texture_avif's where Pillow decodes AVIF (avif_supported)
 TEXTURE = Object({"sampler": Index("samplers"), "source": Index("images"),
-                  "extensions": Object({"EXT_texture_webp": Object({"source": Index("images", REQUIRED)})},
+                  "extensions": Object({"EXT_texture_webp": Object({"source": Index("images", REQUIRED)}),
+                                        "EXT_texture_avif": Object({"source": Index("images", REQUIRED)})},
                                        default={})})
 
 IMAGE = Object({"uri": String(), "bufferView": Index("bufferViews")}, rules=(one_of("uri", "bufferView"),))
@@ -577,12 +580,19 @@ def decoder_installed(extension: str) -> bool:
     return importlib.util.find_spec(COMPRESSION_EXTENSIONS[extension][0]) is not None
 
 
+def avif_supported() -> bool:
+    """Whether the installed Pillow decodes AVIF (EXT_texture_avif; Pillow 11.3 and later wheels)."""
+    from PIL import features
+    return bool(features.check("avif"))
+
+
 def _check_extensions(doc: dict) -> None:
     """Every extension the file requires is implemented here (the others are only used: ignored);
     a compression extension is implemented when its decoder is installed, and the error for one
-    that is not says what installs it."""
+    that is not says what installs it; EXT_texture_avif when Pillow decodes AVIF."""
     missing = [name for name in doc["extensionsRequired"] if name not in IMPLEMENTED_EXTENSIONS and not
-               (name in COMPRESSION_EXTENSIONS and decoder_installed(name))]
+               (name in COMPRESSION_EXTENSIONS and decoder_installed(name)) and not
+               (name == "EXT_texture_avif" and avif_supported())]
     if missing:
         names = ", ".join(repr(name) for name in missing)
         message = f"the file requires the extension{'s' if len(missing) > 1 else ''} {names}, which this loader " \

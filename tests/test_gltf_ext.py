@@ -382,6 +382,29 @@ def test_webp_image_is_preferred_over_the_fallback_and_may_be_required(tmp_path)
     np.testing.assert_allclose(_texels(scene, "emissive_tex", 0), [_srgb(10), _srgb(250), _srgb(10), 1], rtol=1e-6)
 
 
+def test_avif_image_is_read_where_pillow_decodes_it_else_the_fallback(tmp_path, monkeypatch):
+    """EXT_texture_avif: the AVIF image (lossy: its green within a few codes) in preference to the
+    fallback `source`, and required files load; without an AVIF decoder the fallback PNG is read,
+    and a file that requires the extension is refused naming it."""
+    if not gltf_schema.avif_supported():
+        pytest.skip("this Pillow has no AVIF decoder")
+    doc = _material_doc({"emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 0}})
+    doc.texture((250, 10, 10, 255))                     # texture 0: the PNG fallback, image 0
+    doc.texture((10, 250, 10, 255), fmt="AVIF")         # image 1: the AVIF
+    doc.json["textures"] = [{"source": 0, "extensions": {"EXT_texture_avif": {"source": 1}}}]
+    doc.json["extensionsUsed"] = ["EXT_texture_avif"]
+    texel = _texels(_load(doc.write(tmp_path)), "emissive_tex", 0)
+    assert texel[1] > 0.9 and texel[0] < 0.05 and texel[2] < 0.05, texel
+    monkeypatch.setattr(gltf_schema, "avif_supported", lambda: False)
+    monkeypatch.setattr(pathtracer.gltf, "avif_supported", lambda: False)
+    np.testing.assert_allclose(_texels(_load(doc.write(tmp_path, "fallback.gltf")), "emissive_tex", 0),
+                               [_srgb(250), _srgb(10), _srgb(10), 1], rtol=1e-6)
+    doc.json["textures"] = [{"extensions": {"EXT_texture_avif": {"source": 1}}}]
+    doc.json["extensionsRequired"] = ["EXT_texture_avif"]
+    with pytest.raises(pathtracer.SceneError, match="requires the extension 'EXT_texture_avif'"):
+        _load(doc.write(tmp_path, "required.gltf"))
+
+
 # --- Compressed geometry -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("extension, module", [("KHR_draco_mesh_compression", "DracoPy"),
