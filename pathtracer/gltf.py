@@ -22,7 +22,7 @@ it or gets it wrong:
 - materials (_material_row): trimesh keeps baseColorFactor as 8-bit colour and drops every
   extension; here the core factors and KHR_materials_emissive_strength, _ior, _specular,
   _transmission, _diffuse_transmission, _volume (absorption sigma_a), _clearcoat, _sheen,
-  _anisotropy and _unlit become
+  _anisotropy, _unlit and the archived _pbrSpecularGlossiness become
   material columns, kinds and texture slots; images (EXT_texture_webp's WebP in preference to the
   fallback) are decoded once each, and only for the materials that a triangle primitive of the
   scene uses;
@@ -321,6 +321,8 @@ def _material_row(index: int, material: dict, ignored: set) -> dict:
             owner = owner[step]
         if key in owner:
             row[slot] = _texture_ref(owner[key], srgb)
+    if "KHR_materials_pbrSpecularGlossiness" in extensions:
+        base = _specular_glossiness(extensions["KHR_materials_pbrSpecularGlossiness"], row)
     if material["alphaMode"] in ("MASK", "BLEND"):
         row["alpha"] = base[3]
         row["alpha_mode"] = ALPHA_MASK if material["alphaMode"] == "MASK" else ALPHA_BLEND
@@ -375,6 +377,25 @@ def _layers(extensions: dict, row: dict) -> bool:
                sheen_color=tuple(sheen["sheenColorFactor"]), sheen_roughness=sheen["sheenRoughnessFactor"],
                anisotropy=anisotropy["anisotropyStrength"], anisotropy_rotation=anisotropy["anisotropyRotation"])
     return coat["clearcoatFactor"] > 0 or max(sheen["sheenColorFactor"]) > 0 or anisotropy["anisotropyStrength"] > 0
+
+
+def _specular_glossiness(sg: dict, row: dict) -> list:
+    """KHR_materials_pbrSpecularGlossiness (archived; still in files) as the metallic-roughness
+    lobe with KHR_materials_specular: c_diff = diffuse (1 - max3(specular)) (shading.params applies
+    the factor, per texel with a texture), F0 = specular = 0.04 spec_color at ior 1.5 (weight 1),
+    alpha = (1 - glossiness)^2, metallic 0; diffuseTexture is the base colour texture,
+    specularGlossinessTexture's RGB (sRGB) the specular colour's and its A (linear) the glossiness'.
+    The metallic-roughness fields are not used, as the extension says. Returns diffuseFactor (RGBA)."""
+    row.update(albedo=tuple(sg["diffuseFactor"][:3]), metallic=0.0, roughness=1.0 - sg["glossinessFactor"],
+               ior=1.5, spec_weight=1.0, spec_color=tuple(c / 0.04 for c in sg["specularFactor"]),
+               specgloss=1.0, glossiness=sg["glossinessFactor"])
+    for slot in ("base_tex", "mr_tex", "specular_tex", "specular_color_tex"):
+        row.pop(slot, None)
+    if "diffuseTexture" in sg:
+        row["base_tex"] = _texture_ref(sg["diffuseTexture"], True)
+    if "specularGlossinessTexture" in sg:
+        row["specular_color_tex"] = row["gloss_tex"] = _texture_ref(sg["specularGlossinessTexture"], True)
+    return sg["diffuseFactor"]
 
 
 def _unlit(row: dict, base: list) -> None:

@@ -3,7 +3,8 @@
 ``validate(doc, path, limits)`` checks the parts of the glTF 2.0 schema that the loader reads, with
 the extensions it implements (IMPLEMENTED_EXTENSIONS: KHR_lights_punctual, KHR_texture_transform,
 KHR_mesh_quantization, EXT_texture_webp, EXT_mesh_gpu_instancing, KHR_materials_emissive_strength, _ior, _transmission,
-_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission; EXT_texture_avif when
+_volume, _specular, _clearcoat, _sheen, _anisotropy, _unlit, _diffuse_transmission, _pbrSpecularGlossiness;
+EXT_texture_avif when
 Pillow decodes AVIF; and COMPRESSION_EXTENSIONS,
 EXT_meshopt_compression and KHR_draco_mesh_compression, when their decoders are installed), and
 returns a copy in which every optional field the loader reads holds its value or the
@@ -454,6 +455,11 @@ MATERIAL_EXTENSIONS = {
                                         "anisotropyRotation": Number(0.0),  # radians, counter-clockwise, signed
                                         "anisotropyTexture": _texture_info()}, default={}),
     "KHR_materials_unlit": Object(),  # no fields; absent unless the material has it (its presence is the switch)
+    # archived, superseded by KHR_materials_specular, and still in files: no default (its presence is the switch)
+    "KHR_materials_pbrSpecularGlossiness": Object({
+        "diffuseFactor": Array(_unit(), 4, default=[1.0, 1.0, 1.0, 1.0]), "diffuseTexture": _texture_info(),
+        "specularFactor": Array(_unit(), 3, default=[1.0, 1.0, 1.0]), "glossinessFactor": _unit(1.0),
+        "specularGlossinessTexture": _texture_info()}),
     "KHR_materials_diffuse_transmission": Object({
         "diffuseTransmissionFactor": _unit(0.0), "diffuseTransmissionTexture": _texture_info(),
         "diffuseTransmissionColorFactor": Array(_unit(), 3, default=[1.0, 1.0, 1.0]),

@@ -60,6 +60,9 @@ COLUMNS = {
     "coat_normal_scale": (1.0, 1),          # clearcoatNormalTexture.scale (x, y of the coat's normal map)
     "diffuse_transmission": (0.0, 1),       # KHR_materials_diffuse_transmission diffuseTransmissionFactor
     "dt_color": ((1.0, 1.0, 1.0), 3),       # diffuseTransmissionColorFactor
+    "specgloss": (0.0, 1),                  # 1: KHR_materials_pbrSpecularGlossiness (shading.params darkens
+                                            # the diffuse colour by 1 - max3(specular), the texel's)
+    "glossiness": (1.0, 1),                 # its glossinessFactor (roughness = 1 - glossiness x gloss_tex.A)
 }
 SIGNED_COLUMNS = ("anisotropy_rotation", "bump_scale", "coat_normal_scale")  # finite, but may be negative
 ALPHA_OPAQUE, ALPHA_MASK, ALPHA_BLEND = 0, 1, 2
@@ -104,11 +107,12 @@ def check_power(values, what: str) -> None:
 #   ks_tex                RGB multiplies specular (MTL map_Ks)
 #   exponent_tex          channel 0 multiplies exponent (MTL map_Ns)
 #   roughness_tex         channel 0 multiplies roughness (MTL map_Pr)
+#   gloss_tex             A: glossiness, roughness = 1 - glossiness x A (specularGlossinessTexture)
 #   metallic_tex          channel 0 multiplies metallic (MTL map_Pm)
 TEXTURE_SLOTS = ("base_tex", "mr_tex", "emissive_tex", "normal_tex", "transmission_tex", "specular_tex",
                  "specular_color_tex", "clearcoat_tex", "clearcoat_roughness_tex", "sheen_color_tex",
                  "sheen_roughness_tex", "anisotropy_tex", "alpha_tex", "bump_tex", "ks_tex", "exponent_tex",
-                 "roughness_tex", "metallic_tex", "coat_normal_tex", "dt_tex", "dt_color_tex")
+                 "roughness_tex", "metallic_tex", "coat_normal_tex", "dt_tex", "dt_color_tex", "gloss_tex")
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
@@ -163,6 +167,8 @@ class Materials:
     coat_normal_scale: np.ndarray = None
     diffuse_transmission: np.ndarray = None
     dt_color: np.ndarray = None
+    specgloss: np.ndarray = None
+    glossiness: np.ndarray = None
     normal_scale: np.ndarray = None
     slots: dict = field(default_factory=dict)
 

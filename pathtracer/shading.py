@@ -112,9 +112,18 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
     P = {name: materials.gather(name, mat) for name in columns}
     if "albedo" in P and scene.color is not None:
         P["albedo"] = P["albedo"] * vertex_color(scene, prim, bu, bv)
-    if not materials.slots:
-        return P
     cache = {}
+    if materials.slots:
+        _textured(scene, P, (mat, prim, bu, bv), cache)
+    if materials.specgloss is not None and "albedo" in P and materials.specgloss.any():
+        _specular_glossiness(scene, P, (mat, prim, bu, bv), cache)
+    return P
+
+
+def _textured(scene, P: dict, hit: tuple, cache: dict) -> None:
+    """params' texture factors, in place: base_tex, mr_tex (glTF channels) and SLOT_FACTORS."""
+    materials = scene.materials
+    mat, prim, bu, bv = hit
     if "albedo" in P:
         base = slot_values(scene, "base_tex", mat, prim, bu, bv, cache, (0, 1, 2))
         if base is not None:
@@ -131,7 +140,27 @@ def params(scene, columns, mat, prim, bu, bv) -> dict:
             values = slot_values(scene, slot, mat, prim, bu, bv, cache, channels)
             if values is not None:
                 P[column] = P[column] * (values[channels[0]] if len(channels) == 1 else values[:3])
-    return P
+
+
+def _specular_glossiness(scene, P: dict, hit: tuple, cache: dict) -> None:
+    """KHR_materials_pbrSpecularGlossiness lanes (gltf._specular_glossiness): roughness = 1 -
+    glossiness x gloss_tex.A where a texture gives it, and c_diff = diffuse (1 - max3(specular)),
+    specular = 0.04 spec_color (textured by now); other lanes unchanged."""
+    mat = hit[0]
+    lanes = np.flatnonzero(scene.materials.specgloss[mat] > 0)
+    if not len(lanes):
+        return
+    if "roughness" in P and "gloss_tex" in scene.materials.slots:
+        gloss = slot_values(scene, "gloss_tex", *hit, cache, (3,))
+        if gloss is not None:
+            textured = lanes[scene.materials.slots["gloss_tex"].index[mat[lanes]] >= 0]
+            P["roughness"] = P["roughness"].copy()
+            P["roughness"][textured] = F32_1 - scene.materials.gather("glossiness", mat[textured]) * gloss[3, textured]
+    if "spec_color" in P:
+        specular = np.float32(0.04) * P["spec_color"][:, lanes]
+        albedo = P["albedo"].copy()
+        albedo[:, lanes] *= F32_1 - np.maximum(np.maximum(specular[0], specular[1]), specular[2])
+        P["albedo"] = albedo
 
 
 def emission(scene, mat, prim, bu, bv) -> np.ndarray:

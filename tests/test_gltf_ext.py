@@ -405,6 +405,66 @@ def test_avif_image_is_read_where_pillow_decodes_it_else_the_fallback(tmp_path, 
         _load(doc.write(tmp_path, "required.gltf"))
 
 
+# --- KHR_materials_pbrSpecularGlossiness ---------------------------------------------------------
+
+def _params_at(scene, material: int, columns=("albedo", "roughness", "metallic", "spec_color", "spec_weight", "ior")):
+    """shading.params of `material` at the middle of its quad (uv (0.5, 0.5) of QUAD)."""
+    from pathtracer.shading import params
+    prim = int(np.flatnonzero(scene.material == material)[0])
+    one = np.array([prim])
+    return params(scene, columns, np.array([material], np.int32), one, np.float32([0.25]), np.float32([0.25]))
+
+
+def test_specular_glossiness_factors_map_to_the_metallic_roughness_lobe(tmp_path):
+    """c_diff = diffuse (1 - max3(specular)), F0 = specular (= 0.04 spec_color at ior 1.5, weight 1),
+    roughness = 1 - glossiness, metallic 0; the metallic-roughness fields are not used; no warning."""
+    sg = {"diffuseFactor": [0.8, 0.6, 0.4, 1.0], "specularFactor": [0.5, 0.2, 0.1], "glossinessFactor": 0.7}
+    doc = _material_doc({"pbrMetallicRoughness": {"baseColorFactor": [0, 0, 1, 1], "metallicFactor": 1.0},
+                         "extensions": {"KHR_materials_pbrSpecularGlossiness": sg}})
+    doc.json["extensionsUsed"] = ["KHR_materials_pbrSpecularGlossiness"]
+    scene = _load(doc.write(tmp_path))
+    assert scene.materials.kind[0] == KIND_GLTF
+    P = _params_at(scene, 0)
+    np.testing.assert_allclose(P["albedo"][:, 0], np.array([0.8, 0.6, 0.4]) * (1 - 0.5), rtol=1e-6)
+    np.testing.assert_allclose(0.04 * P["spec_color"][:, 0], [0.5, 0.2, 0.1], rtol=1e-6)
+    assert P["roughness"][0] == pytest.approx(0.3, abs=1e-7) and P["metallic"][0] == 0
+    assert P["ior"][0] == 1.5 and P["spec_weight"][0] == 1
+
+
+def test_specular_glossiness_textures_are_read_per_texel(tmp_path):
+    """specularGlossinessTexture: RGB (sRGB) multiplies specular, A (linear) glossiness, and the
+    diffuse darkening uses the textured specular; diffuseTexture is the base colour texture."""
+    doc = _material_doc({})
+    diffuse = doc.texture((200, 100, 50, 255))
+    spec_gloss = doc.texture((128, 255, 64, 102))   # specular codes, glossiness 102/255 = 0.4
+    sg = {"diffuseTexture": {"index": diffuse}, "specularGlossinessTexture": {"index": spec_gloss},
+          "specularFactor": [0.5, 0.5, 0.5], "glossinessFactor": 0.5}
+    doc.json["materials"] = [{"extensions": {"KHR_materials_pbrSpecularGlossiness": sg}}]
+    scene = _load(doc.write(tmp_path))
+    P = _params_at(scene, 0)
+    specular = 0.5 * np.array([_srgb(128), _srgb(255), _srgb(64)])
+    np.testing.assert_allclose(0.04 * P["spec_color"][:, 0], specular, rtol=1e-5)
+    np.testing.assert_allclose(P["albedo"][:, 0], np.array([_srgb(200), _srgb(100), _srgb(50)]) * (1 - specular.max()),
+                               rtol=1e-5)
+    assert P["roughness"][0] == pytest.approx(1 - 0.5 * 102 / 255, abs=1e-6)
+
+
+def test_grey_specular_glossiness_renders_as_the_equivalent_metallic_roughness(tmp_path):
+    """specular 0.04 (F0 of ior 1.5), glossiness 0.6, diffuse d is the metallic-roughness material
+    of base colour 0.96 d, roughness 0.4, metallic 0: the same image, to float rounding."""
+    light = {"emissiveFactor": [1, 1, 1], "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 5}}}
+    sg = {"KHR_materials_pbrSpecularGlossiness": {"diffuseFactor": [0.7, 0.5, 0.3, 1],
+                                                  "specularFactor": [0.04, 0.04, 0.04], "glossinessFactor": 0.6}}
+    mr = {"pbrMetallicRoughness": {"baseColorFactor": [0.7 * 0.96, 0.5 * 0.96, 0.3 * 0.96, 1], "metallicFactor": 0.0,
+                                   "roughnessFactor": 0.4}}
+    images = []
+    for material in ({"extensions": sg}, mr):
+        doc = _material_doc(material, light)
+        images.append(pathtracer.render(_load(doc.write(tmp_path, f"m{len(images)}.gltf")), 16, 16, spp=16, seed=3,
+                                        background=(0.2, 0.2, 0.2)).image)
+    np.testing.assert_allclose(images[0], images[1], rtol=2e-4, atol=1e-6)
+
+
 # --- Compressed geometry -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("extension, module", [("KHR_draco_mesh_compression", "DracoPy"),
