@@ -233,7 +233,8 @@ def tiny_gltf(texture=False, punctual=False, hidden=None, lamp_pos=None, room_po
 def posed_gltf():
     """tiny_gltf with the static-pose features: the room skinned to two joints (nodes 3 and 4,
     inverse bind matrices, weights split between them), a morph target on the lamp (mesh weight
-    0.5) and the lamp drawn again by EXT_mesh_gpu_instancing (node 5, two instances)."""
+    0.5) and the lamp drawn again by EXT_mesh_gpu_instancing (node 5, two instances); the room's
+    material specular-glossiness with diffuse transmission."""
     header, blob = tiny_gltf()
 
     def add(values, ctype, kind):
@@ -261,6 +262,12 @@ def posed_gltf():
                             "extensions": {"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": instances}}}})
     header["extensionsUsed"].append("EXT_mesh_gpu_instancing")
     header["scenes"][0]["nodes"] += [3, 4, 5]
+    # the room's material as specular-glossiness with diffuse transmission (their mutants too)
+    header["materials"][0]["extensions"] = {
+        "KHR_materials_pbrSpecularGlossiness": {"diffuseFactor": [0.8, 0.8, 0.8, 1.0], "specularFactor": [0.1, 0.1, 0.1],
+                                                "glossinessFactor": 0.4},
+        "KHR_materials_diffuse_transmission": {"diffuseTransmissionFactor": 0.3,
+                                               "diffuseTransmissionColorFactor": [1.0, 0.8, 0.6]}}
     header["buffers"][0]["byteLength"] = len(blob)
     return header, blob
 
