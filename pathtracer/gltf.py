@@ -207,7 +207,8 @@ class _Rigid:
         """xyz by the linear part; w (handedness) flipped by a mirror, 0 where singular."""
         return np.concatenate([t[:, :3] @ self.world[:3, :3].T, t[:, 3:4] * np.sign(self.det)], axis=1)
 
-    def faces(self, f: np.ndarray) -> np.ndarray:
+    def faces(self, f: np.ndarray, vertices: int) -> np.ndarray:
+        """The faces over the placed points (`vertices` of the primitive), reversed where it mirrors."""
         return f[:, ::-1] if self.det < 0 else f
 
 
@@ -233,13 +234,44 @@ class _Skinned(_Rigid):
         return np.concatenate([np.einsum("vij,vj->vi", self.linear, t[:, :3]),
                                t[:, 3:4] * np.sign(self.det)[:, None]], axis=1)
 
-    def faces(self, f: np.ndarray) -> np.ndarray:
+    def faces(self, f: np.ndarray, vertices: int) -> np.ndarray:
         flip = self.det[f].sum(axis=1) < 0
         if not flip.any():
             return f
         f = f.copy()
         f[flip] = f[flip, ::-1]
         return f
+
+
+class _Instances(_Rigid):
+    """EXT_mesh_gpu_instancing: the rigid rules for n transforms (n, 4, 4) at once, instances that
+    flatten the mesh (a zero cofactor matrix) left out. Points, normals and tangents are (n v, k),
+    instance after instance; faces (n f, 3) index them (instance i's from i v), reversed in the
+    instances that mirror."""
+
+    def __init__(self, worlds: np.ndarray) -> None:
+        r0, r1, r2 = worlds[:, 0, :3], worlds[:, 1, :3], worlds[:, 2, :3]  # _normal_matrix, n at once
+        cofactor = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=1)
+        det = np.einsum("ni,ni->n", r0, cofactor[:, 0])
+        keep = cofactor.reshape(len(worlds), -1).any(axis=1)
+        self.worlds, self.det = worlds[keep], det[keep]
+        self.normal_matrix = cofactor[keep] * np.where(self.det < 0, -1.0, 1.0)[:, None, None]
+
+    def points(self, v: np.ndarray) -> np.ndarray:
+        return (np.einsum("nij,vj->nvi", self.worlds[:, :3, :3], v) + self.worlds[:, None, :3, 3]).reshape(-1, 3)
+
+    def normals(self, n: np.ndarray) -> np.ndarray:
+        return np.einsum("nij,vj->nvi", self.normal_matrix, n).reshape(-1, 3)
+
+    def tangents(self, t: np.ndarray) -> np.ndarray:
+        xyz = np.einsum("nij,vj->nvi", self.worlds[:, :3, :3], t[:, :3])
+        w = t[None, :, 3:4] * np.sign(self.det)[:, None, None]
+        return np.concatenate([xyz, np.broadcast_to(w, xyz.shape[:2] + (1,))], axis=2).reshape(-1, 4)
+
+    def faces(self, f: np.ndarray, vertices: int) -> np.ndarray:
+        out = f[None] + (np.arange(len(self.worlds)) * vertices)[:, None, None]
+        out[self.det < 0] = out[self.det < 0][:, :, ::-1]
+        return out.reshape(-1, 3)
 
 
 # Texture slots of a glTF material: (slot, where its textureInfo's owner is in the material,
@@ -709,8 +741,7 @@ class _SceneWalk:
         if "mesh" in node and instancing is None:
             self._mesh(node, world)
         elif "mesh" in node:  # EXT_mesh_gpu_instancing: the mesh once per instance, world @ instance
-            for matrix in _instance_matrices(self.data, instancing["attributes"]):
-                self._mesh(node, world @ matrix)
+            self._mesh(node, world @ _instance_matrices(self.data, instancing["attributes"]))
         label = f"nodes[{index}]" + (f" {node['name']!r}" if "name" in node else "")
         if "KHR_lights_punctual" in node["extensions"]:
             if not _punctual_light(self.header, node["extensions"]["KHR_lights_punctual"]["light"], world, self.lights):
@@ -725,10 +756,11 @@ class _SceneWalk:
     def _mesh(self, node: dict, world: np.ndarray) -> None:
         """The node's mesh instance in its static pose: morph targets blended by the node's weights
         (else the mesh's), then, with a skin, each vertex moved by its joints (the node's own
-        transform is then not used, as the specification requires), else by `world`."""
+        transform is then not used, as the specification requires), else by `world` (4, 4), or by
+        each of the worlds (n, 4, 4) of EXT_mesh_gpu_instancing, all at once (_Instances)."""
         mesh = self.header["meshes"][node["mesh"]]
         weights = node.get("weights", mesh.get("weights", []))
-        rigid = _Rigid(world)
+        rigid = _Rigid(world) if world.ndim == 2 else _Instances(world)
         for vertices, faces, vn, primitive, at in self.primitives.get(node["mesh"], []):
             if not len(faces):
                 continue
@@ -799,8 +831,11 @@ class _SceneWalk:
 
     def _instance(self, pose, vertices, faces, vn, primitive, at, tangent_delta) -> None:
         """One placed primitive: pose (_Rigid or _Skinned) moves its vertices, normals and tangents."""
-        faces = pose.faces(faces)  # mirrored: counter-clockwise front faces kept
+        faces = pose.faces(faces, len(vertices))  # mirrored: counter-clockwise front faces kept
         self.corners.append(pose.points(vertices)[faces])
+        placed = faces
+        if isinstance(pose, _Instances):  # placed arrays hold n copies; the file's attributes one
+            faces = faces % len(vertices)
         self.counts.append(len(faces))
         material_index = primitive["material"] if "material" in primitive else None
         attributes = primitive["attributes"]
@@ -810,7 +845,7 @@ class _SceneWalk:
             tan = self._attribute(attributes["TANGENT"], f"{at}.attributes.TANGENT")
             if tangent_delta is not None:
                 tan = np.concatenate([tan[:, :3] + tangent_delta, tan[:, 3:4]], axis=1)
-            self.tangents.append(pose.tangents(tan)[faces])
+            self.tangents.append(pose.tangents(tan)[placed])
         else:
             self.tangents.append(None)
         for k, parts in self.uvs.items():
@@ -820,7 +855,7 @@ class _SceneWalk:
                 self.missing_uv.append(f"{at} TEXCOORD_{k}")
             parts.append(self._attribute(accessor, f"{at}.attributes.TEXCOORD_{k}")[faces] if accessor is not None
                          else np.full((len(faces), 3, 2), np.nan))
-        self.normals.append(pose.normals(vn)[faces] if vn is not None else None)  # normalised by build_scene
+        self.normals.append(pose.normals(vn)[placed] if vn is not None else None)  # normalised by build_scene
         self.colors.append(self._vertex_colors(attributes, faces, at))
         if material_index is None:
             if self.default_slot is None:  # the specification's default material

@@ -278,3 +278,47 @@ def test_instance_attributes_of_different_counts_are_refused(tmp_path):
     with pytest.raises(SceneError, match=re.escape("the instance attributes have different counts (1, 2) (at "
                                                    "nodes[0].extensions.EXT_mesh_gpu_instancing.attributes)")):
         _corners(d.write(tmp_path))
+
+
+def test_instances_equal_separate_nodes_with_the_same_transforms(tmp_path):
+    """Five instances (one scaled to 0 and left out, one mirrored) of a mesh with NORMAL, COLOR_0
+    and a base colour texture's TEXCOORD_0 give the triangles, shading normals, colours and uv of
+    five nodes with those TRS (the instances are placed all at once)."""
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t, s = rng.normal(size=(5, 3)) * 3, rng.uniform(0.5, 2, size=(5, 3))
+    s[1] = 0.0
+    s[3, 0] = -1.5
+    docs = []
+    for instanced in (True, False):
+        d = Doc()
+        attributes = {"NORMAL": d.add(np.tile([0.6, 0, 0.8], (3, 1))),
+                      "COLOR_0": d.add(np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 0.5]]), FLOAT, "VEC4"),
+                      "TEXCOORD_0": d.add(np.array([[0, 0], [1, 0], [0, 1]]), FLOAT, "VEC2")}
+        d.triangle_mesh(attributes)
+        import base64 as b64
+        import io
+        from PIL import Image
+        buf = io.BytesIO()
+        Image.new("RGBA", (2, 2), (200, 100, 50, 255)).save(buf, "PNG")
+        d.doc["textures"], d.doc["images"] = [{"source": 0}], [{"uri": "data:image/png;base64," + b64.b64encode(buf.getvalue()).decode()}]
+        d.doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+        if instanced:
+            ext = {"TRANSLATION": d.add(t), "ROTATION": d.add(q, FLOAT, "VEC4"), "SCALE": d.add(s)}
+            d.doc["nodes"] = [{"mesh": 0, "extensions": {"EXT_mesh_gpu_instancing": {"attributes": ext}}}]
+            d.doc["extensionsUsed"] = ["EXT_mesh_gpu_instancing"]
+        else:
+            d.doc["nodes"] = [{"mesh": 0, "translation": list(t[i]), "rotation": list(q[i]), "scale": list(s[i])}
+                              for i in range(5)]
+            d.doc["scenes"][0]["nodes"] = list(range(5))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            docs.append(pathtracer.load_scene(d.write(tmp_path, f"i{instanced}.gltf")))
+    a, b = docs
+    assert a.n_triangles == b.n_triangles == 4
+    np.testing.assert_allclose(a.corners() + a.center, b.corners() + b.center, atol=1e-5)
+    np.testing.assert_allclose(a.normal, b.normal, atol=1e-6)
+    np.testing.assert_allclose(a.shading_normal, b.shading_normal, atol=1e-6)
+    np.testing.assert_array_equal(a.color, b.color)
+    np.testing.assert_array_equal(a.uv[0], b.uv[0])
