@@ -28,7 +28,7 @@ import numpy as np
 import pathtracer
 from pathtracer.accel import EPS_REL, Accelerator, RayOffsets
 from pathtracer.camera import RayGenerator, look_at
-from pathtracer.sampling import dot, max3, orthonormal_basis, square_to_cosine_hemisphere
+from pathtracer.sampling import add_columns, dot, max3, orthonormal_basis, square_to_cosine_hemisphere
 from pathtracer.scene import KIND_DIFFUSE
 
 F32 = np.float32
@@ -127,7 +127,7 @@ class Minimal:
             light_sa = tri[19, e] * t[e] * t[e] / cos_o[e]  # p_area r^2 / cos_l
             bsdf2 = pdf_sa[e] * pdf_sa[e]
             le *= bsdf2 / (bsdf2 + light_sa * light_sa)
-        _add(result, lane[e], le)
+        add_columns(result, lane[e], le)
 
     def _nee(self, result, lane, beta, tri, o, nrm, rng) -> None:
         """One emitter point per lane and its shadow ray, power-heuristic weighted against the BSDF."""
@@ -161,13 +161,7 @@ class Minimal:
         c *= cos_x * light_sa / (light_sa * light_sa + bsdf_sa * bsdf_sa)
         blocked = self.acc.occluded(np.take(o, ok, axis=1), np.take(w, ok, axis=1), dist[ok] * F32(1 - 1e-4))
         free = np.flatnonzero(~blocked)
-        _add(result, lane[ok[free]], np.take(c, free, axis=1))
-
-
-def _add(result, index, values) -> None:
-    """result[:, index] += values for unique indices, row by row (2-D fancy indexing is slower)."""
-    for row, v in zip(result, values):
-        row[index] += v
+        add_columns(result, lane[ok[free]], np.take(c, free, axis=1))
 
 
 def minimal_render(m: Minimal, gen: RayGenerator, size: int, spp: int, seed: int):

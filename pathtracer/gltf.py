@@ -165,10 +165,16 @@ def _normal_matrix(linear: np.ndarray) -> tuple:
     matrix times sign(det), rows r1 x r2, r2 x r0, r0 x r1. C = |det| M^-T, so it gives the
     inverse transpose's directions (normalised later) and is defined for singular M too: a node
     scaled to 0 in one axis flattens its mesh, whose normals become the plane's; det = r0 . (r1 x r2)."""
-    r0, r1, r2 = linear
-    cofactor = np.array([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)])
-    det = float(r0 @ cofactor[0])
-    return (-cofactor if det < 0 else cofactor), det
+    normal_matrix, det = _normal_matrices(linear[None])
+    return normal_matrix[0], float(det[0])
+
+
+def _normal_matrices(linear: np.ndarray) -> tuple:
+    """_normal_matrix of k linear parts (k, 3, 3) at once: ((k, 3, 3) C, (k,) det)."""
+    r0, r1, r2 = linear[:, 0], linear[:, 1], linear[:, 2]
+    cofactor = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=1)
+    det = np.einsum("ki,ki->k", r0, cofactor[:, 0])
+    return cofactor * np.where(det < 0, -1.0, 1.0)[:, None, None], det
 
 
 def _world_matrices(header: dict) -> list:
@@ -219,10 +225,7 @@ class _Skinned(_Rigid):
 
     def __init__(self, blend: np.ndarray) -> None:
         self.linear, self.offset = blend[:, :3, :3], blend[:, :3, 3]
-        r0, r1, r2 = self.linear[:, 0], self.linear[:, 1], self.linear[:, 2]
-        cofactor = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=1)
-        self.det = np.einsum("vi,vi->v", r0, cofactor[:, 0])
-        self.normal_matrix = cofactor * np.where(self.det < 0, -1.0, 1.0)[:, None, None]
+        self.normal_matrix, self.det = _normal_matrices(self.linear)
 
     def points(self, v: np.ndarray) -> np.ndarray:
         return np.einsum("vij,vj->vi", self.linear, v) + self.offset
@@ -250,12 +253,9 @@ class _Instances(_Rigid):
     instances that mirror."""
 
     def __init__(self, worlds: np.ndarray) -> None:
-        r0, r1, r2 = worlds[:, 0, :3], worlds[:, 1, :3], worlds[:, 2, :3]  # _normal_matrix, n at once
-        cofactor = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=1)
-        det = np.einsum("ni,ni->n", r0, cofactor[:, 0])
-        keep = cofactor.reshape(len(worlds), -1).any(axis=1)
-        self.worlds, self.det = worlds[keep], det[keep]
-        self.normal_matrix = cofactor[keep] * np.where(self.det < 0, -1.0, 1.0)[:, None, None]
+        normal_matrix, det = _normal_matrices(worlds[:, :3, :3])
+        keep = normal_matrix.reshape(len(worlds), -1).any(axis=1)
+        self.worlds, self.det, self.normal_matrix = worlds[keep], det[keep], normal_matrix[keep]
 
     def points(self, v: np.ndarray) -> np.ndarray:
         return (np.einsum("nij,vj->nvi", self.worlds[:, :3, :3], v) + self.worlds[:, None, :3, 3]).reshape(-1, 3)

@@ -130,10 +130,7 @@ class Texture:
         else:
             codes = np.take(self.texels.reshape(-1, n_channels), index, axis=0)
         wanted = range(n_channels) if channels is None else channels
-        t = np.empty((len(wanted), 4 * m), dtype=np.float32)
-        for row, c in enumerate(wanted):
-            t[row] = codes[:, c] if self.lut is None else np.take(self.lut[c], codes[:, c])
-        t = t.reshape(len(wanted), 4, m)
+        t = self._decode(codes, wanted).reshape(len(wanted), 4, m)
         gx = 1 - fx
         top = t[:, 0] * gx + t[:, 1] * fx
         bottom = t[:, 2] * gx + t[:, 3] * fx
@@ -145,8 +142,12 @@ class Texture:
         i = _wrap(np.floor(x + 0.5).astype(np.int64), self.width, self.wrap_s)
         j = _wrap(np.floor(y + 0.5).astype(np.int64), self.height, self.wrap_t)
         codes = np.take(self.texels.reshape(-1, self.texels.shape[2]), j * self.width + i, axis=0)
-        wanted = range(self.texels.shape[2]) if channels is None else channels
-        out = np.empty((len(wanted), len(x)), dtype=np.float32)
+        return self._decode(codes, range(self.texels.shape[2]) if channels is None else channels)
+
+    def _decode(self, codes: np.ndarray, wanted) -> np.ndarray:
+        """(len(wanted), k) float32 linear values of channels `wanted` of texel codes (k, C): uint8
+        codes through the per-channel table, float texels as they are."""
+        out = np.empty((len(wanted), len(codes)), dtype=np.float32)
         for row, c in enumerate(wanted):
             out[row] = codes[:, c] if self.lut is None else np.take(self.lut[c], codes[:, c])
         return out
