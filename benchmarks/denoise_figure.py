@@ -22,8 +22,8 @@ import time
 import numpy as np
 import OpenEXR
 
-from pathtracer.exr import read_exr
-from pathtracer.preview import write_preview
+from pathtracer.io.exr import read_exr
+from pathtracer.io.preview import write_preview
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORNELL = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")

@@ -28,8 +28,8 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != HERE]
 import numpy as np  # noqa: E402
 
 import pathtracer  # noqa: E402
-from pathtracer import cluster as cluster_module  # noqa: E402
-from pathtracer.film import Film  # noqa: E402
+from pathtracer.render import cluster as cluster_module  # noqa: E402
+from pathtracer.render.film import Film  # noqa: E402
 
 ROOT = os.path.dirname(HERE)
 CORNELL = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")

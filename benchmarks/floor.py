@@ -26,10 +26,11 @@ import time
 import numpy as np
 
 import pathtracer
-from pathtracer.accel import EPS_REL, Accelerator, RayOffsets
-from pathtracer.camera import RayGenerator, look_at
-from pathtracer.sampling import add_columns, dot, max3, orthonormal_basis, square_to_cosine_hemisphere
-from pathtracer.scene import KIND_DIFFUSE
+from pathtracer.integrator.accel import EPS_REL, Accelerator, RayOffsets
+from pathtracer.scene.camera import RayGenerator, look_at
+from pathtracer.core.vector import add_columns, dot, max3, orthonormal_basis
+from pathtracer.core.warps import square_to_cosine_hemisphere
+from pathtracer.materials.registry import KIND_DIFFUSE
 
 F32 = np.float32
 INV_PI = F32(1 / math.pi)

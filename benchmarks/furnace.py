@@ -22,8 +22,10 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != HERE]
 import numpy as np  # noqa: E402
 
 from pathtracer.bench.references import lane_params  # noqa: E402
-from pathtracer.bsdf import GltfLayered, GltfPBR, sample_in  # noqa: E402
-from pathtracer.measures import Convention  # noqa: E402
+from pathtracer.materials.gltf_layered import GltfLayered  # noqa: E402
+from pathtracer.materials.gltf_base import GltfPBR
+from pathtracer.materials.base import sample_in
+from pathtracer.core.measures import Convention  # noqa: E402
 
 ANGLES = (0.0, 30.0, 60.0, 80.0, 86.0, 89.0)
 WHITE = {"albedo": (1.0, 1.0, 1.0), "metallic": 0.0, "roughness": 0.3, "ior": 1.5, "spec_weight": 1.0,

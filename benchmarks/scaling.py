@@ -31,9 +31,10 @@ import warnings
 import numpy as np
 
 import pathtracer
-from pathtracer.accel import Accelerator
-from pathtracer.camera import look_at
-from pathtracer.scene import Materials, build_scene
+from pathtracer.integrator.accel import Accelerator
+from pathtracer.scene.camera import look_at
+from pathtracer.scene.materials import Materials
+from pathtracer.scene.scene import build_scene
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORNELL = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")

@@ -49,8 +49,8 @@ import time
 import numpy as np
 
 import pathtracer
-from pathtracer.camera import look_at
-from pathtracer.sampler import SOBOL2, SobolSampler, hash_u32, reverse_bits, sobol1_reversed, sobol_values
+from pathtracer.scene.camera import look_at
+from pathtracer.core.sobol import SOBOL2, SobolSampler, hash_u32, reverse_bits, sobol1_reversed, sobol_values
 
 integrator_module = importlib.import_module("pathtracer.integrator")
 render_module = importlib.import_module("pathtracer.render")  # (pathtracer.render is the function)

@@ -29,11 +29,12 @@ import time
 import numpy as np
 
 import pathtracer
-from pathtracer import accel
-from pathtracer.accel import Accelerator, RayOffsets
+from pathtracer.integrator import accel
+from pathtracer.integrator.accel import Accelerator, RayOffsets
 from pathtracer.bench.scenes import icosphere
-from pathtracer.camera import RayGenerator, look_at
-from pathtracer.sampling import orthonormal_basis, square_to_cosine_hemisphere
+from pathtracer.scene.camera import RayGenerator, look_at
+from pathtracer.core.vector import orthonormal_basis
+from pathtracer.core.warps import square_to_cosine_hemisphere
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj")

@@ -34,7 +34,8 @@ import numpy as np
 
 import pathtracer
 from pathtracer.bench.scenes import make_scene, quad
-from pathtracer.scene import KIND_GLTF_TRANSMISSION, Camera
+from pathtracer.materials.registry import KIND_GLTF_TRANSMISSION
+from pathtracer.scene.camera import Camera
 
 integrator_module = importlib.import_module("pathtracer.integrator")
 REGIONS = ("pane", "diffuse", "image")

@@ -81,7 +81,7 @@ def _write_ply(path: str, v: np.ndarray) -> None:
 
 def mitsuba_bsdf(scene, m: int) -> dict:
     """Material m of this renderer's scene as the Mitsuba BSDF that computes the same thing."""
-    from pathtracer.scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR
+    from pathtracer.materials.registry import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR
     mats = scene.materials
     kind = int(mats.kind[m])
     rgb = lambda value: {"type": "rgb", "value": [float(x) for x in value]}
@@ -146,7 +146,7 @@ def main() -> None:
     except ImportError:
         sys.exit("mitsuba is not installed: pip install -e '.[compare]'")
     import pathtracer
-    from pathtracer.camera import look_at
+    from pathtracer.scene.camera import look_at
 
     size = 64 if args.quick else 256
     spps = (4, 16, 64) if args.quick else (16, 64, 256)

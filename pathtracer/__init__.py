@@ -4,10 +4,11 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import PathtracerError, SceneError, SettingsError  # noqa: E402
-from .loader import load_scene  # noqa: E402
-from .render import RenderResult, render  # noqa: E402
-from .settings import RenderSettings  # noqa: E402
+from pathtracer.core.errors import PathtracerError, SceneError, SettingsError  # noqa: E402
+from pathtracer.io.loader import load_scene  # noqa: E402
+from pathtracer.render import render  # noqa: E402
+from pathtracer.render.result import RenderResult  # noqa: E402
+from pathtracer.render.settings import RenderSettings  # noqa: E402
 
 __all__ = ["load_scene", "render", "RenderSettings", "RenderResult", "PathtracerError", "SceneError",
            "SettingsError", "__version__"]

@@ -12,11 +12,19 @@ import warnings
 import click
 import numpy as np
 
-from . import __version__
-from .errors import PathtracerError, SettingsError
-from .measures import Convention
-from .preview import FORMATS as PREVIEW_FORMATS, TONEMAPS
-from .settings import AOVS, MAX_THREADS, PARALLEL_MODES, SAMPLERS, IgnoredSetting, RenderSettings
+from pathtracer import __version__
+from pathtracer.core.errors import PathtracerError, SettingsError
+from pathtracer.core.measures import Convention
+from pathtracer.io.preview import FORMATS as PREVIEW_FORMATS
+from pathtracer.io.preview import TONEMAPS
+from pathtracer.render.settings import (
+    AOVS,
+    MAX_THREADS,
+    PARALLEL_MODES,
+    SAMPLERS,
+    IgnoredSetting,
+    RenderSettings,
+)
 
 EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
 
@@ -43,7 +51,7 @@ class _Size(click.ParamType):
     name = "bytes"
 
     def convert(self, value, param, ctx):
-        from .files import parse_size
+        from pathtracer.core.limits import parse_size
         try:
             size = parse_size(value)
         except ValueError as exc:
@@ -106,7 +114,7 @@ class _Main(click.Group):
 
 def _input_options(command):
     """Options on what the scene loaders may read (render and info)."""
-    from .files import DEFAULT_MAX_FILE_BYTES, DEFAULT_MAX_IMAGE_PIXELS
+    from pathtracer.core.limits import DEFAULT_MAX_FILE_BYTES, DEFAULT_MAX_IMAGE_PIXELS
     for option in reversed([
         click.option("--allow-outside-files", is_flag=True,
                      help="Let the scene read files (textures, buffers, MTL libraries) outside its own "
@@ -123,7 +131,7 @@ def _input_options(command):
 
 
 def _limits(allow_outside_files, max_file_bytes, max_image_pixels):
-    from .files import InputLimits
+    from pathtracer.core.limits import InputLimits
     return InputLimits(allow_outside=allow_outside_files, max_file_bytes=max_file_bytes,
                        max_image_pixels=max_image_pixels)
 
@@ -238,9 +246,10 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     Exit status: 0 done; 1 a file is missing, unreadable, malformed or unsafe, or
     the scene cannot be rendered; 2 the command line is wrong; 130 aborted.
     """
-    from .denoise import NEEDED_AOVS, denoise as denoise_result, require_oidn
-    from .files import check_writable
-    from .loader import load_scene
+    from pathtracer.io.files import check_writable
+    from pathtracer.io.loader import load_scene
+    from pathtracer.render.denoise import NEEDED_AOVS, require_oidn
+    from pathtracer.render.denoise import denoise as denoise_result
 
     # the command line first (exit 2), before any file is read
     denoise = options.pop("denoise")
@@ -275,7 +284,7 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
 def _output_names(scene_path, output, preview, environment) -> str:
     """The EXR path (-o, else SCENE's name with .exr, here), after the rules on the files the
     command names: -o an .exr, --preview a .png, no two of them the same file (click errors)."""
-    from .files import same_file
+    from pathtracer.io.files import same_file
     if output == "":
         raise click.BadParameter("an empty file name", param_hint="'-o'")
     output = output or os.path.splitext(os.path.basename(scene_path))[0] + ".exr"
@@ -310,7 +319,7 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
     """render() with its progress on a terminal (unless quiet) and Ctrl-C handled: the first stops
     after the current pass, a second aborts. The progress is a bar of samples per pixel, or for a
     time-limited or error-targeted render (whose length is not known) a status line (_StatusLine)."""
-    from .render import render as run_render
+    from pathtracer.render import render as run_render
     stop = {"requested": False}
 
     def on_sigint(signum, frame):
@@ -360,11 +369,11 @@ class _StatusLine:
 
 
 def status_text(status) -> str:
-    """The status line of a pass (render.PassStatus): how far the render is towards what ends it
+    """The status line of a pass (passes.PassStatus): how far the render is towards what ends it
     first, then the samples, the time against the time limit and the error estimate against the
     target. The error's share is (target / error)^2, the share of the samples needed if the error
     falls as 1/sqrt(samples)."""
-    from .settings import MAX_SPP
+    from pathtracer.render.settings import MAX_SPP
     shares = [status.samples / status.max_samples] if status.max_samples < MAX_SPP else []
     parts = [f"{status.samples:,}" + (f" of {status.max_samples:,}" if shares else "") + " spp"]
     seconds = f"{status.seconds:.1f} s"
@@ -393,8 +402,8 @@ def _preview_look(exposure: float, tonemap: str) -> tuple:
 def _write_outputs(scene_path, output, preview_look, result) -> None:
     """The EXR (settings and run in its header, the AOV layers asked for) and the preview
     (preview_look: its path or None, and (exposure, tonemap))."""
-    from .exr import write_exr
-    from .preview import write_preview
+    from pathtracer.io.exr import write_exr
+    from pathtracer.io.preview import write_preview
     preview, (exposure, tonemap) = preview_look
     attributes = dict(result.settings)
     attributes.update({"scene": os.path.basename(scene_path), "seconds": round(result.seconds, 3),
@@ -427,8 +436,8 @@ def _summary(output, result) -> str:
 def info(scene_path, allow_outside_files, max_file_bytes, max_image_pixels):
     """Print what SCENE contains: triangles, materials, emitters, punctual lights, cameras, bounds,
     and what a render of it needs if it has no light."""
-    from .lights import EmitterTable
-    from .loader import load_scene
+    from pathtracer.integrator.lights import EmitterTable
+    from pathtracer.io.loader import load_scene
 
     try:
         scene = load_scene(scene_path, _limits(allow_outside_files, max_file_bytes, max_image_pixels))
@@ -481,7 +490,7 @@ def _label(name: str, longest: int = 40) -> str:
 
 def _material_lines(scene) -> list:
     """The materials line and one line per kind: the kind, how many, their names up to INFO_WIDTH."""
-    from .scene import KIND_NAMES
+    from pathtracer.materials.registry import KIND_NAMES
     used = np.unique(scene.material)
     kinds = {}
     for m in used:
@@ -505,7 +514,7 @@ def _material_lines(scene) -> list:
 def _light_lines(scene) -> list:
     """The punctual lights, in world coordinates, with their units (glTF candela and lux map 1:1 to
     W/sr and W/m^2)."""
-    from .lights import DIRECTIONAL, POINT, PUNCTUAL_NAMES, SPOT
+    from pathtracer.scene.lights import DIRECTIONAL, POINT, PUNCTUAL_NAMES, SPOT
     lights = scene.lights
     if lights is None or not len(lights):
         return []
@@ -540,7 +549,7 @@ def bench():
 def bench_conventions(out, quick, threads):
     """Compare the pdf conventions: kernel speed and float32 error, render error against time.
     Writes OUT/report.md, OUT/results.json and OUT/error_vs_time.png."""
-    from .bench import run
+    from pathtracer.bench import run
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as exc:

@@ -309,7 +309,7 @@ def split_glb(data: bytes):
 
 def tiny_obj(texture=None, lamp=LAMP_POS, room=ROOM_POS, bom_obj=False, bom_mtl=False, mtl_extra="",
              lamp_extra="", obj_extra="", mtllib="scene.mtl", crlf=False):
-    """{'scene.obj': ..., 'scene.mtl': ...} of the same room as tiny_gltf, lamp Ke 10; `texture`
+    """{'scene.scene.obj': ..., 'scene.scene.mtl': ...} of the same room as tiny_gltf, lamp Ke 10; `texture`
     is a map_Kd argument for the floor material (with vt coordinates)."""
     lines = [f"mtllib {mtllib}"] if mtllib else []
     lines += [f"v {x!r} {y!r} {z!r}" for x, y, z in list(room) + list(lamp)]

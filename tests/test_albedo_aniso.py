@@ -5,8 +5,9 @@ shipped nodes against a regeneration."""
 import numpy as np
 import pytest
 
-from pathtracer import albedo, albedo_aniso
-from pathtracer.albedo_aniso import azimuth_cos, ggx_albedo_aniso, ggx_albedo_average_aniso
+from pathtracer.materials import albedo
+from pathtracer.materials import albedo_aniso
+from pathtracer.materials.albedo_aniso import azimuth_cos, ggx_albedo_aniso, ggx_albedo_average_aniso
 
 # |E_table - E_reference|, E = f0 A + B at f0 = 0.04 and 1: at most TOLERANCE at 99% of random
 # points, MAX_ERROR at all (measured at 1000: 1.5e-3 at the 99th percentile, 2.2e-3 at the worst,
@@ -132,13 +133,13 @@ def test_average_is_the_exact_integral_of_the_lookup(alpha_b, strength):
 
 def test_strength_zero_is_the_isotropic_table():
     """alpha_t = alpha_b: the nodes (the anisotropic functions' quadrature at v = 0, every x) equal
-    albedo.py's isotropic table within the two tables' errors; the lookup there returns the
+    materials/albedo.py's isotropic table within the two tables' errors; the lookup there returns the
     isotropic lookup itself (the residual is 0 at v = 0), at any azimuth, and its average too."""
     t = albedo_aniso.table()
     mu, _, yb = np.meshgrid(albedo_aniso.MU_NODES, albedo_aniso.X_NODES, albedo_aniso.YB_NODES, indexing="ij")
     alpha = albedo_aniso.node_alphas(yb, 0.0)[0]
     iso = albedo.ggx_albedo(mu.ravel().astype(np.float32), alpha.ravel().astype(np.float32))
-    tested = mu.ravel() >= 0.0175  # up to 89 degrees, where albedo.py's error is measured (<= 1.7e-3)
+    tested = mu.ravel() >= 0.0175  # up to 89 degrees, where materials/albedo.py's error is measured (<= 1.7e-3)
     for f0 in (0.04, 1.0):
         nodes = f0 * t.nodes[0, ..., 0] + t.nodes[1, ..., 0]
         diff = np.abs(nodes.ravel() - (f0 * iso[0] + iso[1]))[tested]

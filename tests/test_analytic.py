@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.integrator import PathIntegrator, TraceSettings
-from pathtracer.measures import Convention
-from pathtracer.scene import Camera
+from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.core.measures import Convention
+from pathtracer.scene.camera import Camera
 
 from conftest import box_triangles, make_scene, quad
 
@@ -137,7 +137,7 @@ def _lit_plane_radiance(lights, points, convention=Convention.PROJECTED, albedo=
     """Radiance leaving points of a diffuse floor (y = 0) lit only by punctual lights, max depth 2."""
     floor = quad((-50, 0, -50), (-50, 0, 50), (50, 0, 50), (50, 0, -50))
     scene = make_scene([(floor, {"albedo": (albedo,) * 3})])
-    from pathtracer.lights import PunctualLights
+    from pathtracer.scene.lights import PunctualLights
     placed = dict(lights)
     placed["position"] = np.asarray(lights["position"], float) - scene.center
     scene.lights = PunctualLights(**placed)
@@ -155,7 +155,7 @@ def _light(kind, position, direction, intensity, inner=0.0, outer=np.pi / 4):
 
 @pytest.mark.parametrize("convention", CONVENTIONS, ids=lambda c: c.value)
 def test_point_spot_and_directional_light_irradiance(convention):
-    from pathtracer.lights import DIRECTIONAL, POINT, SPOT
+    from pathtracer.scene.lights import DIRECTIONAL, POINT, SPOT
     albedo = 0.6
     pts = np.array([(0.0, 0, 0), (1.5, 0, 0.5), (-3.0, 0, 2.0)])
     # point light of intensity I at height h: E = I cos / d^2
@@ -197,7 +197,7 @@ def test_roulette_with_the_eta_scale_keeps_paths_inside_glass(monkeypatch):
     keeps beta eta_scale = 1 on every path, so paths inside the glass (beta = 1/1.5^2) survive with
     q = RR_MAX instead of 0.44. Both are unbiased (mean 1 within noise); the eta scale gives the
     lower variance (measured 6x on this scene), compared in the same test with it switched off."""
-    import pathtracer.integrator as integrator
+    from pathtracer.integrator import path as integrator
     from test_shading import _sphere
     corners, _ = _sphere(8, 16)
     scene = make_scene([([list(map(list, t)) for t in corners], {"kind": 2, "specular": (1, 1, 1), "ior": 1.5})])

@@ -6,10 +6,7 @@ component-major float32; quadratures and statistics in float64."""
 import numpy as np
 import pytest
 
-from pathtracer.microfacet import Anisotropic, Isotropic, gltf_ggx, ggx_d, ggx_d_aniso, ggx_g1, ggx_g1_aniso, ggx_g2, ggx_g2_aniso, ggx_lambda, \
-    ggx_lambda_aniso, from_aniso_frame, reflect, sample_visible_normal, sample_visible_normal_aniso, \
-    to_aniso_frame, visible_normal_pdf_aniso, visible_normal_reflection_pdf_sa, \
-    visible_normal_reflection_pdf_sa_aniso
+from pathtracer.materials.microfacet import Anisotropic, Isotropic, gltf_ggx, ggx_d, ggx_d_aniso, ggx_g1, ggx_g1_aniso, ggx_g2, ggx_g2_aniso, ggx_lambda, ggx_lambda_aniso, from_aniso_frame, reflect, sample_visible_normal, sample_visible_normal_aniso, to_aniso_frame, visible_normal_pdf_aniso, visible_normal_reflection_pdf_sa, visible_normal_reflection_pdf_sa_aniso
 
 from conftest import chi2_test
 
@@ -380,8 +377,9 @@ def test_chi2_anisotropic_object_sampling_in_the_lobe_frame(theta, phi):
 
 
 # ---- GltfLayered with KHR_materials_anisotropy --------------------------------------------------------
-from pathtracer.bsdf import GltfLayered, density_in, sample_in  # noqa: E402
-from pathtracer.measures import Convention  # noqa: E402
+from pathtracer.materials.gltf_layered import GltfLayered  # noqa: E402
+from pathtracer.materials.base import density_in, sample_in
+from pathtracer.core.measures import Convention  # noqa: E402
 
 LAYERED_DEFAULTS = {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.3, "ior": 1.5, "spec_weight": 1.0,
                     "spec_color": (1.0, 1.0, 1.0), "transmission": 0.0, "thin": 1.0, "clearcoat": 0.0,
@@ -575,7 +573,7 @@ def test_white_anisotropic_dielectric_reflects_everything(roughness, strength, t
 def test_diffuse_share_integrates_to_what_the_specular_layer_leaves(roughness, strength, direction):
     """(1/pi) int K(wo, wi) cos_i d omega_i = 1 - E_s(wo) for the anisotropic diffuse share K
     (E_s_avg the exact average of the table's lookup): by quadrature over wi, at several wo."""
-    from pathtracer.bsdf import _diffuse_share, _specular_albedo  # the share and E_s themselves
+    from pathtracer.materials.gltf_base import _diffuse_share, _specular_albedo  # the share and E_s themselves
 
     for theta, phi in ((0.0, 0.0), (50.0, 30.0), (85.0, 90.0), (89.0, 10.0)):
         wo = _direction(theta, phi + direction)  # phi from the anisotropy direction

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pathtracer.integrator import AOV_LAYOUT, AOV_ROWS, PathIntegrator, TraceSettings
-from pathtracer.scene import KIND_MIRROR
+from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, PathIntegrator, TraceSettings
+from pathtracer.materials.registry import KIND_MIRROR
 
 from conftest import make_scene, quad
 
@@ -84,7 +84,7 @@ def test_render_aov_layers_have_their_channels_and_leave_the_image_unchanged(tmp
     from click.testing import CliRunner
 
     from conftest import CORNELL_OBJ
-    from pathtracer.camera import frame_bbox
+    from pathtracer.scene.camera import frame_bbox
     scene = pathtracer.load_scene(CORNELL_OBJ)
     front = frame_bbox(scene.bbox_min, scene.bbox_max, aspect=20 / 12, direction=(0, 0, 1))  # into the box's opening
     kw = dict(width=20, height=12, spp=4, seed=3, camera=front)
@@ -119,7 +119,7 @@ def test_bad_aov_names_are_refused_with_the_option_named():
     from click.testing import CliRunner
 
     from pathtracer.cli import main
-    from pathtracer.settings import RenderSettings, SettingsError
+    from pathtracer.render.settings import RenderSettings, SettingsError
 
     from conftest import CORNELL_OBJ
     with pytest.raises(SettingsError, match="aovs"):

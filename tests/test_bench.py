@@ -10,10 +10,10 @@ from click.testing import CliRunner
 import pathtracer
 from pathtracer.bench.references import LOBES, lane_params, reference_weight
 from pathtracer.bench.scenes import BUNDLED, bundled_scene
-from pathtracer.errors import SceneError
+from pathtracer.core.errors import SceneError
 from pathtracer.cli import main
-from pathtracer.bsdf import sample_in
-from pathtracer.measures import Convention
+from pathtracer.materials.base import sample_in
+from pathtracer.core.measures import Convention
 from conftest import ROOT
 
 
@@ -46,15 +46,15 @@ def test_references_agree_with_the_lobes():
 
 
 def test_bundled_scenes_are_shipped_in_the_package():
-    """pyproject.toml ships the benchmark package from benchmarks/bench/ and exactly the scene files
-    the benchmark loads from the top-level scenes/ (the only copies of both); a non-editable install
-    is exercised by .ci/run."""
+    """pyproject.toml ships every subpackage of pathtracer/ (the benchmark's pathtracer/bench/ among
+    them) and exactly the scene files the benchmark loads from the top-level scenes/ (their only
+    copies); a non-editable install is exercised by .ci/run."""
     tomllib = pytest.importorskip("tomllib")
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as handle:
         setuptools = tomllib.load(handle)["tool"]["setuptools"]
-    assert {"pathtracer", "pathtracer.bench", "pathtracer.scenes"} <= set(setuptools["packages"])
-    assert setuptools["package-dir"]["pathtracer.bench"] == "benchmarks/bench"
-    assert not os.path.exists(os.path.join(ROOT, "pathtracer", "bench.py"))  # one copy, no shadowing module
+    assert setuptools["packages"]["find"]["include"] == ["pathtracer", "pathtracer.*"]
+    assert os.path.exists(os.path.join(ROOT, "pathtracer", "bench", "__init__.py"))
+    assert not os.path.exists(os.path.join(ROOT, "benchmarks", "bench"))  # one copy, inside the package
     assert setuptools["package-dir"]["pathtracer.scenes"] == "scenes"
     assert sorted(setuptools["package-data"]["pathtracer.scenes"]) == sorted(f"cornell-box/{f}" for f in BUNDLED)
     for name in BUNDLED:

@@ -5,9 +5,13 @@ energy; delta lobes: Fresnel and the smooth dielectric's energy split. Direction
 import numpy as np
 import pytest
 
-from pathtracer.bsdf import Dielectric, Diffuse, GltfPBR, GltfTransmission, Mirror, Phong, density_in, sample_in
-from pathtracer.fresnel import fresnel_dielectric, schlick
-from pathtracer.measures import Convention
+from pathtracer.materials.specular import Dielectric, Mirror
+from pathtracer.materials.diffuse import Diffuse
+from pathtracer.materials.gltf_base import GltfPBR, GltfTransmission
+from pathtracer.materials.phong import Phong
+from pathtracer.materials.base import density_in, sample_in
+from pathtracer.materials.fresnel import fresnel_dielectric, schlick
+from pathtracer.core.measures import Convention
 
 from conftest import chi2_test
 
@@ -205,7 +209,7 @@ def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
 def test_no_lobe_returns_more_than_it_receives(lobe, values, theta):
     """Furnace per lobe: with white parameters the mean weight (directional albedo) is <= 1 and
     equals the quadrature of f |cos|. The glTF lobes included: their diffuse layer is scaled by the
-    specular layer's albedo (bsdf._diffuse_share), where the specification's fresnel_mix gained
+    specular layer's albedo (gltf_base._diffuse_share), where the specification's fresnel_mix gained
     up to 36% at grazing angles (KhronosGroup/glTF#1853, issue 14)."""
     white = dict(values)
     white.update({"albedo": (1, 1, 1)})
@@ -289,7 +293,7 @@ def test_mirror_reflects():
 def test_density_conversions_are_one_formula_per_measure():
     """measures.density_in: p_sa = sa + (q |cos|) proj, p_proj = sa / |cos| + q proj, 1 / p_proj;
     0 outside `valid`, and 0 where a solid-angle part divided by a grazing cosine overflows."""
-    from pathtracer.measures import Density, density_in as convert
+    from pathtracer.core.measures import Density, density_in as convert
     rng = np.random.default_rng(3)
     m = 10_000
     sa, q = rng.random(m, dtype=np.float32), rng.random(m, dtype=np.float32)

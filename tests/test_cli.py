@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 from pathtracer.cli import main
-from pathtracer.exr import read_exr
+from pathtracer.io.exr import read_exr
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
 

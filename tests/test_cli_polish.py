@@ -9,9 +9,9 @@ from click.testing import CliRunner
 
 import pathtracer
 import pathtracer.cli
-import pathtracer.exr
+import pathtracer.io.exr
 from pathtracer.cli import main, status_text
-from pathtracer.render import PassStatus, _PassLoop
+from pathtracer.render.passes import PassStatus, _PassLoop
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ
 
@@ -152,8 +152,8 @@ def test_options_with_effect_do_not_warn(tmp_path):
 
 
 def test_the_library_warns_with_its_own_names(cornell):
-    from pathtracer.render import view
-    from pathtracer.settings import IgnoredSetting
+    from pathtracer.render.setup import view
+    from pathtracer.render.settings import IgnoredSetting
     with pytest.warns(IgnoredSetting, match="^up has no effect without look_from and look_at$"):
         view(cornell, pathtracer.RenderSettings(up=(0, 1, 0)))
     with pytest.warns(IgnoredSetting, match="^camera_index has no effect with look_from"):
@@ -178,7 +178,7 @@ def test_a_flat_scene_in_the_xz_plane_is_seen_from_above(tmp_path):
     from conftest import make_scene, quad
     floor = quad((-1, 0, 1), (1, 0, 1), (1, 0, -1), (-1, 0, -1))  # counter-clockwise seen from +y
     scene = make_scene([(floor, {"albedo": (0, 0, 0), "emission": (1, 1, 1)})])
-    from pathtracer.camera import frame_bbox
+    from pathtracer.scene.camera import frame_bbox
     front = frame_bbox(scene.bbox_min, scene.bbox_max, direction=(0, 0, 1))  # the view before issue 13
     assert pathtracer.render(scene, 32, 32, spp=2, camera=front).image.max() == 0
     result = pathtracer.render(scene, 32, 32, spp=2)
@@ -191,7 +191,7 @@ def test_a_flat_scene_in_the_xz_plane_is_seen_from_above(tmp_path):
 def test_the_framed_view_holds_the_whole_box_and_fills_it(lo, hi, aspect):
     """Every corner of the box projects inside the image, and the widest one to within the 5% margin
     of its edge (horizontally or vertically), from a direction raised above the front's."""
-    from pathtracer.camera import DEFAULT_FOV, FRAME_MARGIN, frame_bbox
+    from pathtracer.scene.camera import DEFAULT_FOV, FRAME_MARGIN, frame_bbox
     camera = frame_bbox(lo, hi, DEFAULT_FOV, aspect)
     forward = camera.forward / np.linalg.norm(camera.forward)
     assert forward[1] < -0.2 and forward[2] < -0.5 and forward[0] < -0.2  # down, into -z, from +x
@@ -353,7 +353,7 @@ def test_exr_header_attributes_have_their_natural_types(tmp_path):
     result = run("render", CORNELL_GLTF, "-o", out, "--width", 8, "--spp", 2, "-q", "--seed", 2 ** 40,
                  "--background", "0.25,0.5,1", "--target-error", "1e-9")
     assert result.exit_code == 0, result.output
-    _, header = pathtracer.exr.read_exr(str(out))
+    _, header = pathtracer.io.exr.read_exr(str(out))
     types = {key: type(value) for key, value in header.items()}
     assert types["spp"] is int and types["width"] is int and types["max_depth"] is int
     assert types["seconds"] is float and types["relative_error"] is float and header["target_error"] == 1e-9

@@ -16,9 +16,9 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import pathtracer  # noqa: E402
-from pathtracer import cluster as cluster_module  # noqa: E402
-from pathtracer.errors import PathtracerError, SettingsError  # noqa: E402
-from pathtracer.exr import read_exr  # noqa: E402
+from pathtracer.render import cluster as cluster_module  # noqa: E402
+from pathtracer.core.errors import PathtracerError, SettingsError  # noqa: E402
+from pathtracer.io.exr import read_exr  # noqa: E402
 
 from conftest import CORNELL_OBJ  # noqa: E402
 
@@ -206,7 +206,7 @@ def test_cli_ctrl_c_with_a_scheduler_writes_the_samples_done(cluster, tmp_path):
 FAULTS = """
 import resource, sys
 import numpy as np
-from pathtracer import cluster
+from pathtracer.render import cluster
 if sys.argv[1] == "fix":
     assert cluster._batch_friendly_malloc()
 def faults():

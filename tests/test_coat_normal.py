@@ -5,11 +5,12 @@ white furnace <= 1, the coat's albedo E_c at wo . n_c), and the shading stage th
 import numpy as np
 import pytest
 
-from pathtracer import albedo
-from pathtracer.bsdf import GltfLayered, sample_in
-from pathtracer.measures import Convention
-from pathtracer.sampling import orthonormal_basis
-from pathtracer.shading import ShadingFrames
+from pathtracer.materials import albedo
+from pathtracer.materials.gltf_layered import GltfLayered
+from pathtracer.materials.base import sample_in
+from pathtracer.core.measures import Convention
+from pathtracer.core.vector import orthonormal_basis
+from pathtracer.materials.frames import ShadingFrames
 
 from test_bsdf import _params, _wo, check_chi2, check_conventions, check_furnace, furnace
 from test_gltf_ext import _load, _material_doc
@@ -25,7 +26,7 @@ def _unit(theta_deg, phi_deg):
 
 def tilted(normal):
     """GltfLayered with P["coat_normal"] = `normal` (local frame) on every lane, as the
-    integrator supplies it (shading.ShadingFrames.coat_normals)."""
+    integrator supplies it (frames.ShadingFrames.coat_normals)."""
     def with_normal(P):
         m = P["albedo"].shape[-1]
         return {**P, "coat_normal": np.repeat(np.asarray(normal, np.float32)[:, None], m, axis=1)}

@@ -5,15 +5,17 @@ import ast
 import pathlib
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "pathtracer"
-EXEMPT = {("cli.py", "render")}  # the click command: one parameter per option
+EXEMPT = {("cli.py", "render")}  # paths relative to pathtracer/  # the click command: one parameter per option
 MAX_LINES, MAX_PARAMETERS = 60, 8
 
 
 def _functions():
-    for path in sorted(PACKAGE.glob("*.py")):
+    paths = sorted(PACKAGE.rglob("*.py"))
+    assert len(paths) > 30, "the package's modules were not found"
+    for path in paths:
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                yield path.name, node
+                yield str(path.relative_to(PACKAGE)), node
 
 
 def test_functions_are_short_and_take_few_parameters():

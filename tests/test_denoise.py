@@ -10,9 +10,9 @@ from click.testing import CliRunner
 
 import pathtracer
 from pathtracer.cli import main
-from pathtracer.denoise import NOISY_LAYER, denoise
-from pathtracer.errors import PathtracerError
-from pathtracer.exr import read_exr
+from pathtracer.render.denoise import NOISY_LAYER, denoise
+from pathtracer.core.errors import PathtracerError
+from pathtracer.io.exr import read_exr
 
 from conftest import CORNELL_OBJ
 
@@ -70,7 +70,7 @@ def test_cli_writes_the_denoised_image_the_noisy_layer_and_the_header(tmp_path):
     pytest.importorskip("pyoidn")
     import OpenEXR
     from PIL import Image
-    from pathtracer.preview import display
+    from pathtracer.io.preview import display
     out, png = tmp_path / "d.exr", tmp_path / "d.png"
     result = CliRunner().invoke(main, ["render", CORNELL_OBJ, "-o", str(out), "--width", "32", "--spp", "2",
                                        "--denoise", "--preview", str(png), "-q"])
@@ -92,7 +92,7 @@ def test_missing_extra_is_one_clear_error_before_the_scene_is_read(tmp_path, mon
     render stops with one error line naming the extra, exit status 1 (like --scheduler without the
     distributed extra: nothing is wrong with the command line), having read and rendered nothing."""
     monkeypatch.setitem(sys.modules, "pyoidn", None)
-    monkeypatch.setattr("pathtracer.loader.load_scene", lambda *a, **k: pytest.fail("the scene was read"))
+    monkeypatch.setattr("pathtracer.io.loader.load_scene", lambda *a, **k: pytest.fail("the scene was read"))
     out = tmp_path / "d.exr"
     result = CliRunner().invoke(main, ["render", CORNELL_OBJ, "-o", str(out), "--width", "8", "--denoise"])
     assert result.exit_code == 1, result.output

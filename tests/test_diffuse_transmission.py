@@ -1,5 +1,5 @@
 """KHR_materials_diffuse_transmission: the Lambertian transmission lobe of the glTF base
-(bsdf._diffuse_btdf, the fourth component of GltfTransmission and GltfLayered), as the BSDF
+(gltf_base._diffuse_btdf, the fourth component of GltfTransmission and GltfLayered), as the BSDF
 tests check every lobe (chi-square of the sampled directions, the conventions, the white furnace),
 plus what the extension says of it and what the loader and the integrator do with it."""
 from __future__ import annotations
@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.bsdf import GltfLayered, GltfTransmission
+from pathtracer.materials.gltf_layered import GltfLayered
+from pathtracer.materials.gltf_base import GltfTransmission
+from pathtracer.materials.registry import KIND_GLTF, KIND_GLTF_TRANSMISSION
 from tests.test_bsdf import ANGLES, _params, _wo, check_chi2, check_conventions, check_furnace
 
 CASES = {
@@ -61,11 +63,11 @@ def test_the_transmitted_share_is_d_c_times_what_passes_the_specular_layer():
     below = (sample.wi[2] < 0) & ~sample.invalid
     # the samples below the surface: weight f |cos| / p_sa of the mixture; their sum / n is the albedo below
     f_cos = GltfTransmission.eval(P, wo, sample.wi, np.ones(n, bool)) * np.abs(sample.wi[2])
-    from pathtracer.measures import Convention, density_in
+    from pathtracer.core.measures import Convention, density_in
     p = density_in(sample.density, sample.wi[2], Convention.SOLID_ANGLE)
     dt_albedo = np.where(below, f_cos / np.where(p > 0, p, 1), 0).astype(np.float64).mean(axis=1)
     # 1 - E_s(wo) from the lobe's own reflection of a white, non-transmitting copy minus its diffuse part
-    from pathtracer.bsdf import _albedo_wo, _specular_f0
+    from pathtracer.materials.gltf_base import _albedo_wo, _specular_f0
     a, b = _albedo_wo(P, wo[:, :1], GltfTransmission._ggx({k: v[..., :1] for k, v in P.items()}))[:2]
     f0, weight = _specular_f0({k: v[..., :1] for k, v in P.items()})
     rest = 1 - weight * (float(np.max(f0)) * a + b)
@@ -132,9 +134,9 @@ def test_a_leaf_lit_from_behind_glows_in_its_transmission_colour_and_nee_finds_t
     path = tmp_path / "leaf.gltf"
     path.write_text(_leaf_doc(dt, behind=True))
     scene = pathtracer.load_scene(str(path))
-    kind = pathtracer.scene.KIND_GLTF_TRANSMISSION if dt > 0 else pathtracer.scene.KIND_GLTF
+    kind = KIND_GLTF_TRANSMISSION if dt > 0 else KIND_GLTF
     assert scene.materials.kind[0] == kind
-    from pathtracer.integrator import PathIntegrator, TraceSettings
+    from pathtracer.integrator.path import PathIntegrator, TraceSettings
     assert PathIntegrator(scene, TraceSettings()).through_material[0] == (dt > 0)  # NEE below it too
     r = pathtracer.render(scene, 16, 16, spp=256, max_depth=3, seed=1)
     centre = r.image[4:12, 4:12].reshape(-1, 3).mean(axis=0)
@@ -143,7 +145,7 @@ def test_a_leaf_lit_from_behind_glows_in_its_transmission_colour_and_nee_finds_t
         return
     assert centre[0] > 3 * centre[1] > 0, centre
     # BSDF sampling only (NEE through the surface off): the same expectation
-    from pathtracer import integrator
+    from pathtracer.integrator import path as integrator
     old = integrator.NEE_THROUGH_TRANSMISSION
     integrator.NEE_THROUGH_TRANSMISSION = False
     try:
@@ -157,14 +159,14 @@ def test_a_leaf_lit_from_behind_glows_in_its_transmission_colour_and_nee_finds_t
 def test_a_material_without_diffuse_transmission_gathers_no_columns_for_it():
     """The transmission test scene (no KHR_materials_diffuse_transmission): the integrator's
     columns for the transmission kind leave the extension's out."""
-    from pathtracer.integrator import PathIntegrator, TraceSettings
+    from pathtracer.integrator.path import PathIntegrator, TraceSettings
     from tests.conftest import shared_scene
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         scene = pathtracer.load_scene(shared_scene("TransmissionTest/TransmissionTest.glb"))
     it = PathIntegrator(scene, TraceSettings())
-    cols = it.columns[pathtracer.scene.KIND_GLTF_TRANSMISSION]
+    cols = it.columns[GltfTransmission]
     assert "transmission" in cols and "diffuse_transmission" not in cols
 
 
@@ -175,7 +177,7 @@ def test_the_loader_reads_the_factors_and_the_textures_channels(tmp_path):
     import io
     import json
     from PIL import Image
-    from pathtracer.shading import params
+    from pathtracer.materials.params import params
     buf = io.BytesIO()
     Image.new("RGBA", (2, 2), (255, 128, 0, 128)).save(buf, format="PNG")
     png = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
@@ -197,7 +199,7 @@ def test_the_loader_reads_the_factors_and_the_textures_channels(tmp_path):
     path = tmp_path / "dt.gltf"
     path.write_text(json.dumps(doc))
     scene = pathtracer.load_scene(str(path))
-    assert scene.materials.kind[0] == pathtracer.scene.KIND_GLTF_TRANSMISSION
+    assert scene.materials.kind[0] == KIND_GLTF_TRANSMISSION
     assert scene.materials.transmission[0] == 0 and scene.materials.diffuse_transmission[0] == np.float32(0.8)
     one = np.zeros(1, np.int64)
     P = params(scene, ("diffuse_transmission", "dt_color"), one.astype(np.int32), one, np.float32([0.3]),

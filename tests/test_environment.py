@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.environment import EnvironmentMap
-from pathtracer.exr import write_exr
-from pathtracer.measures import Convention
-from pathtracer.scene import Camera
+from pathtracer.scene.environment import EnvironmentMap
+from pathtracer.io.exr import write_exr
+from pathtracer.core.measures import Convention
+from pathtracer.scene.camera import Camera
 
 from conftest import box_triangles, chi2_test, make_scene, quad
 

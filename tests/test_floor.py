@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.camera import RayGenerator
+from pathtracer.scene.camera import RayGenerator
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIZE, SPP, SEEDS = 32, 32, 8

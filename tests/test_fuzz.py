@@ -289,7 +289,7 @@ class Run:
             return [f"exit 0 but no image {rel}"]
         if not stat.S_ISREG(mode):  # never open a FIFO or a device
             return [f"exit 0 but {rel} is not a regular file"]
-        from pathtracer.exr import read_exr
+        from pathtracer.io.exr import read_exr
         try:
             image, _ = read_exr(path)
         except Exception as exc:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.files import InputLimits
-from pathtracer.gltf_data import split_glb
+from pathtracer.core.limits import InputLimits
+from pathtracer.io.gltf.data import split_glb
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ, shared_scene
 
@@ -64,7 +64,7 @@ def test_camera_nodes_perspective_and_orthographic():
             assert camera.ortho_height is None
             assert camera.fov_y == pytest.approx(math.degrees(gl["perspective"]["yfov"]))
     ortho = next(c for c in scene.cameras if c.ortho_height is not None)
-    from pathtracer.camera import RayGenerator
+    from pathtracer.scene.camera import RayGenerator
     rays = RayGenerator(ortho, 8, 8, scene.center)
     origins, directions = rays.generate(np.arange(64), np.full(64, 0.5, np.float32), np.full(64, 0.5, np.float32))
     assert np.allclose(directions, directions[:, :1]) and np.ptp(origins[0]) == pytest.approx(2 * ortho.ortho_height * 7 / 8, rel=1e-5)
@@ -742,10 +742,10 @@ def test_textures_aliasing_one_image_decode_it_once(tmp_path, monkeypatch):
     """12 textures of one image (the reviewer's 4 GB case) decode it once; its use as sRGB colour
     and as linear data makes two textures, other wrap modes share the texels; textures of a
     material that no primitive uses are not decoded at all."""
-    import pathtracer.textures as textures
+    from pathtracer.io import images
     calls = []
-    real = textures.decode_image
-    monkeypatch.setattr(textures, "decode_image", lambda data, *a: calls.append(len(data)) or real(data, *a))
+    real = images.decode_image
+    monkeypatch.setattr(images, "decode_image", lambda data, *a: calls.append(len(data)) or real(data, *a))
     (tmp_path / "big.png").write_bytes(_png_bytes((4, 4)))
     (tmp_path / "unused.png").write_bytes(b"not a png")
     doc = _textured_doc("big.png")
@@ -772,7 +772,7 @@ def test_a_buffer_file_named_many_ways_is_read_once(tmp_path, monkeypatch):
     """'big.bin', './big.bin', '././big.bin', 'sub/../big.bin', '%62ig.bin' and a symlink are one
     file: read once (the cache is keyed on the resolved real path)."""
     import os
-    from pathtracer.files import SceneFiles
+    from pathtracer.io.files import SceneFiles
     reads = []
     real = SceneFiles.read
     monkeypatch.setattr(SceneFiles, "read", lambda self, name, *a, **k: reads.append(name) or real(self, name, *a, **k))

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer import gltf_schema
-from pathtracer.scene import KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_UNLIT
+from pathtracer.io.gltf import schema as gltf_schema
+from pathtracer.materials.registry import KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_UNLIT
 
 from conftest import shared_scene
 
@@ -349,7 +349,7 @@ def test_attenuation_test_loads_without_not_rendered_yet():
     'not rendered yet' warning, and each attenuating material's sigma_a is its JSON's."""
     path = shared_scene("AttenuationTest/AttenuationTest.glb")
     scene = _load(path)
-    from pathtracer.gltf_data import split_glb
+    from pathtracer.io.gltf.data import split_glb
     with open(path, "rb") as handle:
         header = json.loads(split_glb(handle.read(), path)[0])
     checked = 0
@@ -396,7 +396,7 @@ def test_avif_image_is_read_where_pillow_decodes_it_else_the_fallback(tmp_path, 
     texel = _texels(_load(doc.write(tmp_path)), "emissive_tex", 0)
     assert texel[1] > 0.9 and texel[0] < 0.05 and texel[2] < 0.05, texel
     monkeypatch.setattr(gltf_schema, "avif_supported", lambda: False)
-    monkeypatch.setattr(pathtracer.gltf, "avif_supported", lambda: False)
+    monkeypatch.setattr(pathtracer.io.gltf.materials, "avif_supported", lambda: False)
     np.testing.assert_allclose(_texels(_load(doc.write(tmp_path, "fallback.gltf")), "emissive_tex", 0),
                                [_srgb(250), _srgb(10), _srgb(10), 1], rtol=1e-6)
     doc.json["textures"] = [{"extensions": {"EXT_texture_avif": {"source": 1}}}]
@@ -408,8 +408,8 @@ def test_avif_image_is_read_where_pillow_decodes_it_else_the_fallback(tmp_path, 
 # --- KHR_materials_pbrSpecularGlossiness ---------------------------------------------------------
 
 def _params_at(scene, material: int, columns=("albedo", "roughness", "metallic", "spec_color", "spec_weight", "ior")):
-    """shading.params of `material` at the middle of its quad (uv (0.5, 0.5) of QUAD)."""
-    from pathtracer.shading import params
+    """params.params of `material` at the middle of its quad (uv (0.5, 0.5) of QUAD)."""
+    from pathtracer.materials.params import params
     prim = int(np.flatnonzero(scene.material == material)[0])
     one = np.array([prim])
     return params(scene, columns, np.array([material], np.int32), one, np.float32([0.25]), np.float32([0.25]))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.errors import SceneError
+from pathtracer.core.errors import SceneError
 
 TRIANGLE = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
 FLOAT, UBYTE, USHORT = 5126, 5121, 5123

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.bsdf import LOBES
-from pathtracer.integrator import PathIntegrator, PathState, TraceSettings
-from pathtracer.scene import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_PHONG
+from pathtracer.materials.registry import LOBES
+from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.integrator.state import PathState
+from pathtracer.materials.registry import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_PHONG
 
 from conftest import ROOT
 
@@ -64,7 +65,7 @@ def test_compaction_sorts_by_kind_and_groups_become_slices(spheres):
     for k in integrator.kinds:  # stable: lane order kept within a kind
         assert np.all(np.diff(state.lane[kind == k]) > 0)
     it = _interaction(integrator, state, hits)
-    assert [lobe.kind for lobe, _, _ in it.groups] == integrator.kinds
+    assert [lobe for lobe, _, _ in it.groups] == [LOBES[k] for k in integrator.kinds]
     assert all(isinstance(idx, slice) for _, idx, _ in it.groups)
     assert sum(idx.stop - idx.start for _, idx, _ in it.groups) == len(state.lane)
     assert it.smooth_end == np.sum(kind != KIND_DIELECTRIC) > 0  # NEE's lanes: a prefix
@@ -131,7 +132,7 @@ def test_lanes_out_of_kind_order_are_refused(spheres):
 def test_aovs_of_slice_groups_follow_their_lanes(spheres):
     """The AOVs of a first hit on a smooth (non-delta) surface do not depend on random numbers:
     the same rays traced in another order give them exactly, lane by lane."""
-    from pathtracer.integrator import AOV_ROWS
+    from pathtracer.integrator.path import AOV_ROWS
     integrator = PathIntegrator(spheres, TraceSettings(max_depth=2))
     rng = np.random.default_rng(6)
     n = 20000

@@ -5,10 +5,14 @@ sampling, weight = f |cos| / p_sa, density() = sample's, reciprocity, white furn
 import numpy as np
 import pytest
 
-from pathtracer import albedo
-from pathtracer.bsdf import LOBES, GltfLayered, GltfPBR, GltfTransmission, Unlit, sample_in
-from pathtracer.measures import Convention
-from pathtracer.scene import KIND_GLTF_LAYERED, KIND_UNLIT
+from pathtracer.materials import albedo
+from pathtracer.materials.registry import LOBES
+from pathtracer.materials.gltf_layered import GltfLayered
+from pathtracer.materials.gltf_base import GltfPBR, GltfTransmission
+from pathtracer.materials.unlit import Unlit
+from pathtracer.materials.base import sample_in
+from pathtracer.core.measures import Convention
+from pathtracer.materials.registry import KIND_GLTF_LAYERED, KIND_UNLIT
 
 from test_bsdf import _params, _wo, check_chi2, check_conventions, check_furnace, check_reciprocity, furnace
 
@@ -109,7 +113,7 @@ def test_sheen_table_matches_an_independent_quadrature(roughness):
 
 def test_sheen_albedo_exceeds_one_at_grazing_angles_so_the_layer_caps_it():
     """The specification's simple sheen visibility gains energy near the horizon: the reason
-    bsdf._sheen_reflection divides by max(1, E(mu_o), E(mu_i))."""
+    gltf_layered._sheen_reflection divides by max(1, E(mu_o), E(mu_i))."""
     assert _sheen_reference(0.0175, 0.07 ** 2) > 2.5
     assert albedo.sheen_albedo(np.float32([0.0175]), np.float32([0.07 ** 2]))[0] > 2.5
 

@@ -24,7 +24,7 @@ of 80 to 5,120 triangles, 0.02% of grazing ones). The renderer's rays (from offs
 never aim exactly at an edge or a vertex: no ROBUST leak; NONE leaked 2 in 400,000 grazing rays
 from points within 1e-4 of an edge, none of the cosine-distributed ones.
 
-"exact corners" are the float32 scene coordinates of the shared vertices. scene.corners() (what
+"exact corners" are the float32 scene coordinates of the shared vertices. scene.scene.corners() (what
 the integrator gives Embree) is exactly those (test_scene_corners_are_watertight); it once rebuilt
 corners as v0 + (v1 - v0) in float32, which moved 0.6-5% of the corners of these meshes by an ulp
 and opened cracks that ROBUST leaked through too.
@@ -34,12 +34,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import pathtracer.obj
-from pathtracer import accel
-from pathtracer.accel import Accelerator, RayOffsets
+import pathtracer.io.obj
+from pathtracer.integrator import accel
+from pathtracer.integrator.accel import Accelerator, RayOffsets
 from pathtracer.bench.scenes import icosphere, quad
-from pathtracer.sampling import orthonormal_basis, square_to_cosine_hemisphere
-from pathtracer.scene import Materials, build_scene
+from pathtracer.core.vector import orthonormal_basis
+from pathtracer.core.warps import square_to_cosine_hemisphere
+from pathtracer.scene.materials import Materials
+from pathtracer.scene.scene import build_scene
 
 from conftest import CORNELL_OBJ
 
@@ -293,7 +295,7 @@ def test_cube_rays_entering_through_edges_and_vertices(robust, target):
 
 # ------------------------------------------------------------------ the renderer's corners
 def test_scene_corners_are_watertight(sphere):
-    """scene.corners() (the corners the integrator gives Embree) are the shared vertices, bit for
+    """scene.scene.corners() (the corners the integrator gives Embree) are the shared vertices, bit for
     bit: a closed mesh stays closed. They were once rebuilt as v0 + e1, v0 + e2 in float32, which
     moved 24 of the 3,840 corners of this sphere (33 of the 102 of the closed Cornell box below) by
     an ulp; then ROBUST too leaked rays aimed at the cracks (2 of the 11,520 aimed at the sphere's
@@ -308,12 +310,12 @@ def closed_cornell(monkeypatch):
     """The bundled Cornell box (open at +z) closed by a front wall on the four corners of its open
     edges, as a scene; and its light's material."""
     seen = {}
-    original = pathtracer.obj.build_scene
+    original = pathtracer.io.obj.build_scene
 
     def spy(corners, *args, **kwargs):
         seen["corners"] = np.asarray(corners, dtype=np.float64)
         return original(corners, *args, **kwargs)
-    monkeypatch.setattr(pathtracer.obj, "build_scene", spy)
+    monkeypatch.setattr(pathtracer.io.obj, "build_scene", spy)
     scene = pathtracer.load_scene(CORNELL_OBJ)
     monkeypatch.undo()
     world, names = seen["corners"], scene.materials.names

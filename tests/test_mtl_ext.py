@@ -10,11 +10,12 @@ import pytest
 from PIL import Image
 
 import pathtracer
-from pathtracer.loader import load_scene
-from pathtracer.mtl_maps import channels, is_normal_map
-from pathtracer.scene import ALPHA_BLEND, ALPHA_MASK, ALPHA_OPAQUE, KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, \
-    KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_PHONG, Camera
-from pathtracer.textures import CLAMP, REPEAT, srgb_to_linear
+from pathtracer.io.loader import load_scene
+from pathtracer.io.mtl_maps import channels, is_normal_map
+from pathtracer.scene.materials import ALPHA_BLEND, ALPHA_MASK, ALPHA_OPAQUE
+from pathtracer.materials.registry import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_GLTF, KIND_GLTF_LAYERED, KIND_GLTF_TRANSMISSION, KIND_PHONG
+from pathtracer.scene.camera import Camera
+from pathtracer.scene.textures import CLAMP, REPEAT, srgb_to_linear
 
 QUAD = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
         "usemtl m\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")

@@ -4,9 +4,9 @@ import warnings
 import numpy as np
 import pytest
 
-from pathtracer.errors import SceneError
-from pathtracer.loader import load_scene
-from pathtracer.obj import parse_obj
+from pathtracer.core.errors import SceneError
+from pathtracer.io.loader import load_scene
+from pathtracer.io.obj import parse_obj
 
 
 def write(tmp_path, name, text):
@@ -101,7 +101,7 @@ def test_map_kd_texture_with_obj_texture_coordinates(tmp_path):
     """map_Kd (with -s/-o options) times Kd; OBJ v runs up from the bottom of the image."""
     from PIL import Image
 
-    from pathtracer import shading
+    from pathtracer.materials import params as shading
     rgba = np.zeros((2, 1, 4), np.uint8)
     rgba[0, 0] = (255, 255, 255, 255)   # top row white (sRGB 1 -> linear 1)
     rgba[1, 0] = (0, 0, 0, 255)         # bottom row black

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from pathtracer.preview import aces_fitted, display, linear_to_srgb, preview_format, write_preview
+from pathtracer.io.preview import aces_fitted, display, linear_to_srgb, preview_format, write_preview
 
 
 def test_srgb_transfer_function_matches_the_standard_at_its_knots():

@@ -7,12 +7,12 @@ import pytest
 
 import pathtracer
 from pathtracer import RenderSettings, SettingsError
-from pathtracer.camera import look_at
-from pathtracer.exr import read_exr, write_exr
-from pathtracer.film import Film
-from pathtracer.files import atomic_write
-from pathtracer.measures import Convention
-from pathtracer.render import view
+from pathtracer.scene.camera import look_at
+from pathtracer.io.exr import read_exr, write_exr
+from pathtracer.render.film import Film
+from pathtracer.io.files import atomic_write
+from pathtracer.core.measures import Convention
+from pathtracer.render.setup import view
 
 from conftest import CORNELL_GLTF, CORNELL_OBJ
 
@@ -229,7 +229,7 @@ def test_failed_write_leaves_old_file_intact(tmp_path):
 def test_relative_error_estimate_matches_the_actual_error(cornell):
     """With independent samples the variance-based estimate of the relative RMS error agrees
     (within 25%) with the error measured against an independent high-spp render."""
-    from pathtracer.render import relative_error
+    from pathtracer.render.result import relative_error
     reference = pathtracer.render(cornell, 16, 16, spp=2048, seed=100).image.astype(np.float64)
     low = pathtracer.render(cornell, 16, 16, spp=32, seed=1, sampler="independent")
     actual = np.sqrt(np.sum((low.image - reference) ** 2) / np.sum(reference ** 2))

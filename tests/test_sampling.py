@@ -3,11 +3,12 @@ and colours are (3, m) component-major, as the renderer holds them."""
 import numpy as np
 import pytest
 
-from pathtracer.bsdf import Diffuse, density_in, sample_in
-from pathtracer.lights import EmitterTable
-from pathtracer.measures import Convention
-from pathtracer.sampling import INV_PI, orthonormal_basis, square_to_cosine_hemisphere, \
-    square_to_uniform_triangle, uniform_triangle_pdf_area
+from pathtracer.materials.diffuse import Diffuse
+from pathtracer.materials.base import density_in, sample_in
+from pathtracer.integrator.lights import EmitterTable
+from pathtracer.core.measures import Convention
+from pathtracer.core.vector import INV_PI, orthonormal_basis
+from pathtracer.core.warps import square_to_cosine_hemisphere, square_to_uniform_triangle, uniform_triangle_pdf_area
 
 from conftest import chi2_test, make_scene
 
@@ -140,7 +141,7 @@ def test_emitter_point_sampling_chi2(reuse):
 
 
 # ---- low-discrepancy sampler ------------------------------------------------------------------
-from pathtracer.sampler import SOBOL2, SobolSampler, owen_scramble, reverse_bits, sobol1_reversed  # noqa: E402
+from pathtracer.core.sobol import SOBOL2, SobolSampler, owen_scramble, reverse_bits, sobol1_reversed  # noqa: E402
 
 
 def _sobol1_reference(i: int) -> int:
@@ -357,7 +358,7 @@ def test_sobol_pairs_integrate_a_smooth_function_like_owen_scrambled_nets():
 def test_power_heuristic_weights_sum_to_one_for_near_delta_densities(convention):
     """Densities of near-delta lobes (1e30) or reciprocals of them (1e-30): no overflow, no NaN,
     and the two strategies' weights still sum to 1."""
-    from pathtracer.measures import power_heuristic
+    from pathtracer.core.measures import power_heuristic
     big = np.float32([1e30, 3e38, 1e20, 1e30, 1.0, 0.0])
     other = np.float32([1e30, 1.0, 1e25, 0.0, 1e30, 5.0])
     if convention is Convention.RECIPROCAL:
@@ -371,9 +372,9 @@ def test_power_heuristic_weights_sum_to_one_for_near_delta_densities(convention)
 
 
 def test_cross_is_numpys_cross_bit_for_bit():
-    """sampling.cross (component-major, the normal-map frames' hot path) gives np.cross's values
+    """vector.cross (component-major, the normal-map frames' hot path) gives np.cross's values
     exactly, float32 and float64, broadcasting a (3, 1) operand."""
-    from pathtracer.sampling import cross
+    from pathtracer.core.vector import cross
     rng = np.random.default_rng(0)
     for dtype in (np.float32, np.float64):
         a, b = rng.normal(size=(3, 999)).astype(dtype), rng.normal(size=(3, 999)).astype(dtype)

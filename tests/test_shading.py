@@ -2,7 +2,9 @@
 import numpy as np
 
 import pathtracer
-from pathtracer.scene import Camera, CornerData, Materials, build_scene
+from pathtracer.scene.camera import Camera
+from pathtracer.scene.scene import CornerData, build_scene
+from pathtracer.scene.materials import Materials
 
 
 def _sphere(n_theta=6, n_phi=12, radius=1.0):

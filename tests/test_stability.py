@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.bsdf import Diffuse, sample_in
-from pathtracer.film import Film
-from pathtracer.integrator import PathIntegrator, TraceSettings
-from pathtracer.measures import Convention
-from pathtracer.scene import Camera, CornerData, Materials, build_scene
+from pathtracer.materials.diffuse import Diffuse
+from pathtracer.materials.base import sample_in
+from pathtracer.render.film import Film
+from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.core.measures import Convention
+from pathtracer.scene.camera import Camera
+from pathtracer.scene.scene import CornerData, build_scene
+from pathtracer.scene.materials import Materials
 
 from conftest import make_scene, quad
 

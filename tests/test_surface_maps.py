@@ -4,9 +4,13 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.scene import ALPHA_MASK, KIND_UNLIT, Camera, CornerData, Materials, build_scene
-from pathtracer.shading import ShadingFrames, params
-from pathtracer.textures import Texture
+from pathtracer.scene.materials import ALPHA_MASK, Materials
+from pathtracer.materials.registry import KIND_UNLIT
+from pathtracer.scene.camera import Camera
+from pathtracer.scene.scene import CornerData, build_scene
+from pathtracer.materials.frames import ShadingFrames
+from pathtracer.materials.params import params
+from pathtracer.scene.textures import Texture
 
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.textures import CLAMP, MIRROR, REPEAT, Texture, decode_image, srgb_to_linear
+from pathtracer.scene.textures import CLAMP, MIRROR, REPEAT, Texture, srgb_to_linear
+from pathtracer.io.images import decode_image
 
 
 def _grid_texture(wrap_s=REPEAT, wrap_t=REPEAT):
@@ -51,7 +52,7 @@ def test_wrap_modes_right_of_the_image(mode, expected):
 def test_wrapped_indices_are_the_modulo_definitions_for_every_size(n):
     """_wrap (a bit mask for power-of-two sizes) against the definitions: repeat i mod n, mirror
     the period 2n folded back, clamp to [0, n - 1], for negative, in-range and far indices."""
-    from pathtracer.textures import _wrap
+    from pathtracer.scene.textures import _wrap
     i = np.concatenate([np.arange(-3 * n - 2, 3 * n + 3), [-(2 ** 40) - 1, 2 ** 40 + 7]]).astype(np.int64)
     np.testing.assert_array_equal(_wrap(i, n, REPEAT), i % n)
     period = i % (2 * n)
@@ -147,7 +148,7 @@ def _textured_quad_gltf(tmp_path, image_rgba, texture_info, sampler=None, factor
 
 
 def _render_emission(path, width=4, height=4):
-    from pathtracer.scene import Camera
+    from pathtracer.scene.camera import Camera
     scene = pathtracer.load_scene(path)
     cam = Camera(position=np.array([0.5, 0.5, 2.0]), forward=np.array([0, 0, -1.0]),
                  up=np.array([0, 1.0, 0]), fov_y=2 * np.degrees(np.arctan(0.25)))  # sees exactly the quad
@@ -183,8 +184,8 @@ def test_normal_map_tilts_the_shading_normal(tmp_path, tangent, axis):
     """A constant normal map encoding n = (sin t, 0, cos t) in tangent space: a directional light
     along the tilted normal gives the full albedo/pi E, not E cos t. T = +x from the uvs, or +y
     from a TANGENT attribute (0, 1, 0, 1), which then wins."""
-    from pathtracer.integrator import PathIntegrator, TraceSettings
-    from pathtracer.lights import DIRECTIONAL, PunctualLights
+    from pathtracer.integrator.path import PathIntegrator, TraceSettings
+    from pathtracer.scene.lights import DIRECTIONAL, PunctualLights
     t = np.radians(35)
     texel = np.round((np.array([np.sin(t), 0.0, np.cos(t)]) * 0.5 + 0.5) * 255).astype(np.uint8)
     rgba = np.concatenate([texel, [255]])[None, None, :].repeat(2, 0).repeat(2, 1)
@@ -218,7 +219,8 @@ def _alpha_scene(tmp_path, rgba, mode, factor_alpha=1.0, cutoff=0.5):
                 "alphaMode": mode, "alphaCutoff": cutoff}
     scene = pathtracer.load_scene(_textured_quad_gltf(tmp_path, rgba, None, {"wrapS": 33071, "wrapT": 33071},
                                                       material=material))
-    from pathtracer.scene import CornerData, Materials, build_scene
+    from pathtracer.scene.scene import CornerData, build_scene
+    from pathtracer.scene.materials import Materials
     corners = scene.corners().astype(np.float64) + scene.center
     back = np.array([[[-5, -5, -1], [5, -5, -1], [5, 5, -1]], [[-5, -5, -1], [5, 5, -1], [-5, 5, -1]]], float)
     rows = [{"name": "quad", "kind": scene.materials.kind[0], "albedo": (0, 0, 0), "alpha": factor_alpha,
@@ -244,7 +246,7 @@ def test_alpha_blend_transmits_one_minus_alpha_on_average(tmp_path):
 
 
 def _render_emission_scene(scene, spp=16):
-    from pathtracer.scene import Camera
+    from pathtracer.scene.camera import Camera
     cam = Camera(position=np.array([0.5, 0.5, 2.0]), forward=np.array([0, 0, -1.0]),
                  up=np.array([0, 1.0, 0]), fov_y=2 * np.degrees(np.arctan(0.25)))
     return pathtracer.render(scene, 4, 4, spp=spp, max_depth=1, camera=cam).image
@@ -253,7 +255,7 @@ def _render_emission_scene(scene, spp=16):
 def test_extension_textures_scale_transmission_and_specular(tmp_path):
     """transmissionTexture R x transmissionFactor; specularTexture A x specularFactor;
     specularColorTexture RGB (sRGB) x specularColorFactor."""
-    from pathtracer import shading
+    from pathtracer.materials import params as shading
     rgba = np.full((1, 1, 4), (128, 64, 255, 51), np.uint8)
     ext = {"KHR_materials_transmission": {"transmissionFactor": 0.8, "transmissionTexture": {"index": 0}},
            "KHR_materials_specular": {"specularFactor": 0.5, "specularTexture": {"index": 0},

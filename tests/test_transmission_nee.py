@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 
 import pathtracer
-import pathtracer.integrator as integrator
-from pathtracer.bsdf import GltfTransmission
-from pathtracer.integrator import PathIntegrator, TraceSettings
-from pathtracer.measures import Convention
-from pathtracer.scene import KIND_GLTF_TRANSMISSION, Camera
+from pathtracer.integrator import path as integrator
+from pathtracer.materials.gltf_base import GltfTransmission
+from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.core.measures import Convention
+from pathtracer.materials.registry import KIND_GLTF_TRANSMISSION
+from pathtracer.scene.camera import Camera
 
 from conftest import chi2_pvalue, make_scene, quad
 
@@ -168,7 +169,7 @@ def test_point_light_behind_a_frosted_pane(convention, monkeypatch):
     """A point light 0.7 below a thin frosted pane (BSDF sampling can never hit it): seen at 20
     degrees, the pane's radiance is f(wo, wi) |cos_i| I / d^2 exactly (one deterministic shadow ray
     from below the pane); without NEE through the pane it was black."""
-    from pathtracer.lights import POINT, PunctualLights
+    from pathtracer.scene.lights import POINT, PunctualLights
     scene = make_scene([(quad((-3, 0, -3), (-3, 0, 3), (3, 0, 3), (3, 0, -3)), FROSTED)])
     light = np.array([0.2, -0.7, 0.1])
     intensity = np.array([2.0, 1.0, 0.5])
@@ -190,7 +191,7 @@ def test_uniform_environment_through_a_pane_agrees_with_bsdf_sampling(monkeypatc
     """A thin frosted pane under a uniform environment map (importance-sampled by NEE on both sides,
     MIS against the BSDF's samples when they escape): the same mean as with BSDF sampling alone and as
     with a constant background (never sampled by NEE), per channel (z-tests)."""
-    from pathtracer.environment import EnvironmentMap
+    from pathtracer.scene.environment import EnvironmentMap
     scene = make_scene([(quad((-30, 0, -30), (-30, 0, 30), (30, 0, 30), (30, 0, -30)), FROSTED)])
     wo = (0.0, np.cos(np.radians(50)), np.sin(np.radians(50)))
     n = 40_000

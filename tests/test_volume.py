@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.integrator import PathIntegrator, TraceSettings, transmittance
-from pathtracer.measures import Convention
-from pathtracer.scene import KIND_DIELECTRIC, Camera
+from pathtracer.integrator.path import PathIntegrator, TraceSettings, transmittance
+from pathtracer.core.measures import Convention
+from pathtracer.materials.registry import KIND_DIELECTRIC
+from pathtracer.scene.camera import Camera
 
 from conftest import box_triangles, make_scene, quad
 from test_analytic import polygon_irradiance

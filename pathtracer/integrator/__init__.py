@@ -1,0 +1,2 @@
+"""The wavefront integrator: path state, stages, light sampling, visibility, the Embree wrapper.
+"""

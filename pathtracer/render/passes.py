@@ -1,0 +1,133 @@
+"""The pass loop: passes of samples over the image, batches accumulated in order.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from pathtracer.render.film import Film
+from pathtracer.render.result import relative_error
+from pathtracer.render.setup import _Setup
+
+
+def _batches(n_pixels: int, count: int, batch_size: int) -> list:
+    """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major)."""
+    lanes = n_pixels * count
+    k = -(-lanes // batch_size)
+    return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
+
+
+@dataclass(frozen=True)
+class PassStatus:
+    """What render()'s `status` callback receives after each pass, for a progress display."""
+
+    samples: int                  # samples per pixel so far
+    max_samples: int              # the most the render may take (settings.samples_per_pixel)
+    seconds: float                # since the passes started
+    relative_error: float | None  # the estimate a target error is compared with (None without one, or < 2 spp)
+    time_limit: float | None      # settings.time_limit
+    target_error: float | None    # settings.target_error
+
+
+class _PassLoop:
+    """Adds passes to film until setup.spp samples per pixel or a stop; two passes are in flight
+    (the pool starts the next while this thread adds the last to the film, and a pass's slowest
+    batch does not leave the other workers idle; a cluster's pool asks for as many as keep its
+    workers busy, pool.passes_in_flight), and batches are added in order.
+
+    After each pass: an interrupt or a spent time limit starts no new pass (the next one, in
+    flight, is kept; later ones are cancelled). With a target error, the error predicted after the
+    next pass (the estimate now x sqrt(samples now / samples then), the 1/sqrt(N) of independent
+    samples) decides: at or below the target, no pass after it starts (`hold`). If the estimate
+    after it is still above the target (a wrong prediction), passes start again, so a render
+    stopped by its target error ends at or below it, usually with no pass more than it needed.
+    Every decision depends only on the film, so the image stays the same for a seed."""
+
+    def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple) -> None:
+        self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
+        self.progress, self.status, self.should_stop = callbacks
+        n_pixels = setup.width * setup.height
+        self.spp_per_pass = int(max(1, min(setup.spp, setup.settings.batch_size // n_pixels)))
+        self.in_flight = (pool.passes_in_flight(n_pixels * self.spp_per_pass)
+                          if hasattr(pool, "passes_in_flight") else 2)
+        self.pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
+        self.submitted, self.pass_index = 0, 0  # samples per pixel handed to the pool; passes so far
+        self.stopped_by, self.hold = None, False  # a final stop (interrupt, time-limit); the target reached
+        self.reached_at = None  # samples per pixel when the estimate reached the target, passes still in flight
+        self.embree_seconds, self.rays = 0.0, 0
+
+    def run(self) -> tuple:
+        """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
+        while True:
+            while (self.stopped_by is None and not self.hold and self.submitted < self.setup.spp
+                   and len(self.pending) < self.in_flight):
+                self._submit()
+            if not self.pending:
+                stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
+                return stopped_by, self.embree_seconds, self.rays, self.reached_at if stopped_by == "target-error" else None
+            self._accumulate(*self.pending.popleft())
+            self._decide()
+
+    def _submit(self) -> None:
+        count = min(self.spp_per_pass, self.setup.spp - self.submitted)
+        batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
+        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi))
+                for b, (lo, hi) in enumerate(batches)]
+        self.pending.append((count, jobs))
+        self.submitted += count
+        self.pass_index += 1
+
+    def _accumulate(self, count: int, jobs: list) -> None:
+        film = self.film
+        for lo, hi, future in jobs:  # in batch order: deterministic sums
+            value, batch_embree, batch_rays, aov = future.result()
+            film.add_lanes(lo, hi, count, value, film.samples)
+            if aov is not None:
+                film.add_aov_lanes(lo, hi, count, aov)
+            self.embree_seconds += batch_embree
+            self.rays += batch_rays
+        film.samples += count
+
+    def _decide(self) -> None:
+        """Reports the pass, then sets stopped_by or hold (see the class)."""
+        film, settings, spp = self.film, self.setup.settings, self.setup.spp
+        error = self._error()
+        seconds = time.perf_counter() - self.start
+        if self.progress is not None:
+            self.progress(film.samples, spp)
+        if self.status is not None:
+            self.status(PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error))
+        if self.stopped_by is not None:
+            return
+        if film.samples < spp and self.should_stop is not None and self.should_stop():
+            self.stopped_by = "interrupt"
+        elif film.samples < spp and settings.time_limit is not None and seconds >= settings.time_limit:
+            self.stopped_by = "time-limit"
+        elif error is not None:
+            then = film.samples + (self.pending[0][0] if self.pending else 0)
+            self.hold = error * np.sqrt(film.samples / then) <= settings.target_error
+            if not self.hold or error > settings.target_error:
+                self.reached_at = None
+            elif self.reached_at is None and self.pending:
+                self.reached_at = film.samples
+        if self.stopped_by is not None or self.hold:
+            self._cancel_beyond_next()
+
+    def _error(self) -> float | None:
+        """The film's estimated relative error, with a target error and at least 2 samples."""
+        film, setup = self.film, self.setup
+        if setup.settings.target_error is None or film.samples < 2:
+            return None
+        return relative_error(film.image(), film.paired_error_variance() if setup.paired else film.variance_of_mean())
+
+    def _cancel_beyond_next(self) -> None:
+        """Cancels the passes in flight after the next (only a cluster keeps more than two in flight)."""
+        while len(self.pending) > 1:
+            count, jobs = self.pending.pop()
+            for _, _, future in jobs:
+                future.cancel()
+            self.submitted -= count
+            self.pass_index -= 1
