@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from pathtracer.obj import parse_obj
+from pathtracer.io.obj import parse_obj
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 corners, face_material, rows, _, _ = parse_obj(os.path.join(HERE, "cornell-box.obj"))
