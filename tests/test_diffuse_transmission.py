@@ -166,7 +166,7 @@ def test_a_material_without_diffuse_transmission_gathers_no_columns_for_it():
         warnings.simplefilter("ignore")
         scene = pathtracer.load_scene(shared_scene("TransmissionTest/TransmissionTest.glb"))
     it = PathIntegrator(scene, TraceSettings())
-    cols = it.columns[GltfTransmission]
+    cols = it.queues.columns[GltfTransmission]
     assert "transmission" in cols and "diffuse_transmission" not in cols
 
 

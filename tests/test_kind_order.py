@@ -57,15 +57,15 @@ def _interaction(integrator, state, hits):
 
 def test_compaction_sorts_by_kind_and_groups_become_slices(spheres):
     integrator = PathIntegrator(spheres, TraceSettings())
-    assert integrator.kinds == [KIND_DIFFUSE, KIND_PHONG, KIND_DIELECTRIC]  # smooth kinds first
+    assert integrator.queues.kinds == [KIND_DIFFUSE, KIND_PHONG, KIND_DIELECTRIC]  # smooth kinds first
     state, hits = _first_hits(integrator, 20000, 1)
     kind = spheres.materials.kind[spheres.material[hits[1]]]
-    rank = np.array([integrator.kinds.index(k) for k in kind])
+    rank = np.array([integrator.queues.kinds.index(k) for k in kind])
     assert np.all(np.diff(rank) >= 0)
-    for k in integrator.kinds:  # stable: lane order kept within a kind
+    for k in integrator.queues.kinds:  # stable: lane order kept within a kind
         assert np.all(np.diff(state.lane[kind == k]) > 0)
     it = _interaction(integrator, state, hits)
-    assert [lobe for lobe, _, _ in it.groups] == [LOBES[k] for k in integrator.kinds]
+    assert [lobe for lobe, _, _ in it.groups] == [LOBES[k] for k in integrator.queues.kinds]
     assert all(isinstance(idx, slice) for _, idx, _ in it.groups)
     assert sum(idx.stop - idx.start for _, idx, _ in it.groups) == len(state.lane)
     assert it.smooth_end == np.sum(kind != KIND_DIELECTRIC) > 0  # NEE's lanes: a prefix
@@ -171,11 +171,11 @@ def test_without_escapes_the_lanes_are_still_put_in_kind_order(spheres):
     hits = integrator.visibility.intersect(state.origin, state.direction, rng)
     assert np.all(hits[1] >= 0)
     kind = spheres.materials.kind[spheres.material[hits[1]]]
-    assert len(np.unique(kind)) == 3 and np.any(np.diff([integrator.kinds.index(k) for k in kind]) < 0)
+    assert len(np.unique(kind)) == 3 and np.any(np.diff([integrator.queues.kinds.index(k) for k in kind]) < 0)
     sorted_state, sorted_hits = integrator._escaped(state, hits, np.zeros((3, m), dtype=F32))
     assert len(sorted_state.lane) == m and sorted(sorted_state.lane) == list(range(m))
     np.testing.assert_array_equal(sorted_hits[1], hits[1][sorted_state.lane])
-    rank = [integrator.kinds.index(k) for k in spheres.materials.kind[spheres.material[sorted_hits[1]]]]
+    rank = [integrator.queues.kinds.index(k) for k in spheres.materials.kind[spheres.material[sorted_hits[1]]]]
     assert np.all(np.diff(rank) >= 0)
     it = _interaction(integrator, sorted_state, sorted_hits)
     assert all(isinstance(idx, slice) for _, idx, _ in it.groups)

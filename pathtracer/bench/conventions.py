@@ -22,13 +22,18 @@ import time
 import numpy as np
 
 from pathtracer import __version__
-from pathtracer.scene.camera import look_at
+from pathtracer.core.measures import (
+    Convention,
+    flagged_light_density,
+    light_density,
+    power_heuristic,
+)
+from pathtracer.core.vector import LUMINANCE
 from pathtracer.io.loader import load_scene
 from pathtracer.materials.base import sample_in
-from pathtracer.core.measures import Convention, flagged_light_density, light_density, power_heuristic
-from pathtracer.render import render
-from pathtracer.core.vector import LUMINANCE
 from pathtracer.materials.registry import KIND_GLTF
+from pathtracer.render import render
+from pathtracer.scene.camera import look_at
 
 from .references import LOBES, lane_params, reference_weight
 from .scenes import BUNDLED, bundled_scene, make_scene, quad
@@ -169,6 +174,7 @@ def _code_digest() -> str:
     """12 hex digits of the SHA-1 of the renderer's sources (pathtracer/**/*.py, by their paths
     in the package), so that a cached reference is only reused by the code that rendered it."""
     import hashlib
+
     import pathtracer
     folder = os.path.dirname(pathtracer.__file__)
     digest = hashlib.sha1()

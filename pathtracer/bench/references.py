@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pathtracer.core.vector import LUMINANCE
 from pathtracer.materials.albedo import ggx_albedo, ggx_albedo_average
-from pathtracer.materials.specular import Dielectric, Mirror
 from pathtracer.materials.diffuse import Diffuse
 from pathtracer.materials.gltf_base import GltfPBR
 from pathtracer.materials.phong import Phong
-from pathtracer.core.vector import LUMINANCE
+from pathtracer.materials.specular import Dielectric, Mirror
 
 SPEC = {"spec_weight": 1.0, "spec_color": (1.0, 1.0, 1.0)}  # no KHR_materials_specular
 # (name, lobe, parameter values): the lobes that have a reference, as the benchmark measures them

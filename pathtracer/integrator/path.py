@@ -42,12 +42,12 @@ from pathtracer.core.vector import (
     take,
 )
 from pathtracer.integrator.accel import Accelerator, RayOffsets
+from pathtracer.integrator.kinds import KindQueues
 from pathtracer.integrator.lights import LightSampler, emission
 from pathtracer.integrator.state import Interaction, Lanes, PathState, Vectors
 from pathtracer.integrator.visibility import Visibility
-from pathtracer.materials.base import lobe_columns
+from pathtracer.materials.base import Surface
 from pathtracer.materials.frames import ShadingFrames
-from pathtracer.materials.params import params
 from pathtracer.materials.registry import LOBES
 
 F32_1 = np.float32(1.0)
@@ -103,46 +103,33 @@ class PathIntegrator:
 
     def _lobe_flags(self, scene) -> None:
         """What the kinds present need: the lobes' wo, NEE (smooth lobes), refraction, measures."""
-        # smooth kinds first: in kind order the lanes NEE serves are a prefix (views, no selection)
-        self.kinds = sorted(scene.kinds_present(), key=lambda k: (not LOBES[k].smooth, k))
-        self.n_smooth = sum(LOBES[k].smooth for k in self.kinds)
-        # per triangle, where several kinds are present: the rank of its material's kind in
-        # self.kinds (one gather per hit), the key lanes are sorted by
-        self.prim_rank = None
-        if len(self.kinds) > 1:
-            rank = np.zeros(max(LOBES) + 1, dtype=np.int8)
-            rank[self.kinds] = np.arange(len(self.kinds))
-            self.prim_rank = rank[scene.materials.kind[scene.material]]
-        lobes = [LOBES[k] for k in self.kinds]
-        self.columns = {LOBES[k]: lobe_columns(LOBES[k], scene.materials, k) for k in self.kinds}  # lobe -> columns
-        self.rank_of = {LOBES[k]: rank for rank, k in enumerate(self.kinds)}  # lobe -> its kind's rank
+        self.queues = KindQueues(scene)  # the lanes grouped by kind, smooth kinds first
+        lobes = self.queues.lobes
         self.needs_wo = any(lobe.needs_wo for lobe in lobes)
         self.eval_needs_wo = any(lobe.needs_wo for lobe in lobes if lobe.smooth)  # NEE evaluates smooth lobes only
         self.any_smooth = any(lobe.smooth for lobe in lobes)
         self.all_smooth = all(lobe.smooth for lobe in lobes)
-        self.transmits = any(getattr(lobe, "transmits", False) for lobe in lobes)
+        self.transmits = any(lobe.transmits for lobe in lobes)
         self._media_flags(scene)
 
     def _media_flags(self, scene) -> None:
-        """Per material (indexed by material): through_material, NEE on both sides (a smooth lobe
-        that transmits, and its transmission factor > 0 where it has one), and with `through` some
-        used material has it; volume_material, a lobe that refracts into a volume (transmits, not
-        thin-walled); sigma_material (3, n), the volumes' absorption (None: no used one absorbs)."""
+        """Per material (indexed by material), as each material's lobe states it (base.Lobe):
+        through_material, NEE on both sides (lights_below), and with `through` some used material
+        has it; volume_material, a refraction enters or leaves a volume (refracts_into_volume);
+        sigma_material (3, n), the volumes' absorption (None: no used one absorbs)."""
         materials, used = scene.materials, np.unique(scene.material)
-        lobe_of = [LOBES.get(int(k)) for k in materials.kind]
-        transmits = np.array([getattr(lobe, "transmits", False) for lobe in lobe_of], dtype=bool)
-        smooth = np.array([lobe is not None and lobe.smooth for lobe in lobe_of], dtype=bool)
-        factor = materials.transmission if materials.transmission is not None else np.ones(len(materials))
-        if materials.diffuse_transmission is not None:  # KHR_materials_diffuse_transmission transmits too
-            factor = factor + materials.diffuse_transmission
-        has_factor = np.array([lobe is not None and "transmission" in lobe.columns for lobe in lobe_of], dtype=bool)
-        self.through_material = transmits & smooth & (~has_factor | (factor > 0)) & NEE_THROUGH_TRANSMISSION
+        n = len(materials)
+        through, volume, sigma = np.zeros(n, bool), np.zeros(n, bool), np.zeros((n, 3), np.float32)
+        for code in np.unique(materials.kind):
+            lobe = LOBES.get(int(code))
+            if lobe is not None:
+                rows = materials.kind == code
+                through[rows] = lobe.lights_below(materials)[rows]
+                volume[rows] = lobe.refracts_into_volume(materials)[rows]
+                sigma[rows] = lobe.absorption(materials)[rows]
+        self.through_material = through & NEE_THROUGH_TRANSMISSION
         self.through = bool(self.through_material[used].any())
-        thin = materials.thin if materials.thin is not None else np.zeros(len(materials))
-        has_thin = np.array([lobe is not None and "thin" in lobe.columns for lobe in lobe_of], dtype=bool)
-        self.volume_material = transmits & ~(has_thin & (thin > 0))
-        sigma = materials.sigma_a if materials.sigma_a is not None else np.zeros((len(materials), 3))
-        sigma = np.where(self.volume_material[:, None], sigma, 0).astype(np.float32)
+        self.volume_material = volume
         self.sigma_material = np.ascontiguousarray(sigma.T) if np.any(sigma[used] > 0) else None
 
     # --------------------------------------------------------------------- trace
@@ -229,7 +216,7 @@ class PathIntegrator:
         state.origin = None
         hit = np.flatnonzero(prim >= 0)
         if len(hit) == len(state.lane):  # closed scenes: a compaction for the kind order alone
-            order = self._kind_order(prim)
+            order = self.queues.order(prim)
             return (state, hits) if order is None else (state.compact(order), tuple(h[order] for h in hits))
         miss = np.flatnonzero(prim < 0)
         if self.has_background:
@@ -245,18 +232,8 @@ class PathIntegrator:
                                                None if state.density_sa is None else state.density_sa[mn])
                 weight[ns] = power_heuristic(state.density[mn], density_env, self.convention)
             add_columns(result, state.lane[miss], take(state.beta, miss) * self.lights.environment.lookup(d) * weight)
-        if self.prim_rank is not None:  # the compaction also sorts by kind (stable): groups become slices
-            hit = hit[np.argsort(take(self.prim_rank, prim[hit]), kind="stable")]
+        hit = self.queues.sorted(hit, prim)  # the compaction also sorts by kind: groups become slices
         return state.compact(hit), (t[hit], prim[hit], bu[hit], bv[hit])
-
-    def _kind_order(self, prim: Lanes):
-        """Where no lane escaped: the lanes in kind order (stable sort of the kind ranks), or None
-        when the scene has one kind or they are in that order already. Slice groups pay: cornell-
-        spheres closed by a front wall renders 1.18x faster with this compaction than without."""
-        if self.prim_rank is None:
-            return None
-        rank = take(self.prim_rank, prim)
-        return None if np.all(rank[1:] >= rank[:-1]) else np.argsort(rank, kind="stable")
 
     # ------------------------------------------------------------ hits and emission
     def _hit_points(self, state: PathState, hits) -> Interaction:
@@ -309,38 +286,19 @@ class PathIntegrator:
         self._group_by_kind(it, state.direction)
 
     def _group_by_kind(self, it: Interaction, direction: Vectors) -> None:
-        """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice of
-        the kind order _escaped leaves them in (it.smooth_end ends the smooth kinds' lanes)."""
-        hit = (it.mat, it.prim, it.bu, it.bv)
-        if self.prim_rank is None:
-            lobe = LOBES[self.kinds[0]]
-            it.groups = [(lobe, slice(None), self._params(lobe, it, hit, direction))]
-            return
-        it.rank, it.groups = take(self.prim_rank, it.prim), []
-        if not np.all(it.rank[1:] >= it.rank[:-1]):
-            raise AssertionError("lanes not in kind order: they reach the surface stage through _escaped")
-        ends = np.searchsorted(it.rank, np.arange(len(self.kinds)), side="right")
-        it.smooth_end = int(ends[self.n_smooth - 1]) if self.n_smooth else 0
-        for kind, start, end in zip(self.kinds, [0, *ends[:-1]], ends):
-            if end > start:
-                lobe, idx = LOBES[kind], slice(int(start), int(end))
-                it.groups.append((lobe, idx, self._params(lobe, it, tuple(a[idx] for a in hit), direction, idx)))
+        """it.groups: (lobe, lanes, parameters) per material kind present, the lanes a slice of the
+        kind order the escape stage leaves them in (queues.slices; it.rank, it.smooth_end: the end
+        of the smooth kinds' lanes), the parameters as the lobe makes them (base.Lobe.parameters)."""
+        it.rank, slices, it.smooth_end = self.queues.slices(it.prim)
+        it.groups = [(lobe, idx, lobe.parameters(self.scene, self.frames, self.queues.columns[lobe],
+                                                 self._surface_of(it, direction, idx))) for lobe, idx in slices]
 
-    def _params(self, lobe, it: Interaction, hit: tuple, direction: Vectors, idx=slice(None)) -> dict:
-        """The lobe's parameters at the hits (params.params), with the anisotropy direction in the
-        local frame (aniso_cos, aniso_sin) when the lobe reads anisotropy and a lane has some, the
-        clearcoat's own normal (coat_normal) when it reads clearcoat and a lane has one, and what
-        the lobe's prepare adds (base.Lobe)."""
-        P = params(self.scene, self.columns[lobe], *hit)
-        frame = lambda: (it.shade[:, idx], it.tangent[:, idx], it.bitangent[:, idx])  # noqa: E731
-        if "anisotropy" in P and np.any(P["anisotropy"] > 0):
-            self.frames.anisotropy_directions(P, *hit, *frame())
-        if "clearcoat" in P and self.frames.coat_differs and np.any(P["clearcoat"] > 0):
-            side = np.copysign(F32_1, it.cos_o[idx])
-            self.frames.coat_normals(P, hit, side, it.normal[:, idx], direction[:, idx], frame())
-        if hasattr(lobe, "prepare"):  # what depends on wo alone, once for NEE's eval and the sample
-            lobe.prepare(P, it.wo_local[:, idx])
-        return P
+    @staticmethod
+    def _surface_of(it: Interaction, direction: Vectors, idx: slice) -> Surface:
+        """The lanes idx of the interaction as a lobe's parameters read them (views)."""
+        return Surface(it.mat[idx], it.prim[idx], it.bu[idx], it.bv[idx], it.shade[:, idx], it.tangent[:, idx],
+                       it.bitangent[:, idx], it.normal[:, idx], it.cos_o[idx], direction[:, idx],
+                       None if it.wo_local is None else it.wo_local[:, idx])
 
     def _record_aovs(self, state: PathState, it: Interaction, aov: np.ndarray, depth: int) -> None:
         """AOVs of the lanes' columns (reads it: t, p, shade, groups; state: beta, aov_pending):
@@ -425,7 +383,7 @@ class PathIntegrator:
         for lobe, idx, P_group in it.groups:
             if not lobe.smooth:
                 continue
-            rows = slice(None) if sub_rank is None else np.flatnonzero(sub_rank == self.rank_of[lobe])
+            rows = slice(None) if sub_rank is None else np.flatnonzero(sub_rank == self.queues.rank_of[lobe])
             lanes = ls.lane[rows]
             if not len(lanes):
                 continue
@@ -481,7 +439,7 @@ class PathIntegrator:
             entering = it.entering[idx]
             sample = lobe.sample(P, wo, u[:, idx], entering)
             weight, density = sample_in(sample, lobe.natural, self.convention, lambda: lobe.eval(P, wo, sample.wi, entering))
-            eta2 = lobe.eta_squared(P, sample.wi, entering) if getattr(lobe, "transmits", False) else None
+            eta2 = lobe.eta_squared(P, sample.wi, entering)  # None: the lobe refracts nothing
             parts.append((idx, sample.wi, weight, density, sample.delta, eta2))
         if len(parts) == 1:  # one kind at every lane
             _, wi, weight, density, delta, eta2 = parts[0]

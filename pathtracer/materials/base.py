@@ -1,23 +1,26 @@
-"""BSDF lobes, one class per material kind, vectorised over lanes.
+"""The Lobe interface: what every material kind's lobe does (sample, eval, density, albedo: static
+methods vectorised over lanes) and what it declares (the columns it reads, whether it is smooth,
+transmits or reads wo, the measure its sampling is exact in), so that the integrator asks a lobe
+instead of probing it for attributes or reading material columns by name (pbrt-v4's
+Material::GetBxDF and BxDF flags). One module a lobe family; materials/registry.py gives each
+lobe its kind.
 
 Every lobe works in a local frame whose +z is the shading normal turned towards the outgoing
-direction wo (so wo_z >= 0), directions and colours (3, m) component-major; ``entering`` (m,) bool says whether wo is on the front (outside)
-side of the surface, which dielectrics need. ``P`` is a dict of per-lane material columns ((m,) or (3, m)).
-
-The interface is ``Lobe`` (a Protocol, below):
+direction wo (so wo_z >= 0), directions and colours (3, m) component-major; ``entering`` (m,) bool
+says whether wo is on the front (outside) side of the surface, which dielectrics need. ``P`` is a
+dict of per-lane material columns ((m,) or (3, m)), made by the lobe's ``parameters``.
 
 - ``sample(P, wo, u, entering)`` -> BsdfSample: the direction, its density in the lobe's natural
   measures (a measures.Density), and its weight where the lobe states it exactly (else f).
 - ``eval(P, wo, wi, entering)`` -> f (3, m), *without* the cosine (0 for delta components).
 - ``density(P, wo, wi, entering)`` -> the measures.Density of wi, what ``sample`` reports.
-Lobes with ``smooth = False`` are purely delta: next-event estimation skips them.
 
 Lobes know no pdf convention: ``sample_in`` and ``density_in`` below state a lobe's sample or
 density in one, by measures.sample_in / measures.density_in (the one place measures change).
 """
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,6 +29,7 @@ from pathtracer.core.measures import density_in as _density_in
 from pathtracer.core.measures import reported as measures_reported
 from pathtracer.core.measures import sample_in as _sample_in
 from pathtracer.core.vector import LUMINANCE, dot
+from pathtracer.materials.params import params
 
 
 class BsdfSample(NamedTuple):
@@ -44,30 +48,107 @@ class BsdfSample(NamedTuple):
     invalid: np.ndarray | None = None
 
 
-class Lobe(Protocol):
-    """The interface every material kind's lobe implements (static methods, vectorised over lanes).
+class Surface(NamedTuple):
+    """One kind's lanes at the surface stage, what its lobe's parameters are made from: the hits
+    mat, prim, bu, bv (m,); the shading frame shade, tangent, bitangent (3, m); the geometric normal
+    facing wo (3, m) and cos_o (m,), > 0 on the front face; the ray's direction (3, m), and wo
+    (3, m) in the local frame, or None where no lobe of the scene reads wo."""
 
-    kind : the scene.scene.KIND_* it renders; columns : the material columns its P dict holds;
-    smooth : False for purely delta lobes (next-event estimation skips them); needs_wo : whether
-    it reads wo; natural : the measure its sampling is exact in (the one FLAGGED keeps);
-    transmits : True if it can sample wi below the surface (then eta_squared() gives the
-    (eta_t / eta_i)^2 of refracted samples, for Russian roulette's eta scale); prepare(P, wo),
-    optional: adds to P what depends on wo alone (e.g. ALBEDO_WO), once per interaction, for the
-    sample, eval and density calls that follow at the same lanes and wo (P sub-gathered with them)."""
+    mat: np.ndarray
+    prim: np.ndarray
+    bu: np.ndarray
+    bv: np.ndarray
+    shade: np.ndarray
+    tangent: np.ndarray
+    bitangent: np.ndarray
+    normal: np.ndarray
+    cos_o: np.ndarray
+    direction: np.ndarray
+    wo: np.ndarray | None
 
-    kind: int
-    columns: tuple
-    smooth: bool
-    needs_wo: bool
-    natural: Convention
+    @property
+    def hit(self) -> tuple:
+        return self.mat, self.prim, self.bu, self.bv
 
-    def sample(self, P: dict, wo, u, entering) -> BsdfSample: ...
 
-    def eval(self, P: dict, wo, wi, entering) -> np.ndarray: ...  # f (3, m), without the cosine
+class Lobe:
+    """The base of every material kind's lobe: static methods vectorised over lanes, and what the
+    lobe can do declared as class attributes (defaults here), which the integrator reads:
 
-    def density(self, P: dict, wo, wi, entering) -> Density: ...  # what sample reports for wi
+    columns    the material columns its parameters hold (scene/materials.py COLUMNS)
+    optional   column groups it also reads where a material of its kind has the group's first > 0
+    smooth     False for purely delta lobes (next-event estimation skips them)
+    needs_wo   whether it reads wo
+    natural    the measure its sampling is exact in (the one FLAGGED keeps)
+    transmits  whether it can sample wi below the surface; then eta_squared gives the
+               (eta_t / eta_i)^2 of refracted samples (Russian roulette's eta scale), and
+               lights_below, refracts_into_volume and absorption say where, per material
+    """
 
-    def albedo(self, P: dict) -> np.ndarray: ...  # (3, m) reflectance colour, for the albedo AOV
+    columns: tuple = ()
+    optional: tuple = ()
+    smooth: bool = True
+    needs_wo: bool = True
+    natural: Convention = Convention.PROJECTED
+    transmits: bool = False
+
+    @staticmethod
+    def sample(P: dict, wo, u, entering) -> BsdfSample:
+        raise NotImplementedError
+
+    @staticmethod
+    def eval(P: dict, wo, wi, entering) -> np.ndarray:
+        """f (3, m), without the cosine."""
+        raise NotImplementedError
+
+    @staticmethod
+    def density(P: dict, wo, wi, entering) -> Density:
+        """What sample reports for wi."""
+        raise NotImplementedError
+
+    @staticmethod
+    def albedo(P: dict) -> np.ndarray:
+        """(3, m) reflectance colour, for the albedo AOV."""
+        raise NotImplementedError
+
+    @classmethod
+    def parameters(cls, scene, frames, columns: tuple, surface: Surface) -> dict:
+        """P at the surface's lanes: `columns` (lobe_columns) gathered with their textures
+        (materials/params.py), then what prepare adds (frames: the scene's materials/frames.py
+        ShadingFrames, for lobes that need more of the frame than its normal)."""
+        P = params(scene, columns, *surface.hit)
+        cls.prepare(P, surface.wo)
+        return P
+
+    @staticmethod
+    def prepare(P: dict, wo) -> None:
+        """Adds to P what depends on wo alone (e.g. ALBEDO_WO), once per interaction, for the
+        sample, eval and density calls that follow at the same lanes and wo (P sub-gathered with
+        them); nothing by default."""
+
+    @staticmethod
+    def eta_squared(P: dict, wi, entering):
+        """(eta_t / eta_i)^2 (m,) float32 of samples wi, or None: the lobe refracts nothing."""
+        return None
+
+    @classmethod
+    def lights_below(cls, materials) -> np.ndarray:
+        """(n,) bool per material: next-event estimation samples lights below the surface too, and
+        MIS-weights them against the lobe's transmitted samples (a smooth lobe that transmits)."""
+        return np.full(len(materials), cls.transmits and cls.smooth)
+
+    @classmethod
+    def refracts_into_volume(cls, materials) -> np.ndarray:
+        """(n,) bool per material: a ray refracted through the surface enters or leaves a volume
+        (not a thin wall)."""
+        return np.full(len(materials), cls.transmits)
+
+    @classmethod
+    def absorption(cls, materials) -> np.ndarray:
+        """(n, 3) float32 per material: the absorption coefficient sigma_a per unit length inside
+        its volume (Beer-Lambert), 0 where it has none."""
+        sigma = materials.sigma_a if materials.sigma_a is not None else np.zeros((len(materials), 3))
+        return np.where(cls.refracts_into_volume(materials)[:, None], sigma, 0).astype(np.float32)
 
 
 class Sampled(NamedTuple):
@@ -115,7 +196,7 @@ def lobe_columns(lobe, materials, kind: int) -> tuple:
     whose first column is > 0 in some material of `kind` (a feature no material has costs no gather)."""
     columns = lobe.columns
     of_kind = materials.kind == kind
-    for group in getattr(lobe, "optional", ()):
+    for group in lobe.optional:
         values = getattr(materials, group[0], None)
         if values is not None and np.any(values[of_kind] > 0):
             columns = columns + group

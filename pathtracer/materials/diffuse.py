@@ -7,10 +7,10 @@ import numpy as np
 from pathtracer.core.measures import Convention, Density
 from pathtracer.core.vector import INV_PI, stack3
 from pathtracer.core.warps import square_to_cosine_hemisphere
-from pathtracer.materials.base import F0_, BsdfSample
+from pathtracer.materials.base import F0_, BsdfSample, Lobe
 
 
-class Diffuse:
+class Diffuse(Lobe):
     """Lambertian reflection f = albedo / pi, sampled cosine-weighted (p_perp = 1/pi)."""
 
     columns, smooth, needs_wo = ("albedo",), True, False

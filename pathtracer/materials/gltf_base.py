@@ -19,6 +19,7 @@ from pathtracer.materials.base import (
     F1_,
     MIRROR_Z,
     BsdfSample,
+    Lobe,
     _luminance,
     _normalized,
 )
@@ -270,7 +271,7 @@ def _base_sample(P, wo, u, entering, ggx) -> BsdfSample:
                       np.zeros(wo.shape[1], bool), _base_eval(P, wo, wi, entering, ggx), _base_invalid(wi, choice))
 
 
-class GltfPBR:
+class GltfPBR(Lobe):
     """glTF 2.0 metallic-roughness (specification, appendix B), energy-conserving:
     f = (1 - metallic) [K baseColor/pi + F_d S] + metallic F_m S,
     S = D G2 / (4 wo_z wi_z) (GGX, alpha = roughness^2), F_d = Schlick(f0 = ((ior-1)/(ior+1))^2)
@@ -389,6 +390,20 @@ class GltfTransmission(GltfPBR):
     optional = (("diffuse_transmission", "dt_color"),)  # column groups read where the first is > 0
     natural = Convention.SOLID_ANGLE
     transmits = True
+
+    @classmethod
+    def lights_below(cls, materials) -> np.ndarray:
+        """Where its transmission factor (with KHR_materials_diffuse_transmission's) is > 0."""
+        factor = materials.transmission if materials.transmission is not None else np.ones(len(materials))
+        if materials.diffuse_transmission is not None:
+            factor = factor + materials.diffuse_transmission
+        return factor > 0
+
+    @classmethod
+    def refracts_into_volume(cls, materials) -> np.ndarray:
+        """Where the material has a volume (KHR_materials_volume): not thin-walled."""
+        thin = materials.thin if materials.thin is not None else np.zeros(len(materials))
+        return ~(thin > 0)
 
     @staticmethod
     def eta_squared(P, wi, entering):

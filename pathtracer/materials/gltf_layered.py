@@ -38,6 +38,7 @@ from pathtracer.materials.microfacet import (
     sample_visible_normal,
     visible_normal_reflection_pdf_sa,
 )
+from pathtracer.materials.params import params
 
 # ------------------------------------------------------------------- clearcoat and sheen layers
 COAT_F0 = np.float32(0.04)  # KHR_materials_clearcoat: the coat's fixed ior of 1.5
@@ -252,6 +253,21 @@ class GltfLayered(GltfTransmission):
         isotropic code, unchanged) alpha_t = mix(alpha, 1, strength^2) along P's unit
         (aniso_cos, aniso_sin) of the local frame, alpha_b = alpha (microfacet.gltf_ggx)."""
         return gltf_ggx(GltfPBR._alpha(P), P.get("anisotropy"), P.get("aniso_cos"), P.get("aniso_sin"))
+
+    @classmethod
+    def parameters(cls, scene, frames, columns, surface):
+        """The base's parameters, with the anisotropy direction in the local frame (aniso_cos,
+        aniso_sin) where a lane has anisotropy, and the clearcoat's own normal (coat_normal) where a
+        lane has a coat and its normal differs from the shading normal (materials/frames.py)."""
+        P = params(scene, columns, *surface.hit)
+        frame = (surface.shade, surface.tangent, surface.bitangent)
+        if np.any(P["anisotropy"] > 0):
+            frames.anisotropy_directions(P, *surface.hit, *frame)
+        if frames.coat_differs and np.any(P["clearcoat"] > 0):
+            side = np.copysign(F1_, surface.cos_o)
+            frames.coat_normals(P, surface.hit, side, surface.normal, surface.direction, frame)
+        cls.prepare(P, surface.wo)
+        return P
 
     @staticmethod
     def prepare(P, wo):

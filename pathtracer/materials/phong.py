@@ -7,10 +7,10 @@ import numpy as np
 from pathtracer.core.measures import Convention, Density
 from pathtracer.core.vector import INV_PI, TWO_PI, orthonormal_basis, stack3
 from pathtracer.core.warps import square_to_cosine_hemisphere
-from pathtracer.materials.base import F0_, F1_, BsdfSample, _luminance
+from pathtracer.materials.base import F0_, F1_, BsdfSample, Lobe, _luminance
 
 
-class Phong:
+class Phong(Lobe):
     """MTL Kd + Ks: f = Kd/pi + Ks (n + 2)/(2 pi) max(0, cos a)^n, a the angle between wi and the
     mirror direction of wo (the normalised modified Phong model, Lafortune & Willems 1994).
     The specular lobe is sampled around the mirror direction, p_sa = (n + 1)/(2 pi) cos^n a,

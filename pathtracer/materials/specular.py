@@ -6,11 +6,11 @@ import numpy as np
 
 from pathtracer.core.measures import Convention, Density
 from pathtracer.core.vector import stack3
-from pathtracer.materials.base import F0_, F1_, BsdfSample
+from pathtracer.materials.base import F0_, F1_, BsdfSample, Lobe
 from pathtracer.materials.fresnel import fresnel_dielectric
 
 
-class Mirror:
+class Mirror(Lobe):
     """Perfect specular reflection, weight = tint (delta; density = discrete probability 1)."""
 
     columns, smooth, needs_wo = ("specular",), False, True
@@ -35,7 +35,7 @@ class Mirror:
         return P["specular"]
 
 
-class Dielectric:
+class Dielectric(Lobe):
     """Smooth dielectric interface: delta reflection with probability F (exact Fresnel), delta
     refraction otherwise. Refracted radiance is scaled by 1/eta^2 (eta = eta_t/eta_i seen from wo):
     radiance is not invariant across an interface, pbrt-v4's TransportMode::Radiance."""

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from pathtracer.core.measures import Convention
-from pathtracer.materials.base import BsdfSample
+from pathtracer.materials.base import BsdfSample, Lobe
 from pathtracer.materials.specular import Mirror
 
 
-class Unlit:
+class Unlit(Lobe):
     """KHR_materials_unlit: the surface shows its base colour as emission (the loader sets
     emission = base colour) and reflects nothing: a delta lobe of weight 0, so a path ends there,
     and next-event estimation skips it."""
