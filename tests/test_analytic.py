@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.integrator.path import PathIntegrator
+from pathtracer.render.settings import RenderSettings
 from pathtracer.core.measures import Convention
 from pathtracer.scene.camera import Camera
 
@@ -73,7 +74,7 @@ def test_direct_lighting_matches_polygon_irradiance(convention):
     scene = make_scene([(floor, {"albedo": (albedo,) * 3}), (emitter, {"albedo": (0, 0, 0), "emission": (le,) * 3})])
     points = np.array([(0.0, 0.0, 0.0), (0.5, 0.0, 0.2), (2.0, 0.0, -1.0), (-3.0, 0.0, 4.0), (0.1, 0, 0.39)])
     samples = 40_000
-    integrator = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
+    integrator = PathIntegrator(scene, RenderSettings(max_depth=2, pdf_convention=convention))
     rng = np.random.default_rng(7)
     origin = np.repeat(points + [0, 0.5, 0], samples, axis=0) - scene.center
     direction = np.tile(np.array([[0.0, -1.0, 0.0]], np.float32), (len(origin), 1))
@@ -141,7 +142,7 @@ def _lit_plane_radiance(lights, points, convention=Convention.PROJECTED, albedo=
     placed = dict(lights)
     placed["position"] = np.asarray(lights["position"], float) - scene.center
     scene.lights = PunctualLights(**placed)
-    integrator = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
+    integrator = PathIntegrator(scene, RenderSettings(max_depth=2, pdf_convention=convention))
     origin = np.repeat(np.asarray(points, float) + [0, 0.25, 0], samples, axis=0) - scene.center
     direction = np.tile(np.float32([[0, -1, 0]]), (len(origin), 1))
     out = integrator.trace(origin.astype(np.float32).T, direction.T, np.random.default_rng(2)).T

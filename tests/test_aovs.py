@@ -4,14 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, PathIntegrator, TraceSettings
+from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, PathIntegrator
+from pathtracer.render.settings import RenderSettings
 from pathtracer.materials.registry import KIND_MIRROR
 
 from conftest import make_scene, quad
 
 
 def _trace(scene, origin, direction, max_depth=4):
-    integ = PathIntegrator(scene, TraceSettings(max_depth=max_depth, background=(0.2, 0.2, 0.2)))
+    integ = PathIntegrator(scene, RenderSettings(max_depth=max_depth, background=(0.2, 0.2, 0.2)))
     aov = np.zeros((AOV_ROWS, direction.shape[1]), np.float32)
     radiance = integ.trace(origin, direction, np.random.default_rng(0), None, aov)
     plain = integ.trace(origin, direction, np.random.default_rng(0), None)

@@ -136,8 +136,9 @@ def test_a_leaf_lit_from_behind_glows_in_its_transmission_colour_and_nee_finds_t
     scene = pathtracer.load_scene(str(path))
     kind = KIND_GLTF_TRANSMISSION if dt > 0 else KIND_GLTF
     assert scene.materials.kind[0] == kind
-    from pathtracer.integrator.path import PathIntegrator, TraceSettings
-    assert PathIntegrator(scene, TraceSettings()).through_material[0] == (dt > 0)  # NEE below it too
+    from pathtracer.integrator.path import PathIntegrator
+    from pathtracer.render.settings import RenderSettings
+    assert PathIntegrator(scene, RenderSettings()).through_material[0] == (dt > 0)  # NEE below it too
     r = pathtracer.render(scene, 16, 16, spp=256, max_depth=3, seed=1)
     centre = r.image[4:12, 4:12].reshape(-1, 3).mean(axis=0)
     if dt == 0:
@@ -159,13 +160,14 @@ def test_a_leaf_lit_from_behind_glows_in_its_transmission_colour_and_nee_finds_t
 def test_a_material_without_diffuse_transmission_gathers_no_columns_for_it():
     """The transmission test scene (no KHR_materials_diffuse_transmission): the integrator's
     columns for the transmission kind leave the extension's out."""
-    from pathtracer.integrator.path import PathIntegrator, TraceSettings
+    from pathtracer.integrator.path import PathIntegrator
+    from pathtracer.render.settings import RenderSettings
     from tests.conftest import shared_scene
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         scene = pathtracer.load_scene(shared_scene("TransmissionTest/TransmissionTest.glb"))
-    it = PathIntegrator(scene, TraceSettings())
+    it = PathIntegrator(scene, RenderSettings())
     cols = it.queues.columns[GltfTransmission]
     assert "transmission" in cols and "diffuse_transmission" not in cols
 

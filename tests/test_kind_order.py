@@ -10,7 +10,8 @@ import pytest
 
 import pathtracer
 from pathtracer.materials.registry import LOBES
-from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.integrator.path import PathIntegrator
+from pathtracer.render.settings import RenderSettings
 from pathtracer.integrator.state import PathState
 from pathtracer.materials.registry import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_PHONG
 
@@ -56,7 +57,7 @@ def _interaction(integrator, state, hits):
 
 
 def test_compaction_sorts_by_kind_and_groups_become_slices(spheres):
-    integrator = PathIntegrator(spheres, TraceSettings())
+    integrator = PathIntegrator(spheres, RenderSettings())
     assert integrator.queues.kinds == [KIND_DIFFUSE, KIND_PHONG, KIND_DIELECTRIC]  # smooth kinds first
     state, hits = _first_hits(integrator, 20000, 1)
     kind = spheres.materials.kind[spheres.material[hits[1]]]
@@ -76,7 +77,7 @@ def test_lane_order_within_a_kind_changes_no_lane_result(spheres):
     back in kind order, lanes now in another order within each kind and so at other positions of
     the slices), with the same random numbers per lane: sampled directions, weights, densities,
     NEE's f and density and the whole NEE stage agree bit for bit, lane by lane."""
-    integrator = PathIntegrator(spheres, TraceSettings())
+    integrator = PathIntegrator(spheres, RenderSettings())
     n = 20000
     state, hits = _first_hits(integrator, n, 2)
     perm = np.random.default_rng(3).permutation(len(state.lane))
@@ -122,7 +123,7 @@ def test_lane_order_within_a_kind_changes_no_lane_result(spheres):
 def test_lanes_out_of_kind_order_are_refused(spheres):
     """The surface stage relies on the escape stage's kind order; lanes out of it are an error,
     not silently mis-grouped."""
-    integrator = PathIntegrator(spheres, TraceSettings())
+    integrator = PathIntegrator(spheres, RenderSettings())
     state, hits = _first_hits(integrator, 2000, 2)
     perm = np.random.default_rng(3).permutation(len(state.lane))
     with pytest.raises(AssertionError, match="kind order"):
@@ -133,7 +134,7 @@ def test_aovs_of_slice_groups_follow_their_lanes(spheres):
     """The AOVs of a first hit on a smooth (non-delta) surface do not depend on random numbers:
     the same rays traced in another order give them exactly, lane by lane."""
     from pathtracer.integrator.path import AOV_ROWS
-    integrator = PathIntegrator(spheres, TraceSettings(max_depth=2))
+    integrator = PathIntegrator(spheres, RenderSettings(max_depth=2))
     rng = np.random.default_rng(6)
     n = 20000
     centre = np.mean(spheres.v0, axis=0).astype(F32)
@@ -158,7 +159,7 @@ def test_aovs_of_slice_groups_follow_their_lanes(spheres):
 def test_without_escapes_the_lanes_are_still_put_in_kind_order(spheres):
     """Closed scenes: no lane escapes, so the escape stage compacts for the kind order alone (and
     not at all when the lanes are in it already)."""
-    integrator = PathIntegrator(spheres, TraceSettings())
+    integrator = PathIntegrator(spheres, RenderSettings())
     rng = np.random.default_rng(9)
     n = 20000
     centre = np.mean(spheres.v0, axis=0).astype(F32)

@@ -7,7 +7,8 @@ import pathtracer
 from pathtracer.materials.diffuse import Diffuse
 from pathtracer.materials.base import sample_in
 from pathtracer.render.film import Film
-from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.integrator.path import PathIntegrator
+from pathtracer.render.settings import RenderSettings
 from pathtracer.core.measures import Convention
 from pathtracer.scene.camera import Camera
 from pathtracer.scene.scene import CornerData, build_scene
@@ -40,7 +41,7 @@ def _plane_and_light(light_corners, emission, albedo=0.5):
 def _radiance_at(scene, point, convention, samples=20000, max_depth=2, height=0.5):
     """Mean red radiance seen looking straight down from `height` above `point`, its standard
     error, and the (3, samples) float64 estimates."""
-    integrator = PathIntegrator(scene, TraceSettings(max_depth=max_depth, convention=convention))
+    integrator = PathIntegrator(scene, RenderSettings(max_depth=max_depth, pdf_convention=convention))
     origin = np.float32(point) + np.float32([0, height, 0]) - scene.center.astype(np.float32)
     origin = np.repeat(origin[:, None], samples, axis=1)
     direction = np.repeat(np.float32([[0], [-1], [0]]), samples, axis=1)

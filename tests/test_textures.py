@@ -184,7 +184,8 @@ def test_normal_map_tilts_the_shading_normal(tmp_path, tangent, axis):
     """A constant normal map encoding n = (sin t, 0, cos t) in tangent space: a directional light
     along the tilted normal gives the full albedo/pi E, not E cos t. T = +x from the uvs, or +y
     from a TANGENT attribute (0, 1, 0, 1), which then wins."""
-    from pathtracer.integrator.path import PathIntegrator, TraceSettings
+    from pathtracer.integrator.path import PathIntegrator
+    from pathtracer.render.settings import RenderSettings
     from pathtracer.scene.lights import DIRECTIONAL, PunctualLights
     t = np.radians(35)
     texel = np.round((np.array([np.sin(t), 0.0, np.cos(t)]) * 0.5 + 0.5) * 255).astype(np.uint8)
@@ -200,7 +201,7 @@ def test_normal_map_tilts_the_shading_normal(tmp_path, tangent, axis):
     results = []
     for direction in (-decoded, np.array([0, 0, -1.0])):
         scene.lights = PunctualLights([DIRECTIONAL], [[0, 0, 0]], [direction], [[1.0, 1.0, 1.0]], [1.0], [0.7], [np.inf])
-        integrator = PathIntegrator(scene, TraceSettings(max_depth=2))
+        integrator = PathIntegrator(scene, RenderSettings(max_depth=2))
         origin = np.tile(np.float32([[0.5, 0.5, 1.0]]) - scene.center.astype(np.float32), (4000, 1))
         direction_in = np.tile(np.float32([[0, 0, -1]]), (4000, 1))
         results.append(integrator.trace(origin.T, direction_in.T, np.random.default_rng(0)).T.astype(np.float64).mean(axis=0))

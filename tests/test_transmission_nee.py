@@ -7,7 +7,8 @@ import pytest
 import pathtracer
 from pathtracer.integrator import path as integrator
 from pathtracer.materials.gltf_base import GltfTransmission
-from pathtracer.integrator.path import PathIntegrator, TraceSettings
+from pathtracer.integrator.path import PathIntegrator
+from pathtracer.render.settings import RenderSettings
 from pathtracer.core.measures import Convention
 from pathtracer.materials.registry import KIND_GLTF_TRANSMISSION
 from pathtracer.scene.camera import Camera
@@ -32,7 +33,7 @@ def _trace(scene, wo_world, n, convention=Convention.PROJECTED, through=True, se
     """(3, n) float64 radiance of n rays ending at the pane's centre from direction wo_world
     (unit, above the pane), max depth 2 (direct light only)."""
     monkeypatch.setattr(integrator, "NEE_THROUGH_TRANSMISSION", through)
-    tracer = PathIntegrator(scene, TraceSettings(max_depth=2, convention=convention))
+    tracer = PathIntegrator(scene, RenderSettings(max_depth=2, pdf_convention=convention))
     wo = np.asarray(wo_world, np.float64)
     origin = (wo * 0.5 - scene.center).astype(np.float32)[:, None].repeat(n, axis=1)
     direction = np.float32(-wo)[:, None].repeat(n, axis=1)
@@ -119,7 +120,7 @@ def test_a_pane_that_does_not_transmit_gets_no_light_from_below(monkeypatch):
     the pane under which the light sits stays black whatever the flag."""
     scene = _pane_over_light(0.5, {**FROSTED, "transmission": 0.0})
     monkeypatch.setattr(integrator, "NEE_THROUGH_TRANSMISSION", True)
-    assert not PathIntegrator(scene, TraceSettings()).through
+    assert not PathIntegrator(scene, RenderSettings()).through
     radiance = _trace(scene, (0.0, 1.0, 0.0), 2000, through=True, monkeypatch=monkeypatch)
     assert np.all(radiance == 0)
 
@@ -196,10 +197,10 @@ def test_uniform_environment_through_a_pane_agrees_with_bsdf_sampling(monkeypatc
     wo = (0.0, np.cos(np.radians(50)), np.sin(np.radians(50)))
     n = 40_000
     runs = []
-    for settings in ({"environment": EnvironmentMap(np.ones((8, 16, 3), np.float32))}, {"background": (1.0, 1.0, 1.0)}):
+    for settings, environment in (({}, EnvironmentMap(np.ones((8, 16, 3), np.float32))), ({"background": (1.0, 1.0, 1.0)}, None)):
         for through in (True, False):
             monkeypatch.setattr(integrator, "NEE_THROUGH_TRANSMISSION", through)
-            tracer = PathIntegrator(scene, TraceSettings(max_depth=2, **settings))
+            tracer = PathIntegrator(scene, RenderSettings(max_depth=2, **settings), environment)
             origin = (np.asarray(wo) * 0.5 - scene.center).astype(np.float32)[:, None].repeat(n, axis=1)
             out = tracer.trace(origin, np.float32(-np.asarray(wo))[:, None].repeat(n, axis=1),
                                np.random.default_rng(len(runs)))

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import pathtracer
-from pathtracer.integrator.path import PathIntegrator, TraceSettings, transmittance
+from pathtracer.integrator.path import PathIntegrator, transmittance
+from pathtracer.render.settings import RenderSettings
 from pathtracer.core.measures import Convention
 from pathtracer.materials.registry import KIND_DIELECTRIC
 from pathtracer.scene.camera import Camera
@@ -40,13 +41,13 @@ def test_straight_through_an_absorbing_box_is_exp_minus_sigma_d_per_channel():
     uniform emitter: each ray brings Le exp(-sigma d), per channel, to float32 precision."""
     depth = 1.0
     scene = _box_before_emitter({**CLEAR, "sigma_a": SIGMA}, depth)
-    tracer = PathIntegrator(scene, TraceSettings(max_depth=8))
+    tracer = PathIntegrator(scene, RenderSettings(max_depth=8))
     assert tracer.sigma_material is not None
     radiance = tracer.trace(*_parallel_rays(scene, 500), np.random.default_rng(1))
     expected = LE * np.exp(-np.array(SIGMA) * depth)[:, None]
     np.testing.assert_allclose(radiance, np.broadcast_to(expected, radiance.shape), rtol=2e-5)
     clear = _box_before_emitter(CLEAR, depth)
-    assert np.all(PathIntegrator(clear, TraceSettings()).trace(*_parallel_rays(clear, 500), np.random.default_rng(1)) == LE)
+    assert np.all(PathIntegrator(clear, RenderSettings()).trace(*_parallel_rays(clear, 500), np.random.default_rng(1)) == LE)
 
 
 def test_an_absorbing_glass_slab_scales_the_transmitted_image_by_exp_minus_sigma_d():
@@ -58,7 +59,7 @@ def test_an_absorbing_glass_slab_scales_the_transmitted_image_by_exp_minus_sigma
     images = []
     for sigma in ((0.0, 0.0, 0.0), SIGMA):
         scene = _box_before_emitter({**slab, "sigma_a": sigma}, depth)
-        tracer = PathIntegrator(scene, TraceSettings(max_depth=3))
+        tracer = PathIntegrator(scene, RenderSettings(max_depth=3))
         images.append(tracer.trace(*_parallel_rays(scene, 4000, spread=0.5), np.random.default_rng(4)).astype(np.float64))
     plain, absorbed = images
     lit = plain[0] > 0
@@ -99,7 +100,7 @@ def test_shadow_rays_inside_a_medium_are_attenuated():
     n = 40_000
     origin = np.repeat((x + [0, 2.0, 0] - scene.center)[:, None], n, axis=1).astype(np.float32)
     direction = np.repeat(np.float32([[0], [-1], [0]]), n, axis=1)
-    radiance = PathIntegrator(scene, TraceSettings(max_depth=3)).trace(origin, direction, np.random.default_rng(2))
+    radiance = PathIntegrator(scene, RenderSettings(max_depth=3)).trace(origin, direction, np.random.default_rng(2))
     g = (np.arange(400) + 0.5) / 400
     s, t = np.meshgrid(g, g)
     y = lamp[0] + s.ravel()[:, None] * (lamp[1] - lamp[0]) + t.ravel()[:, None] * (lamp[3] - lamp[0])
@@ -137,10 +138,10 @@ def test_no_absorption_is_bit_identical(monkeypatch):
     machinery off and give the same image; forcing it on with every coefficient 0 gives the same
     image too, bit for bit (transmittance exactly 1, no extra random numbers, roulette unchanged)."""
     scene, camera = _glass_cube_scene((0.0, 0.0, 0.0))
-    assert PathIntegrator(scene, TraceSettings()).sigma_material is None
+    assert PathIntegrator(scene, RenderSettings()).sigma_material is None
     reference = _render(scene, camera)
     thin, _ = _glass_cube_scene(SIGMA, thin=1.0)
-    assert PathIntegrator(thin, TraceSettings()).sigma_material is None
+    assert PathIntegrator(thin, RenderSettings()).sigma_material is None
     thin_zero, _ = _glass_cube_scene((0.0, 0.0, 0.0), thin=1.0)
     assert np.array_equal(_render(thin, camera).image, _render(thin_zero, camera).image)
     flags = PathIntegrator._media_flags

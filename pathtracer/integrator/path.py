@@ -20,12 +20,9 @@ media, and cameras inside a medium, are not modelled (leaving any volume returns
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from pathtracer.core.measures import (
-    Convention,
     Reported,
     density_in,
     light_density_in,
@@ -71,23 +68,17 @@ def transmittance(sigma: Vectors, length: Lanes) -> Vectors:
         return np.where(sigma > 0, np.exp(-sigma * length), F32_1).astype(np.float32)
 
 
-@dataclass
-class TraceSettings:
-    """max_depth: Mitsuba 3 semantics (1 = emitters seen directly, 2 = direct lighting,
-    -1 = unlimited, with Russian roulette); rr_depth: first depth with roulette."""
-
-    max_depth: int = 8
-    convention: Convention = Convention.PROJECTED
-    background: tuple = (0.0, 0.0, 0.0)
-    rr_depth: int = 5
-    environment: object = None  # scene.environment.EnvironmentMap or None
-
-
 class PathIntegrator:
-    def __init__(self, scene, settings: TraceSettings, accel: Accelerator | None = None) -> None:
+    """The wavefront path tracer of one scene and one render's settings: `settings` is the render's
+    (render/settings.py RenderSettings; read here: max_depth, rr_depth (Mitsuba 3 semantics: 1 =
+    emitters seen directly, 2 = direct lighting, -1 = unlimited, with Russian roulette from rr_depth
+    on), pdf_convention, background_radiance), `environment` its environment map as the set-up
+    loaded it (scene/environment.py EnvironmentMap) or None."""
+
+    def __init__(self, scene, settings, environment=None, accel: Accelerator | None = None) -> None:
         self.scene, self.settings = scene, settings
-        self.convention = settings.convention
-        self.measures = Reported(LOBES, settings.convention)  # the measure each lobe's densities are in
+        self.convention = settings.pdf_convention
+        self.measures = Reported(LOBES, self.convention)  # the measure each lobe's densities are in
         self.accel = accel if accel is not None else Accelerator(scene.corners())
         self.offsets = RayOffsets(scene)
         # One gather per hit instead of five: rows [v0 | e1 | e2 | normal | err] of a component-major
@@ -96,8 +87,8 @@ class PathIntegrator:
             [scene.v0, scene.e1, scene.e2, scene.normal, self.offsets.err[:, None]], axis=1).T, dtype=np.float32)
         self.visibility = Visibility(scene, self.accel, self.triangles, self.offsets)
         self.frames = ShadingFrames(scene, self.triangles[9:12])
-        self.lights = LightSampler(scene, settings.environment, self.offsets)
-        self.background = np.asarray(settings.background, dtype=np.float32)
+        self.lights = LightSampler(scene, environment, self.offsets)
+        self.background = np.asarray(settings.background_radiance, dtype=np.float32)
         self.has_background = bool(np.any(self.background > 0))
         self._lobe_flags(scene)
 

@@ -5,14 +5,13 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, TraceSettings
+from pathtracer.integrator.path import AOV_ROWS
 from pathtracer.render.film import Film
 from pathtracer.render.passes import _PassLoop
 from pathtracer.render.result import RenderResult, _result
 from pathtracer.render.settings import RenderSettings
 from pathtracer.render.setup import _set_up
-from pathtracer.render.workers import JobRecipe, _pool
-from pathtracer.scene.camera import RayGenerator
+from pathtracer.render.workers import JobRecipe, _pool, traces_aovs
 
 
 def render(scene, *args, settings: RenderSettings | None = None, progress=None, should_stop=None, status=None,
@@ -31,13 +30,9 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     """
     settings = _settings_of(args, settings, options)
     setup = _set_up(scene, settings)
-    rays = RayGenerator(setup.camera, setup.width, setup.height, scene.center)
-    trace = TraceSettings(max_depth=settings.max_depth, convention=settings.pdf_convention,
-                          background=setup.background, rr_depth=settings.rr_depth, environment=setup.environment)
-    traced_aovs = [name for name in settings.aovs if name in AOV_LAYOUT]
-    recipe = JobRecipe(scene, trace, rays, settings.seed, settings.sampler, 2 if setup.paired else 1, bool(traced_aovs))
+    recipe = JobRecipe.of(scene, setup)
     job = recipe if settings.scheduler is not None else recipe.build()  # a cluster's workers build their own
-    film = Film(setup.width, setup.height, setup.paired, AOV_ROWS if traced_aovs else 0)
+    film = Film(setup.width, setup.height, settings.paired, AOV_ROWS if traces_aovs(settings) else 0)
     start = time.perf_counter()
     with _pool(job, setup) as pool:
         outcome = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop)).run()

@@ -33,7 +33,7 @@ class PassStatus:
 
 
 class _PassLoop:
-    """Adds passes to film until setup.spp samples per pixel or a stop; two passes are in flight
+    """Adds passes to film until the settings' samples per pixel or a stop; two passes are in flight
     (the pool starts the next while this thread adds the last to the film, and a pass's slowest
     batch does not leave the other workers idle; a cluster's pool asks for as many as keep its
     workers busy, pool.passes_in_flight), and batches are added in order.
@@ -50,7 +50,8 @@ class _PassLoop:
         self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
         self.progress, self.status, self.should_stop = callbacks
         n_pixels = setup.width * setup.height
-        self.spp_per_pass = int(max(1, min(setup.spp, setup.settings.batch_size // n_pixels)))
+        self.spp = setup.settings.samples_per_pixel
+        self.spp_per_pass = int(max(1, min(self.spp, setup.settings.batch_size // n_pixels)))
         self.in_flight = (pool.passes_in_flight(n_pixels * self.spp_per_pass)
                           if hasattr(pool, "passes_in_flight") else 2)
         self.pending = deque()  # passes in flight: (count, [(lo, hi, future)]), accumulated in order
@@ -62,7 +63,7 @@ class _PassLoop:
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
         while True:
-            while (self.stopped_by is None and not self.hold and self.submitted < self.setup.spp
+            while (self.stopped_by is None and not self.hold and self.submitted < self.spp
                    and len(self.pending) < self.in_flight):
                 self._submit()
             if not self.pending:
@@ -72,7 +73,7 @@ class _PassLoop:
             self._decide()
 
     def _submit(self) -> None:
-        count = min(self.spp_per_pass, self.setup.spp - self.submitted)
+        count = min(self.spp_per_pass, self.spp - self.submitted)
         batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
         jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi))
                 for b, (lo, hi) in enumerate(batches)]
@@ -93,7 +94,7 @@ class _PassLoop:
 
     def _decide(self) -> None:
         """Reports the pass, then sets stopped_by or hold (see the class)."""
-        film, settings, spp = self.film, self.setup.settings, self.setup.spp
+        film, settings, spp = self.film, self.setup.settings, self.spp
         error = self._error()
         seconds = time.perf_counter() - self.start
         if self.progress is not None:
@@ -121,7 +122,7 @@ class _PassLoop:
         film, setup = self.film, self.setup
         if setup.settings.target_error is None or film.samples < 2:
             return None
-        return relative_error(film.image(), film.paired_error_variance() if setup.paired else film.variance_of_mean())
+        return relative_error(film.image(), film.paired_error_variance() if setup.settings.paired else film.variance_of_mean())
 
     def _cancel_beyond_next(self) -> None:
         """Cancels the passes in flight after the next (only a cluster keeps more than two in flight)."""

@@ -57,12 +57,12 @@ def _result(setup: _Setup, film: Film, seconds: float, outcome: tuple, execution
     variance = film.variance_of_mean()
     return RenderResult(
         image=film.image(), variance=variance, spp=film.samples, seconds=seconds,
-        paired_variance=film.paired_error_variance() if setup.paired else None,
+        paired_variance=film.paired_error_variance() if settings.paired else None,
         embree_seconds=embree_seconds, rays=rays,
         interrupted=stopped_by == "interrupt", stopped_by=stopped_by, target_reached_at=reached_at,
         settings={"spp": film.samples, "seed": settings.seed, "max_depth": settings.max_depth,
                   "pdf_convention": settings.pdf_convention.value, "sampler": settings.sampler,
-                  "width": setup.width, "height": setup.height, "background": setup.background,
+                  "width": setup.width, "height": setup.height, "background": settings.background_radiance,
                   "camera": setup.camera.name,
                   "environment": getattr(setup.environment, "name", "") or "none",
                   **{name: getattr(settings, name) for name in ("time_limit", "target_error")

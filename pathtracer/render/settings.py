@@ -133,6 +133,13 @@ class RenderSettings:
         return self.time_limit is not None or self.target_error is not None
 
     @property
+    def paired(self) -> bool:
+        """Two independently scrambled Sobol sequences per pixel (even and odd sample numbers): a
+        target error is then estimated from the spread of their means, since Sobol samples are not
+        independent and their sample variance overstates the error (3-6x on the Cornell box)."""
+        return self.sampler == "sobol" and self.target_error is not None
+
+    @property
     def samples_per_pixel(self) -> int:
         """spp, or its default (DEFAULT_SPP; MAX_SPP for a progressive render)."""
         if self.spp is not None:

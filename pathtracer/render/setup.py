@@ -46,20 +46,16 @@ def _check_film_memory(width: int, height: int, paired: bool) -> None:
 
 @dataclass
 class _Setup:
-    """A render's settings resolved against its scene: everything the passes and the result need."""
+    """What a render's settings resolve to against its scene (the settings themselves are read
+    from `settings`, the one record of them): its camera and image size, the environment map
+    read, and the number of workers."""
 
     settings: RenderSettings
     camera: Camera
     width: int
     height: int
-    spp: int             # the most samples per pixel (settings.samples_per_pixel)
-    background: tuple    # (R, G, B) floats
-    environment: object  # scene.environment.EnvironmentMap or None
+    environment: object  # scene/environment.py EnvironmentMap or None
     threads: int
-    # two independently scrambled Sobol sequences per pixel (even and odd sample numbers): a
-    # target error is then estimated from the spread of their means, since Sobol samples are not
-    # independent and their sample variance overstates the error (3-6x on the Cornell box)
-    paired: bool
 
 
 def _set_up(scene, settings: RenderSettings) -> _Setup:
@@ -71,12 +67,9 @@ def _set_up(scene, settings: RenderSettings) -> _Setup:
         environment = load_environment(os.fsdecode(environment), settings.input_limits)
     check_lighting(scene, settings.background_radiance, settings.allow_dark, environment)
     camera, width, height = view(scene, settings)
-    paired = settings.sampler == "sobol" and settings.target_error is not None
-    _check_film_memory(width, height, paired)
-    return _Setup(settings=settings, camera=camera, width=width, height=height,
-                  spp=settings.samples_per_pixel, background=settings.background_radiance,
-                  environment=environment, threads=settings.threads or os.cpu_count() or 1,
-                  paired=paired)
+    _check_film_memory(width, height, settings.paired)
+    return _Setup(settings=settings, camera=camera, width=width, height=height, environment=environment,
+                  threads=settings.threads or os.cpu_count() or 1)
 
 
 def view(scene, settings: RenderSettings) -> tuple:

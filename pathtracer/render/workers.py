@@ -3,6 +3,7 @@ render/cluster.py).
 """
 from __future__ import annotations
 
+import dataclasses
 import signal
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -11,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathtracer.core.sobol import SobolSampler
-from pathtracer.integrator.path import AOV_ROWS, PathIntegrator, TraceSettings
-from pathtracer.render.settings import FORK_OK
+from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, PathIntegrator
+from pathtracer.render.settings import FORK_OK, RenderSettings
 from pathtracer.render.setup import _Setup
 from pathtracer.scene.camera import RayGenerator
 
@@ -48,21 +49,33 @@ class _BatchJob:
 
 @dataclass(frozen=True)
 class JobRecipe:
-    """What a render's _BatchJob is built from: arrays and small objects that pickle (no Embree
-    scene), so that a cluster's workers can build the job (and its BVH) themselves (render/cluster.py)."""
+    """What a render's _BatchJob is built from: the scene, the render's settings (without their
+    scheduler: a distributed.Client does not pickle, and workers need not know it), its rays and
+    its environment map; arrays and small objects that pickle (no Embree scene), so that a
+    cluster's workers can build the job (and its BVH) themselves (cluster.py)."""
 
     scene: object
-    trace: TraceSettings
+    settings: RenderSettings
     rays: RayGenerator
-    seed: int
-    sampler: str
-    replicates: int  # scrambled Sobol sequences per pixel (2 for a paired error estimate)
-    aovs: bool = False  # record the first-hit AOVs (albedo, normal, depth, position)
+    environment: object = None  # scene/environment.py EnvironmentMap or None
+
+    @staticmethod
+    def of(scene, setup) -> "JobRecipe":
+        rays = RayGenerator(setup.camera, setup.width, setup.height, scene.center)
+        return JobRecipe(scene, dataclasses.replace(setup.settings, scheduler=None), rays, setup.environment)
 
     def build(self) -> _BatchJob:
-        """The job, with its integrator and the scene's BVH (Embree builds it here)."""
-        return _BatchJob(PathIntegrator(self.scene, self.trace), self.rays, self.seed, self.sampler, self.replicates,
-                         self.aovs)
+        """The job, with its integrator and the scene's BVH (Embree builds it here): the settings'
+        seed and sampler, two scrambled Sobol sequences per pixel for a paired error estimate,
+        the first-hit AOVs when one is asked for."""
+        s = self.settings
+        return _BatchJob(PathIntegrator(self.scene, s, self.environment), self.rays, s.seed, s.sampler,
+                         2 if s.paired else 1, traces_aovs(s))
+
+
+def traces_aovs(settings) -> bool:
+    """Whether the integrator records first-hit AOVs for these settings (integrator.AOV_LAYOUT)."""
+    return any(name in AOV_LAYOUT for name in settings.aovs)
 
 
 _JOBS = {}  # the jobs forked workers inherit, by key
@@ -125,5 +138,5 @@ def _pool(job, setup: _Setup):
     parallel = setup.settings.parallel
     use_processes = parallel == "processes" or (
         parallel == "auto" and setup.threads > 1 and FORK_OK
-        and setup.width * setup.height * setup.spp >= PROCESS_MIN_SAMPLES)
+        and setup.width * setup.height * setup.settings.samples_per_pixel >= PROCESS_MIN_SAMPLES)
     return _ProcessPool(job, setup.threads) if use_processes else ThreadPoolExecutor(max_workers=setup.threads)
