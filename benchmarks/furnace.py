@@ -7,7 +7,7 @@ For each mixture and angle: the mean of the sampled weights f |cos| / p (project
 renderer's estimator for a surface under uniform unit radiance), float64 sums of float32 weights,
 max over the three channels, and the largest standard error of the row. Energy-conserving models
 (white dielectrics, isotropic or anisotropic) read 1, the others at most 1 (issue 14; the tests
-assert both: tests/test_layers.py, tests/test_anisotropic.py, tests/test_coat_normal.py). Prints a
+assert both: tests/materials/test_gltf_layered.py, tests/materials/test_anisotropy.py, tests/materials/test_coat_normal.py). Prints a
 markdown table.
 """
 from __future__ import annotations

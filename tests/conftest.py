@@ -17,10 +17,48 @@ SHARED_SCENES = os.path.normpath(os.path.join(ROOT, "..", "shared", "scenes"))
 
 
 def shared_scene(relative: str) -> str:
+    """The path of a third-party scene under ../shared/scenes; where it is missing the test skips,
+    or fails when the CI environment variable is set (a missing folder must not hide tests there)."""
     path = os.path.join(SHARED_SCENES, relative)
     if not os.path.exists(path):
-        pytest.skip(f"shared scene {relative} not available")
+        message = f"shared scene {relative} not available (looked for {path})"
+        if os.environ.get("CI"):
+            pytest.fail(message + "; CI is set, so this is an error, not a skip", pytrace=False)
+        pytest.skip(message)
     return path
+
+
+# The everyday loop is `python -m pytest -q -m "not slow"` (docs/testing.md; under 3 minutes on 2
+# cores), CI runs everything. These tests are slow: every case of a function listed with 0, and
+# every case but the first `keep` of one listed with keep > 0 (so that each still runs once in the
+# everyday loop). Their times, in seconds over all cases, from `pytest --durations=0` on the
+# 2-core development VM (2026-12-22).
+SLOW = {
+    "test_layered_chi2_sampling_matches_density": 1,                # 75.5
+    "test_chi2_sampling_matches_density": 1,                        # 63.3 lobes, 52.9 diffuse transmission
+    "test_layered_white_furnace_is_at_most_one": 1,                 # 37.3
+    "test_layered_anisotropic_furnace": 1,                          # 36.4
+    "test_chi2_layered_anisotropic_sampling_matches_density": 1,    # 34.0
+    "test_no_lobe_returns_more_than_it_receives": 1,                # 26.9
+    "test_fuzz_cli": 0,                                             # 26.1
+    "test_tilted_coat_chi2_sampling_matches_density": 1,            # 15.1
+    "test_white_anisotropic_dielectric_reflects_everything": 1,     # 14.6
+    "test_light_through_a_rough_pane_matches_quadrature": 1,        # 13.8
+    "test_memory_does_not_grow_with_passes": 1,                     # 13.1
+    "test_tilted_coat_white_furnace_is_at_most_one": 1,             # 12.0
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    seen = {}
+    for item in items:
+        name = getattr(item, "originalname", item.name)
+        if name not in SLOW:
+            continue
+        key = (item.module.__name__, name)
+        seen[key] = seen.get(key, 0) + 1
+        if seen[key] > SLOW[name]:
+            item.add_marker(pytest.mark.slow)
 
 
 def box_triangles(lo, hi, inward: bool):

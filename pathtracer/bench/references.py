@@ -1,6 +1,6 @@
 """float64 closed-form estimator weights of the lobes, written independently of the lobes in materials/: the
 yardstick of the pdf-convention benchmark's float32 error measurement and of the tests that check
-the lobes against them (tests/test_bench.py).
+the lobes against them (tests/bench/test_conventions.py).
 
 Layout as in the renderer: directions and colours (3, m) component-major, per-lane scalars (m,).
 """

@@ -34,7 +34,7 @@ EPS_ABS = 1e-9
 # 1.1-1.4x more rays per second, but 5-17% of rays aimed exactly at a shared edge or vertex of a
 # closed mesh pass between its triangles (ROBUST: none at edges, <0.5% at vertices). Of rays cast as
 # the integrator casts them, from offset surface points, ROBUST leaked none and NONE 2 in 400,000
-# (grazing, from within 1e-4 of an edge); none escaped a closed Cornell box in 40M (tests/test_leaks.py).
+# (grazing, from within 1e-4 of an edge); none escaped a closed Cornell box in 40M (tests/integrator/test_ray_leaks.py).
 # Accelerator(robust=None) reads this when it is constructed.
 EMBREE_ROBUST = True
 

@@ -29,7 +29,7 @@ Cost: about 0.2 s for both, once per process. Error of the GGX lookups against a
 quadrature at 4000 points drawn where it is worst (mu 0.0175-0.1, i.e. up to 89 degrees,
 roughness 0.03-0.2) and elsewhere: <= 1.7e-3 in 0.04 A + B and A + B, 1e-3 at the 99th
 percentile; the sheen's <= 4e-3 (0.1%) at grazing angles of roughness 0.07, 1e-4 elsewhere
-(tests/test_layers.py checks both against independent references).
+(tests/materials/test_gltf_layered.py checks both against independent references).
 """
 from __future__ import annotations
 

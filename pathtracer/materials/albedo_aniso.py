@@ -39,7 +39,7 @@ first use: they ship as package data, albedo_aniso.npz (1.9 MB; uint16 fixed poi
 [0, 1], rounding <= 7.7e-6), read once per process on first use by a batch with anisotropy
 (0.14 s, with the residual and averages). A lookup costs about 9 isotropic lookups.
 Error of E = f0 A + B (f0 = 0.04 and 1) against an independent float64 quadrature (Heitz's
-stretched-disk visible normals, tests/test_albedo_aniso.py) at 1000 random points, half of them
+stretched-disk visible normals, tests/materials/test_albedo_aniso.py) at 1000 random points, half of them
 at mu 0.0175-0.1 (84-89 degrees) with roughness 0.03-0.2, strength uniform: 99th percentile
 1.5e-3, worst 2.2e-3 (1 point in 1000 above 2e-3: grazing, nearly across the rough direction of
 a smooth, strongly anisotropic surface); elsewhere <= 1.5e-3; mean error <= 1.3e-4.

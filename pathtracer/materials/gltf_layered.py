@@ -237,12 +237,12 @@ class GltfLayered(GltfTransmission):
     direction; the diffuse share and the choice of components read the anisotropic albedo table
     (materials/albedo_aniso.py: E_s(wo) by polar angle and azimuth from the anisotropy direction, E_s_avg its
     exact average), so a white anisotropic dielectric's furnace is 1 to the table's error at
-    0-89 degrees and every azimuth (tests/test_anisotropic.py; with the isotropic tables at alpha_b
+    0-89 degrees and every azimuth (tests/materials/test_anisotropy.py; with the isotropic tables at alpha_b
     it reached 1.027 at 89 degrees). A batch without anisotropy runs the isotropic code."""
 
     # "anisotropy" (KHR_materials_anisotropy strength, added by the anisotropy helper): with it in
     # columns the integrator also supplies aniso_cos, aniso_sin; test helpers that fill every column
-    # need a default for it, "anisotropy": 0.0 (tests/test_bsdf.py _params)
+    # need a default for it, "anisotropy": 0.0 (tests/materials/test_lobes.py _params)
     columns = GltfTransmission.columns + ("clearcoat", "clearcoat_roughness", "sheen_color", "sheen_roughness",
                                           "anisotropy")
 

@@ -1,0 +1,1 @@
+"""The test suite: folders mirror the package (docs/testing.md)."""

@@ -1,0 +1,1 @@
+"""Tests of pathtracer/bench and benchmarks/floor.py."""

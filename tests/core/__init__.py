@@ -1,0 +1,1 @@
+"""Tests of pathtracer/core: warps, the Sobol sampler, measures."""

@@ -1,0 +1,1 @@
+"""Tests of pathtracer/io: OBJ, MTL, previews."""

@@ -1,0 +1,1 @@
+"""Tests of pathtracer/io/gltf: loading, extensions, the static pose."""

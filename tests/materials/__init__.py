@@ -1,0 +1,1 @@
+"""Tests of pathtracer/materials: every lobe (chi-square, furnace, conventions), the registry, parameters and frames."""

@@ -1,0 +1,1 @@
+"""Tests of pathtracer/render: settings, determinism, the film, the cluster, denoising."""

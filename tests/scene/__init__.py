@@ -1,0 +1,1 @@
+"""Tests of pathtracer/scene: textures and environment maps."""
