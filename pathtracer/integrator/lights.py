@@ -16,7 +16,7 @@ from pathtracer.core.errors import SceneError
 from pathtracer.core.limits import check_power
 from pathtracer.core.vector import LUMINANCE, dot, max3, take
 from pathtracer.core.warps import square_to_uniform_triangle
-from pathtracer.materials.registry import KIND_UNLIT
+from pathtracer.materials.registry import EMISSION_TIMES_VERTEX_COLOUR
 from pathtracer.scene.textures import slot_values, vertex_color
 
 SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
@@ -356,14 +356,14 @@ class LightSampler:
 
 
 def emission(scene, mat, prim, bu, bv) -> np.ndarray:
-    """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb, and for unlit
-    materials (whose emission is their base colour) x the vertex colour too."""
+    """(3, m) emitted radiance at the hits: emission factor x emissive_tex.rgb, and for kinds whose
+    emission is their base colour (Lobe.emission_times_vertex_colour: unlit) x the vertex colour too."""
     le = scene.materials.gather("emission", mat)
     tex = slot_values(scene, "emissive_tex", mat, prim, bu, bv, channels=(0, 1, 2))
     if tex is not None:
         le = le * tex[:3]
     if scene.color is not None:
-        unlit = np.flatnonzero(scene.materials.kind[mat] == KIND_UNLIT)
-        if len(unlit):
-            le[:, unlit] *= vertex_color(scene, prim[unlit], bu[unlit], bv[unlit])
+        tinted = np.flatnonzero(EMISSION_TIMES_VERTEX_COLOUR[scene.materials.kind[mat]])
+        if len(tinted):
+            le[:, tinted] *= vertex_color(scene, prim[tinted], bu[tinted], bv[tinted])
     return le

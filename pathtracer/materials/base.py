@@ -83,6 +83,8 @@ class Lobe:
     transmits  whether it can sample wi below the surface; then eta_squared gives the
                (eta_t / eta_i)^2 of refracted samples (Russian roulette's eta scale), and
                lights_below, refracts_into_volume and absorption say where, per material
+    emission_times_vertex_colour  its emission is its base colour, so the vertex colour (glTF
+               COLOR_0, which multiplies base colours) multiplies its emission too
     """
 
     columns: tuple = ()
@@ -91,6 +93,7 @@ class Lobe:
     needs_wo: bool = True
     natural: Convention = Convention.PROJECTED
     transmits: bool = False
+    emission_times_vertex_colour: bool = False
 
     @staticmethod
     def sample(P: dict, wo, u, entering) -> BsdfSample:

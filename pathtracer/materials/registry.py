@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 from pathtracer.materials.diffuse import Diffuse
 from pathtracer.materials.gltf_base import GltfPBR, GltfTransmission
 from pathtracer.materials.gltf_layered import GltfLayered
@@ -41,6 +43,8 @@ KINDS = (
 CODES = {kind.name: code for code, kind in enumerate(KINDS)}  # name -> code
 LOBES: dict = {code: kind.lobe for code, kind in enumerate(KINDS)}  # code -> Lobe
 KIND_NAMES = {code: kind.name for code, kind in enumerate(KINDS)}  # code -> name
+# code -> whether the vertex colour multiplies the kind's emission (Lobe.emission_times_vertex_colour)
+EMISSION_TIMES_VERTEX_COLOUR = np.array([kind.lobe.emission_times_vertex_colour for kind in KINDS], dtype=bool)
 
 KIND_DIFFUSE = CODES["diffuse"]
 KIND_MIRROR = CODES["mirror"]

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pathtracer.core.measures import Convention
-from pathtracer.materials.base import BsdfSample, Lobe
-from pathtracer.materials.specular import Mirror
+from pathtracer.core.measures import Convention, Density
+from pathtracer.materials.base import F0_, BsdfSample, Lobe
 
 
 class Unlit(Lobe):
@@ -16,6 +15,7 @@ class Unlit(Lobe):
 
     columns, smooth, needs_wo = ("albedo",), False, False
     natural = Convention.PROJECTED  # delta: the density is a discrete probability in every convention
+    emission_times_vertex_colour = True  # its emission is its base colour, which COLOR_0 multiplies
 
     @staticmethod
     def sample(P, wo, u, entering=None):
@@ -28,7 +28,9 @@ class Unlit(Lobe):
     def eval(P, wo, wi, entering=None):
         return np.zeros((3, wi.shape[1]), np.float32)
 
-    density = staticmethod(Mirror.density)
+    @staticmethod
+    def density(P, wo, wi, entering=None):
+        return Density(proj=F0_)  # no direction is sampled but the one of weight 0
 
     @staticmethod
     def albedo(P):

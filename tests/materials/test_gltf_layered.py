@@ -1,6 +1,6 @@
-"""The albedo tables (pathtracer/albedo.py) against independent references, the energy-conserving
-glTF dielectric (a white one reflects 1 at every angle and roughness), and the layered glTF lobe
-(clearcoat, sheen over metallic-roughness with transmission) and the unlit one: chi-square of
+"""The albedo tables (pathtracer/materials/albedo.py) against independent references, the
+energy-conserving glTF dielectric (a white one reflects 1 at every angle and roughness), and the
+layered glTF lobe (clearcoat, sheen over metallic-roughness with transmission): chi-square of
 sampling, weight = f |cos| / p_sa, density() = sample's, reciprocity, white furnace <= 1."""
 import numpy as np
 import pytest
@@ -9,10 +9,9 @@ from pathtracer.materials import albedo
 from pathtracer.materials.registry import LOBES
 from pathtracer.materials.gltf_layered import GltfLayered
 from pathtracer.materials.gltf_base import GltfPBR, GltfTransmission
-from pathtracer.materials.unlit import Unlit
 from pathtracer.materials.base import sample_in
 from pathtracer.core.measures import Convention
-from pathtracer.materials.registry import KIND_GLTF_LAYERED, KIND_UNLIT
+from pathtracer.materials.registry import KIND_GLTF_LAYERED
 
 from tests.materials.test_lobes import _params, _wo, check_chi2, check_conventions, check_furnace, check_reciprocity, furnace
 
@@ -232,16 +231,9 @@ def test_coat_is_the_specification_layer_at_normal_incidence():
     np.testing.assert_allclose(GltfLayered.eval(P, n, n, e), expected, rtol=2e-5)
 
 
-def test_layers_are_registered_and_unlit_ends_paths():
-    assert LOBES[KIND_GLTF_LAYERED] is GltfLayered and LOBES[KIND_UNLIT] is Unlit
-    assert GltfLayered.transmits and GltfLayered.smooth and not Unlit.smooth and not Unlit.needs_wo
-    m = 7
-    P = {"albedo": np.full((3, m), 0.4, np.float32)}
-    u = np.random.default_rng(1).random((3, m), dtype=np.float32)
-    for conv in Convention.measures():
-        wi, weight, density, delta = sample_in(Unlit, P, None, u, conv)
-        assert delta.all() and (weight == 0).all() and (density == 1).all()
-    assert (Unlit.eval(P, None, wi) == 0).all() and Unlit.albedo(P) is P["albedo"]
+def test_layers_are_registered():
+    assert LOBES[KIND_GLTF_LAYERED] is GltfLayered
+    assert GltfLayered.transmits and GltfLayered.smooth
 
 
 # ------------------------------------------------------------------------------ in the renderer
@@ -256,22 +248,16 @@ def _furnace_image(row, spp=32):
                              camera=_camera((2.5, 2.0, 4.0), (0, 0, 0))).image
 
 
-def test_renderer_white_dielectric_box_vanishes_and_layers_and_unlit_render():
+def test_renderer_white_dielectric_box_vanishes_and_layers_render():
     """The lobes in the integrator: a white glTF dielectric box (roughness 0.3) has mean pixel 1
-    (with the specification's fresnel_mix the lobe's albedo reached 1.35 at 89 degrees); a white coated, sheened, thin-transmitting layered box stays <= 1; an unlit box
-    shows its emission and nothing else (edge pixels: a blend of it and the background)."""
+    (with the specification's fresnel_mix the lobe's albedo reached 1.35 at 89 degrees); a white coated, sheened, thin-transmitting layered box stays <= 1
+    (an unlit box: tests/materials/test_unlit.py)."""
     white = _furnace_image({"kind": 3, "albedo": (1, 1, 1), "roughness": 0.3, "ior": 1.5})
     assert abs(white.mean() - 1) < 3e-3 and white.max() < 1.2
     layered = _furnace_image({"kind": KIND_GLTF_LAYERED, "albedo": (1, 1, 1), "roughness": 0.4, "clearcoat": 1.0,
                               "clearcoat_roughness": 0.3, "sheen_color": (1, 1, 1), "sheen_roughness": 0.5,
                               "transmission": 1.0, "thin": 1.0})
     assert layered.mean() < 1 and np.isfinite(layered).all()
-    emission = np.array([0.2, 0.4, 0.6])
-    unlit = _furnace_image({"kind": KIND_UNLIT, "albedo": tuple(emission), "emission": tuple(emission)}, spp=4)
-    covered = (1 - unlit) / (1 - emission)  # a pixel is covered x emission + (1 - covered) x background
-    np.testing.assert_allclose(covered[..., 0], covered[..., 2], atol=1e-5)
-    np.testing.assert_allclose(covered[..., 1], covered[..., 2], atol=1e-5)
-    assert (covered[..., 2] > 1 - 1e-5).mean() > 0.2
 
 
 @pytest.mark.parametrize("lobe", [GltfPBR, GltfTransmission, GltfLayered])
