@@ -188,21 +188,18 @@ def test_sobol_pairs_are_uniform_and_independent_across_pixels_and_pairs_chi2():
     coordinates of two different pairs jointly uniform (no correlation between dimensions)."""
     n = 1 << 16
     s = SobolSampler(np.arange(n), np.full(n, 3), seed=11)
-    expected = np.full(256, n / 256)
     for d in (0, 1, 4):
-        u0, u1 = s.pair(d)
-        observed, _, _ = np.histogram2d(u0, u1, bins=16, range=[[0, 1], [0, 1]])
-        p, _ = chi2_test(observed.ravel(), expected)
-        assert p > 1e-3, (d, p)
-    a, b = s.pair(1)[0], s.pair(2)[0]
-    observed, _, _ = np.histogram2d(a, b, bins=16, range=[[0, 1], [0, 1]])
-    p, _ = chi2_test(observed.ravel(), expected)
-    assert p > 1e-3, p
+        assert _uniform_square_p(*s.pair(d), 16) > 1e-3, d
+    assert _uniform_square_p(s.pair(1)[0], s.pair(2)[0], 16) > 1e-3
     # and within one pixel, across its samples: pairs 1 and 2 of 4096 samples
     s = SobolSampler(np.full(4096, 9), np.arange(4096), seed=11)
-    observed, _, _ = np.histogram2d(s.pair(1)[0], s.pair(2)[0], bins=8, range=[[0, 1], [0, 1]])
-    p, _ = chi2_test(observed.ravel(), np.full(64, 4096 / 64))
-    assert p > 1e-3, p
+    assert _uniform_square_p(s.pair(1)[0], s.pair(2)[0], 8) > 1e-3
+
+
+def _uniform_square_p(a, b, bins: int) -> float:
+    """The chi-square p-value of points (a, b) against the uniform density on the unit square."""
+    observed, _, _ = np.histogram2d(a, b, bins=bins, range=[[0, 1], [0, 1]])
+    return chi2_test(observed.ravel(), np.full(bins * bins, len(a) / bins ** 2))[0]
 
 
 def test_emitter_choice_is_the_inverse_cdf_for_small_large_and_skewed_tables():
@@ -306,13 +303,9 @@ def test_sobol_triples_are_uniform_and_independent_across_pixels_chi2():
         p, _ = chi2_test(observed.ravel(), np.full(512, n / 512))
         assert p > 1e-3, (d, p)
     for a, b in ((s.triple(1)[2], s.pair(2)[0]), (s.triple(1)[2], s.triple(2)[2])):
-        observed, _, _ = np.histogram2d(a, b, bins=16, range=[[0, 1], [0, 1]])
-        p, _ = chi2_test(observed.ravel(), np.full(256, n / 256))
-        assert p > 1e-3, p
+        assert _uniform_square_p(a, b, 16) > 1e-3
     s = SobolSampler(np.full(4096, 3), np.arange(4096), seed=12)
-    observed, _, _ = np.histogram2d(s.triple(1)[2], s.triple(2)[2], bins=8, range=[[0, 1], [0, 1]])
-    p, _ = chi2_test(observed.ravel(), np.full(64, 4096 / 64))
-    assert p > 1e-3, p
+    assert _uniform_square_p(s.triple(1)[2], s.triple(2)[2], 8) > 1e-3
 
 
 def test_sobol_lanes_select_the_same_values_and_24_bit_fractions():
