@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Render the README gallery: 256-pixel-wide PNG previews of the shared glTF scenes and of the
+# Render the gallery (docs/scene-formats.md): 256-pixel-wide PNG previews of the shared glTF scenes and of the
 # bundled Cornell boxes, and of the feature scenes that scenes/features/make_features.py writes. Run from the repository root: bash docs/make_gallery.sh
 # (scenes without lights get a grey constant environment so that they are visible).
 set -euo pipefail

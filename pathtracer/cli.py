@@ -15,6 +15,7 @@ import numpy as np
 from pathtracer import __version__
 from pathtracer.core.errors import PathtracerError, SettingsError
 from pathtracer.core.measures import Convention
+from pathtracer.io.loader import suffixes
 from pathtracer.io.preview import FORMATS as PREVIEW_FORMATS
 from pathtracer.io.preview import TONEMAPS
 from pathtracer.render.settings import (
@@ -26,7 +27,7 @@ from pathtracer.render.settings import (
     RenderSettings,
 )
 
-EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see the README's "Bad input"
+EXIT_INPUT, EXIT_USAGE, EXIT_ABORTED = 1, 2, 130  # see docs/usage.md, "Bad input"
 
 
 def _triple(grey: bool = False):
@@ -172,8 +173,9 @@ def main():
                    "albedo (albedo.R/G/B: the reflectance of the first non-delta surface, seen through "
                    "mirrors and glass), normal (normal.X/Y/Z: its shading normal, world space), depth "
                    "(depth.Z: distance along the camera ray to the first hit), position (position.X/Y/Z: "
-                   "that hit, world space), variance (variance.R/G/B: of each pixel's mean). Averaged "
-                   "over the pixel's samples; computed only when asked for.")
+                   "that hit, world space), variance (variance.R/G/B: the sample variance of each pixel's mean, "
+                   "its squared error exactly for --sampler independent, an overestimate for sobol, 3-6x "
+                   "on the Cornell box). Averaged over the pixel's samples; computed only when asked for.")
 @click.option("--seed", type=int, default=RenderSettings.seed, show_default=True,
               help="Random seed (a non-negative integer): the same seed gives a bit-identical image.")
 @click.option("--sampler", type=click.Choice(SAMPLERS), default=RenderSettings.sampler, show_default=True,
@@ -235,7 +237,7 @@ def main():
 @click.pass_context
 def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_file_bytes, max_image_pixels,
            **options):
-    """Render SCENE (.obj, .gltf or .glb) to an EXR file.
+    """Render SCENE (SCENE_SUFFIXES) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
     camera looks at the centre of the bounding box from the front (+z), 30
@@ -279,6 +281,9 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
         sys.exit(EXIT_ABORTED)
     except MemoryError:
         _fail("out of memory")
+
+
+render.help = render.help.replace("SCENE_SUFFIXES", suffixes())  # the formats io/loader.py READERS reads
 
 
 def _output_names(scene_path, output, preview, environment) -> str:

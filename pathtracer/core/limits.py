@@ -32,14 +32,14 @@ def parse_size(text: str) -> int:
     return int(number) * scale
 
 
-# The README's numeric rule for lights: radiance, intensities and powers must stay below
+# The numeric rule for lights (docs/usage.md, "Bad input"): radiance, intensities and powers must stay below
 # sqrt(float32 max) ~ 1.8e19, so that pixel values *and their squares* (the variance estimate)
 # are finite in float32.
 POWER_LIMIT = float(np.sqrt(np.finfo(np.float32).max))
 
 
 def check_power(values, what: str) -> None:
-    """The README's rule for lights, in one place: every value (a radiance, or a power: pi area Le
+    """The rule for lights (docs/usage.md, "Bad input"), in one place: every value (a radiance, or a power: pi area Le
     per emissive material, 4 pi I per punctual light, 4 pi L for environment radiance) must be
     finite, non-negative and below POWER_LIMIT. `what` names it, e.g. "x.obj: material 'lamp':
     power (pi area Le)"."""

@@ -1,13 +1,24 @@
-"""Scene loading by file type."""
+"""Scene loading by file type: READERS, the scene formats by suffix (trimesh's exchange dicts),
+each read by one io module."""
 from __future__ import annotations
 
+import importlib
 import os
 
 from pathtracer.core.errors import SceneError
 from pathtracer.core.limits import InputLimits
 from pathtracer.io.files import SceneFiles, check_regular_input
 
-FORMATS = {".obj": "obj", ".gltf": "gltf", ".glb": "gltf"}
+# suffix -> (module, function) of its reader, imported on first use (glTF brings trimesh): a new
+# format is one io module and one line here; `pathtracer render --help` lists these suffixes
+READERS = {".obj": ("pathtracer.io.obj", "load_obj"), ".gltf": ("pathtracer.io.gltf", "load_gltf"),
+           ".glb": ("pathtracer.io.gltf", "load_gltf")}
+
+
+def suffixes() -> str:
+    """The suffixes READERS knows, as a phrase: ".obj, .gltf or .glb"."""
+    names = list(READERS)
+    return ", ".join(names[:-1]) + " or " + names[-1] if len(names) > 1 else names[0]
 
 
 def load_scene(path, limits: InputLimits | None = None):
@@ -17,16 +28,13 @@ def load_scene(path, limits: InputLimits | None = None):
     scene file's folder, at most 4 GiB each, images of at most 2^26 pixels."""
     path = os.fspath(path)
     check_regular_input(path)
-    kind = FORMATS.get(os.path.splitext(path)[1].lower())
-    if kind is None:
-        raise SceneError(f"{path}: unknown scene format (expected .obj, .gltf or .glb)")
+    reader = READERS.get(os.path.splitext(path)[1].lower())
+    if reader is None:
+        raise SceneError(f"{path}: unknown scene format (expected {suffixes()})")
     files = SceneFiles(path, limits)
     try:
-        if kind == "obj":
-            from pathtracer.io.obj import load_obj
-            return load_obj(path, files)
-        from pathtracer.io.gltf import load_gltf
-        return load_gltf(path, files)
+        module, function = reader
+        return getattr(importlib.import_module(module), function)(path, files)
     except OSError as exc:
         raise SceneError(f"{path}: {exc.strerror or exc}") from None
     except MemoryError:

@@ -84,7 +84,7 @@ def parse_mtl(path: str, files: SceneFiles | None = None) -> dict:
     """The materials of an MTL file as {name: fields}: keyword -> its numbers (1 or 3 for colours),
     map statements (under their MAP_KEYWORDS name) -> _map_file options; mtl_material makes rows.
 
-    The README's numeric rule: every number must be finite; colours and fractions bounded to
+    The numeric rule (docs/usage.md, "Bad input"): every number must be finite; colours and fractions bounded to
     [0, 1] (Kd, Ks, Tf, d, Tr, Pr, Pm, ...) are clamped with a warning (by mtl_material); Ke and Ns
     must be non-negative. Fields not read are listed once in a warning."""
     files = files or SceneFiles(path)
@@ -190,7 +190,7 @@ def _map_file(values: list, path: str, number: int) -> dict:
 
 
 def _clamp01(rgb, what: str, path: str):
-    """The README's rule for bounded colours and fractions: clamped to [0, 1], with a warning."""
+    """The rule for bounded colours and fractions (docs/usage.md, "Bad input"): clamped to [0, 1], with a warning."""
     if min(rgb) < 0 or max(rgb) > 1:
         warnings.warn(f"{path}: {what} {list(rgb)} clamped to [0, 1]", stacklevel=3)
     return tuple(min(max(c, 0.0), 1.0) for c in rgb)
@@ -206,7 +206,7 @@ def _is_pbr(f: dict) -> bool:
 
 
 def mtl_material(name: str, f: dict, path: str = "", textured: bool = True) -> dict:
-    """One MTL material (parse_mtl's fields) as a renderer material row (the README's MTL table):
+    """One MTL material (parse_mtl's fields) as a renderer material row (docs/scene-formats.md's MTL table):
     the PBR extension's metallic-roughness material when it has any of PBR_KEYS (_pbr_material),
     else the classic kinds (_classic_material); Ke is the emitted radiance in every case.
 
@@ -245,7 +245,7 @@ def _dissolve(f: dict, name: str, path: str) -> float:
 
 def _albedo(f: dict, name: str, path: str) -> tuple:
     """Kd; 1 with map_Kd alone (the MTL specification multiplies them: the texture is the colour),
-    the README's grey 0.5 without either."""
+    the default grey 0.5 without either (docs/scene-formats.md)."""
     return _clamp01(f.get("Kd", (1.0, 1.0, 1.0) if "map_Kd" in f else DEFAULT_ALBEDO), f"{name}: Kd", path)
 
 

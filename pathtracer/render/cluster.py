@@ -1,7 +1,7 @@
 """Render passes on a Dask cluster: the pool that render/passes.py's pass loop submits batches to when
 RenderSettings.scheduler is set (the `distributed` extra: pip install 'pathtracer[distributed]').
 
-The design (the README's "On a cluster" gives the figures):
+The design (docs/cluster.md gives the figures):
 - The scene goes to the cluster once per render: the client pickles the render's JobRecipe (scene
   arrays, textures, camera, trace settings) into one task, pathtracer-scene-<render id>; a worker
   fetches its result from a peer (Dask moves dependencies worker to worker) before its first task

@@ -75,8 +75,9 @@ class RenderSettings:
     #: relative RMS error (finite, > 0, see RenderResult.relative_error) that ends the render; None: none
     target_error: float | None = None
     #: extra layers for RenderResult.aovs, names from AOVS (a sequence, or one string of
-    #: comma-separated names): albedo, normal, depth, position of the first hit (README, "AOV
-    #: layers"), variance of the pixel estimate
+    #: comma-separated names): albedo, normal, depth, position of the first hit (docs/usage.md, "AOV
+    #: layers"), variance of the pixel estimate (the sample variance of the mean:
+    #: its squared error for independent samples, an overestimate for Sobol's, 3-6x on the Cornell box)
     aovs: tuple = ()
     # --- light transport ---
     #: longest path as in Mitsuba 3: 1 = emitters seen directly, 2 = direct lighting, -1 = unlimited

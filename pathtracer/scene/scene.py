@@ -82,7 +82,7 @@ class Scene:
 
 
 def _check_materials(materials: Materials, used: np.ndarray, source: str) -> None:
-    """The README's numeric rule, enforced where every loader's materials meet: each value a
+    """The numeric rule (docs/usage.md, "Bad input"), enforced where every loader's materials meet: each value a
     used material holds must be finite in float32 (1e39 overflows it) and non-negative, and
     emitted radiance within check_power's limit."""
     for key in COLUMNS:

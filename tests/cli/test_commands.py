@@ -101,7 +101,7 @@ def test_info_lists_the_scene():
     (["render", "{tmp}/broken.gltf"], "not a valid glTF", 1),
 ])
 def test_bad_input_gives_one_clear_line(tmp_path, args, message, status):
-    """The README's rule: one 'error:' line, exit 2 for a bad command line, 1 for a bad file; no
+    """The rule of docs/usage.md, "Bad input": one 'error:' line, exit 2 for a bad command line, 1 for a bad file; no
     traceback, nothing written, and nothing that is not a regular file replaced."""
     (tmp_path / "scene.txt").write_text("hello")
     (tmp_path / "empty.obj").write_text("# nothing\n")

@@ -220,7 +220,7 @@ def test_pbr_values_make_a_metallic_roughness_material(tmp_path):
     # without Pr: Blender's reading of Ns, 1 - sqrt(Ns / 1000); without Ns either, 1; Ni < 1: 1.5
     assert column(scene, "roughness", "n") == np.float32(0.5) and column(scene, "ior", "n") == np.float32(1.5)
     assert column(scene, "roughness", "o") == 1.0 and column(scene, "ior", "o") == np.float32(1.5)
-    assert column(scene, "albedo", "o")[0] == np.float32(0.5)  # no Kd: the README's grey
+    assert column(scene, "albedo", "o")[0] == np.float32(0.5)  # no Kd: the default grey
 
 
 def test_pbr_maps_are_one_linear_channel_and_the_value_without_a_factor(tmp_path):
