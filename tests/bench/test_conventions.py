@@ -52,7 +52,9 @@ def test_bundled_scenes_are_shipped_in_the_package():
     tomllib = pytest.importorskip("tomllib")
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as handle:
         setuptools = tomllib.load(handle)["tool"]["setuptools"]
-    assert setuptools["packages"]["find"]["include"] == ["pathtracer", "pathtracer.*"]
+    subpackages = sorted(os.path.relpath(d, ROOT).replace(os.sep, ".") for d, _, files in
+                         os.walk(os.path.join(ROOT, "pathtracer")) if "__init__.py" in files)
+    assert sorted(setuptools["packages"]) == sorted(subpackages + ["pathtracer.scenes"])
     assert os.path.exists(os.path.join(ROOT, "pathtracer", "bench", "__init__.py"))
     assert not os.path.exists(os.path.join(ROOT, "benchmarks", "bench"))  # one copy, inside the package
     assert setuptools["package-dir"]["pathtracer.scenes"] == "scenes"
