@@ -60,7 +60,7 @@ def albedo(lobe, values: dict, extra: dict, theta: float, n: int, seed: int) -> 
     P = lane_params(lobe, {**WHITE, **values}, n)
     for name, v in extra.items():
         v = np.asarray(v, np.float32)
-        P[name] = np.broadcast_to(v[..., None], v.shape + (n,)).copy()
+        setattr(P, name, np.broadcast_to(v[..., None], v.shape + (n,)).copy())
     t = np.radians(theta)
     wo = np.repeat(np.array([[np.sin(t)], [0.0], [np.cos(t)]], np.float32), n, axis=1)
     u = rng.random((3, n), dtype=np.float32)

@@ -80,7 +80,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
             entering = np.ones(n, bool)
             P = lane_params(lobe, values, n, np.float32)
             if name == "lambertian":  # every float32 albedo in [0, 1), not one lucky value
-                P["albedo"] = rng.random((3, n), dtype=np.float32)
+                P.albedo = rng.random((3, n), dtype=np.float32)
             for conv in CONVENTIONS:
                 times = []
                 for _ in range(repeats if case == "uniform" else 1):
@@ -98,7 +98,7 @@ def kernel_benchmark(n: int = 1_000_000, repeats: int = 5, seed: int = 0) -> lis
                        "nan": int(np.isnan(weight).sum()), "inf": int(np.isinf(weight).sum()),
                        "negative": int((weight < 0).sum())}
                 if case == "uniform":
-                    P64 = {k: v.astype(np.float64) for k, v in P.items()}
+                    P64 = P.map(lambda v: v.astype(np.float64))
                     wo64, u64 = wo.astype(np.float64), u.astype(np.float64)
                     t64 = []
                     for _ in range(repeats):

@@ -12,6 +12,7 @@ from pathtracer.core.vector import LUMINANCE
 from pathtracer.materials.albedo import ggx_albedo, ggx_albedo_average
 from pathtracer.materials.diffuse import Diffuse
 from pathtracer.materials.gltf_base import GltfPBR
+from pathtracer.materials.params import Parameters
 from pathtracer.materials.phong import Phong
 from pathtracer.materials.specular import Dielectric, Mirror
 
@@ -31,13 +32,13 @@ LOBES = [
 ]
 
 
-def lane_params(lobe, values: dict, m: int, dtype=np.float32) -> dict:
+def lane_params(lobe, values: dict, m: int, dtype=np.float32) -> Parameters:
     """The lobe's per-lane columns from one set of values: (m,) scalars, (3, m) colours."""
     out = {}
     for k in lobe.columns:
         v = np.asarray(values[k], dtype=dtype)
         out[k] = np.broadcast_to(v[..., None], v.shape + (m,)).copy()
-    return out
+    return Parameters(**out)
 
 
 def _schlick64(f0, c):
@@ -72,7 +73,7 @@ def reference_weight(name: str, values: dict, wo: np.ndarray, wi: np.ndarray, en
     wo, wi = wo.astype(np.float64), wi.astype(np.float64)
     m = wo.shape[1]
     if name == "lambertian":
-        albedo = P["albedo"].astype(np.float64) if P is not None else np.asarray(values["albedo"], float)[:, None]
+        albedo = P.albedo.astype(np.float64) if P is not None else np.asarray(values["albedo"], float)[:, None]
         return np.where(wi[2] > 0, albedo, 0.0) * np.ones((1, m))
     if name == "mirror":
         return np.asarray(values["specular"], float)[:, None] * np.ones((1, m))

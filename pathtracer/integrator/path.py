@@ -380,7 +380,7 @@ class PathIntegrator:
                 continue
             # the group's parameters at these lanes: P_group holds the kind's lanes in order
             at = lanes - (idx.start or 0)
-            P = {name: take(v, at) for name, v in P_group.items()}
+            P = P_group.take(at)
             wo = take(it.wo_local, lanes) if wi_local is not None else None
             wi = wi_local[:, rows] if wi_local is not None else np.broadcast_to(ls.cos_x[rows], (3, len(lanes)))
             parts.append((rows, lobe.eval(P, wo, wi, it.entering[lanes]),

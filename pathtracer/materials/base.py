@@ -7,8 +7,9 @@ lobe its kind.
 
 Every lobe works in a local frame whose +z is the shading normal turned towards the outgoing
 direction wo (so wo_z >= 0), directions and colours (3, m) component-major; ``entering`` (m,) bool
-says whether wo is on the front (outside) side of the surface, which dielectrics need. ``P`` is a
-dict of per-lane material columns ((m,) or (3, m)), made by the lobe's ``parameters``.
+says whether wo is on the front (outside) side of the surface, which dielectrics need. ``P`` is the
+record of per-lane material columns ((m,) or (3, m): materials/params.py Parameters), made by the
+lobe's ``parameters``.
 
 - ``sample(P, wo, u, entering)`` -> BsdfSample: the direction, its density in the lobe's natural
   measures (a measures.Density), and its weight where the lobe states it exactly (else f).
@@ -29,7 +30,7 @@ from pathtracer.core.measures import density_in as _density_in
 from pathtracer.core.measures import reported as measures_reported
 from pathtracer.core.measures import sample_in as _sample_in
 from pathtracer.core.vector import LUMINANCE, dot
-from pathtracer.materials.params import params
+from pathtracer.materials.params import Parameters, params
 
 
 class BsdfSample(NamedTuple):
@@ -96,26 +97,26 @@ class Lobe:
     emission_times_vertex_colour: bool = False
 
     @staticmethod
-    def sample(P: dict, wo, u, entering) -> BsdfSample:
+    def sample(P: Parameters, wo, u, entering) -> BsdfSample:
         raise NotImplementedError
 
     @staticmethod
-    def eval(P: dict, wo, wi, entering) -> np.ndarray:
+    def eval(P: Parameters, wo, wi, entering) -> np.ndarray:
         """f (3, m), without the cosine."""
         raise NotImplementedError
 
     @staticmethod
-    def density(P: dict, wo, wi, entering) -> Density:
+    def density(P: Parameters, wo, wi, entering) -> Density:
         """What sample reports for wi."""
         raise NotImplementedError
 
     @staticmethod
-    def albedo(P: dict) -> np.ndarray:
+    def albedo(P: Parameters) -> np.ndarray:
         """(3, m) reflectance colour, for the albedo AOV."""
         raise NotImplementedError
 
     @classmethod
-    def parameters(cls, scene, frames, columns: tuple, surface: Surface) -> dict:
+    def parameters(cls, scene, frames, columns: tuple, surface: Surface) -> Parameters:
         """P at the surface's lanes: `columns` (lobe_columns) gathered with their textures
         (materials/params.py), then what prepare adds (frames: the scene's materials/frames.py
         ShadingFrames, for lobes that need more of the frame than its normal)."""
@@ -124,13 +125,13 @@ class Lobe:
         return P
 
     @staticmethod
-    def prepare(P: dict, wo) -> None:
-        """Adds to P what depends on wo alone (e.g. ALBEDO_WO), once per interaction, for the
+    def prepare(P: Parameters, wo) -> None:
+        """Adds to P what depends on wo alone (e.g. albedo_wo), once per interaction, for the
         sample, eval and density calls that follow at the same lanes and wo (P sub-gathered with
         them); nothing by default."""
 
     @staticmethod
-    def eta_squared(P: dict, wi, entering):
+    def eta_squared(P: Parameters, wi, entering):
         """(eta_t / eta_i)^2 (m,) float32 of samples wi, or None: the lobe refracts nothing."""
         return None
 
@@ -164,14 +165,14 @@ class Sampled(NamedTuple):
     delta: np.ndarray
 
 
-def sample_in(lobe, P: dict, wo, u, convention: Convention, entering=None) -> Sampled:
+def sample_in(lobe, P: Parameters, wo, u, convention: Convention, entering=None) -> Sampled:
     """lobe.sample stated in the convention (measures.sample_in converts)."""
     s = lobe.sample(P, wo, u, entering)
     weight, density = _sample_in(s, lobe.natural, convention, lambda: lobe.eval(P, wo, s.wi, entering))
     return Sampled(s.wi, weight, density, s.delta)
 
 
-def density_in(lobe, P: dict, wo, wi, convention: Convention, entering=None) -> np.ndarray:
+def density_in(lobe, P: Parameters, wo, wi, convention: Convention, entering=None) -> np.ndarray:
     """lobe.density as (m,) float32 in the convention (FLAGGED: the lobe's natural measure)."""
     return _density_in(lobe.density(P, wo, wi, entering), wi[2], measures_reported(lobe.natural, convention))
 

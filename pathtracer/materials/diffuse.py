@@ -20,13 +20,13 @@ class Diffuse(Lobe):
     def sample(P, wo, u, entering=None):
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
         # f / p_perp = (albedo/pi) / (1/pi) = albedo exactly: no cosine, no division.
-        return BsdfSample(stack3(x, y, z), P["albedo"].astype(np.float32, copy=True), Density(proj=INV_PI),
+        return BsdfSample(stack3(x, y, z), P.albedo.astype(np.float32, copy=True), Density(proj=INV_PI),
                           np.zeros(len(z), dtype=bool))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
         """f = albedo/pi for wi above the surface, 0 below (no cosine)."""
-        return np.where((wi[2] > 0), P["albedo"] * INV_PI, F0_).astype(np.float32)
+        return np.where((wi[2] > 0), P.albedo * INV_PI, F0_).astype(np.float32)
 
     @staticmethod
     def density(P, wo, wi, entering=None):
@@ -34,4 +34,4 @@ class Diffuse(Lobe):
 
     @staticmethod
     def albedo(P):
-        return P["albedo"]
+        return P.albedo

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from pathtracer.core.vector import cross, dot, stack3, take
+from pathtracer.materials.params import Parameters
 from pathtracer.scene.textures import slot_uv, slot_values
 
 F32_1 = np.float32(1.0)
@@ -125,8 +126,8 @@ class ShadingFrames:
                 tb[3:6, has] = cross(nl[:, has], t_file) * np.copysign(F32_1, c[3])  # B = w (n x T)
         return tb
 
-    def coat_normals(self, P: dict, hit: tuple, side, normal, direction, frame) -> None:
-        """P["coat_normal"] (3, m): the clearcoat's normal in the lobe's local frame (frame = shade,
+    def coat_normals(self, P: Parameters, hit: tuple, side, normal, direction, frame) -> None:
+        """P.coat_normal (3, m): the clearcoat's normal in the lobe's local frame (frame = shade,
         tangent, bitangent (3, m) each): the interpolated vertex normal tilted by the coat's own
         normal map (clearcoatNormalTexture, strength coat_normal_scale), facing wo as shading
         normals do; left out where it would equal the shading normal (no map on either)."""
@@ -149,7 +150,7 @@ class ShadingFrames:
         local = np.zeros((3, len(mapped)), np.float32)
         local[2] = F32_1
         local[:, lanes] = stack3(dot(n, tangent), dot(n, bitangent), dot(n, shade))
-        P["coat_normal"] = local
+        P.coat_normal = local
 
     def _apply_normal_map(self, n, mat, prim, bu, bv, slot_name: str = "normal_tex", scales=None):
         """n' = normalize(x T + y B + z n), (x, y, z) = (2 texel - 1) with x, y times the map's scale
@@ -218,8 +219,8 @@ class ShadingFrames:
             h_v[rows] = (texture.lookup_cm(at + np.float32([0, dv]), (0,))[0] - h0) / dv
         return h_u, h_v
 
-    def anisotropy_directions(self, P: dict, mat, prim, bu, bv, shade, tangent, bitangent) -> None:
-        """P["aniso_cos"], P["aniso_sin"] (m,) float32: the KHR_materials_anisotropy direction in the
+    def anisotropy_directions(self, P: Parameters, mat, prim, bu, bv, shade, tangent, bitangent) -> None:
+        """P.aniso_cos, P.aniso_sin (m,) float32: the KHR_materials_anisotropy direction in the
         lobe's local frame (tangent, bitangent, shade): the tangent-space direction (anisotropyTexture
         RG x 2 - 1, else (1, 0)) rotated by anisotropy_rotation, mapped by the mesh's (T, B), projected
         onto the shading plane; where the mesh has no tangent frame, the rotated direction is taken
@@ -241,5 +242,5 @@ class ShadingFrames:
         x, y = np.where(none, dx, x), np.where(none, dy, y)
         length = np.sqrt(x * x + y * y)
         ok = length > 0
-        P["aniso_cos"] = np.where(ok, x / np.where(ok, length, F32_1), F32_1).astype(np.float32)
-        P["aniso_sin"] = np.where(ok, y / np.where(ok, length, F32_1), np.float32(0.0)).astype(np.float32)
+        P.aniso_cos = np.where(ok, x / np.where(ok, length, F32_1), F32_1).astype(np.float32)
+        P.aniso_sin = np.where(ok, y / np.where(ok, length, F32_1), np.float32(0.0)).astype(np.float32)

@@ -37,10 +37,10 @@ def _specular_f0(P):
     """The dielectric specular layer's f0 and weight s: KHR_materials_specular (weight s, colour c)
     f0 = min(((ior-1)/(ior+1))^2 c, 1) per channel (3, m) and s (m,); without a colour column (or
     where prepare_albedo dropped an all-white one) f0 (m,), the same values; without a weight s = 1."""
-    f0 = ior_to_f0(P["ior"])
-    if "spec_color" in P:
-        f0 = np.minimum(f0 * P["spec_color"], F1_)
-    return f0, P.get("spec_weight", F1_)
+    f0 = ior_to_f0(P.ior)
+    if P.spec_color is not None:
+        f0 = np.minimum(f0 * P.spec_color, F1_)
+    return f0, (F1_ if P.spec_weight is None else P.spec_weight)
 
 
 def dielectric_fresnel(P, cos):
@@ -59,7 +59,6 @@ def _max_f0(P):
     return (max3(f0) if f0.ndim == 2 else f0), weight
 
 
-ALBEDO_WO = "albedo_wo"  # P's cache (4, m): A(wo), B(wo), A_avg, B_avg of the lanes' GGX (prepare_albedo)
 
 
 def _specular_albedo(ggx, w):
@@ -81,16 +80,16 @@ def _specular_albedo_average(ggx):
 
 
 def prepare_albedo(P, wo, ggx) -> None:
-    """Fills P[ALBEDO_WO], what every sample, eval and density at these lanes' wo looks up, and
+    """Fills P.albedo_wo, what every sample, eval and density at these lanes' wo looks up, and
     drops an all-white spec_color (the default: f0 is then one channel, _specular_f0)."""
-    P[ALBEDO_WO] = np.stack([*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx)])
-    if "spec_color" in P and bool(np.all(P["spec_color"] == F1_)):
-        del P["spec_color"]
+    P.albedo_wo = np.stack([*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx)])
+    if P.spec_color is not None and bool(np.all(P.spec_color == F1_)):
+        P.spec_color = None
 
 
 def _albedo_wo(P, wo, ggx):
-    """(A(wo), B(wo), A_avg, B_avg) (m,): P's cache when prepare_albedo filled it, else looked up."""
-    cache = P.get(ALBEDO_WO)
+    """(A(wo), B(wo), A_avg, B_avg) (m,): P.albedo_wo when prepare_albedo filled it, else looked up."""
+    cache = P.albedo_wo
     if cache is None:
         return (*_specular_albedo(ggx, wo), *_specular_albedo_average(ggx))
     return cache[0], cache[1], cache[2], cache[3]
@@ -123,16 +122,16 @@ def _ggx_reflection(wo, wi, h, ggx):
 def _base_reflection(P, wo, wi, ggx):
     """(1 - m) [(1 - t) K base/pi + F_d S] + m F_m S (3, m) for wi above, 0 below (GltfPBR;
     t the transmission, 0 without the column)."""
-    base, metallic = P["albedo"], P["metallic"]
+    base, metallic = P.albedo, P.metallic
     h = _normalized(wo + wi)
     v_dot_h = np.clip(dot(wo, h), F0_, F1_)
     spec = _ggx_reflection(wo, wi, h, ggx)
     layer, _ = dielectric_fresnel(P, v_dot_h)
     share = _diffuse_share(P, wo, wi, ggx)
-    if "transmission" in P:
-        share = share * (F1_ - P["transmission"])
-    if "diffuse_transmission" in P:  # KHR_materials_diffuse_transmission takes its share of the rest
-        share = share * (F1_ - P["diffuse_transmission"])
+    if P.transmission is not None:
+        share = share * (F1_ - P.transmission)
+    if P.diffuse_transmission is not None:  # KHR_materials_diffuse_transmission takes its share of the rest
+        share = share * (F1_ - P.diffuse_transmission)
     f = (share * INV_PI) * base + layer * spec  # the dielectric part
     if metallic.max(initial=0) > 0:  # with no metal lane (1 - 0) f + 0 = f: skipped
         f = (F1_ - metallic) * f + (metallic * spec) * schlick(base, v_dot_h)
@@ -143,11 +142,11 @@ def _base_eval(P, wo, wi, entering, ggx):
     """f (3, m) of the metallic-roughness base: _base_reflection above, _btdf below (with a
     transmission column), plus _diffuse_btdf (with diffuse transmission columns)."""
     f = _base_reflection(P, wo, wi, ggx)
-    down = np.flatnonzero(wi[2] < 0) if "transmission" in P else ()
+    down = np.flatnonzero(wi[2] < 0) if P.transmission is not None else ()
     if len(down):
-        sub = {k: v[..., down] for k, v in P.items()}
+        sub = P.take(down)
         f[:, down] = _btdf(wo[:, down], wi[:, down], sub, entering[down], ggx.lanes(down))
-        if "diffuse_transmission" in P:
+        if P.diffuse_transmission is not None:
             f[:, down] += _diffuse_btdf(wo[:, down], wi[:, down], sub, ggx.lanes(down))
     return f
 
@@ -158,8 +157,8 @@ def _diffuse_btdf(wo, wi, P, ggx):
     reciprocal share K (_diffuse_share) as the diffuse reflection, wi mirrored to its side, so it
     transmits (1 - m)(1 - t) d c (1 - E_s(wo)) of the light."""
     share = _diffuse_share(P, wo, wi * MIRROR_Z, ggx)
-    w = (F1_ - P["metallic"]) * (F1_ - P["transmission"]) * P["diffuse_transmission"] * share * INV_PI
-    return np.where((wo[2] > 0) & (wi[2] < 0), w * P["dt_color"], F0_).astype(np.float32)
+    w = (F1_ - P.metallic) * (F1_ - P.transmission) * P.diffuse_transmission * share * INV_PI
+    return np.where((wo[2] > 0) & (wi[2] < 0), w * P.dt_color, F0_).astype(np.float32)
 
 
 def _base_probabilities(P, wo, ggx, entering):
@@ -169,21 +168,21 @@ def _base_probabilities(P, wo, ggx, entering):
     volume times what a smooth interface transmits, 1 - F(mu_o) (0 beyond the critical angle; floored
     at 0.1, as rough microfacets transmit there too); diffuse transmission (1 - m) lum(c) (1 - E_s)
     (1 - t) d (0 without its columns); total their sum (a layer above weighs the base by it)."""
-    m, lum = P["metallic"], _luminance(P["albedo"])
+    m, lum = P.metallic, _luminance(P.albedo)
     a, b = _albedo_wo(P, wo, ggx)[:2]
     f0, weight = _specular_f0(P)
     f0_max, f0_lum = (max3(f0), _luminance(f0)) if f0.ndim == 2 else (f0, _luminance((f0, f0, f0)))
     w_spec = (F1_ - m) * weight * (f0_lum * a + b) + m * (lum * a + b)
     under = np.maximum(F1_ - weight * (f0_max * a + b), F0_)  # what passes the specular layer
     rest = (F1_ - m) * lum * under
-    t = P["transmission"] if "transmission" in P else F0_
+    t = P.transmission if P.transmission is not None else F0_
     w_diff, w_trans, w_dt = rest * (F1_ - t), rest * t, F0_
-    if "diffuse_transmission" in P:
-        d = P["diffuse_transmission"]
-        w_dt = (F1_ - m) * _luminance(P["dt_color"]) * under * (F1_ - t) * d
+    if P.diffuse_transmission is not None:
+        d = P.diffuse_transmission
+        w_dt = (F1_ - m) * _luminance(P.dt_color) * under * (F1_ - t) * d
         w_diff = w_diff * (F1_ - d)
-    if "transmission" in P and entering is not None:
-        inside = ~entering & (P["thin"] <= 0)
+    if P.transmission is not None and entering is not None:
+        inside = ~entering & (P.thin <= 0)
         if inside.any():
             smooth = F1_ - fresnel_dielectric(wo[2], _eta(P, entering))[0]
             w_trans = np.where(inside, w_trans * np.maximum(smooth, np.float32(0.1)), w_trans)
@@ -191,13 +190,13 @@ def _base_probabilities(P, wo, ggx, entering):
     safe = np.where(total > 0, total, F1_)
     p_spec = np.where(total > 0, w_spec / safe, F1_).astype(np.float32)
     p_trans = (w_trans / safe).astype(np.float32)
-    p_dt = (w_dt / safe).astype(np.float32) if "diffuse_transmission" in P else F0_
+    p_dt = (w_dt / safe).astype(np.float32) if P.diffuse_transmission is not None else F0_
     return p_spec, np.maximum(F1_ - p_spec - p_trans - p_dt, F0_), p_trans, total.astype(np.float32), p_dt
 
 
 def _eta(P, entering):
     """eta = eta_t / eta_i seen from wo: ior entering, 1 / ior leaving."""
-    ior = P["ior"]
+    ior = P.ior
     return np.where(entering, ior, F1_ / ior).astype(np.float32)
 
 
@@ -205,7 +204,7 @@ def _transmitted(P, wo, entering, h, refl, lanes):
     """wi of GGX transmission through microfacets h (3, k) at lanes (k,): thin walls the reflection
     refl mirrored through the surface, volumes refracted (Walter et al. 2007), 0 under total
     internal reflection on that microfacet (no transmitted sample)."""
-    thin = P["thin"][lanes] > 0
+    thin = P.thin[lanes] > 0
     refracted, ok = _refract(wo[:, lanes], h, _eta(P, entering)[lanes])
     return np.where(thin, refl * MIRROR_Z, np.where(ok, refracted, F0_)).astype(np.float32)
 
@@ -218,7 +217,7 @@ def _base_directions(P, wo, u, entering, ggx, probabilities, lanes=None):
     p_spec, p_diff, p_trans = probabilities[:3]
     x, y, z = square_to_cosine_hemisphere(u[0], u[1])
     wi = stack3(x, y, z)
-    if "diffuse_transmission" in P:  # [p_spec + p_diff, + p_dt): diffuse transmission, then GGX's
+    if P.diffuse_transmission is not None:  # [p_spec + p_diff, + p_dt): diffuse transmission, then GGX's
         p_dt, below = probabilities[4], p_spec + p_diff
         choice = np.where(u[2] < p_spec, 0, np.where((u[2] < below) | (p_trans + p_dt <= 0), 1,
                                                      np.where((u[2] < below + p_dt) | (p_trans <= 0), 3, 2)))
@@ -255,11 +254,11 @@ def _base_density(P, wo, wi, entering, ggx, probabilities) -> Density:
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         g1 = ggx.g1(wo)
         sa = np.where(up, p_spec * visible_normal_reflection_pdf_sa(g1, ggx.d(h), cos_o), F0_)
-    down = np.flatnonzero(cos_i < 0) if "transmission" in P else ()
+    down = np.flatnonzero(cos_i < 0) if P.transmission is not None else ()
     if len(down):
-        eta, thin = _eta(P, entering)[down], P["thin"][down] > 0
+        eta, thin = _eta(P, entering)[down], P.thin[down] > 0
         sa[down] = p_trans[down] * _transmission_pdf_sa(wo[:, down], wi[:, down], eta, thin, ggx.lanes(down), g1[down])
-    below = probabilities[4] if "diffuse_transmission" in P else F0_
+    below = probabilities[4] if P.diffuse_transmission is not None else F0_
     return Density(sa=sa, proj=INV_PI, q=np.where(up, p_diff, below), valid=(cos_o > 0) & (cos_i != 0))
 
 
@@ -287,7 +286,7 @@ class GltfPBR(Lobe):
 
     @staticmethod
     def _alpha(P):
-        r = P["roughness"]
+        r = P.roughness
         return np.maximum(r * r, ALPHA_MIN)
 
     @staticmethod
@@ -314,7 +313,7 @@ class GltfPBR(Lobe):
 
     @staticmethod
     def albedo(P):
-        return P["albedo"]  # the base colour: diffuse albedo of dielectrics, F0 of metals
+        return P.albedo  # the base colour: diffuse albedo of dielectrics, F0 of metals
 
 
 def _refract(wo, h, eta):
@@ -337,8 +336,8 @@ def _transmission_half(wo, wi, eta, thin):
 
 def _btdf(wo, wi, P, entering, ggx):
     """(1 - m) t base (1 - F) T(wo, wi) for wi below the surface."""
-    m, t, base = P["metallic"], P["transmission"], P["albedo"]
-    thin = P["thin"] > 0
+    m, t, base = P.metallic, P.transmission, P.albedo
+    thin = P.thin > 0
     eta = _eta(P, entering)
     h = _transmission_half(wo, wi, eta, thin)
     cos_o, cos_i = wo[2], -wi[2]
@@ -409,4 +408,4 @@ class GltfTransmission(GltfPBR):
     def eta_squared(P, wi, entering):
         """Dielectric.eta_squared for the refracting (volume) lanes; thin walls do not bend light."""
         eta = _eta(P, entering)
-        return np.where((wi[2] < 0) & (P["thin"] <= 0), eta * eta, F1_).astype(np.float32)
+        return np.where((wi[2] < 0) & (P.thin <= 0), eta * eta, F1_).astype(np.float32)

@@ -55,7 +55,7 @@ class _Layers(NamedTuple):
     sheen: np.ndarray | None
     sheen_max: np.ndarray | None
     sheen_alpha: np.ndarray | None
-    coat_wo: np.ndarray | None = None   # E_c(mu_o), E_sheen(mu_o) (m,) from P's cache (GltfLayered.prepare),
+    coat_wo: np.ndarray | None = None   # E_c(mu_o), E_sheen(mu_o) (m,) from P's caches (GltfLayered.prepare),
     sheen_wo: np.ndarray | None = None  # else None: looked up where needed
     coat_frame: tuple | None = None     # (t, b, n) (3, m): the coat's own frame in the local one (None: the same)
 
@@ -63,12 +63,12 @@ class _Layers(NamedTuple):
 def _layers(P, entering) -> _Layers:
     """P's coat and sheen. They lie on the outside of a refracting volume: seen from inside
     (transmission > 0, not thin, not entering) a lane has neither."""
-    inside = False if entering is None else (P["transmission"] > 0) & (P["thin"] <= 0) & ~entering
-    coat = np.where(inside, F0_, P["clearcoat"]).astype(np.float32)
+    inside = False if entering is None else (P.transmission > 0) & (P.thin <= 0) & ~entering
+    coat = np.where(inside, F0_, P.clearcoat).astype(np.float32)
     coat, coat_alpha = (coat, _coat_alpha(P)) if coat.max(initial=0) > 0 else (None, None)
-    sheen = np.where(inside, F0_, P["sheen_color"]).astype(np.float32)
+    sheen = np.where(inside, F0_, P.sheen_color).astype(np.float32)
     sheen_max = max3(sheen)
-    cached = (P.get(COAT_WO), P.get(SHEEN_WO), _coat_frame(P) if coat is not None else None)
+    cached = (P.coat_albedo_wo, P.sheen_albedo_wo, _coat_frame(P) if coat is not None else None)
     if sheen_max.max(initial=0) > 0:
         return _Layers(coat, coat_alpha, sheen, sheen_max, _sheen_alpha(P), *cached)
     return _Layers(coat, coat_alpha, None, None, None, *cached)
@@ -77,11 +77,11 @@ def _layers(P, entering) -> _Layers:
 def _coat_frame(P):
     """(t, b, n_c): an orthonormal frame about P's coat_normal n_c (3, m) in the lobe's local frame
     (frames.ShadingFrames.coat_normals), or None where the coat has the shading normal."""
-    n = P.get("coat_normal")
+    n = P.coat_normal
     if n is None:
         return None
-    if "coat_tangent" in P:  # made once per interaction (_prepare_layers)
-        return P["coat_tangent"], P["coat_bitangent"], n
+    if P.coat_tangent is not None:  # made once per interaction (_prepare_layers)
+        return P.coat_tangent, P.coat_bitangent, n
     t, b = orthonormal_basis(n)
     return t, b, n
 
@@ -94,29 +94,28 @@ def _in_coat(frame, w):
     return stack3(dot(w, t), dot(w, b), dot(w, n))
 
 
-COAT_WO, SHEEN_WO = "coat_albedo_wo", "sheen_albedo_wo"  # P's cache of E_c(mu_o), E_sheen(mu_o)
 
 
 def _coat_alpha(P):
-    r = P["clearcoat_roughness"]
+    r = P.clearcoat_roughness
     return np.maximum(r * r, ALPHA_MIN)
 
 
 def _sheen_alpha(P):
-    r = np.clip(P["sheen_roughness"], np.float32(SHEEN_R_MIN), F1_)  # D_charlie needs alpha > 0
+    r = np.clip(P.sheen_roughness, np.float32(SHEEN_R_MIN), F1_)  # D_charlie needs alpha > 0
     return r * r
 
 
 def _prepare_layers(P, wo) -> None:
-    """P[COAT_WO], P[SHEEN_WO] where a lane has the layer, and the coat's frame about its own
+    """P.coat_albedo_wo, P.sheen_albedo_wo where a lane has the layer, and the coat's frame about its own
     normal (GltfLayered.prepare)."""
-    if np.max(P["clearcoat"], initial=0) > 0:
+    if np.max(P.clearcoat, initial=0) > 0:
         frame = _coat_frame(P)
         if frame is not None:
-            P["coat_tangent"], P["coat_bitangent"] = frame[0], frame[1]
-        P[COAT_WO] = _coat_albedo(_in_coat(frame, wo)[2], _coat_alpha(P))
-    if np.max(P["sheen_color"], initial=0) > 0:
-        P[SHEEN_WO] = sheen_albedo(wo[2], _sheen_alpha(P))
+            P.coat_tangent, P.coat_bitangent = frame[0], frame[1]
+        P.coat_albedo_wo = _coat_albedo(_in_coat(frame, wo)[2], _coat_alpha(P))
+    if np.max(P.sheen_color, initial=0) > 0:
+        P.sheen_albedo_wo = sheen_albedo(wo[2], _sheen_alpha(P))
 
 
 def _coat_albedo(mu, alpha):
@@ -231,7 +230,7 @@ class GltfLayered(GltfTransmission):
     reciprocal albedo scalings, so the white furnace stays <= 1. Sampled by choosing coat (GGX
     visible normals), sheen (cosine-weighted) or base (its own sampling) by their albedos at wo;
     the density is the mixture's. A layer no lane of a batch has costs nothing.
-    KHR_materials_anisotropy (strength P["anisotropy"], direction P["aniso_cos"], P["aniso_sin"]
+    KHR_materials_anisotropy (strength P.anisotropy, direction P.aniso_cos, P.aniso_sin
     in the local frame, from the integrator): the base's GGX reflection, metal and transmission
     are anisotropic GGX (_ggx), with D, G2 and visible-normal sampling in the frame of that
     direction; the diffuse share and the choice of components read the anisotropic albedo table
@@ -240,9 +239,9 @@ class GltfLayered(GltfTransmission):
     0-89 degrees and every azimuth (tests/materials/test_anisotropy.py; with the isotropic tables at alpha_b
     it reached 1.027 at 89 degrees). A batch without anisotropy runs the isotropic code."""
 
-    # "anisotropy" (KHR_materials_anisotropy strength, added by the anisotropy helper): with it in
-    # columns the integrator also supplies aniso_cos, aniso_sin; test helpers that fill every column
-    # need a default for it, "anisotropy": 0.0 (tests/materials/test_lobes.py _params)
+    # "anisotropy" (KHR_materials_anisotropy strength): where a lane has some, parameters() also
+    # sets aniso_cos, aniso_sin; test helpers that fill every column need a default for it,
+    # "anisotropy": 0.0 (tests/materials/test_lobes.py _params)
     columns = GltfTransmission.columns + ("clearcoat", "clearcoat_roughness", "sheen_color", "sheen_roughness",
                                           "anisotropy")
 
@@ -252,7 +251,7 @@ class GltfLayered(GltfTransmission):
         with KHR_materials_anisotropy (a lane of the batch with strength > 0; otherwise the
         isotropic code, unchanged) alpha_t = mix(alpha, 1, strength^2) along P's unit
         (aniso_cos, aniso_sin) of the local frame, alpha_b = alpha (microfacet.gltf_ggx)."""
-        return gltf_ggx(GltfPBR._alpha(P), P.get("anisotropy"), P.get("aniso_cos"), P.get("aniso_sin"))
+        return gltf_ggx(GltfPBR._alpha(P), P.anisotropy, P.aniso_cos, P.aniso_sin)
 
     @classmethod
     def parameters(cls, scene, frames, columns, surface):
@@ -261,9 +260,9 @@ class GltfLayered(GltfTransmission):
         lane has a coat and its normal differs from the shading normal (materials/frames.py)."""
         P = params(scene, columns, *surface.hit)
         frame = (surface.shade, surface.tangent, surface.bitangent)
-        if np.any(P["anisotropy"] > 0):
+        if np.any(P.anisotropy > 0):
             frames.anisotropy_directions(P, *surface.hit, *frame)
-        if frames.coat_differs and np.any(P["clearcoat"] > 0):
+        if frames.coat_differs and np.any(P.clearcoat > 0):
             side = np.copysign(F1_, surface.cos_o)
             frames.coat_normals(P, surface.hit, side, surface.normal, surface.direction, frame)
         cls.prepare(P, surface.wo)

@@ -21,13 +21,13 @@ class Phong(Lobe):
 
     @staticmethod
     def _p_spec(P):
-        kd, ks = _luminance(P["albedo"]), _luminance(P["specular"])
+        kd, ks = _luminance(P.albedo), _luminance(P.specular)
         total = kd + ks
         return np.where(total > 0, ks / np.where(total > 0, total, F1_), F0_).astype(np.float32)
 
     @staticmethod
     def sample(P, wo, u, entering=None):
-        n = P["exponent"]
+        n = P.exponent
         p_spec = Phong._p_spec(P)
         spec = u[2] < p_spec
         x, y, z = square_to_cosine_hemisphere(u[0], u[1])
@@ -50,16 +50,16 @@ class Phong(Lobe):
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
-        n = P["exponent"]
+        n = P.exponent
         lobe = (n + np.float32(2.0)) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
-        f = P["albedo"] * INV_PI + P["specular"] * lobe
+        f = P.albedo * INV_PI + P.specular * lobe
         valid = (wo[2] > 0) & (wi[2] > 0)
         return np.where(valid, f, F0_).astype(np.float32)
 
     @staticmethod
     def _density(P, wo, wi, p_spec):
         """p_spec p_sa(lobe) + (1 - p_spec) p_perp(cosine, 1/pi)."""
-        n = P["exponent"]
+        n = P.exponent
         lobe_sa = (n + F1_) * np.float32(0.5) * INV_PI * np.power(Phong._cos_alpha(wo, wi), n)
         return Density(sa=p_spec * lobe_sa, proj=INV_PI, q=F1_ - p_spec, valid=wi[2] > 0)
 
@@ -69,4 +69,4 @@ class Phong(Lobe):
 
     @staticmethod
     def albedo(P):
-        return np.minimum(P["albedo"] + P["specular"], F1_)  # Kd + Ks
+        return np.minimum(P.albedo + P.specular, F1_)  # Kd + Ks

@@ -20,7 +20,7 @@ class Mirror(Lobe):
     def sample(P, wo, u, entering=None):
         wi = stack3(-wo[0], -wo[1], wo[2])
         m = wo.shape[1]
-        return BsdfSample(wi, P["specular"].astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool))
+        return BsdfSample(wi, P.specular.astype(np.float32, copy=True), np.ones(m, np.float32), np.ones(m, bool))
 
     @staticmethod
     def eval(P, wo, wi, entering=None):
@@ -32,7 +32,7 @@ class Mirror(Lobe):
 
     @staticmethod
     def albedo(P):
-        return P["specular"]
+        return P.specular
 
 
 class Dielectric(Lobe):
@@ -46,7 +46,7 @@ class Dielectric(Lobe):
 
     @staticmethod
     def sample(P, wo, u, entering):
-        ior = P["ior"]
+        ior = P.ior
         eta = np.where(entering, ior, F1_ / ior).astype(np.float32)
         f, cos_t = fresnel_dielectric(wo[2], eta)
         refl = u[2] < f
@@ -57,7 +57,7 @@ class Dielectric(Lobe):
         # and out again multiplies to exactly 1 in float32 for common indices such as 1.5
         ior2 = ior * ior
         scale = np.where(refl, F1_, np.where(entering, F1_ / ior2, ior2))
-        weight = P["specular"] * scale
+        weight = P.specular * scale
         density = np.where(refl, f, F1_ - f).astype(np.float32)
         return BsdfSample(wi, weight.astype(np.float32), density, np.ones(wo.shape[1], bool))
 
@@ -69,5 +69,5 @@ class Dielectric(Lobe):
     def eta_squared(P, wi, entering):
         """(eta_t / eta_i)^2 of refracted samples (wi below), 1 for reflected ones: the factor the
         1/eta^2 radiance scaling took off the weight, for Russian roulette's eta scale."""
-        ior2 = P["ior"] * P["ior"]
+        ior2 = P.ior * P.ior
         return np.where(wi[2] < 0, np.where(entering, ior2, F1_ / ior2), F1_).astype(np.float32)

@@ -34,4 +34,4 @@ class Unlit(Lobe):
 
     @staticmethod
     def albedo(P):
-        return P["albedo"]
+        return P.albedo

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from pathtracer.materials.diffuse import Diffuse
+from pathtracer.materials.params import Parameters
 from pathtracer.materials.base import density_in, sample_in
 from pathtracer.integrator.lights import EmitterTable
 from pathtracer.core.measures import Convention
@@ -78,10 +79,10 @@ def test_diffuse_projected_weight_is_exactly_the_albedo():
     rng = np.random.default_rng(3)
     albedo = rng.random((3, 10_000), dtype=np.float32)
     u = rng.random((2, 10_000), dtype=np.float32)
-    _, weight, density, delta = sample_in(Diffuse, {"albedo": albedo}, None, u, Convention.PROJECTED)
+    _, weight, density, delta = sample_in(Diffuse, Parameters(albedo=albedo), None, u, Convention.PROJECTED)
     assert np.array_equal(weight, albedo) and not delta.any()
     for convention in (Convention.SOLID_ANGLE, Convention.RECIPROCAL):
-        _, weight, _, _ = sample_in(Diffuse, {"albedo": albedo}, None, u, convention)
+        _, weight, _, _ = sample_in(Diffuse, Parameters(albedo=albedo), None, u, convention)
         np.testing.assert_allclose(weight, albedo, rtol=2e-6)
 
 

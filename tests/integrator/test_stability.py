@@ -5,6 +5,7 @@ import pytest
 
 import pathtracer
 from pathtracer.materials.diffuse import Diffuse
+from pathtracer.materials.params import Parameters
 from pathtracer.materials.base import sample_in
 from pathtracer.render.film import Film
 from pathtracer.integrator.path import PathIntegrator
@@ -26,7 +27,7 @@ def test_cosine_samples_at_and_just_below_the_horizon(convention):
     u1 = np.float32([1.0, 1.0 - 2 ** -24, 1.0 - 2 ** -23, 0.0])
     u = np.stack([u1, np.float32([0.3, 0.7, 0.0, 0.5]), np.zeros(4, np.float32)])
     albedo = np.full((3, 4), 0.8, np.float32)
-    wi, weight, density, _ = sample_in(Diffuse, {"albedo": albedo}, None, u, convention)
+    wi, weight, density, _ = sample_in(Diffuse, Parameters(albedo=albedo), None, u, convention)
     assert np.all(np.isfinite(weight)) and np.all(weight >= 0) and np.all(np.isfinite(density))
     above = wi[2] > 0
     np.testing.assert_allclose(weight[:, above], 0.8, rtol=1e-6)

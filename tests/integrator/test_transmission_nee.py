@@ -12,6 +12,7 @@ from pathtracer.render.settings import RenderSettings
 from pathtracer.core.measures import Convention
 from pathtracer.materials.registry import KIND_GLTF_TRANSMISSION
 from pathtracer.scene.camera import Camera
+from pathtracer.materials.params import Parameters
 
 from tests.conftest import chi2_pvalue, make_scene, quad
 
@@ -64,8 +65,8 @@ def _quadrature(P: dict, wo_world, depth: float, half: float, n: int = 1200, sig
         wi = to / np.sqrt(d2)
         cos_y = -wi[1]  # the emitter faces +y
         wi_local = np.float32(np.stack([wi[0], wi[2], wi[1]]))
-        lanes = {key: np.broadcast_to(np.asarray(v, np.float32)[..., None], np.shape(v) + (n,)).copy()
-                 for key, v in P.items()}
+        lanes = Parameters(**{key: np.broadcast_to(np.asarray(v, np.float32)[..., None], np.shape(v) + (n,)).copy()
+                              for key, v in P.items()})
         f = GltfTransmission.eval(lanes, np.repeat(wo_local, n, axis=1), wi_local, np.ones(n, bool))
         g = np.abs(wi[1]) * cos_y / d2 * wx[row] * wz
         total += (f.astype(np.float64) * g * np.exp(-np.outer(sigma, np.sqrt(d2)))).sum(axis=1)
@@ -179,7 +180,7 @@ def test_point_light_behind_a_frosted_pane(convention, monkeypatch):
     wo = np.array([0.0, np.cos(theta), np.sin(theta)])
     radiance = _trace(scene, wo, 64, convention, through=True, monkeypatch=monkeypatch)
     to = light / np.linalg.norm(light)  # from the hit point (the origin) to the light
-    P = {k: np.asarray(v, np.float32).reshape(-1, 1) if np.ndim(v) else np.float32([v]) for k, v in _params(FROSTED).items()}
+    P = Parameters(**{k: np.asarray(v, np.float32).reshape(-1, 1) if np.ndim(v) else np.float32([v]) for k, v in _params(FROSTED).items()})
     f = GltfTransmission.eval(P, np.float32([[wo[0]], [wo[2]], [wo[1]]]), np.float32([[to[0]], [to[2]], [to[1]]]),
                               np.ones(1, bool))[:, 0]
     expected = f * abs(to[1]) * intensity / np.dot(light, light)

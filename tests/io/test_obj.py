@@ -111,4 +111,4 @@ def test_map_kd_texture_with_obj_texture_coordinates(tmp_path):
                                      "vt 0 0.75\nvt 1 0.75\nvt 0 0.75\nusemtl tex\nf 1/1 2/2 3/3\n")
     scene = load_scene(path)
     P = shading.params(scene, ("albedo",), np.array([0]), np.array([0]), np.float32([0.3]), np.float32([0.3]))
-    np.testing.assert_allclose(P["albedo"][:, 0], [0.5, 0.25, 1.0], rtol=1e-6)  # v = 0.75: the centre of the top (white) row
+    np.testing.assert_allclose(P.albedo[:, 0], [0.5, 0.25, 1.0], rtol=1e-6)  # v = 0.75: the centre of the top (white) row

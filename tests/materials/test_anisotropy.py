@@ -3,6 +3,7 @@ isotropic functions as its special case, normalisation of D and the visible-norm
 by quadrature, chi-square of the visible-normal reflection sampling against its density at
 incidence angles 0-89 degrees and several azimuths, and the white furnace. Directions (3, m)
 component-major float32; quadratures and statistics in float64."""
+import dataclasses
 import numpy as np
 import pytest
 
@@ -380,6 +381,7 @@ def test_chi2_anisotropic_object_sampling_in_the_lobe_frame(theta, phi):
 from pathtracer.materials.gltf_layered import GltfLayered  # noqa: E402
 from pathtracer.materials.base import density_in, sample_in
 from pathtracer.core.measures import Convention  # noqa: E402
+from pathtracer.materials.params import Parameters
 
 LAYERED_DEFAULTS = {"albedo": (0.8, 0.6, 0.4), "metallic": 0.0, "roughness": 0.3, "ior": 1.5, "spec_weight": 1.0,
                     "spec_color": (1.0, 1.0, 1.0), "transmission": 0.0, "thin": 1.0, "clearcoat": 0.0,
@@ -396,8 +398,9 @@ def layered_params(m, direction_deg=0.0, **values):
     for name in GltfLayered.columns:
         a = np.asarray(v[name], dtype=np.float32)
         P[name] = (np.broadcast_to(a[..., None], a.shape + (m,)) if a.ndim < 2 and a.shape != (m,) else a).copy()
+    P = Parameters(**P)
     angle = np.radians(np.broadcast_to(np.asarray(direction_deg, np.float64), (m,)))
-    P["aniso_cos"], P["aniso_sin"] = np.cos(angle).astype(np.float32), np.sin(angle).astype(np.float32)
+    P.aniso_cos, P.aniso_sin = np.cos(angle).astype(np.float32), np.sin(angle).astype(np.float32)
     return P
 
 
@@ -494,14 +497,14 @@ def test_strength_zero_is_the_isotropic_lobe():
     m = 20_000
     P, wo, wi, u = _random_layered(m, 6, **LAYERED_MIXES["thin-coat-sheen"])
     e = np.ones(m, bool)
-    iso = {k: v for k, v in P.items() if k not in ("anisotropy", "aniso_cos", "aniso_sin")}
-    zero = dict(P, anisotropy=np.zeros(m, np.float32))
+    iso = dataclasses.replace(P, anisotropy=None, aniso_cos=None, aniso_sin=None)
+    zero = dataclasses.replace(P, anisotropy=np.zeros(m, np.float32))
     for conv in Convention.measures():
         assert all(np.array_equal(a, b) for a, b in zip(sample_in(GltfLayered, zero, wo, u, conv, e),
                                                          sample_in(GltfLayered, iso, wo, u, conv, e)))
         assert np.array_equal(density_in(GltfLayered, zero, wo, wi, conv, e), density_in(GltfLayered, iso, wo, wi, conv, e))
     assert np.array_equal(GltfLayered.eval(zero, wo, wi, e), GltfLayered.eval(iso, wo, wi, e))
-    lanes = P["anisotropy"] == 0
+    lanes = P.anisotropy == 0
     assert 0 < lanes.sum() < m
     np.testing.assert_allclose(GltfLayered.eval(P, wo, wi, e)[:, lanes], GltfLayered.eval(iso, wo, wi, e)[:, lanes],
                                rtol=2e-4, atol=1e-6)

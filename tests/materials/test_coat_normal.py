@@ -2,6 +2,7 @@
 has no normal mapping even where the base has): the layered lobe with a coat normal tilted away
 from the shading normal (chi-square of sampling, weight = f |cos| / p_sa, density = sample's,
 white furnace <= 1, the coat's albedo E_c at wo . n_c), and the shading stage that finds it."""
+import dataclasses
 import numpy as np
 import pytest
 
@@ -11,6 +12,7 @@ from pathtracer.materials.base import sample_in
 from pathtracer.core.measures import Convention
 from pathtracer.core.vector import orthonormal_basis
 from pathtracer.materials.frames import ShadingFrames
+from pathtracer.materials.params import Parameters
 
 from tests.materials.test_lobes import _params, _wo, check_chi2, check_conventions, check_furnace, furnace
 from tests.io.gltf.test_extensions import _load, _material_doc
@@ -25,11 +27,11 @@ def _unit(theta_deg, phi_deg):
 
 
 def tilted(normal):
-    """GltfLayered with P["coat_normal"] = `normal` (local frame) on every lane, as the
+    """GltfLayered with P.coat_normal = `normal` (local frame) on every lane, as the
     integrator supplies it (frames.ShadingFrames.coat_normals)."""
     def with_normal(P):
-        m = P["albedo"].shape[-1]
-        return {**P, "coat_normal": np.repeat(np.asarray(normal, np.float32)[:, None], m, axis=1)}
+        m = P.albedo.shape[-1]
+        return dataclasses.replace(P, coat_normal=np.repeat(np.asarray(normal, np.float32)[:, None], m, axis=1))
 
     class Tilted(GltfLayered):
         @staticmethod
@@ -139,11 +141,11 @@ def _coat_normal_world(path):
     normal = geometric[:, prim]
     shade = frames.normal(prim, bu, bv, side, normal, direction, mat) if frames.enabled else normal
     t, b = orthonormal_basis(shade)
-    P = {"clearcoat": np.ones(k, np.float32)}
+    P = Parameters(clearcoat=np.ones(k, np.float32))
     frames.coat_normals(P, (mat, prim, bu, bv), side, normal, direction, (shade, t, b))
-    if "coat_normal" not in P:
+    if P.coat_normal is None:
         return scene, shade, shade
-    c = P["coat_normal"]
+    c = P.coat_normal
     return scene, shade, t * c[0] + b * c[1] + shade * c[2]
 
 

@@ -68,8 +68,8 @@ def test_the_transmitted_share_is_d_c_times_what_passes_the_specular_layer():
     dt_albedo = np.where(below, f_cos / np.where(p > 0, p, 1), 0).astype(np.float64).mean(axis=1)
     # 1 - E_s(wo) from the lobe's own reflection of a white, non-transmitting copy minus its diffuse part
     from pathtracer.materials.gltf_base import _albedo_wo, _specular_f0
-    a, b = _albedo_wo(P, wo[:, :1], GltfTransmission._ggx({k: v[..., :1] for k, v in P.items()}))[:2]
-    f0, weight = _specular_f0({k: v[..., :1] for k, v in P.items()})
+    a, b = _albedo_wo(P, wo[:, :1], GltfTransmission._ggx(P.map(lambda v: v[..., :1])))[:2]
+    f0, weight = _specular_f0(P.map(lambda v: v[..., :1]))
     rest = 1 - weight * (float(np.max(f0)) * a + b)
     expected = (1 - 0.2) * 0.5 * np.array([1.0, 0.5, 0.25]) * float(rest[0])
     # the specular transmission adds t base (1 - F) T below: 0 for a black base
@@ -206,6 +206,6 @@ def test_the_loader_reads_the_factors_and_the_textures_channels(tmp_path):
     one = np.zeros(1, np.int64)
     P = params(scene, ("diffuse_transmission", "dt_color"), one.astype(np.int32), one, np.float32([0.3]),
                np.float32([0.3]))
-    assert P["diffuse_transmission"][0] == pytest.approx(0.8 * 128 / 255, abs=2e-3)
+    assert P.diffuse_transmission[0] == pytest.approx(0.8 * 128 / 255, abs=2e-3)
     srgb_128 = ((128 / 255 + 0.055) / 1.055) ** 2.4
-    np.testing.assert_allclose(P["dt_color"][:, 0], [0.5 * 1.0, 1.0 * srgb_128, 0.0], atol=2e-3)
+    np.testing.assert_allclose(P.dt_color[:, 0], [0.5 * 1.0, 1.0 * srgb_128, 0.0], atol=2e-3)

@@ -2,6 +2,7 @@
 energy-conserving glTF dielectric (a white one reflects 1 at every angle and roughness), and the
 layered glTF lobe (clearcoat, sheen over metallic-roughness with transmission): chi-square of
 sampling, weight = f |cos| / p_sa, density() = sample's, reciprocity, white furnace <= 1."""
+import dataclasses
 import numpy as np
 import pytest
 
@@ -12,6 +13,7 @@ from pathtracer.materials.gltf_base import GltfPBR, GltfTransmission
 from pathtracer.materials.base import sample_in
 from pathtracer.core.measures import Convention
 from pathtracer.materials.registry import KIND_GLTF_LAYERED
+from pathtracer.materials.params import Parameters
 
 from tests.materials.test_lobes import _params, _wo, check_chi2, check_conventions, check_furnace, check_reciprocity, furnace
 
@@ -203,7 +205,7 @@ def test_layered_without_layers_is_the_transmission_lobe():
     m = 20_000
     values = {"roughness": 0.4, "transmission": 0.6, "thin": 0.0, "metallic": 0.3}
     P = _params(GltfLayered, m, **values)
-    Pt = {k: P[k] for k in GltfTransmission.columns}
+    Pt = Parameters(**{k: getattr(P, k) for k in GltfTransmission.columns})
     wo = _wo(50.0, m)
     entering = rng.random(m) < 0.5
     u = rng.random((3, m), dtype=np.float32)
@@ -275,10 +277,10 @@ def test_prepare_changes_no_value(lobe, values):
                    np.cos(np.radians(theta))]).astype(np.float32)
     u = rng.random((3, m), dtype=np.float32)
     entering = np.ones(m, bool)
-    if "_coat_normal" in values and "clearcoat" in P:  # the coat's own normal, as the integrator gives it
+    if "_coat_normal" in values and P.clearcoat is not None:  # the coat's own normal, as the integrator gives it
         n = np.float32(values["_coat_normal"]) / np.float32(np.linalg.norm(values["_coat_normal"]))
-        P["coat_normal"] = np.repeat(n[:, None], m, axis=1)
-    prepared = dict(P)
+        P.coat_normal = np.repeat(n[:, None], m, axis=1)
+    prepared = dataclasses.replace(P)
     lobe.prepare(prepared, wo)
     a, b = lobe.sample(P, wo, u, entering), lobe.sample(prepared, wo, u, entering)
     assert np.array_equal(a.wi, b.wi) and np.array_equal(a.f, b.f)
@@ -301,7 +303,7 @@ def test_specular_colour_tints_the_dielectric_reflection(lobe, prepare):
         P = _params(lobe, m, albedo=(0.0, 0.0, 0.0), roughness=0.3, spec_color=colour)
         if prepare:
             lobe.prepare(P, z)
-            assert ("spec_color" in P) == (colour != (1.0, 1.0, 1.0))
+            assert (P.spec_color is not None) == (colour != (1.0, 1.0, 1.0))
         f = lobe.eval(P, z, z, entering)
         assert np.all(f[0] > 0)
         np.testing.assert_allclose(f[1] / f[0], colour[1], rtol=1e-5)

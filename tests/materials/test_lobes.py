@@ -12,6 +12,7 @@ from pathtracer.materials.phong import Phong
 from pathtracer.materials.base import density_in, sample_in
 from pathtracer.materials.fresnel import fresnel_dielectric, schlick
 from pathtracer.core.measures import Convention
+from pathtracer.materials.params import Parameters
 
 from tests.conftest import chi2_test
 
@@ -33,7 +34,7 @@ def _params(lobe, m, **values):
     for name in lobe.columns + optional:  # an optional group when its first column is given
         v = np.asarray(defaults[name], dtype=np.float32)
         P[name] = np.broadcast_to(v[..., None], v.shape + (m,)).copy()
-    return P
+    return Parameters(**P)
 
 
 def _wo(theta_deg, m):
@@ -199,7 +200,7 @@ def _albedo_quadrature(lobe, P1, theta, n=600, entering=True):
     w = (np.sin(tt) * np.outer(dth, dph)).reshape(-1)
     dirs = dirs.astype(np.float32)
     m = dirs.shape[1]
-    P = {k: np.broadcast_to(v[..., :1], v.shape[:-1] + (m,)).copy() for k, v in P1.items()}
+    P = P1.map(lambda v: np.broadcast_to(v[..., :1], v.shape[:-1] + (m,)).copy())
     f = lobe.eval(P, _wo(theta, m), dirs, np.full(m, entering)).astype(np.float64)
     return (f * (np.abs(dirs[2]) * w)).sum(axis=1)
 

@@ -11,6 +11,7 @@ from pathtracer.scene.scene import CornerData, build_scene
 from pathtracer.materials.frames import ShadingFrames
 from pathtracer.materials.params import params
 from pathtracer.scene.textures import Texture
+from pathtracer.materials.params import Parameters
 
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
@@ -41,7 +42,7 @@ def test_vertex_colours_multiply_the_albedo_exactly_per_corner():
     P = params(scene, ("albedo",), np.zeros(5, np.int32), prim, bu, bv)
     expected = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.25, 0.5, 1],
                          [0.25 * 1 + 0.25 * 0 + 0.5 * 0, 0.25 * 0 + 0.25 * 1 + 0.5 * 0, 0.5]]).T
-    np.testing.assert_allclose(P["albedo"], expected * np.array([0.5, 1.0, 0.8])[:, None], rtol=1e-6)
+    np.testing.assert_allclose(P.albedo, expected * np.array([0.5, 1.0, 0.8])[:, None], rtol=1e-6)
 
 
 def test_white_vertex_colours_cost_nothing_and_missing_ones_are_white():
@@ -143,13 +144,13 @@ def test_anisotropy_direction_follows_the_uv_tangent_and_rotation(rotation):
     shade = np.tile(np.float32([0, 0, 1])[:, None], (1, m))
     tangent = np.tile(np.float32([0, 1, 0])[:, None], (1, m))  # a local frame turned 90 degrees from u
     bitangent = np.tile(np.float32([-1, 0, 0])[:, None], (1, m))
-    P = {}
+    P = Parameters()
     frames.anisotropy_directions(P, np.zeros(m, np.int32), np.array([0, 1, 0]), np.float32([0.2, 0.3, 0.5]),
                                  np.float32([0.1, 0.3, 0.2]), shade, tangent, bitangent)
     # world direction: cos r dP/du + sin r (-dP/dv) = (cos r, -sin r, 0) (uv v runs along +y here)
     world = np.array([np.cos(rotation), -np.sin(rotation), 0.0])
-    np.testing.assert_allclose(P["aniso_cos"], np.full(m, world @ [0, 1, 0]), atol=1e-6)
-    np.testing.assert_allclose(P["aniso_sin"], np.full(m, world @ [-1, 0, 0]), atol=1e-6)
+    np.testing.assert_allclose(P.aniso_cos, np.full(m, world @ [0, 1, 0]), atol=1e-6)
+    np.testing.assert_allclose(P.aniso_sin, np.full(m, world @ [-1, 0, 0]), atol=1e-6)
 
 
 def test_bump_map_normal_does_not_depend_on_how_the_uv_transform_flips_v():

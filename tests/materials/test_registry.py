@@ -127,3 +127,21 @@ def test_a_broken_registry_is_caught():
     for expected in ("kind names repeat", "'no_such_column'", "does not derive", "states no eta_squared",
                      "does not implement sample", "SLOT_FACTORS: 'nope'"):
         assert expected in problems, expected
+
+
+def test_the_parameters_record_has_a_field_per_column_and_no_other_names():
+    """materials/params.py Parameters: every column a lobe may read is a field; a name that is not
+    one is an error (a typo in a lobe fails instead of reading nothing)."""
+    import pytest
+
+    from pathtracer.materials.params import Parameters
+    names = {f.name for f in dataclasses.fields(Parameters)}
+    assert set(COLUMNS) <= names
+    with pytest.raises(TypeError):
+        Parameters(albeedo=np.zeros((3, 1), np.float32))
+    P = Parameters(albedo=np.ones((3, 4), np.float32), roughness=np.arange(4, dtype=np.float32))
+    with pytest.raises(AttributeError):
+        P.albeedo = 1
+    assert P.names() == ["albedo", "roughness"]
+    taken = P.take(np.array([3, 1]))
+    assert taken.names() == ["albedo", "roughness"] and taken.roughness.tolist() == [3.0, 1.0]

@@ -13,6 +13,7 @@ from pathtracer.materials.registry import KIND_DIFFUSE, KIND_UNLIT, KINDS, LOBES
 from pathtracer.materials.unlit import Unlit
 from pathtracer.scene.materials import Materials
 from pathtracer.scene.scene import CornerData, build_scene
+from pathtracer.materials.params import Parameters
 
 from tests.conftest import box_triangles, make_scene
 
@@ -26,12 +27,12 @@ def test_registered_with_its_capabilities():
 
 def test_sampling_ends_paths_in_every_convention():
     m = 7
-    P = {"albedo": np.full((3, m), 0.4, np.float32)}
+    P = Parameters(albedo=np.full((3, m), 0.4, np.float32))
     u = np.random.default_rng(1).random((3, m), dtype=np.float32)
     for convention in Convention.measures():
         wi, weight, density, delta = sample_in(Unlit, P, None, u, convention)
         assert delta.all() and (weight == 0).all() and (density == 1).all()
-    assert (Unlit.eval(P, None, wi) == 0).all() and Unlit.albedo(P) is P["albedo"]
+    assert (Unlit.eval(P, None, wi) == 0).all() and Unlit.albedo(P) is P.albedo
     assert (Unlit.density(P, None, wi).proj == 0).all()
 
 

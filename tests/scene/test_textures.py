@@ -266,6 +266,6 @@ def test_extension_textures_scale_transmission_and_specular(tmp_path):
     one = np.array([0])
     P = shading.params(scene, ("transmission", "spec_weight", "spec_color"), one, one,
                        np.float32([0.3]), np.float32([0.3]))
-    assert P["transmission"][0] == pytest.approx(0.8 * 128 / 255, rel=1e-6)
-    assert P["spec_weight"][0] == pytest.approx(0.5 * 51 / 255, rel=1e-6)
-    np.testing.assert_allclose(P["spec_color"][:, 0], srgb_to_linear(np.array([128, 64, 255]) / 255.0), rtol=1e-6)
+    assert P.transmission[0] == pytest.approx(0.8 * 128 / 255, rel=1e-6)
+    assert P.spec_weight[0] == pytest.approx(0.5 * 51 / 255, rel=1e-6)
+    np.testing.assert_allclose(P.spec_color[:, 0], srgb_to_linear(np.array([128, 64, 255]) / 255.0), rtol=1e-6)

@@ -425,10 +425,10 @@ def test_specular_glossiness_factors_map_to_the_metallic_roughness_lobe(tmp_path
     scene = _load(doc.write(tmp_path))
     assert scene.materials.kind[0] == KIND_GLTF
     P = _params_at(scene, 0)
-    np.testing.assert_allclose(P["albedo"][:, 0], np.array([0.8, 0.6, 0.4]) * (1 - 0.5), rtol=1e-6)
-    np.testing.assert_allclose(0.04 * P["spec_color"][:, 0], [0.5, 0.2, 0.1], rtol=1e-6)
-    assert P["roughness"][0] == pytest.approx(0.3, abs=1e-7) and P["metallic"][0] == 0
-    assert P["ior"][0] == 1.5 and P["spec_weight"][0] == 1
+    np.testing.assert_allclose(P.albedo[:, 0], np.array([0.8, 0.6, 0.4]) * (1 - 0.5), rtol=1e-6)
+    np.testing.assert_allclose(0.04 * P.spec_color[:, 0], [0.5, 0.2, 0.1], rtol=1e-6)
+    assert P.roughness[0] == pytest.approx(0.3, abs=1e-7) and P.metallic[0] == 0
+    assert P.ior[0] == 1.5 and P.spec_weight[0] == 1
 
 
 def test_specular_glossiness_textures_are_read_per_texel(tmp_path):
@@ -443,10 +443,10 @@ def test_specular_glossiness_textures_are_read_per_texel(tmp_path):
     scene = _load(doc.write(tmp_path))
     P = _params_at(scene, 0)
     specular = 0.5 * np.array([_srgb(128), _srgb(255), _srgb(64)])
-    np.testing.assert_allclose(0.04 * P["spec_color"][:, 0], specular, rtol=1e-5)
-    np.testing.assert_allclose(P["albedo"][:, 0], np.array([_srgb(200), _srgb(100), _srgb(50)]) * (1 - specular.max()),
+    np.testing.assert_allclose(0.04 * P.spec_color[:, 0], specular, rtol=1e-5)
+    np.testing.assert_allclose(P.albedo[:, 0], np.array([_srgb(200), _srgb(100), _srgb(50)]) * (1 - specular.max()),
                                rtol=1e-5)
-    assert P["roughness"][0] == pytest.approx(1 - 0.5 * 102 / 255, abs=1e-6)
+    assert P.roughness[0] == pytest.approx(1 - 0.5 * 102 / 255, abs=1e-6)
 
 
 def test_grey_specular_glossiness_renders_as_the_equivalent_metallic_roughness(tmp_path):
