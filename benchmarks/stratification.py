@@ -24,7 +24,7 @@ render: relMSE against a reference (independent sampler, `--ref-seeds` x `--ref-
 64 spp, mean over `--seeds` seeds with its standard error, its ratio to the default renderer's ("pair"
 at LD_BOUNCES = 1; same seeds, so a paired standard error), and seconds per render (median, 1 thread;
 the configurations interleaved seed by seed, so that a shared machine's load falls on all alike), as
-pathtracer.integrator.LD_BOUNCES (the bounces whose light sample and BSDF direction come from the
+pathtracer.integrator.path.LD_BOUNCES (the bounces whose light sample and BSDF direction come from the
 sampler) goes 0, 1, 2, 3, all; "triple" also takes each bounce's third number (light source /
 lobe choice) from SobolSampler.triple, as PathIntegrator._uniforms does (the default since this
 benchmark chose it); "pair" replaces _uniforms by pair_uniforms, the third number from the generator. Scenes: "box", the Lambertian Cornell box (original camera);
@@ -52,8 +52,8 @@ import pathtracer
 from pathtracer.scene.camera import look_at
 from pathtracer.core.sobol import SOBOL2, SobolSampler, hash_u32, reverse_bits, sobol1_reversed, sobol_values
 
-integrator_module = importlib.import_module("pathtracer.integrator")
-render_module = importlib.import_module("pathtracer.render")  # (pathtracer.render is the function)
+integrator_module = importlib.import_module("pathtracer.integrator.path")
+render_module = importlib.import_module("pathtracer.render.workers")  # where batch jobs make their SobolSampler
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHARED = os.path.join(os.path.dirname(ROOT), "shared", "scenes")
 U32 = np.uint32

@@ -10,7 +10,7 @@ frosted pane (glTF transmission 1, roughness --roughness, white), its right half
 identical one 1 above the diffuse half shines down on it (it hides none of the surface from the
 camera, and the lamp below is seen through the pane only). Max depth 4, Sobol sampler, 1 thread.
 
-"before" is pathtracer.integrator.NEE_THROUGH_TRANSMISSION = False (lights on the wo side only, as
+"before" is pathtracer.integrator.path.NEE_THROUGH_TRANSMISSION = False (lights on the wo side only, as
 before issue 14: the pane is lit by BSDF samples that happen to hit the lamp), "after" the default.
 For each, relMSE (mean of (x - ref)^2 / (ref^2 + 0.01)) against a reference (after, independent
 sampler, --ref-spp spp, cached) over the pane's pixels, the diffuse half's (first hits of the position
@@ -37,7 +37,7 @@ from pathtracer.bench.scenes import make_scene, quad
 from pathtracer.materials.registry import KIND_GLTF_TRANSMISSION
 from pathtracer.scene.camera import Camera
 
-integrator_module = importlib.import_module("pathtracer.integrator")
+integrator_module = importlib.import_module("pathtracer.integrator.path")
 REGIONS = ("pane", "diffuse", "image")
 
 
