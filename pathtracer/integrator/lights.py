@@ -16,10 +16,14 @@ from pathtracer.core.errors import SceneError
 from pathtracer.core.limits import check_power
 from pathtracer.core.vector import LUMINANCE, dot, max3, take
 from pathtracer.core.warps import square_to_uniform_triangle
+from pathtracer.integrator.triangle_lights import Frame, candidates
 from pathtracer.materials.registry import EMISSION_TIMES_VERTEX_COLOUR
 from pathtracer.scene.textures import slot_values, vertex_color
 
 SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
+# triangle lights sampled by the solid angle they subtend, warped to the receiver's cosine
+# (triangle_lights.py), where it is between SOLID_ANGLE_MIN and SOLID_ANGLE_MAX; False: uniform in area
+SOLID_ANGLE_SAMPLING = False
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
 F32_1 = np.float32(1.0)
@@ -70,6 +74,9 @@ class EmitterTable:
                 return
             raise SceneError(f"{scene.source}: the emitters have zero area")
         self.total_power = np.pi * (area[:, None] * le).sum(axis=0)
+        self._prob64 = weight / total  # P(triangle), before the scale
+        self.row_of_triangle = np.full(scene.n_triangles, -1, dtype=np.int64)
+        self.row_of_triangle[self.index] = np.arange(self.count)
         self.cdf = np.cumsum(weight) / total
         self.cdf[-1] = 1.0
         # P(triangle) / area = (area * mean Le / total) / area = mean Le / total
@@ -85,9 +92,11 @@ class EmitterTable:
         # component-major (3, k) tables: gathers give (3, m) per-lane arrays directly
         cm = lambda a: np.ascontiguousarray(np.asarray(a, dtype=np.float32).T)  # noqa: E731
         self.v0, self.e1, self.e2 = cm(v0), cm(e1), cm(e2)
+        self.area = np.ascontiguousarray(scene.area[self.index], dtype=np.float32)
         self.normal = cm(scene.normal[self.index])
         self.le = cm(le)
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
+        self.choice = scale * self._prob64  # (k,) float64: the probability NEE picks each triangle
         self._scale = scale
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
@@ -100,6 +109,7 @@ class EmitterTable:
             return
         self.pdf_area_of_triangle[self.index] = (scale * self._pdf_area64).astype(np.float32)
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
+        self.choice = scale * self._prob64
         self._scale = scale
 
     def _mean_emission(self, scene) -> np.ndarray:
@@ -128,13 +138,13 @@ class EmitterTable:
         For textured emitters the Le column holds the triangle's mean; callers evaluate the
         texture at (prim, b1, b2).
         """
-        point, normal, slot, where = self.sample_points(u_select, u1, u2, reuse)
+        point, normal, slot, where, _ = self.sample_points(u_select, u1, u2, reuse)
         return (point, normal, self.pdf_area[slot], take(self.le, slot), take(self.normal_eps, slot), where)
 
     def sample_points(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray, reuse: np.ndarray | None = None):
         """What sample() returns that every lane needs: (point, normal, the table rows `slot` (n,)
         for gathering the rest (pdf_area, le, normal_eps) at the lanes that keep their sample,
-        (prim, b1, b2))."""
+        (prim, b1, b2), and the (u1, u2) that placed the point)."""
         slot = self._slot(u_select)
         if reuse is not None:
             lo = np.where(slot > 0, self.cdf[np.maximum(slot - 1, 0)], 0.0)
@@ -146,7 +156,7 @@ class EmitterTable:
         point *= b1
         point += take(self.v0, slot)
         point += b2 * take(self.e2, slot)
-        return point, take(self.normal, slot), slot, (self.index[slot], b1, b2)
+        return point, take(self.normal, slot), slot, (self.index[slot], b1, b2), (u1, u2)
 
     def _slot(self, u_select: np.ndarray) -> np.ndarray:
         """Table rows picked by u_select: the number of cdf entries <= u (the last entry is 1 > u),
@@ -232,6 +242,7 @@ class LightSampler:
             self.source_cdf[np.flatnonzero(prob > 0)[-1]:] = 1.0
         self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
         self.emitters.rescale(float(prob[0]))  # the area emitters' share of NEE samples
+        self.solid_angle = SOLID_ANGLE_SAMPLING and self.emitters.count > 0
 
     def _choose(self, u, stratified):
         """(area lanes or None for all, environment lanes, punctual lanes, their light index, the
@@ -257,8 +268,27 @@ class LightSampler:
 
     def area_pdf(self, prim: np.ndarray) -> np.ndarray:
         """(m,) the density per unit area with which NEE samples points on triangles prim (0 for
-        non-emitters), for MIS when a BSDF-sampled ray hits an emitter."""
+        non-emitters), for MIS when a BSDF-sampled ray hits an emitter (points sampled by area)."""
         return take(self.emitters.pdf_area_of_triangle, prim)  # take: 2x faster than indexing by int32
+
+    def hit_pdf_area(self, prim, prev_p, prev_n, hit, pdf_area, dist2, cos_y) -> np.ndarray:
+        """(k,) pdf_area of emitter hits (triangles prim, points hit (3, k)) reached from the points
+        prev_p (shading normals prev_n): where NEE samples the triangle by solid angle from prev_p,
+        P(triangle) p_sa(w) |cos_y| / dist2 with the caller's conversion terms (so that converting
+        back gives P p_sa exactly), else the area density pdf_area given."""
+        t = self.emitters
+        rows = t.row_of_triangle[prim]
+        lanes = np.flatnonzero(candidates(prev_p, take(t.v0, rows), take(t.e1, rows), take(t.e2, rows), t.area[rows]))
+        if not len(lanes):
+            return pdf_area
+        r = rows[lanes]
+        frame = Frame(take(prev_p, lanes), take(prev_n, lanes), take(t.v0, r), take(t.e1, r), take(t.e2, r))
+        w = take(hit, lanes).astype(np.float64) - frame.p
+        w /= np.sqrt(np.sum(w * w, axis=0))
+        by_angle = t.choice[r] * frame.density_sa(w) * np.abs(cos_y[lanes]) / dist2[lanes]
+        out = pdf_area.copy()
+        out[lanes] = np.where(frame.use, by_angle, pdf_area[lanes])
+        return out
 
     def sample(self, u, p, shade, normal, origin, eps, stratified=False, through=None) -> LightSample:
         """One light sample for each lane whose light lies above its surface, from u (3, m)
@@ -307,7 +337,10 @@ class LightSampler:
         p, shade, normal, origin = surface
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
         table = self.emitters
-        y, ny, slot, (lprim, b1, b2) = table.sample_points(*area_u)
+        y, ny, slot, (lprim, b1, b2), (u1, u2) = table.sample_points(*area_u)
+        pdf_area = table.pdf_area[slot]
+        if self.solid_angle:
+            y, b1, b2, pdf_area = self._by_solid_angle(slot, lanes_of(p), lanes_of(shade), (u1, u2), (y, b1, b2), pdf_area)
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -330,7 +363,31 @@ class LightSampler:
         seg -= start
         length = np.sqrt(dot(seg, seg))
         seg /= length  # aim the shadow ray between the offset end points
-        return lanes, seg, cos_x[k], value, length, (table.pdf_area[slot_k], dist2[k], cos_y[k])
+        return lanes, seg, cos_x[k], value, length, (pdf_area[k], dist2[k], cos_y[k])
+
+    def _by_solid_angle(self, slot, p, shade, u, sample, pdf_area):
+        """The points (and barycentrics, and pdf_area as hit_pdf_area states it) of the lanes whose
+        triangle (table rows slot) subtends a solid angle in range from p: their direction sampled
+        by triangle_lights.Frame from u = (u1, u2), their point where it meets the triangle; the
+        other lanes keep the area sample (y, b1, b2) and pdf_area given."""
+        t = self.emitters
+        v0, e1, e2 = take(t.v0, slot), take(t.e1, slot), take(t.e2, slot)
+        lanes = np.flatnonzero(candidates(p, v0, e1, e2, t.area[slot]))
+        if not len(lanes):
+            return (*sample, pdf_area)
+        frame = Frame(take(p, lanes), take(shade, lanes), take(v0, lanes), take(e1, lanes), take(e2, lanes))
+        if not frame.use.any():
+            return (*sample, pdf_area)
+        w, p_sa = frame.sample(u[0][lanes], u[1][lanes])  # on every candidate, kept where frame.use
+        point, b1, b2, d2, cos_y = frame.hit(w)
+        keep, use = lanes[frame.use], frame.use
+        y, b1_all, b2_all = (x.copy() for x in sample)
+        pdf_area = pdf_area.copy()
+        y[:, keep], b1_all[keep], b2_all[keep] = point[:, use], b1[use], b2[use]
+        with np.errstate(invalid="ignore", over="ignore"):
+            by_angle = t.choice[slot[keep]] * p_sa[use] * cos_y[use] / d2[use]
+        pdf_area[keep] = np.nan_to_num(by_angle, nan=0.0, posinf=0.0)
+        return y, b1_all, b2_all, pdf_area
 
     def _environment(self, env, u, shade, normal, through):
         """A direction of the environment map: its p_sa as an area density with d^2 = cos_y = 1."""

@@ -138,6 +138,8 @@ class PathIntegrator:
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
         if self.sigma_material is not None:  # the camera is in vacuum
             state.sigma_a = np.zeros((3, direction.shape[1]), dtype=np.float32)
+        if self.lights.solid_angle:  # the camera ray's emission has full weight: never read
+            state.prev_p = state.prev_n = np.zeros((3, direction.shape[1]), dtype=np.float32)
         max_depth, depth = self.settings.max_depth, 1
         while len(state.lane):
             hits = self.visibility.intersect(state.origin, state.direction, rng)
@@ -250,7 +252,11 @@ class PathIntegrator:
         ns = ~state.no_mis[e]
         if ns.any():
             en = e[ns]
-            density_light = light_density_in(pdf_area[en], it.t[en] * it.t[en], state.cos[en], it.cos_o[en],
+            t2, pdf_en = it.t[en] * it.t[en], pdf_area[en]
+            if state.prev_p is not None:  # NEE may sample these triangles by solid angle from the last vertex
+                pdf_en = self.lights.hit_pdf_area(it.prim[en], take(state.prev_p, en), take(state.prev_n, en),
+                                                  take(it.p, en), pdf_en, t2, it.cos_o[en])
+            density_light = light_density_in(pdf_en, t2, state.cos[en], it.cos_o[en],
                                              self.convention, None if state.density_sa is None else state.density_sa[en])
             weight[ns] = power_heuristic(state.density[en], density_light, self.convention)
         le = emission(self.scene, it.mat[e], it.prim[e], it.bu[e], it.bv[e])
@@ -405,6 +411,8 @@ class PathIntegrator:
             weight[:, (dot(direction, it.normal) > 0) != (wi_local[2] > 0)] = 0
         state.direction, state.beta, state.origin = direction, state.beta * weight, it.origin
         state.density, state.cos, state.no_mis = density, np.abs(wi_local[2]), delta
+        if state.prev_p is not None:
+            state.prev_p, state.prev_n = it.p, it.shade
         if eta2 is not None:
             state.eta_scale = state.eta_scale * eta2
         state.density_sa = self.measures.lanes(lambda: self.scene.materials.kind[it.mat])

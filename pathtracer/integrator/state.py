@@ -33,6 +33,9 @@ class PathState:
                              recorded (the camera ray, and delta bounces since it)
     sigma_a (3, m) float32   absorption coefficient per unit length of the medium the ray travels
                              in (0: vacuum; None: no used material absorbs)
+    prev_p, prev_n (3, m)    the last vertex's point and shading normal, where triangle lights are
+                             sampled by solid angle (the MIS density of a light hit depends on
+                             them; None otherwise)
     """
 
     lane: Lanes
@@ -46,6 +49,8 @@ class PathState:
     eta_scale: Lanes | None = None
     aov_pending: Lanes | None = None
     sigma_a: Vectors | None = None
+    prev_p: Vectors | None = None
+    prev_n: Vectors | None = None
 
     @staticmethod
     def start(origin, direction, per_lane_measure: bool, refracts: bool, aovs: bool = False) -> "PathState":
