@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 import pathtracer
-from pathtracer.bench.conventions import _relmse as relmse
+from pathtracer.bench.conventions import relmse
 from pathtracer.integrator import lights
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -166,7 +166,8 @@ def _scenes():
     return scenes
 
 
-def _relmse(image, reference):
+def relmse(image, reference) -> float:
+    """mean((I - R)^2 / (R^2 + 0.01)) of an image against its reference."""
     return float(np.mean((image.astype(np.float64) - reference) ** 2 / (reference ** 2 + 1e-2)))
 
 
@@ -207,7 +208,7 @@ def render_benchmark(out: str, size: int = 64, spps=(1, 2, 4, 8, 16, 32, 64), re
                 rows.append({
                     "convention": conv.value, "spp": spp,
                     "seconds": statistics.median(r.seconds for r in runs),
-                    "relmse": statistics.median(_relmse(r.image, reference) for r in runs),
+                    "relmse": statistics.median(relmse(r.image, reference) for r in runs),
                     "fireflies": int(np.median([np.sum(l > 10 * ref_lum + 0.1) for l in lum])),
                     "non_finite": int(sum(np.sum(~np.isfinite(r.image)) for r in runs)),
                     "negative": int(sum(np.sum(r.image < 0) for r in runs)),

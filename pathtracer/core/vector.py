@@ -41,6 +41,11 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->j", a, b)
 
 
+def unit(v: np.ndarray) -> np.ndarray:
+    """v / |v| per lane of (3, m) arrays (0 stays 0, in any float dtype)."""
+    return v / np.sqrt(np.maximum(dot(v, v), np.finfo(v.dtype).tiny))
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per-lane cross product of (3, m) arrays: np.cross's products and differences, component by
     component (np.cross(a, b, axis=0) moves the axis and costs 2x)."""

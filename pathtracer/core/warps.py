@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pathtracer.core.vector import INV_PI, TWO_PI
+from pathtracer.core.vector import INV_PI, TWO_PI, cross, dot, unit
 
 
 def square_to_cosine_hemisphere(u1: np.ndarray, u2: np.ndarray):
@@ -51,31 +51,19 @@ def uniform_triangle_pdf_area(area: np.ndarray) -> np.ndarray:
 # density's exactness there long before the 3e-4 sr below which callers sample by area instead.
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]  # 3x faster than _dot(a, b)
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.sqrt(np.maximum(_dot(v, v), 1e-300))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Solid angle (m,) float64 of the spherical triangles with unit corners a, b, c (3, m):
     Van Oosterom and Strackee's tan(Omega / 2) = |a . (b x c)| / (1 + a.b + b.c + c.a), stable for
     small triangles where Girard's alpha + beta + gamma - pi cancels."""
-    triple = np.abs(_dot(a, _cross(b, c)))
-    denominator = 1 + _dot(a, b) + _dot(b, c) + _dot(c, a)
+    triple = np.abs(dot(a, cross(b, c)))
+    denominator = 1 + dot(a, b) + dot(b, c) + dot(c, a)
     return 2 * np.arctan2(triple, denominator) % (4 * np.pi)
 
 
 def _corner_angle(at: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The interior angle (m,) at corner `at` between the great arcs to p and to q (unit (3, m))."""
-    n_p, n_q = _unit(_cross(at, p)), _unit(_cross(at, q))
-    return np.arccos(np.clip(_dot(n_p, n_q), -1.0, 1.0))
+    n_p, n_q = unit(cross(at, p)), unit(cross(at, q))
+    return np.arccos(np.clip(dot(n_p, n_q), -1.0, 1.0))
 
 
 def square_to_spherical_triangle(a: np.ndarray, b: np.ndarray, c: np.ndarray, u1: np.ndarray, u2: np.ndarray,
@@ -91,16 +79,16 @@ def square_to_spherical_triangle(a: np.ndarray, b: np.ndarray, c: np.ndarray, u1
     sub = u1 * area  # the area of the sub-triangle a, b, c_hat
     s, t = np.sin(sub - alpha), np.cos(sub - alpha)
     cos_alpha, sin_alpha = np.cos(alpha), np.sin(alpha)
-    cos_ab = _dot(a, b)  # cos of the arc a-b, the side opposite c
+    cos_ab = dot(a, b)  # cos of the arc a-b, the side opposite c
     u, v = t - cos_alpha, s + sin_alpha * cos_ab
     with np.errstate(divide="ignore", invalid="ignore"):
         q = ((v * t - u * s) * cos_alpha - v) / ((v * s + u * t) * sin_alpha)
     q = np.clip(np.nan_to_num(q, nan=1.0), -1.0, 1.0)  # cos of the arc a-c_hat
-    c_hat = q * a + np.sqrt(np.maximum(1 - q * q, 0.0)) * _unit(c - _dot(c, a) * a)
-    cos_b = _dot(c_hat, b)
+    c_hat = q * a + np.sqrt(np.maximum(1 - q * q, 0.0)) * unit(c - dot(c, a) * a)
+    cos_b = dot(c_hat, b)
     z = 1 - u2 * (1 - cos_b)  # cos of the arc b-w
-    w = z * b + np.sqrt(np.maximum(1 - z * z, 0.0)) * _unit(c_hat - cos_b * b)
-    return _unit(w), area
+    w = z * b + np.sqrt(np.maximum(1 - z * z, 0.0)) * unit(c_hat - cos_b * b)
+    return unit(w), area
 
 
 def spherical_triangle_pdf_sa(area: np.ndarray) -> np.ndarray:
@@ -114,11 +102,11 @@ def spherical_triangle_to_square(a: np.ndarray, b: np.ndarray, c: np.ndarray, w:
     inside the triangle. c_hat is where the great circle through b and w meets the arc a-c; u1 the
     area of a, b, c_hat over Omega, u2 = (1 - w.b) / (1 - c_hat.b). area: Omega where the caller has it."""
     area = spherical_triangle_area(a, b, c) if area is None else area
-    c_hat = _unit(_cross(_cross(b, w), _cross(c, a)))
-    c_hat *= np.where(_dot(c_hat, (a + c)) < 0, -1.0, 1.0)  # the intersection on the arc a-c
+    c_hat = unit(cross(cross(b, w), cross(c, a)))
+    c_hat *= np.where(dot(c_hat, (a + c)) < 0, -1.0, 1.0)  # the intersection on the arc a-c
     with np.errstate(divide="ignore", invalid="ignore"):
         u1 = np.where(area > 0, spherical_triangle_area(a, b, c_hat) / area, 0.0)
-        u2 = (1 - _dot(w, b)) / (1 - _dot(c_hat, b))
+        u2 = (1 - dot(w, b)) / (1 - dot(c_hat, b))
     return np.clip(u1, 0.0, 1.0), np.clip(np.nan_to_num(u2, nan=0.0), 0.0, 1.0)
 
 

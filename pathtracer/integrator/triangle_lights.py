@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pathtracer.core.vector import cross, dot, unit
 from pathtracer.core.warps import (
     bilinear_pdf,
     spherical_triangle_area,
@@ -25,21 +26,13 @@ SOLID_ANGLE_MIN, SOLID_ANGLE_MAX = 3e-4, 6.22  # sr: pbrt-v4's bounds for sampli
 WEIGHT_MIN = 0.01  # floor of the bilinear weights: every direction of the triangle keeps a density
 
 
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _unit(v):
-    return v / np.sqrt(np.maximum(_dot(v, v), 1e-300))
-
-
 def candidates(p, v0, e1, e2, area) -> np.ndarray:
     """(m,) bool: the lanes whose triangle (v0, e1, e2 (3, m), area (m,)) may subtend SOLID_ANGLE_MIN
     or more from p (3, m): area / d^2 to its centroid >= SOLID_ANGLE_MIN, a cheap float32 test
     that spares the far lights (most of a many-light scene) the spherical geometry. Part of the
     rule, so sampling and density apply it alike."""
     centre = v0 + (e1 + e2) * np.float32(1.0 / 3.0) - p
-    return area >= np.float32(SOLID_ANGLE_MIN) * _dot(centre, centre)
+    return area >= np.float32(SOLID_ANGLE_MIN) * dot(centre, centre)
 
 
 class Frame:
@@ -52,11 +45,11 @@ class Frame:
         p, n = np.asarray(p, np.float64), np.asarray(n, np.float64)
         self.v0, self.e1, self.e2 = (np.asarray(x, np.float64) for x in (v0, e1, e2))
         self.p = p
-        self.a, self.b, self.c = _unit(self.v0 - p), _unit(self.v0 + self.e1 - p), _unit(self.v0 + self.e2 - p)
+        self.a, self.b, self.c = unit(self.v0 - p), unit(self.v0 + self.e1 - p), unit(self.v0 + self.e2 - p)
         with np.errstate(invalid="ignore", divide="ignore"):
             self.solid_angle = spherical_triangle_area(self.a, self.b, self.c)
         self.use = (self.solid_angle >= SOLID_ANGLE_MIN) & (self.solid_angle <= SOLID_ANGLE_MAX)
-        cos = [np.maximum(np.abs(_dot(n, w)), WEIGHT_MIN) for w in (self.b, self.a, self.c)]
+        cos = [np.maximum(np.abs(dot(n, w)), WEIGHT_MIN) for w in (self.b, self.a, self.c)]
         self.weights = np.stack([cos[0], cos[0], cos[1], cos[2]])
 
     def sample(self, u1, u2):
@@ -76,12 +69,12 @@ class Frame:
     def hit(self, w):
         """Where directions w (3, m) from p meet the triangle's plane: (point (3, m), b1, b2, d^2,
         |cos_y|) float64, the barycentrics clamped into the triangle (rounding only: w points into it)."""
-        normal = np.cross(self.e1, self.e2, axis=0)
+        normal = cross(self.e1, self.e2)
         with np.errstate(invalid="ignore", divide="ignore"):
-            t = _dot(self.v0 - self.p, normal) / _dot(w, normal)
+            t = dot(self.v0 - self.p, normal) / dot(w, normal)
         y = self.p + t * w
         rel = y - self.v0
-        n2 = _dot(normal, normal)
-        b1 = np.clip(_dot(np.cross(rel, self.e2, axis=0), normal) / n2, 0.0, 1.0)
-        b2 = np.clip(_dot(np.cross(self.e1, rel, axis=0), normal) / n2, 0.0, 1.0 - b1)
-        return y, b1, b2, t * t, np.abs(_dot(w, normal)) / np.sqrt(n2)
+        n2 = dot(normal, normal)
+        b1 = np.clip(dot(cross(rel, self.e2), normal) / n2, 0.0, 1.0)
+        b2 = np.clip(dot(cross(self.e1, rel), normal) / n2, 0.0, 1.0 - b1)
+        return y, b1, b2, t * t, np.abs(dot(w, normal)) / np.sqrt(n2)
