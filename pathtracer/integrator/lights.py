@@ -338,9 +338,10 @@ class LightSampler:
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
         table = self.emitters
         y, ny, slot, (lprim, b1, b2), (u1, u2) = table.sample_points(*area_u)
-        pdf_area = table.pdf_area[slot]
+        pdf_area = None  # by area: gathered at the lanes kept (below)
         if self.solid_angle:
-            y, b1, b2, pdf_area = self._by_solid_angle(slot, lanes_of(p), lanes_of(shade), (u1, u2), (y, b1, b2), pdf_area)
+            y, b1, b2, pdf_area = self._by_solid_angle(slot, lanes_of(p), lanes_of(shade), (u1, u2), (y, b1, b2),
+                                                       table.pdf_area[slot])
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -363,7 +364,8 @@ class LightSampler:
         seg -= start
         length = np.sqrt(dot(seg, seg))
         seg /= length  # aim the shadow ray between the offset end points
-        return lanes, seg, cos_x[k], value, length, (pdf_area[k], dist2[k], cos_y[k])
+        pdf_k = table.pdf_area[slot_k] if pdf_area is None else pdf_area[k]
+        return lanes, seg, cos_x[k], value, length, (pdf_k, dist2[k], cos_y[k])
 
     def _by_solid_angle(self, slot, p, shade, u, sample, pdf_area):
         """The points (and barycentrics, and pdf_area as hit_pdf_area states it) of the lanes whose
