@@ -16,6 +16,7 @@ from pathtracer.core.errors import SceneError
 from pathtracer.core.limits import check_power
 from pathtracer.core.vector import LUMINANCE, dot, max3, take
 from pathtracer.core.warps import square_to_uniform_triangle
+from pathtracer.integrator.light_tree import LightTree
 from pathtracer.integrator.triangle_lights import Frame, candidates
 from pathtracer.materials.registry import EMISSION_TIMES_VERTEX_COLOUR
 from pathtracer.scene.textures import slot_values, vertex_color
@@ -24,6 +25,9 @@ SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
 # triangle lights sampled by the solid angle they subtend, warped to the receiver's cosine
 # (triangle_lights.py), where it is between SOLID_ANGLE_MIN and SOLID_ANGLE_MAX; False: uniform in area
 SOLID_ANGLE_SAMPLING = False
+# from this many emissive triangles on, NEE picks one by a light tree (light_tree.py: by its importance
+# for the shading point and normal) rather than by power alone (None: never)
+LIGHT_TREE_MIN = 16
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
 F32_1 = np.float32(1.0)
@@ -58,6 +62,7 @@ class EmitterTable:
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
         self.total_power = np.zeros(3)
+        self.tree = None  # a LightTree from LIGHT_TREE_MIN emitters on
         if self.count == 0:
             self.cdf = np.zeros(0)
             return
@@ -101,6 +106,10 @@ class EmitterTable:
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
         self._guide = None
+        if LIGHT_TREE_MIN is not None and self.count >= LIGHT_TREE_MIN:
+            corners = np.stack([v0, v0 + e1, v0 + e2]).astype(np.float64)  # (3 corners, k, 3)
+            self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight,
+                                  scene.normal[self.index].astype(np.float64), np.ones(self.count), np.zeros(self.count))
 
     def rescale(self, scale: float) -> None:
         """Set the probability of choosing the area emitters at all (it multiplies every pdf_area),
@@ -138,25 +147,41 @@ class EmitterTable:
         For textured emitters the Le column holds the triangle's mean; callers evaluate the
         texture at (prim, b1, b2).
         """
-        point, normal, slot, where, _ = self.sample_points(u_select, u1, u2, reuse)
+        point, normal, slot, where, _, _ = self.sample_points(u_select, u1, u2, reuse)
         return (point, normal, self.pdf_area[slot], take(self.le, slot), take(self.normal_eps, slot), where)
 
-    def sample_points(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray, reuse: np.ndarray | None = None):
+    def sample_points(self, u_select: np.ndarray, u1: np.ndarray, u2: np.ndarray, reuse: np.ndarray | None = None,
+                      p: np.ndarray | None = None, n: np.ndarray | None = None):
         """What sample() returns that every lane needs: (point, normal, the table rows `slot` (n,)
         for gathering the rest (pdf_area, le, normal_eps) at the lanes that keep their sample,
-        (prim, b1, b2), and the (u1, u2) that placed the point)."""
-        slot = self._slot(u_select)
-        if reuse is not None:
-            lo = np.where(slot > 0, self.cdf[np.maximum(slot - 1, 0)], 0.0)
-            p = self.cdf[slot] - lo
-            rest = np.minimum((u_select - lo) / np.where(p > 0, p, 1.0), 1.0 - 2.0 ** -24)
-            u1 = np.where(p >= REUSE_MIN_P, np.maximum(rest, 0.0), reuse).astype(np.float32)
+        (prim, b1, b2), the (u1, u2) that placed the point, and `choice`: None where the
+        probability of the triangle is the table's (pdf_area, choice), else (n,) float32 the
+        probability the light tree gave it for the shading points p and normals n (3, n), 0 on
+        lanes for which no light matters (their slot is 0: drop them))."""
+        if self.tree is not None and p is not None:
+            slot, prob, rest = self.tree.sample(u_select, p, n)
+            choice = prob * np.float32(self._scale)
+            slot = np.maximum(slot, 0)
+            if reuse is not None:
+                u1 = np.where(prob >= REUSE_MIN_P, np.minimum(rest, 1.0 - 2.0 ** -24), reuse).astype(np.float32)
+        else:
+            slot, choice = self._slot(u_select), None
+            if reuse is not None:
+                lo = np.where(slot > 0, self.cdf[np.maximum(slot - 1, 0)], 0.0)
+                q = self.cdf[slot] - lo
+                rest = np.minimum((u_select - lo) / np.where(q > 0, q, 1.0), 1.0 - 2.0 ** -24)
+                u1 = np.where(q >= REUSE_MIN_P, np.maximum(rest, 0.0), reuse).astype(np.float32)
         b1, b2 = square_to_uniform_triangle(u1, u2)
         point = take(self.e1, slot)
         point *= b1
         point += take(self.v0, slot)
         point += b2 * take(self.e2, slot)
-        return point, take(self.normal, slot), slot, (self.index[slot], b1, b2), (u1, u2)
+        return point, take(self.normal, slot), slot, (self.index[slot], b1, b2), (u1, u2), choice
+
+    def tree_choice(self, rows: np.ndarray, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """(m,) float32 the probability NEE picks table rows `rows` from points p with normals n
+        (3, m) by the light tree, times the area emitters' share (as sample_points' choice)."""
+        return self.tree.probability(rows, p, n) * np.float32(self._scale)
 
     def _slot(self, u_select: np.ndarray) -> np.ndarray:
         """Table rows picked by u_select: the number of cdf entries <= u (the last entry is 1 > u),
@@ -243,6 +268,8 @@ class LightSampler:
         self.source_prob = prob.astype(np.float32)  # [area, environment, punctual...]
         self.emitters.rescale(float(prob[0]))  # the area emitters' share of NEE samples
         self.solid_angle = SOLID_ANGLE_SAMPLING and self.emitters.count > 0
+        # NEE's choice depends on the shading point: the MIS weight of an emitter hit needs the last vertex
+        self.needs_prev = self.solid_angle or self.emitters.tree is not None
 
     def _choose(self, u, stratified):
         """(area lanes or None for all, environment lanes, punctual lanes, their light index, the
@@ -273,11 +300,18 @@ class LightSampler:
 
     def hit_pdf_area(self, prim, prev_p, prev_n, hit, pdf_area, dist2, cos_y) -> np.ndarray:
         """(k,) pdf_area of emitter hits (triangles prim, points hit (3, k)) reached from the points
-        prev_p (shading normals prev_n): where NEE samples the triangle by solid angle from prev_p,
-        P(triangle) p_sa(w) |cos_y| / dist2 with the caller's conversion terms (so that converting
-        back gives P p_sa exactly), else the area density pdf_area given."""
+        prev_p (shading normals prev_n): P(triangle | prev_p, prev_n) / area with the light tree
+        (else the table's pdf_area given), and where NEE samples the triangle by solid angle from
+        prev_p, P(triangle) p_sa(w) |cos_y| / dist2 with the caller's conversion terms (so that
+        converting back gives P p_sa exactly)."""
         t = self.emitters
         rows = t.row_of_triangle[prim]
+        choice = None
+        if t.tree is not None:
+            choice = t.tree_choice(rows, prev_p, prev_n)
+            pdf_area = choice / t.area[rows]
+        if not self.solid_angle:
+            return pdf_area
         lanes = np.flatnonzero(candidates(prev_p, take(t.v0, rows), take(t.e1, rows), take(t.e2, rows), t.area[rows]))
         if not len(lanes):
             return pdf_area
@@ -285,7 +319,8 @@ class LightSampler:
         frame = Frame(take(prev_p, lanes), take(prev_n, lanes), take(t.v0, r), take(t.e1, r), take(t.e2, r))
         w = take(hit, lanes).astype(np.float64) - frame.p
         w /= np.sqrt(np.sum(w * w, axis=0))
-        by_angle = t.choice[r] * frame.density_sa(w) * np.abs(cos_y[lanes]) / dist2[lanes]
+        p_triangle = t.choice[r] if choice is None else choice[lanes]
+        by_angle = p_triangle * frame.density_sa(w) * np.abs(cos_y[lanes]) / dist2[lanes]
         out = pdf_area.copy()
         out[lanes] = np.where(frame.use, by_angle, pdf_area[lanes])
         return out
@@ -337,17 +372,20 @@ class LightSampler:
         p, shade, normal, origin = surface
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
         table = self.emitters
-        y, ny, slot, (lprim, b1, b2), (u1, u2) = table.sample_points(*area_u)
-        pdf_area = None  # by area: gathered at the lanes kept (below)
+        y, ny, slot, (lprim, b1, b2), (u1, u2), choice = table.sample_points(*area_u, lanes_of(p), lanes_of(shade))
+        # by area from the table: pdf_area gathered at the lanes kept (below); by the tree: P / area
+        pdf_area = None if choice is None else choice / table.area[slot]
         if self.solid_angle:
             y, b1, b2, pdf_area = self._by_solid_angle(slot, lanes_of(p), lanes_of(shade), (u1, u2), (y, b1, b2),
-                                                       table.pdf_area[slot])
+                                                       table.pdf_area[slot] if choice is None else pdf_area, choice)
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
         wi = to_light * inv_dist
         cos_x, cos_y = dot(wi, lanes_of(shade)), -dot(wi, ny)
         ok = self._above(wi, cos_x, shade, normal, lanes_of, through) & (cos_y > 0) & (dist2 > 0)
+        if choice is not None:
+            ok &= choice > 0
         k = np.flatnonzero(ok)
         lanes, slot_k = (k if area is None else area[k]), slot[k]  # gather the rest at these lanes only
         if table.textured:  # the texture only where the sample can light the point
@@ -367,11 +405,12 @@ class LightSampler:
         pdf_k = table.pdf_area[slot_k] if pdf_area is None else pdf_area[k]
         return lanes, seg, cos_x[k], value, length, (pdf_k, dist2[k], cos_y[k])
 
-    def _by_solid_angle(self, slot, p, shade, u, sample, pdf_area):
+    def _by_solid_angle(self, slot, p, shade, u, sample, pdf_area, choice=None):
         """The points (and barycentrics, and pdf_area as hit_pdf_area states it) of the lanes whose
-        triangle (table rows slot) subtends a solid angle in range from p: their direction sampled
-        by triangle_lights.Frame from u = (u1, u2), their point where it meets the triangle; the
-        other lanes keep the area sample (y, b1, b2) and pdf_area given."""
+        triangle (table rows slot, chosen with probability `choice` (m,), None: the table's)
+        subtends a solid angle in range from p: their direction sampled by triangle_lights.Frame
+        from u = (u1, u2), their point where it meets the triangle; the other lanes keep the area
+        sample (y, b1, b2) and pdf_area given."""
         t = self.emitters
         v0, e1, e2 = take(t.v0, slot), take(t.e1, slot), take(t.e2, slot)
         lanes = np.flatnonzero(candidates(p, v0, e1, e2, t.area[slot]))
@@ -387,7 +426,7 @@ class LightSampler:
         pdf_area = pdf_area.copy()
         y[:, keep], b1_all[keep], b2_all[keep] = point[:, use], b1[use], b2[use]
         with np.errstate(invalid="ignore", over="ignore"):
-            by_angle = t.choice[slot[keep]] * p_sa[use] * cos_y[use] / d2[use]
+            by_angle = (t.choice[slot[keep]] if choice is None else choice[keep]) * p_sa[use] * cos_y[use] / d2[use]
         pdf_area[keep] = np.nan_to_num(by_angle, nan=0.0, posinf=0.0)
         return y, b1_all, b2_all, pdf_area
 

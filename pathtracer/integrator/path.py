@@ -138,7 +138,7 @@ class PathIntegrator:
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
         if self.sigma_material is not None:  # the camera is in vacuum
             state.sigma_a = np.zeros((3, direction.shape[1]), dtype=np.float32)
-        if self.lights.solid_angle:  # the camera ray's emission has full weight: never read
+        if self.lights.needs_prev:  # the camera ray's emission has full weight: never read
             state.prev_p = state.prev_n = np.zeros((3, direction.shape[1]), dtype=np.float32)
         max_depth, depth = self.settings.max_depth, 1
         while len(state.lane):

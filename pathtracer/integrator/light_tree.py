@@ -1,0 +1,355 @@
+"""A light tree over the emissive triangles, as pbrt-v4's BVHLightSampler (after Conty Estevez and
+Kulla 2018, "Importance Sampling of Many Lights with Adaptive Tree Splitting"): a binary tree whose
+nodes bound their lights' positions (a box), power and emission directions (a cone of normals
+widened by the emission spread theta_e), so that each shading point (p, n) descends it choosing a
+child by its importance phi cos(theta') cos(theta'_i) / d^2 and ends at one light with the product
+of its choices as the probability.
+
+Measures: `sample` and `probability` give P(light | p, n), a probability over the lights (the
+caller divides by the triangle's area for a density per unit area). Both evaluate the same
+importance of the same nodes in the same order, so the probability of the light a lane picked and
+the probability recomputed for a BSDF-sampled hit of it are equal to the last bit.
+
+The tree is built once on the host in float64 (pbrt-v4's split: the widest-cost-saving plane of
+BUCKETS per axis by the surface-area-orientation heuristic, evaluated for all nodes of one depth
+at once) and stored as flat float32 node arrays; traversal runs level by level over all lanes
+together, float32 for the importance, float64 for the reused random number.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pathtracer.core.vector import take
+
+BUCKETS = 12  # candidate split planes per axis and node (pbrt-v4)
+MAX_DEPTH = 64  # a light's bit trail is one uint64
+
+
+def cone_measure(cos_o: np.ndarray, cos_e: np.ndarray) -> np.ndarray:
+    """pbrt-v4's M_Omega: the solid-angle-like measure of emission cone (theta_o) widened by
+    theta_e, 2 pi (1 - cos theta_o) + pi/2 (2 theta_w sin theta_o - cos(theta_o - 2 theta_w)
+    - 2 theta_o sin theta_o + cos theta_o), theta_w = min(theta_o + theta_e, pi). float64."""
+    theta_o = np.arccos(np.clip(cos_o, -1.0, 1.0))
+    theta_e = np.arccos(np.clip(cos_e, -1.0, 1.0))
+    theta_w = np.minimum(theta_o + theta_e, np.pi)
+    sin_o = np.sin(theta_o)
+    return 2 * np.pi * (1 - cos_o) + np.pi / 2 * (2 * theta_w * sin_o - np.cos(theta_o - 2 * theta_w)
+                                                  - 2 * theta_o * sin_o + cos_o)
+
+
+def _unit_rows(v: np.ndarray):
+    """(v / |v|, |v|) for rows of v (..., 3) float64, 0 where |v| = 0."""
+    norm = np.sqrt(np.sum(v * v, axis=-1))
+    return v / np.where(norm > 0, norm, 1.0)[..., None], norm
+
+
+def union_cones(wa, cos_a, wb, cos_b):
+    """The smallest cone holding cones (wa (m, 3) unit axes, cos_a (m,)) and (wb, cos_b), as
+    pbrt-v4's DirectionCone Union; cos -1 is the whole sphere. float64."""
+    theta_a, theta_b = np.arccos(np.clip(cos_a, -1, 1)), np.arccos(np.clip(cos_b, -1, 1))
+    normal, sin_d = _unit_rows(np.cross(wa, wb))
+    theta_d = np.arctan2(sin_d, np.sum(wa * wb, axis=-1))
+    b_in_a = np.minimum(theta_d + theta_b, np.pi) <= theta_a
+    a_in_b = ~b_in_a & (np.minimum(theta_d + theta_a, np.pi) <= theta_b)
+    theta_o = (theta_a + theta_d + theta_b) / 2
+    sphere = ~b_in_a & ~a_in_b & ((theta_o >= np.pi) | (sin_d == 0))
+    # rotate wa towards wb by theta_o - theta_a about wa x wb: (wa x wb) x wa points at wb
+    theta_r = (theta_o - theta_a)[:, None]
+    w = wa * np.cos(theta_r) + np.cross(normal, wa) * np.sin(theta_r)
+    w = np.where(b_in_a[:, None], wa, np.where(a_in_b[:, None], wb, w))
+    cos = np.where(b_in_a, cos_a, np.where(a_in_b, cos_b, np.cos(theta_o)))
+    return np.where(sphere[:, None], wa, w), np.where(sphere, -1.0, cos)
+
+
+def _bucket_cones(axis_sum, key, axis, theta_o, size):
+    """Per bucket (key (P,) of the lights (P,), size buckets): a cone holding its lights' cones,
+    axis the normalised sum of their axes (m, 3), cos of the largest angle from it (1 if empty,
+    -1 where the axes cancel)."""
+    w, norm = _unit_rows(axis_sum)
+    spread = np.arccos(np.clip(np.sum(w[key] * axis, axis=1), -1, 1)) + theta_o
+    cos = np.ones(size)
+    np.minimum.at(cos, key, np.cos(np.minimum(spread, np.pi)))
+    return w, np.where(norm > 1e-9, cos, -1.0)
+
+
+def _area_of_boxes(lo, hi):
+    """Surface area of boxes (..., 3) float64, 0 for empty ones (lo > hi)."""
+    e = np.maximum(hi - lo, 0.0)
+    return 2 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
+
+
+def _plane_costs(count, power, lo_b, hi_b, ce_b, axis_sum, w_b, theta_b) -> np.ndarray:
+    """(n, BUCKETS - 1) pbrt-v4's cost of each plane between buckets, phi M_Omega area summed over
+    the two sides, from per-bucket sums (n, BUCKETS[, 3]): count, power, box, cos theta_e, the sum
+    of the axes and the bucket's cone (w_b, theta_b); inf where a side is empty."""
+    n = len(count)
+    cost = np.zeros((n, BUCKETS - 1))
+    before = (np.arange(BUCKETS)[None, :] <= np.arange(BUCKETS - 1)[:, None])[None]  # (1, plane, bucket)
+    for side in (0, 1):  # 0: buckets below the plane, 1: above (arrays reversed along buckets)
+        f = (lambda a: a) if side == 0 else (lambda a: a[:, ::-1])
+        cnt = np.cumsum(f(count), axis=1)[:, :-1]
+        pw = np.cumsum(f(power), axis=1)[:, :-1]
+        blo = np.minimum.accumulate(f(lo_b), axis=1)[:, :-1]
+        bhi = np.maximum.accumulate(f(hi_b), axis=1)[:, :-1]
+        ce = np.minimum.accumulate(f(ce_b), axis=1)[:, :-1]
+        w, norm = _unit_rows(np.cumsum(f(axis_sum), axis=1)[:, :-1])  # (n, B-1, 3)
+        # the cone of buckets 0..s: min over those buckets j of cos(angle(w_s, w_j) + theta_j)
+        ang = np.arccos(np.clip(np.einsum("nsk,njk->nsj", w, f(w_b)), -1, 1)) + f(theta_b)[:, None, :]
+        inside = before & (f(count) > 0)[:, None, :]
+        cos = np.min(np.where(inside, np.cos(np.minimum(ang, np.pi)), 1.0), axis=2)
+        cos = np.where(norm > 1e-9, cos, -1.0)
+        with np.errstate(invalid="ignore"):
+            part = np.where(cnt > 0, pw * cone_measure(cos, ce) * _area_of_boxes(blo, bhi), np.inf)
+        cost += part if side == 0 else part[:, ::-1]
+    return cost
+
+
+def _bucket_sums(key, size, lo, hi, phi, axis, theta_o, cos_e):
+    """Per bucket (key (P,) of each light, size buckets): count, power, box lo, hi, cos theta_e,
+    the sum of the axes, the cone (w, theta) holding its lights' cones."""
+    count = np.bincount(key, minlength=size)
+    power = np.bincount(key, phi, minlength=size)
+    lo_b, hi_b = np.full((size, 3), np.inf), np.full((size, 3), -np.inf)
+    np.minimum.at(lo_b, key, lo)
+    np.maximum.at(hi_b, key, hi)
+    axis_sum = np.stack([np.bincount(key, axis[:, j], minlength=size) for j in range(3)], axis=1)
+    w_b, cos_b = _bucket_cones(axis_sum, key, axis, theta_o, size)
+    ce_b = np.ones(size)
+    np.minimum.at(ce_b, key, cos_e)
+    return count, power, lo_b, hi_b, ce_b, axis_sum, w_b, np.arccos(np.clip(cos_b, -1, 1))
+
+
+def _splits(lights, seg, n, data):
+    """For the n nodes of one depth (their lights `lights` (P,), seg (P,) the node of each):
+    (dim (n,), plane (n,) in 1..BUCKETS-1, bucket (P, 3) of every light per axis, found (n,) bool)
+    the split of least pbrt-v4 cost, phi M_Omega area for each side, times the node's longest
+    extent over its extent on the axis; found False where no plane separates the centroids."""
+    lo, hi, phi, axis, cos_o, cos_e = (x[lights] for x in data)
+    theta_o = np.arccos(np.clip(cos_o, -1, 1))
+    c = (lo + hi) / 2
+    cmin, cmax = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
+    np.minimum.at(cmin, seg, c)
+    np.maximum.at(cmax, seg, c)
+    blo, bhi = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
+    np.minimum.at(blo, seg, lo)
+    np.maximum.at(bhi, seg, hi)
+    diag = bhi - blo
+    best = np.full(n, np.inf)
+    dim, plane = np.zeros(n, np.int64), np.ones(n, np.int64)
+    bucket = np.zeros((len(lights), 3), np.int64)
+    for d in range(3):
+        ext = cmax[:, d] - cmin[:, d]
+        ok = ext > 0
+        scale = BUCKETS / np.where(ok, ext, 1.0)
+        bucket[:, d] = np.clip(((c[:, d] - cmin[seg, d]) * scale[seg]).astype(np.int64), 0, BUCKETS - 1)
+        sums = _bucket_sums(seg * BUCKETS + bucket[:, d], n * BUCKETS, lo, hi, phi, axis, theta_o, cos_e)
+        cost = _plane_costs(*(x.reshape(n, BUCKETS, *x.shape[1:]) for x in sums))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            kr = np.max(diag, axis=1) / diag[:, d]
+        cost = np.where(ok[:, None], cost * kr[:, None], np.inf)
+        s = np.argmin(cost, axis=1)
+        c_min = cost[np.arange(n), s]
+        better = c_min < best
+        best[better], dim[better], plane[better] = c_min[better], d, s[better] + 1
+    return dim, plane, bucket, np.isfinite(best)
+
+
+class LightTree:
+    """Flat binary tree over k lights (k >= 2): node 0 the root, the children of node i at
+    child[i] and child[i] + 1 (-1 for a leaf), light[i] the light of leaf i.
+
+    Node arrays, float32: centre (3, N), radius2 (N,) (the squared half diagonal of the box: the
+    bounding sphere, and the least squared distance importance uses), phi (N,), axis (3, N),
+    cos_o, sin_o, cos_e (N,). Per light: trail (k,) uint64, the child taken at each depth (bit d
+    for depth d, 1 = second child), and depth (k,).
+    """
+
+    def __init__(self, lo, hi, phi, axis, cos_o, cos_e) -> None:
+        """lo, hi (k, 3) each light's bounds, phi (k,) its power, axis (k, 3) its unit emission axis,
+        cos_o (k,) the spread of its normals about it, cos_e (k,) of its emission about a normal
+        (a one-sided Lambertian triangle: its normal, 1, 0). All float64."""
+        data = tuple(np.asarray(x, np.float64) for x in (lo, hi, phi, axis, cos_o, cos_e))
+        k = len(data[2])
+        if k < 2:
+            raise ValueError("a light tree needs two lights or more")
+        order, start, end, child, levels = self._build(k, data)
+        self.count, nodes = k, 2 * k - 1
+        leaf = child < 0
+        self.light = np.where(leaf, order[np.minimum(start, k - 1)], -1)
+        n_lo, n_hi = np.zeros((nodes, 3)), np.zeros((nodes, 3))
+        n_phi, n_axis = np.zeros(nodes), np.zeros((nodes, 3))
+        n_cos_o, n_cos_e = np.ones(nodes), np.ones(nodes)
+        li = self.light[leaf]
+        n_lo[leaf], n_hi[leaf], n_phi[leaf], n_axis[leaf] = data[0][li], data[1][li], data[2][li], data[3][li]
+        n_cos_o[leaf], n_cos_e[leaf] = data[4][li], data[5][li]
+        for ids in reversed(levels):  # interior nodes from the deepest level up
+            ids = ids[child[ids] >= 0]
+            a, b = child[ids], child[ids] + 1
+            n_lo[ids], n_hi[ids] = np.minimum(n_lo[a], n_lo[b]), np.maximum(n_hi[a], n_hi[b])
+            n_phi[ids] = n_phi[a] + n_phi[b]
+            n_axis[ids], n_cos_o[ids] = union_cones(n_axis[a], n_cos_o[a], n_axis[b], n_cos_o[b])
+            n_cos_e[ids] = np.minimum(n_cos_e[a], n_cos_e[b])
+        self.lo, self.hi = n_lo, n_hi  # (N, 3) float64, the boxes (for tests)
+        f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+        self.child = child  # int64: np.take converts other index types first
+        self.centre = f32(((n_lo + n_hi) / 2).T)
+        self.radius2 = f32(np.sum((n_hi - n_lo) ** 2, axis=1) / 4)
+        self.phi, self.axis = f32(n_phi), f32(n_axis.T)
+        self.cos_o, self.sin_o = f32(n_cos_o), f32(np.sqrt(np.maximum(0.0, 1 - n_cos_o ** 2)))
+        self.cos_e = f32(n_cos_e)
+        # what importance() gathers for the two children of node q, at q and at q + N of each flat
+        # array (the children's columns stored by parent: one index for both)
+        first = np.maximum(self.child, 0)
+        self.columns = tuple(np.ascontiguousarray(np.concatenate([c[first], c[first + 1]])) for c in
+                             (*self.centre, *self.axis, self.radius2, self.phi, self.cos_o, self.sin_o, self.cos_e))
+        self.trail, self.depth = self._trails(k)
+
+    @staticmethod
+    def _build(k, data):
+        """(order (k,) the lights in leaf order, start, end (N,) each node's range of it, child (N,),
+        levels: the node ids of each depth), splitting every node of a depth at once."""
+        nodes = 2 * k - 1
+        order = np.arange(k)
+        start, end = np.zeros(nodes, np.int64), np.zeros(nodes, np.int64)
+        child = np.full(nodes, -1, np.int64)
+        end[0] = k
+        ids, used, levels = np.array([0]), 1, []
+        while len(ids):
+            levels.append(ids)
+            ids = ids[end[ids] - start[ids] > 1]
+            if not len(ids) or len(levels) > MAX_DEPTH:
+                break
+            n, counts = len(ids), end[ids] - start[ids]
+            seg = np.repeat(np.arange(n), counts)
+            first = np.cumsum(counts) - counts
+            pos = start[ids][seg] + np.arange(len(seg)) - first[seg]
+            lights = order[pos]
+            dim, plane, bucket, found = _splits(lights, seg, n, data)
+            left = bucket[np.arange(len(seg)), dim[seg]] < plane[seg]
+            middle = pos - start[ids][seg] < counts[seg] // 2  # no plane separates them: halve the list
+            left = np.where(found[seg], left, middle)
+            order[pos] = lights[np.lexsort((~left, seg))]
+            n_left = np.bincount(seg, left, minlength=n).astype(np.int64)
+            c0 = used + 2 * np.arange(n)
+            used += 2 * n
+            child[ids] = c0
+            start[c0], end[c0] = start[ids], start[ids] + n_left
+            start[c0 + 1], end[c0 + 1] = start[ids] + n_left, end[ids]
+            ids = np.stack([c0, c0 + 1], axis=1).ravel()
+        if len(levels) > MAX_DEPTH:
+            raise ValueError(f"light tree deeper than {MAX_DEPTH}")
+        return order, start, end, child, levels
+
+    def _trails(self, k):
+        """(trail (k,) uint64, depth (k,) int64) of every light, from the root down."""
+        trail, depth = np.zeros(k, np.uint64), np.zeros(k, np.int64)
+        node_trail, node_depth = np.zeros(len(self.child), np.uint64), np.zeros(len(self.child), np.int64)
+        ids = np.array([0])
+        while len(ids):
+            ids = ids[self.child[ids] >= 0]
+            c0 = self.child[ids].astype(np.int64)
+            for bit, c in ((0, c0), (1, c0 + 1)):
+                node_trail[c] = node_trail[ids] | (np.uint64(bit) << node_depth[ids].astype(np.uint64))
+                node_depth[c] = node_depth[ids] + 1
+            ids = np.concatenate([c0, c0 + 1])
+        leaf = self.child < 0
+        trail[self.light[leaf]], depth[self.light[leaf]] = node_trail[leaf], node_depth[leaf]
+        return trail, depth
+
+    def importance(self, node, p, n) -> np.ndarray:
+        """(2, m) float32 importance of the two children of nodes node (m,) for points p (3, m)
+        with normals n (3, m): phi cos(theta') |cos(theta'_i)| / max(d^2, r^2), where theta' =
+        max(theta_w - theta_o - theta_b, 0) is the least angle between the cone's axis widened by
+        the box's angular radius theta_b and the direction from the box's centre to p (theta_w), 0
+        past theta_e, and theta'_i = max(theta_i - theta_b, 0) the least angle between n and the
+        box. d is the distance from the box's centre, r^2 its squared half diagonal (pbrt-v4 clamps
+        d^2 at |diagonal| / 2, which is not invariant under a change of scale). Branch-free:
+        np.where on random masks costs 15x a multiply, so cos(max(a - b, 0)) is
+        max(cos(a - b), 2 [a < b] - 1) (cosines lie in [-1, 1])."""
+        one, two = np.float32(1.0), np.float32(2.0)
+        index = np.concatenate([node, node + len(self.child)])
+        m = len(node)
+        cx, cy, cz, ax, ay, az, r2, phi, cos_o, sin_o, cos_e = (np.take(c, index).reshape(2, m) for c in self.columns)
+        dx, dy, dz = p[0] - cx, p[1] - cy, p[2] - cz
+        d2 = dx * dx + dy * dy + dz * dz
+        inv = one / np.sqrt(np.maximum(d2, np.float32(1e-30)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sin2_b = np.fmin(r2 / d2, one)  # 1 inside the bounding sphere (and at its centre)
+        cos_b = np.sqrt(one - sin2_b)
+        cos_b -= d2 <= r2  # -1 inside: every direction
+        sin_b = np.sqrt(sin2_b)
+        # alpha = theta_o + theta_b; where alpha >= pi (sin alpha < 0 or cos_b = -1) every direction is in
+        cos_a = cos_o * cos_b - sin_o * sin_b
+        sin_a = sin_o * cos_b + cos_o * sin_b
+        cos_w = (ax * dx + ay * dy + az * dz) * inv
+        sin_w = np.sqrt(np.maximum(one - cos_w * cos_w, 0))
+        cos_p = np.maximum(cos_w * cos_a + sin_w * sin_a, two * ((cos_w > cos_a) | (sin_a < 0) | (cos_b < 0)) - one)
+        cos_i = np.abs(n[0] * dx + n[1] * dy + n[2] * dz) * inv
+        sin_i = np.sqrt(np.maximum(one - cos_i * cos_i, 0))
+        cos_pi = np.maximum(cos_i * cos_b + sin_i * sin_b, two * (cos_i > cos_b) - one)
+        value = phi * cos_p
+        value *= np.maximum(cos_pi, 0)
+        value /= np.maximum(d2, r2)
+        value *= cos_p > cos_e
+        return value
+
+    def _step(self, node, p, n):
+        """(first child (m,), P(first child) (m,) float32, alive (m,) bool: some child matters)."""
+        both = self.importance(node, p, n)
+        total = both[0] + both[1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p0 = both[0] / total
+        return self.child[node], p0, total > 0
+
+    def sample(self, u, p, n):
+        """For each lane (u (m,) in [0, 1), points p (3, m), normals n (3, m)): (light (m,) int64,
+        P(light | p, n) (m,) float32 (0: no light matters here, light -1), u's remainder (m,)
+        float32 in [0, 1) after the choices, for reuse)."""
+        m = len(u)
+        node = np.zeros(m, np.int64)
+        prob = np.ones(m, np.float32)
+        u = np.array(u, np.float32)
+        lanes = None
+        one = np.float32(1.0)
+        while True:
+            at = node if lanes is None else node[lanes]
+            c0, p0, alive = self._step(at, p, n)
+            uu = u if lanes is None else u[lanes]
+            first = uu < p0
+            second = ~first
+            chosen = p0 * first + (one - p0) * second  # exact: one term is 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rest = np.minimum((uu - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
+            at = c0 + second
+            keep = alive & (self.child[at] >= 0)
+            if lanes is None:
+                u, node = rest, at
+                prob *= np.where(alive, chosen, 0)
+            else:
+                u[lanes], node[lanes] = rest, at
+                prob[lanes] *= np.where(alive, chosen, 0)
+            if not keep.all():
+                node[(np.arange(m) if lanes is None else lanes)[~alive]] = -1
+                lanes = np.flatnonzero(keep) if lanes is None else lanes[keep]
+                if not len(lanes):
+                    break
+                p, n = p[:, keep], n[:, keep]
+        light = np.where(node >= 0, self.light[np.maximum(node, 0)], -1)
+        return light, prob, u
+
+    def probability(self, light, p, n) -> np.ndarray:
+        """(m,) float32 P(light | p, n) with which `sample` picks lights light (m,) at points p
+        (3, m) with normals n (3, m): the choices along each light's bit trail, in sample's order."""
+        m = len(light)
+        node = np.zeros(m, np.int64)
+        prob = np.ones(m, np.float32)
+        trail, depth = self.trail[light], self.depth[light]
+        lanes, level = np.arange(m), 0
+        while len(lanes):
+            c0, p0, alive = self._step(node[lanes], take(p, lanes), take(n, lanes))
+            second = ((trail[lanes] >> np.uint64(level)) & np.uint64(1)).astype(bool)
+            prob[lanes] *= np.where(alive, p0 * ~second + (np.float32(1) - p0) * second, 0)
+            node[lanes] = c0 + second
+            level += 1
+            lanes = lanes[alive & (depth[lanes] > level)]
+        return prob
