@@ -13,13 +13,11 @@ the probability recomputed for a BSDF-sampled hit of it are equal to the last bi
 The tree is built once on the host in float64 (pbrt-v4's split: the widest-cost-saving plane of
 BUCKETS per axis by the surface-area-orientation heuristic, evaluated for all nodes of one depth
 at once) and stored as flat float32 node arrays; traversal runs level by level over all lanes
-together, float32 for the importance, float64 for the reused random number.
+together, in float32 (the two children of a node side by side, one gather per column).
 """
 from __future__ import annotations
 
 import numpy as np
-
-from pathtracer.core.vector import take
 
 BUCKETS = 12  # candidate split planes per axis and node (pbrt-v4)
 MAX_DEPTH = 64  # a light's bit trail is one uint64
@@ -167,11 +165,13 @@ class LightTree:
     def __init__(self, lo, hi, phi, axis, cos_o, cos_e) -> None:
         """lo, hi (k, 3) each light's bounds, phi (k,) its power, axis (k, 3) its unit emission axis,
         cos_o (k,) the spread of its normals about it, cos_e (k,) of its emission about a normal
-        (a one-sided Lambertian triangle: its normal, 1, 0). All float64."""
+        (a one-sided Lambertian triangle: its normal, 1, 0; theta_e <= pi / 2 as in pbrt-v4). All float64."""
         data = tuple(np.asarray(x, np.float64) for x in (lo, hi, phi, axis, cos_o, cos_e))
         k = len(data[2])
         if k < 2:
             raise ValueError("a light tree needs two lights or more")
+        if not np.all((data[5] >= 0) & (data[5] <= 1)):  # importance clamps cos(theta') at 0
+            raise ValueError("emission spreads theta_e beyond pi / 2 (cos_e < 0) are not supported")
         order, start, end, child, levels = self._build(k, data)
         self.count, nodes = k, 2 * k - 1
         leaf = child < 0
@@ -197,11 +197,12 @@ class LightTree:
         self.phi, self.axis = f32(n_phi), f32(n_axis.T)
         self.cos_o, self.sin_o = f32(n_cos_o), f32(np.sqrt(np.maximum(0.0, 1 - n_cos_o ** 2)))
         self.cos_e = f32(n_cos_e)
-        # what importance() gathers for the two children of node q, at q and at q + N of each flat
-        # array (the children's columns stored by parent: one index for both)
+        # what importance() gathers for the two children of node q: entry q of each column holds the
+        # pair (first child, second child) as one complex64, so that one gather gives (m, 2)
         first = np.maximum(self.child, 0)
-        self.columns = tuple(np.ascontiguousarray(np.concatenate([c[first], c[first + 1]])) for c in
-                             (*self.centre, *self.axis, self.radius2, self.phi, self.cos_o, self.sin_o, self.cos_e))
+        cones = (self.cos_e,) if np.any(n_cos_e > 0) else ()  # all hemispheres (theta_e = pi / 2): no test
+        self.columns = tuple(np.ascontiguousarray(np.stack([c[first], c[first + 1]], axis=1)).view(np.complex64)[:, 0]
+                             for c in (*self.centre, *self.axis, self.radius2, self.phi, self.cos_o, self.sin_o, *cones))
         self.trail, self.depth = self._trails(k)
 
     @staticmethod
@@ -257,48 +258,58 @@ class LightTree:
         return trail, depth
 
     def importance(self, node, p, n) -> np.ndarray:
-        """(2, m) float32 importance of the two children of nodes node (m,) for points p (3, m)
-        with normals n (3, m): phi cos(theta') |cos(theta'_i)| / max(d^2, r^2), where theta' =
-        max(theta_w - theta_o - theta_b, 0) is the least angle between the cone's axis widened by
-        the box's angular radius theta_b and the direction from the box's centre to p (theta_w), 0
-        past theta_e, and theta'_i = max(theta_i - theta_b, 0) the least angle between n and the
-        box. d is the distance from the box's centre, r^2 its squared half diagonal (pbrt-v4 clamps
-        d^2 at |diagonal| / 2, which is not invariant under a change of scale). Branch-free:
-        np.where on random masks costs 15x a multiply, so cos(max(a - b, 0)) is
-        max(cos(a - b), 2 [a < b] - 1) (cosines lie in [-1, 1])."""
-        one, two = np.float32(1.0), np.float32(2.0)
-        index = np.concatenate([node, node + len(self.child)])
-        m = len(node)
-        cx, cy, cz, ax, ay, az, r2, phi, cos_o, sin_o, cos_e = (np.take(c, index).reshape(2, m) for c in self.columns)
+        """(m, 2) float32 importance of the two children of nodes node (m,) for points p and
+        normals n given as pairs (3, m) complex64 (each lane's twice, see `pairs`): phi cos(theta')
+        |cos(theta'_i)| / max(d^2, r^2), where theta' = max(theta_w - theta_o - theta_b, 0) is the
+        least angle between the cone's axis widened by the box's angular radius theta_b and the
+        direction from the box's centre to p (theta_w), 0 past theta_e, and theta'_i =
+        max(theta_i - theta_b, 0) the least angle between n and the box. d is the distance from the
+        box's centre, r^2 its squared half diagonal (pbrt-v4 clamps d^2 at |diagonal| / 2, which is
+        not invariant under a change of scale); inside the bounding sphere every direction counts
+        (theta' = theta'_i = 0). Branch-free: np.where on random masks costs 15x a multiply, so
+        max(cos(max(a - b, 0)), 0) is max(cos(a - b), [a < b]) (the bool as 0 or 1)."""
+        one = np.float32(1.0)
+        p, n = (x.view(np.float32).reshape(3, -1, 2) for x in (p, n))
+        cx, cy, cz, ax, ay, az, r2, phi, cos_o, sin_o, *cos_e = (
+            np.take(c, node, mode="clip").view(np.float32).reshape(-1, 2) for c in self.columns)
         dx, dy, dz = p[0] - cx, p[1] - cy, p[2] - cz
         d2 = dx * dx + dy * dy + dz * dz
         inv = one / np.sqrt(np.maximum(d2, np.float32(1e-30)))
         with np.errstate(divide="ignore", invalid="ignore"):
             sin2_b = np.fmin(r2 / d2, one)  # 1 inside the bounding sphere (and at its centre)
         cos_b = np.sqrt(one - sin2_b)
-        cos_b -= d2 <= r2  # -1 inside: every direction
         sin_b = np.sqrt(sin2_b)
-        # alpha = theta_o + theta_b; where alpha >= pi (sin alpha < 0 or cos_b = -1) every direction is in
+        # alpha = theta_o + theta_b; where alpha >= pi (sin alpha < 0) or p is inside, every direction is in
         cos_a = cos_o * cos_b - sin_o * sin_b
         sin_a = sin_o * cos_b + cos_o * sin_b
         cos_w = (ax * dx + ay * dy + az * dz) * inv
         sin_w = np.sqrt(np.maximum(one - cos_w * cos_w, 0))
-        cos_p = np.maximum(cos_w * cos_a + sin_w * sin_a, two * ((cos_w > cos_a) | (sin_a < 0) | (cos_b < 0)) - one)
+        inside = (cos_w > cos_a) | (sin_a < 0) | (d2 <= r2)
+        value = np.maximum(cos_w * cos_a + sin_w * sin_a, inside)  # max(cos theta', 0)
+        if cos_e:  # some emission narrower than a hemisphere: 0 past theta_e
+            value *= value > cos_e[0]
         cos_i = np.abs(n[0] * dx + n[1] * dy + n[2] * dz) * inv
         sin_i = np.sqrt(np.maximum(one - cos_i * cos_i, 0))
-        cos_pi = np.maximum(cos_i * cos_b + sin_i * sin_b, two * (cos_i > cos_b) - one)
-        value = phi * cos_p
-        value *= np.maximum(cos_pi, 0)
+        value *= np.maximum(cos_i * cos_b + sin_i * sin_b, cos_i > cos_b)  # max(cos theta'_i, 0); 1 inside (theta_b = pi / 2)
+        value *= phi
         value /= np.maximum(d2, r2)
-        value *= cos_p > cos_e
         return value
 
+    @staticmethod
+    def pairs(x: np.ndarray) -> np.ndarray:
+        """(3, m) complex64: each lane's column of x (3, m) twice, as importance() computes in
+        (m, 2) (one complex64 per lane, so that selecting lanes moves one item each)."""
+        x = np.asarray(x, np.float32)
+        return np.ascontiguousarray(np.repeat(x[:, :, None], 2, axis=2)).view(np.complex64)[:, :, 0]
+
     def _step(self, node, p, n):
-        """(first child (m,), P(first child) (m,) float32, alive (m,) bool: some child matters)."""
+        """(first child (m,), P(first child) (m,) float32, alive (m,) bool: some child matters);
+        p, n as pairs."""
         both = self.importance(node, p, n)
-        total = both[0] + both[1]
+        first = both[:, 0]
+        total = first + both[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
-            p0 = both[0] / total
+            p0 = first / total
         return self.child[node], p0, total > 0
 
     def sample(self, u, p, n):
@@ -309,6 +320,7 @@ class LightTree:
         node = np.zeros(m, np.int64)
         prob = np.ones(m, np.float32)
         u = np.array(u, np.float32)
+        p, n = self.pairs(p), self.pairs(n)
         lanes = None
         one = np.float32(1.0)
         while True:
@@ -333,7 +345,7 @@ class LightTree:
                 lanes = np.flatnonzero(keep) if lanes is None else lanes[keep]
                 if not len(lanes):
                     break
-                p, n = p[:, keep], n[:, keep]
+                p, n = np.compress(keep, p, axis=1), np.compress(keep, n, axis=1)  # C-contiguous
         light = np.where(node >= 0, self.light[np.maximum(node, 0)], -1)
         return light, prob, u
 
@@ -344,12 +356,16 @@ class LightTree:
         node = np.zeros(m, np.int64)
         prob = np.ones(m, np.float32)
         trail, depth = self.trail[light], self.depth[light]
+        p, n = self.pairs(p), self.pairs(n)
         lanes, level = np.arange(m), 0
         while len(lanes):
-            c0, p0, alive = self._step(node[lanes], take(p, lanes), take(n, lanes))
+            c0, p0, alive = self._step(node[lanes], p, n)
             second = ((trail[lanes] >> np.uint64(level)) & np.uint64(1)).astype(bool)
             prob[lanes] *= np.where(alive, p0 * ~second + (np.float32(1) - p0) * second, 0)
             node[lanes] = c0 + second
             level += 1
-            lanes = lanes[alive & (depth[lanes] > level)]
+            keep = alive & (depth[lanes] > level)
+            if not keep.all():
+                p, n = np.compress(keep, p, axis=1), np.compress(keep, n, axis=1)  # C-contiguous
+            lanes = lanes[keep]
         return prob
