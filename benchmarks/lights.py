@@ -1,5 +1,5 @@
 """Light sampling on the two scenes of issue 23 (scenes/lights/make_lights.py: many-lights,
-large-light): relMSE against a high-spp reference, seconds, and efficiency 1 / (relMSE x seconds)
+large-light; hall-4 and hall-16, the hall with 4 and 16 lamps; the two Cornell boxes): relMSE against a high-spp reference, seconds, and efficiency 1 / (relMSE x seconds)
 at each spp, the median over seeds.
 
     python benchmarks/lights.py [--size 160x120] [--spp 16,64,256] [--seeds 3] [--ref-spp 4096]
@@ -8,7 +8,8 @@ at each spp, the median over seeds.
 
 Each variant of the light sampling (integrator/lights.py: the power table with points uniform in area,
 as before issue 23, LIGHT_TREE_MIN = None; the light tree from LIGHT_TREE_MIN emitters on; the tree
-with triangles sampled by solid angle, SOLID_ANGLE_SAMPLING) renders every seed, the variants
+with triangles sampled by solid angle, SOLID_ANGLE_SAMPLING; the tree from 2 emitters on,
+tree-from-2, for choosing LIGHT_TREE_MIN) renders every seed, the variants
 interleaved seed by seed, so that a shared machine's load falls on all; the last columns are the
 efficiency against the first variant's in the same run.
 
@@ -46,14 +47,15 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORNELL = {"look_from": (-278.0, 273.0, 800.0), "look_at": (-278.0, 273.0, 0.0), "fov": 39.3}
 VARIANTS = {"table": {"LIGHT_TREE_MIN": None, "SOLID_ANGLE_SAMPLING": False},
             "tree": {"LIGHT_TREE_MIN": lights.LIGHT_TREE_MIN, "SOLID_ANGLE_SAMPLING": False},
-            "tree+angle": {"LIGHT_TREE_MIN": lights.LIGHT_TREE_MIN, "SOLID_ANGLE_SAMPLING": True}}
+            "tree+angle": {"LIGHT_TREE_MIN": lights.LIGHT_TREE_MIN, "SOLID_ANGLE_SAMPLING": True},
+            "tree-from-2": {"LIGHT_TREE_MIN": 2, "SOLID_ANGLE_SAMPLING": False}}  # for choosing LIGHT_TREE_MIN
 
 
 def _scenes(folder: str) -> tuple:
     spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    paths = dict(module.main(folder), **{c: os.path.join(ROOT, "scenes", c, f"{c}.obj") for c in ("cornell-box", "cornell-spheres")})
+    paths = dict(module.main(folder, halls=True), **{c: os.path.join(ROOT, "scenes", c, f"{c}.obj") for c in ("cornell-box", "cornell-spheres")})
     return paths, dict(module.CAMERAS, **{"cornell-box": CORNELL, "cornell-spheres": CORNELL})
 
 

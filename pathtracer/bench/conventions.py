@@ -156,6 +156,13 @@ def _scenes():
     scenes["tiny-light"] = (make_scene([floor, (tiny, {"albedo": (0, 0, 0), "emission": (1e6 * 0.5,) * 3})],
                                        source="tiny-light"),
                             look_at((0, 0.02, 0.02), (0, 0, 0), (0, 1, 0), 60))
+    # large and close: a 2 x 2 light facing down 0.25 above the plane, seen past its edge, where the
+    # geometry term cos cos / d^2 of a point uniform on the light varies most over the light
+    w, h = 1.0, 0.25
+    panel = quad((-w, h, -w), (w, h, -w), (w, h, w), (-w, h, w))
+    scenes["large-light"] = (make_scene([floor, (panel, {"albedo": (0, 0, 0), "emission": (2, 2, 2)})],
+                                        source="large-light"),
+                             look_at((0, 0.6, 3.0), (0, 0, 0.6), (0, 1, 0), 50))
     glossy = load_scene(bundled_scene("cornell-box.gltf"))
     m = glossy.materials
     emitting = np.any(m.emission > 0, axis=1)

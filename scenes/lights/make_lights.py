@@ -10,7 +10,8 @@ here, nothing hand-tuned to a result):
   wall, all within one panel width of it.
 
 Run: python scenes/lights/make_lights.py [OUT_DIR]   (default: this folder; the files are not in git,
-the benchmarks write them to a temporary folder). CAMERAS gives each scene's view for --look-from,
+the benchmarks write them to a temporary folder; main(folder, halls=True) also writes the hall with
+2 x 2 and 4 x 4 lamps, HALLS). CAMERAS gives each scene's view for --look-from,
 --look-at, --fov.
 """
 import os
@@ -67,14 +68,17 @@ class Obj:
         return path
 
 
-def many_lights() -> Obj:
-    obj = Obj("many-lights")
+def many_lights(grid: int = 8, name: str = "many-lights") -> Obj:
+    """The hall with grid x grid lamps over the same ceiling area (8: the benchmark scene)."""
+    obj = Obj(name)
     wall, stone = obj.material("wall", kd=(0.6, 0.6, 0.6)), obj.material("stone", kd=(0.45, 0.4, 0.35))
     obj.box(wall, (-12.0, 0.0, -8.0), (12.0, 4.0, 8.0), inward=True)
-    order = np.random.default_rng(23).permutation(64)  # which lamp gets which of the 64 radiances
-    xs, zs = -9.1 + 2.6 * np.arange(8), -9.1 * 16 / 24 + 1.733 * np.arange(8)
-    for k, (i, j) in enumerate((i, j) for i in range(8) for j in range(8)):
-        le = 0.5 * 10 ** (2 * order[k] / 63)
+    count = grid * grid
+    order = np.random.default_rng(23).permutation(count)  # which lamp gets which of the radiances
+    step = 7 / max(grid - 1, 1)  # 1 for the 8 x 8 grid
+    xs, zs = -9.1 + 2.6 * step * np.arange(grid), -9.1 * 16 / 24 + 1.733 * step * np.arange(grid)
+    for k, (i, j) in enumerate((i, j) for i in range(grid) for j in range(grid)):
+        le = 0.5 * 10 ** (2 * order[k] / max(count - 1, 1))
         lamp = obj.material(f"lamp{k:02d}", ke=(le, 0.9 * le, 0.75 * le))
         x, z = xs[i], zs[j]
         obj.quad(lamp, (x - 0.15, 3.999, z - 0.15), (0.3, 0, 0), (0, 0, 0.3))  # facing down
@@ -99,9 +103,17 @@ def large_light() -> Obj:
     return obj
 
 
-def main(folder: str = HERE) -> dict:
+# fewer lamps in the same hall (2 x 2 and 4 x 4: 8 and 32 emissive triangles), for measuring from how
+# many emitters on the light tree pays (benchmarks/lights.py)
+HALLS = {"hall-4": 2, "hall-16": 4}
+CAMERAS.update({name: CAMERAS["many-lights"] for name in HALLS})
+
+
+def main(folder: str = HERE, halls: bool = False) -> dict:
+    """{name: OBJ path} of the scenes written into folder (halls: also HALLS')."""
     os.makedirs(folder, exist_ok=True)
-    return {obj.name: obj.write(folder) for obj in (many_lights(), large_light())}
+    objs = [many_lights(), large_light()] + ([many_lights(grid, name) for name, grid in HALLS.items()] if halls else [])
+    return {obj.name: obj.write(folder) for obj in objs}
 
 
 if __name__ == "__main__":

@@ -61,3 +61,19 @@ def test_they_render_from_their_cameras(scenes, name):
     scene, camera = scenes[0][name], scenes[1][name]
     image = pathtracer.render(scene, 24, 16, spp=4, seed=1, **camera).image
     assert np.all(np.isfinite(image)) and image.mean() > 0
+
+
+def test_halls_with_fewer_lamps(tmp_path):
+    """hall-4 and hall-16 (for choosing LIGHT_TREE_MIN) are the hall with 2 x 2 and 4 x 4 lamps over
+    the same two decades of radiance; the 8 x 8 hall is the many-lights scene itself."""
+    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    paths = module.main(str(tmp_path), halls=True)
+    for name, lamps in (("hall-4", 4), ("hall-16", 16)):
+        scene = pathtracer.load_scene(paths[name])
+        index, le = _emitters(scene)
+        assert len(index) == lamps and len(scene.emissive_triangles()) == 2 * lamps
+        assert abs(le.max() / le.min() - 100) < 1e-3
+        assert module.CAMERAS[name] == module.CAMERAS["many-lights"]
+    assert module.many_lights(8).lines == module.many_lights().lines
