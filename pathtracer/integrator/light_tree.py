@@ -160,6 +160,12 @@ class LightTree:
     bounding sphere, and the least squared distance importance uses), phi (N,), axis (3, N),
     cos_o, sin_o, cos_e (N,). Per light: trail (k,) uint64, the child taken at each depth (bit d
     for depth d, 1 = second child), and depth (k,).
+
+    Twins: two leaves under one node with the same bounds (the two triangles of a quad split along
+    its diagonal share their box and normal) have importances in the ratio of their powers
+    wherever the point is, so traversal stops at their parent and picks one by that ratio,
+    twin_p0 (N,) float32 (the first's share; NaN where a node's children are not twins), without
+    evaluating importance: one level less for every quad light.
     """
 
     def __init__(self, lo, hi, phi, axis, cos_o, cos_e) -> None:
@@ -204,6 +210,8 @@ class LightTree:
         self.columns = tuple(np.ascontiguousarray(np.stack([c[first], c[first + 1]], axis=1)).view(np.complex64)[:, 0]
                              for c in (*self.centre, *self.axis, self.radius2, self.phi, self.cos_o, self.sin_o, *cones))
         self.trail, self.depth = self._trails(k)
+        self.twin_p0 = self._twins(n_lo, n_hi, n_phi, n_axis, n_cos_o, n_cos_e)
+        self.descend = (self.child >= 0) & np.isnan(self.twin_p0)  # interior, children not twins
 
     @staticmethod
     def _build(k, data):
@@ -240,6 +248,23 @@ class LightTree:
         if len(levels) > MAX_DEPTH:
             raise ValueError(f"light tree deeper than {MAX_DEPTH}")
         return order, start, end, child, levels
+
+    def _twins(self, lo, hi, phi, axis, cos_o, cos_e) -> np.ndarray:
+        """(N,) float32: for nodes whose two children are leaves with the same box, axis and cones
+        (to 1e-9 of the box's size, in float64), the first child's share of their power; NaN
+        elsewhere."""
+        twin = np.full(len(self.child), np.nan, np.float32)
+        q = np.flatnonzero(self.child >= 0)
+        a, b = self.child[q], self.child[q] + 1
+        size = np.max(hi[q] - lo[q], axis=1, keepdims=True)
+        same = ((self.child[a] < 0) & (self.child[b] < 0)
+                & np.all(np.abs(lo[a] - lo[b]) <= 1e-9 * size, axis=1) & np.all(np.abs(hi[a] - hi[b]) <= 1e-9 * size, axis=1)
+                & (np.sum(axis[a] * axis[b], axis=1) >= 1 - 1e-9)
+                & (np.abs(cos_o[a] - cos_o[b]) <= 1e-9) & (np.abs(cos_e[a] - cos_e[b]) <= 1e-9))
+        q, a, b = q[same], a[same], b[same]
+        total = phi[a] + phi[b]
+        twin[q] = np.where(total > 0, phi[a] / np.where(total > 0, total, 1), 0.5)
+        return twin
 
     def _trails(self, k):
         """(trail (k,) uint64, depth (k,) int64) of every light, from the root down."""
@@ -323,7 +348,7 @@ class LightTree:
         p, n = self.pairs(p), self.pairs(n)
         lanes = None
         one = np.float32(1.0)
-        while True:
+        while self.descend[0]:  # (not at all where the root's children are twins)
             at = node if lanes is None else node[lanes]
             c0, p0, alive = self._step(at, p, n)
             uu = u if lanes is None else u[lanes]
@@ -333,7 +358,7 @@ class LightTree:
             with np.errstate(divide="ignore", invalid="ignore"):
                 rest = np.minimum((uu - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
             at = c0 + second
-            keep = alive & (self.child[at] >= 0)
+            keep = alive & self.descend[at]
             if lanes is None:
                 u, node = rest, at
                 prob *= np.where(alive, chosen, 0)
@@ -346,6 +371,15 @@ class LightTree:
                 if not len(lanes):
                     break
                 p, n = np.compress(keep, p, axis=1), np.compress(keep, n, axis=1)  # C-contiguous
+        twins = np.flatnonzero(node >= 0)
+        twins = twins[~np.isnan(self.twin_p0[node[twins]])]
+        if len(twins):  # the twin leaves' parent: pick one by power
+            p0, uu = self.twin_p0[node[twins]], u[twins]
+            second = uu >= p0
+            chosen = p0 * ~second + (one - p0) * second
+            prob[twins] *= chosen
+            u[twins] = np.minimum((uu - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
+            node[twins] = self.child[node[twins]] + second
         light = np.where(node >= 0, self.light[np.maximum(node, 0)], -1)
         return light, prob, u
 
@@ -358,14 +392,20 @@ class LightTree:
         trail, depth = self.trail[light], self.depth[light]
         p, n = self.pairs(p), self.pairs(n)
         lanes, level = np.arange(m), 0
+        lanes = lanes[self.descend[node]]
         while len(lanes):
             c0, p0, alive = self._step(node[lanes], p, n)
             second = ((trail[lanes] >> np.uint64(level)) & np.uint64(1)).astype(bool)
             prob[lanes] *= np.where(alive, p0 * ~second + (np.float32(1) - p0) * second, 0)
-            node[lanes] = c0 + second
+            node[lanes] = np.where(alive, c0 + second, 0)
             level += 1
-            keep = alive & (depth[lanes] > level)
+            keep = alive & self.descend[node[lanes]]
             if not keep.all():
                 p, n = np.compress(keep, p, axis=1), np.compress(keep, n, axis=1)  # C-contiguous
             lanes = lanes[keep]
+        twins = np.flatnonzero(~np.isnan(self.twin_p0[node]) & (prob > 0))
+        if len(twins):  # ended at the twin leaves' parent, as sample does: the last bit picks by power
+            p0 = self.twin_p0[node[twins]]
+            second = ((trail[twins] >> (depth[twins] - 1).astype(np.uint64)) & np.uint64(1)).astype(bool)
+            prob[twins] *= p0 * ~second + (np.float32(1) - p0) * second
         return prob

@@ -93,6 +93,54 @@ def test_probabilities_match_per_lane_receivers():
     assert np.all(prob[ok] > 0)
 
 
+def _quads(rng, count):
+    """count axis-aligned quads split along a diagonal (2 count triangles: each quad's two share box
+    and normal), facing -y, at random places, powers and sizes; and their triangles' powers."""
+    corner = rng.uniform(-4, 4, (count, 3))
+    size = rng.uniform(0.1, 0.6, (count, 1))
+    a, c = corner, corner + size * np.array([1.0, 0.0, 1.0])
+    lo, hi = np.repeat(np.minimum(a, c), 2, axis=0), np.repeat(np.maximum(a, c), 2, axis=0)
+    power = 10 ** rng.uniform(-1, 1, 2 * count)
+    normal = np.tile([0.0, -1.0, 0.0], (2 * count, 1))
+    return lo, hi, power, normal
+
+
+def test_twin_leaves_are_picked_by_power_and_probabilities_stay_exact():
+    """The two triangles of a quad are twins (same box and normal): traversal stops at their parent
+    and picks one by power, and the frequencies still match the reported probabilities."""
+    rng = np.random.default_rng(5)
+    lo, hi, power, normal = _quads(rng, 12)
+    k = len(power)
+    tree = LightTree(lo, hi, power, normal, np.ones(k), np.zeros(k))
+    twins = np.flatnonzero(~np.isnan(tree.twin_p0))
+    assert len(twins) == 12 and not tree.descend[twins].any()
+    first = tree.light[tree.child[twins]]
+    second = tree.light[tree.child[twins] + 1]
+    np.testing.assert_allclose(tree.twin_p0[twins], power[first] / (power[first] + power[second]), rtol=1e-6)
+    m = 200_000
+    for point, nrm in (((0.0, -6.0, 0.0), (0.0, 1.0, 0.0)), ((1.0, -0.5, 2.0), (0.6, 0.8, 0.0))):
+        p = np.repeat(np.float32(point)[:, None], m, axis=1)
+        n = np.repeat(np.float32(nrm)[:, None], m, axis=1)
+        light, prob, rest = tree.sample(rng.random(m, dtype=np.float32), p, n)
+        picked = light >= 0
+        expected = tree.probability(np.arange(k), p[:, :k], n[:, :k]).astype(np.float64)
+        observed = np.append(np.bincount(light[picked], minlength=k), np.sum(~picked))
+        pvalue, dof = chi2_test(observed, m * np.append(expected, max(0.0, 1 - expected.sum())))
+        assert pvalue > 1e-4 and dof > 10, (pvalue, dof)
+        assert np.array_equal(prob[picked], tree.probability(light[picked], p[:, picked], n[:, picked]))
+        counts = np.histogram(rest[picked], bins=20, range=(0, 1))[0]
+        assert chi2_test(counts, np.full(20, picked.sum() / 20))[0] > 1e-4
+    # one quad: the root's children are twins, nothing to evaluate, the same choice everywhere
+    one = LightTree(lo[:2], hi[:2], power[:2], normal[:2], np.ones(2), np.zeros(2))
+    assert not one.descend[0]
+    p = rng.uniform(-5, 5, (3, 1000)).astype(np.float32)
+    n = np.tile(np.float32([[0], [1], [0]]), (1, 1000))
+    light, prob, _ = one.sample(rng.random(1000, dtype=np.float32), p, n)
+    share = np.float32(power[0] / (power[0] + power[1]))
+    assert np.array_equal(np.sort(np.unique(prob)), np.sort(np.unique(np.where(light == 0, share, np.float32(1) - share))))
+    assert np.array_equal(prob, one.probability(light, p, n))
+
+
 def test_every_node_bounds_what_is_below_it():
     k = 80
     lo, hi, power, normal, _ = _triangles(np.random.default_rng(4), k)
