@@ -26,8 +26,10 @@ SMALL_TABLE = 8  # emitters picked by comparisons rather than a binary search
 # (triangle_lights.py), where it is between SOLID_ANGLE_MIN and SOLID_ANGLE_MAX; False: uniform in area
 SOLID_ANGLE_SAMPLING = False
 # from this many emissive triangles on, NEE picks one by a light tree (light_tree.py: by its importance
-# for the shading point and normal) rather than by power alone (None: never)
-LIGHT_TREE_MIN = 16
+# for the shading point and normal) rather than by power alone (None: never). Measured with
+# benchmarks/lights.py (docs/benchmarks.md, light sampling): 1.1x the table's efficiency with 8
+# (4 quad lamps), 2.0x with 32; with one quad light (2) the same image at 1.06-1.12x the time
+LIGHT_TREE_MIN = 8
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
 F32_1 = np.float32(1.0)

@@ -11,7 +11,7 @@ here, nothing hand-tuned to a result):
 
 Run: python scenes/lights/make_lights.py [OUT_DIR]   (default: this folder; the files are not in git,
 the benchmarks write them to a temporary folder; main(folder, halls=True) also writes the hall with
-2 x 2 and 4 x 4 lamps, HALLS). CAMERAS gives each scene's view for --look-from,
+2 x 2 and 4 x 4 lamps, HALLS, and the room with its panel cut into 8 x 8 quads, PANELS). CAMERAS gives each scene's view for --look-from,
 --look-at, --fov.
 """
 import os
@@ -90,13 +90,16 @@ def many_lights(grid: int = 8, name: str = "many-lights") -> Obj:
     return obj
 
 
-def large_light() -> Obj:
-    obj = Obj("large-light")
+def large_light(grid: int = 1, name: str = "large-light") -> Obj:
+    """The room with its panel as grid x grid quads (1: the benchmark scene; the same light)."""
+    obj = Obj(name)
     wall = obj.material("wall", kd=(0.7, 0.7, 0.7))
     wood, cloth = obj.material("wood", kd=(0.55, 0.35, 0.2)), obj.material("cloth", kd=(0.2, 0.35, 0.6))
     panel = obj.material("panel", ke=(6.0, 6.0, 5.5))
     obj.box(wall, (0.0, 0.0, 0.0), (4.0, 3.0, 4.0), inward=True)
-    obj.quad(panel, (1.0, 0.75, 0.001), (2.0, 0, 0), (0, 1.5, 0))  # on the back wall z = 0, facing +z
+    for i in range(grid):  # on the back wall z = 0, facing +z
+        for j in range(grid):
+            obj.quad(panel, (1.0 + 2.0 * i / grid, 0.75 + 1.5 * j / grid, 0.001), (2.0 / grid, 0, 0), (0, 1.5 / grid, 0))
     obj.box(wood, (1.2, 0.0, 0.4), (2.8, 0.8, 1.4))       # a table 0.4 from the panel
     obj.box(cloth, (0.2, 0.0, 0.3), (0.9, 0.4, 1.1))      # a low box beside it
     obj.box(wood, (3.999 - 0.4, 1.6, 0.2), (3.999, 1.65, 1.5))  # a shelf on the side wall
@@ -104,15 +107,20 @@ def large_light() -> Obj:
 
 
 # fewer lamps in the same hall (2 x 2 and 4 x 4: 8 and 32 emissive triangles), for measuring from how
-# many emitters on the light tree pays (benchmarks/lights.py)
+# many emitters on the light tree pays; and the large light cut into 8 x 8 quads (128 triangles), for
+# measuring what a tree over parts of a large light gains (benchmarks/lights.py)
 HALLS = {"hall-4": 2, "hall-16": 4}
+PANELS = {"large-light-8x8": 8}
 CAMERAS.update({name: CAMERAS["many-lights"] for name in HALLS})
+CAMERAS.update({name: CAMERAS["large-light"] for name in PANELS})
 
 
 def main(folder: str = HERE, halls: bool = False) -> dict:
-    """{name: OBJ path} of the scenes written into folder (halls: also HALLS')."""
+    """{name: OBJ path} of the scenes written into folder (halls: also HALLS' and PANELS')."""
     os.makedirs(folder, exist_ok=True)
-    objs = [many_lights(), large_light()] + ([many_lights(grid, name) for name, grid in HALLS.items()] if halls else [])
+    objs = [many_lights(), large_light()]
+    if halls:
+        objs += [many_lights(grid, name) for name, grid in HALLS.items()] + [large_light(g, name) for name, g in PANELS.items()]
     return {obj.name: obj.write(folder) for obj in objs}
 
 

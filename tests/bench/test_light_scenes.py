@@ -65,7 +65,8 @@ def test_they_render_from_their_cameras(scenes, name):
 
 def test_halls_with_fewer_lamps(tmp_path):
     """hall-4 and hall-16 (for choosing LIGHT_TREE_MIN) are the hall with 2 x 2 and 4 x 4 lamps over
-    the same two decades of radiance; the 8 x 8 hall is the many-lights scene itself."""
+    the same two decades of radiance; the 8 x 8 hall is the many-lights scene itself; and
+    large-light-8x8 is the large-light room with its panel in 64 quads."""
     spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -77,3 +78,11 @@ def test_halls_with_fewer_lamps(tmp_path):
         assert abs(le.max() / le.min() - 100) < 1e-3
         assert module.CAMERAS[name] == module.CAMERAS["many-lights"]
     assert module.many_lights(8).lines == module.many_lights().lines
+    # the panel cut into 8 x 8 quads: the same light, 128 triangles
+    whole, cut = (pathtracer.load_scene(paths[name]) for name in ("large-light", "large-light-8x8"))
+    assert len(cut.emissive_triangles()) == 128 and module.CAMERAS["large-light-8x8"] == module.CAMERAS["large-light"]
+    for scene in (whole, cut):
+        rows = scene.emissive_triangles()
+        assert abs(scene.area[rows].sum() - 3.0) < 1e-5
+        corners = scene.corners()[rows].reshape(-1, 3) + scene.center
+        np.testing.assert_allclose([corners.min(axis=0), corners.max(axis=0)], [[1, 0.75, 0.001], [3, 2.25, 0.001]], atol=1e-6)

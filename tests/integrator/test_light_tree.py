@@ -185,8 +185,8 @@ def test_union_of_cones_holds_both():
 
 @pytest.mark.parametrize("convention", analytic.CONVENTIONS, ids=lambda c: c.value)
 def test_direct_lighting_through_the_tree_matches_polygon_irradiance(convention, monkeypatch):
-    """The quad light's two triangles picked by the tree, the MIS weight of BSDF-sampled hits
-    from the tree's probability at the last vertex."""
+    """The quad light's two triangles picked by the tree (twins: by power at their parent), the MIS
+    weight of BSDF-sampled hits from the tree's probability at the last vertex."""
     monkeypatch.setattr(lights, "LIGHT_TREE_MIN", 2)
     analytic.test_direct_lighting_matches_polygon_irradiance(convention)
 
