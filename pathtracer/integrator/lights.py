@@ -108,10 +108,16 @@ class EmitterTable:
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
         self._guide = None
-        if LIGHT_TREE_MIN is not None and self.count >= LIGHT_TREE_MIN:
-            corners = np.stack([v0, v0 + e1, v0 + e2]).astype(np.float64)  # (3 corners, k, 3)
-            self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight,
-                                  scene.normal[self.index].astype(np.float64), np.ones(self.count), np.zeros(self.count))
+        # the tree holds the triangles of nonzero power only (black parts of emissive textures are
+        # never chosen anyway): tree_rows its lights' table rows, tree_light the inverse (-1: none)
+        self.tree_rows = np.flatnonzero(weight > 0)
+        if LIGHT_TREE_MIN is not None and len(self.tree_rows) >= max(LIGHT_TREE_MIN, 2):
+            rows = self.tree_rows
+            corners = np.stack([v0[rows], (v0 + e1)[rows], (v0 + e2)[rows]]).astype(np.float64)  # (3 corners, k, 3)
+            self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows],
+                                  scene.normal[self.index[rows]].astype(np.float64), np.ones(len(rows)), np.zeros(len(rows)))
+            self.tree_light = np.full(self.count, -1, np.int64)
+            self.tree_light[rows] = np.arange(len(rows))
 
     def rescale(self, scale: float) -> None:
         """Set the probability of choosing the area emitters at all (it multiplies every pdf_area),
@@ -159,11 +165,11 @@ class EmitterTable:
         (prim, b1, b2), the (u1, u2) that placed the point, and `choice`: None where the
         probability of the triangle is the table's (pdf_area, choice), else (n,) float32 the
         probability the light tree gave it for the shading points p and normals n (3, n), 0 on
-        lanes for which no light matters (their slot is 0: drop them))."""
+        lanes for which no light matters (their slot is arbitrary: drop them))."""
         if self.tree is not None and p is not None:
-            slot, prob, rest = self.tree.sample(u_select, p, n)
+            light, prob, rest = self.tree.sample(u_select, p, n)
             choice = prob * np.float32(self._scale)
-            slot = np.maximum(slot, 0)
+            slot = self.tree_rows[np.maximum(light, 0)]
             if reuse is not None:
                 u1 = np.where(prob >= REUSE_MIN_P, np.minimum(rest, 1.0 - 2.0 ** -24), reuse).astype(np.float32)
         else:
@@ -183,7 +189,14 @@ class EmitterTable:
     def tree_choice(self, rows: np.ndarray, p: np.ndarray, n: np.ndarray) -> np.ndarray:
         """(m,) float32 the probability NEE picks table rows `rows` from points p with normals n
         (3, m) by the light tree, times the area emitters' share (as sample_points' choice)."""
-        return self.tree.probability(rows, p, n) * np.float32(self._scale)
+        light = self.tree_light[rows]
+        prob = np.zeros(len(rows), np.float32)
+        some = np.flatnonzero(light >= 0)
+        if len(some) == len(rows):
+            prob = self.tree.probability(light, p, n)
+        elif len(some):
+            prob[some] = self.tree.probability(light[some], take(p, some), take(n, some))
+        return prob * np.float32(self._scale)
 
     def _slot(self, u_select: np.ndarray) -> np.ndarray:
         """Table rows picked by u_select: the number of cdf entries <= u (the last entry is 1 > u),

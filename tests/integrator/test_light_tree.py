@@ -243,3 +243,36 @@ def test_the_many_lights_scene_has_the_expectation_of_the_power_table(monkeypatc
     se = np.sqrt(blocks(table.variance) / 256 + blocks(tree.variance) / 256)
     z = np.abs(blocks(tree.image) - blocks(table.image)) / se
     assert z.max() < 5, z
+
+
+def test_emitters_of_zero_power_stay_out_of_the_tree(monkeypatch):
+    """Emissive triangles whose mean emission is 0 (black parts of an emissive texture) are never
+    chosen: the tree is built over the others, never returns them, and gives them probability 0 for
+    MIS, while the others' probabilities are the tree's (sample equals tree_choice per lane)."""
+    rng = np.random.default_rng(9)
+    groups = []
+    for k in range(10):  # ten quads facing -y above a floor
+        x, z = rng.uniform(-3, 3, 2)
+        groups.append((quad((x, 2.0, z), (x + 0.4, 2.0, z), (x + 0.4, 2.0, z + 0.4), (x, 2.0, z + 0.4)),
+                       {"albedo": (0, 0, 0), "emission": (float(rng.uniform(1, 10)),) * 3}))
+    scene = make_scene(groups)
+    black = np.arange(6)  # the first six triangles (three quads) emit nothing on average
+    mean = lights.EmitterTable._mean_emission
+
+    def dimmed(self, s):
+        le = mean(self, s).copy()
+        le[black] = 0
+        return le
+    monkeypatch.setattr(lights.EmitterTable, "_mean_emission", dimmed)
+    monkeypatch.setattr(lights, "LIGHT_TREE_MIN", 2)
+    table = lights.EmitterTable(scene)
+    assert table.tree.count == 14 and not np.isin(black, table.tree_rows).any()
+    m = 20_000
+    p = np.vstack([rng.uniform(-3, 3, m), np.zeros(m), rng.uniform(-3, 3, m)]).astype(np.float32)
+    n = np.repeat(np.float32([[0], [1], [0]]), m, axis=1)
+    _, _, slot, _, _, choice = table.sample_points(rng.random(m, dtype=np.float32), rng.random(m, dtype=np.float32),
+                                                    rng.random(m, dtype=np.float32), None, p, n)
+    ok = choice > 0
+    assert ok.mean() > 0.99 and not np.isin(slot[ok], black).any()
+    assert np.array_equal(table.tree_choice(slot[ok], p[:, ok], n[:, ok]), choice[ok])
+    assert np.all(table.tree_choice(black, p[:, :6], n[:, :6]) == 0)
