@@ -108,16 +108,21 @@ class EmitterTable:
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
         self._guide = None
-        # the tree holds the triangles of nonzero power only (black parts of emissive textures are
-        # never chosen anyway): tree_rows its lights' table rows, tree_light the inverse (-1: none)
+        self._build_tree(np.stack([v0, v0 + e1, v0 + e2]), weight, scene.normal[self.index])
+
+    def _build_tree(self, corners, weight, normal) -> None:
+        """The light tree over the triangles of nonzero power (black parts of emissive textures are
+        never chosen anyway), from LIGHT_TREE_MIN of them on: tree_rows its lights' table rows,
+        tree_light (k,) the inverse (-1: not in it). corners (3, k, 3), weight (k,), normal (k, 3)."""
         self.tree_rows = np.flatnonzero(weight > 0)
-        if LIGHT_TREE_MIN is not None and len(self.tree_rows) >= max(LIGHT_TREE_MIN, 2):
-            rows = self.tree_rows
-            corners = np.stack([v0[rows], (v0 + e1)[rows], (v0 + e2)[rows]]).astype(np.float64)  # (3 corners, k, 3)
-            self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows],
-                                  scene.normal[self.index[rows]].astype(np.float64), np.ones(len(rows)), np.zeros(len(rows)))
-            self.tree_light = np.full(self.count, -1, np.int64)
-            self.tree_light[rows] = np.arange(len(rows))
+        if LIGHT_TREE_MIN is None or len(self.tree_rows) < max(LIGHT_TREE_MIN, 2):
+            return
+        rows = self.tree_rows
+        corners = corners[:, rows].astype(np.float64)
+        self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows], normal[rows].astype(np.float64),
+                              np.ones(len(rows)), np.zeros(len(rows)))
+        self.tree_light = np.full(self.count, -1, np.int64)
+        self.tree_light[rows] = np.arange(len(rows))
 
     def rescale(self, scale: float) -> None:
         """Set the probability of choosing the area emitters at all (it multiplies every pdf_area),
