@@ -1,5 +1,6 @@
 """Light sampling on the two scenes of issue 23 (scenes/lights/make_lights.py: many-lights,
-large-light; hall-4 and hall-16, the hall with 4 and 16 lamps; the two Cornell boxes): relMSE against a high-spp reference, seconds, and efficiency 1 / (relMSE x seconds)
+large-light; hall-4 and hall-16, the hall with 4 and 16 lamps; large-light-8x8, its panel in 64
+quads; the two Cornell boxes; any scene of ../shared/scenes by its folder name, from its own camera): relMSE against a high-spp reference, seconds, and efficiency 1 / (relMSE x seconds)
 at each spp, the median over seeds.
 
     python benchmarks/lights.py [--size 160x120] [--spp 16,64,256] [--seeds 3] [--ref-spp 4096]
@@ -27,6 +28,7 @@ of whole renders on --threads workers: compare them only within one run.
 from __future__ import annotations
 
 import argparse
+import glob
 import importlib.util
 import json
 import os
@@ -42,6 +44,7 @@ from pathtracer.bench.conventions import relmse
 from pathtracer.integrator import lights
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SHARED = os.path.join(ROOT, "..", "shared", "scenes")  # real glTF scenes, by folder name (their README)
 
 
 CORNELL = {"look_from": (-278.0, 273.0, 800.0), "look_at": (-278.0, 273.0, 0.0), "fov": 39.3}
@@ -56,7 +59,12 @@ def _scenes(folder: str) -> tuple:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     paths = dict(module.main(folder, halls=True), **{c: os.path.join(ROOT, "scenes", c, f"{c}.obj") for c in ("cornell-box", "cornell-spheres")})
-    return paths, dict(module.CAMERAS, **{"cornell-box": CORNELL, "cornell-spheres": CORNELL})
+    cameras = dict(module.CAMERAS, **{"cornell-box": CORNELL, "cornell-spheres": CORNELL})
+    for name in sorted(os.listdir(SHARED)) if os.path.isdir(SHARED) else []:  # third-party glTF: their own cameras
+        found = sorted(glob.glob(os.path.join(SHARED, name, "**", "*.gl[tb]*"), recursive=True))
+        if found:
+            paths[name], cameras[name] = found[0], {}
+    return paths, cameras
 
 
 def _reference(name, scene, camera, size, spp, threads, cache):
