@@ -30,6 +30,11 @@ SOLID_ANGLE_SAMPLING = False
 # benchmarks/lights.py (docs/benchmarks.md, light sampling): 1.1x the table's efficiency with 8
 # (4 quad lamps), 2.0x with 32; with one quad light (2) the same image at 1.06-1.12x the time
 LIGHT_TREE_MIN = 8
+# ... and only where the area emitters take at least this share of the light samples (by power, beside
+# the environment and punctual lights): the tree changes only that share, while its probability for
+# the MIS weight of every emitter hit costs the same. LightsPunctualLamp (../shared/scenes), whose
+# 490 emissive triangles take 0.019%: the same error at 1.2-1.3x the time with the tree
+LIGHT_TREE_MIN_SHARE = 0.01
 REUSE_MIN_P = 2.0 ** -8  # below this emitter probability a reused remainder keeps < 16 bits
 GUIDE_STEPS = 6  # steps from a guide-table cell before a binary search finishes the lanes left
 F32_1 = np.float32(1.0)
@@ -64,7 +69,7 @@ class EmitterTable:
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
         self.total_power = np.zeros(3)
-        self.tree = None  # a LightTree from LIGHT_TREE_MIN emitters on
+        self.tree = self._tree = None  # a LightTree from LIGHT_TREE_MIN emitters on (tree: None below LIGHT_TREE_MIN_SHARE)
         if self.count == 0:
             self.cdf = np.zeros(0)
             return
@@ -119,8 +124,8 @@ class EmitterTable:
             return
         rows = self.tree_rows
         corners = corners[:, rows].astype(np.float64)
-        self.tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows], normal[rows].astype(np.float64),
-                              np.ones(len(rows)), np.zeros(len(rows)))
+        self.tree = self._tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows],
+                                           normal[rows].astype(np.float64), np.ones(len(rows)), np.zeros(len(rows)))
         self.tree_light = np.full(self.count, -1, np.int64)
         self.tree_light[rows] = np.arange(len(rows))
 
@@ -133,6 +138,8 @@ class EmitterTable:
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
         self.choice = scale * self._prob64
         self._scale = scale
+        if self._tree is not None:  # the tree only where the area emitters take a share worth it
+            self.tree = self._tree if scale >= LIGHT_TREE_MIN_SHARE else None
 
     def _mean_emission(self, scene) -> np.ndarray:
         """(k, 3) mean emitted radiance of each emissive triangle: the factor, times the mean of

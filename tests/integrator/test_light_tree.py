@@ -276,3 +276,20 @@ def test_emitters_of_zero_power_stay_out_of_the_tree(monkeypatch):
     assert ok.mean() > 0.99 and not np.isin(slot[ok], black).any()
     assert np.array_equal(table.tree_choice(slot[ok], p[:, ok], n[:, ok]), choice[ok])
     assert np.all(table.tree_choice(black, p[:, :6], n[:, :6]) == 0)
+
+
+@pytest.mark.parametrize("intensity, kept", [(1.0, True), (1e5, False)])
+def test_the_tree_only_where_the_area_emitters_have_a_share_worth_it(intensity, kept):
+    """Ten quad lamps and a point light: NEE picks the source by power, and the tree is used only if
+    the lamps' share is at least LIGHT_TREE_MIN_SHARE (it changes nothing else, while its
+    probability for every emitter hit costs the same); without it the MIS weights stay the table's."""
+    from pathtracer.scene.lights import POINT, PunctualLights
+    groups = [(quad((x, 2.0, 0), (x + 0.4, 2.0, 0), (x + 0.4, 2.0, 0.4), (x, 2.0, 0.4)),
+               {"albedo": (0, 0, 0), "emission": (5.0,) * 3}) for x in np.arange(10) - 5.0]
+    scene = make_scene(groups + [(quad((-9, 0, -9), (-9, 0, 9), (9, 0, 9), (9, 0, -9)), {"albedo": (0.5,) * 3})])
+    scene.lights = PunctualLights([POINT], [np.array([0.0, 3.0, 0.0]) - scene.center], [(0, 1, 0)], [[intensity] * 3],
+                                  [1.0], [0.0], [np.inf])
+    sampler = PathIntegrator(scene, RenderSettings()).lights
+    share = float(sampler.source_prob[0])
+    assert (share >= lights.LIGHT_TREE_MIN_SHARE) == kept
+    assert (sampler.emitters.tree is not None) == kept and sampler.needs_prev == kept
