@@ -69,7 +69,7 @@ class EmitterTable:
         self.count = len(self.index)
         self.pdf_area_of_triangle = np.zeros(scene.n_triangles, dtype=np.float32)
         self.total_power = np.zeros(3)
-        self.tree = self._tree = None  # a LightTree from LIGHT_TREE_MIN emitters on (tree: None below LIGHT_TREE_MIN_SHARE)
+        self._tree, self._tree_args = None, None  # the light tree (see `tree`) and what builds it
         if self.count == 0:
             self.cdf = np.zeros(0)
             return
@@ -113,21 +113,33 @@ class EmitterTable:
         self.normal_eps = cm(eps[:, None] * scene.normal[self.index])
         self.cdf32 = self.cdf.astype(np.float32)
         self._guide = None
-        self._build_tree(np.stack([v0, v0 + e1, v0 + e2]), weight, scene.normal[self.index])
+        self._tree_inputs(np.stack([v0, v0 + e1, v0 + e2]), weight, scene.normal[self.index])
 
-    def _build_tree(self, corners, weight, normal) -> None:
-        """The light tree over the triangles of nonzero power (black parts of emissive textures are
-        never chosen anyway), from LIGHT_TREE_MIN of them on: tree_rows its lights' table rows,
-        tree_light (k,) the inverse (-1: not in it). corners (3, k, 3), weight (k,), normal (k, 3)."""
+    def _tree_inputs(self, corners, weight, normal) -> None:
+        """What builds the light tree over the triangles of nonzero power (black parts of emissive
+        textures are never chosen anyway), from LIGHT_TREE_MIN of them on: tree_rows its lights'
+        table rows, tree_light (k,) the inverse (-1: not in it). corners (3, k, 3), weight (k,),
+        normal (k, 3)."""
         self.tree_rows = np.flatnonzero(weight > 0)
         if LIGHT_TREE_MIN is None or len(self.tree_rows) < max(LIGHT_TREE_MIN, 2):
             return
         rows = self.tree_rows
         corners = corners[:, rows].astype(np.float64)
-        self.tree = self._tree = LightTree(corners.min(axis=0), corners.max(axis=0), weight[rows],
-                                           normal[rows].astype(np.float64), np.ones(len(rows)), np.zeros(len(rows)))
+        self._tree_args = (corners.min(axis=0), corners.max(axis=0), weight[rows], normal[rows].astype(np.float64),
+                           np.ones(len(rows)), np.zeros(len(rows)))
         self.tree_light = np.full(self.count, -1, np.int64)
         self.tree_light[rows] = np.arange(len(rows))
+
+    @property
+    def tree(self) -> LightTree | None:
+        """The light tree over the emitters of nonzero power, from LIGHT_TREE_MIN of them on and
+        where the area emitters' share (the scale) is at least LIGHT_TREE_MIN_SHARE; built on first
+        use (not at all where the share is too small)."""
+        if self._tree_args is None or self._scale < LIGHT_TREE_MIN_SHARE:
+            return None
+        if self._tree is None:
+            self._tree = LightTree(*self._tree_args)
+        return self._tree
 
     def rescale(self, scale: float) -> None:
         """Set the probability of choosing the area emitters at all (it multiplies every pdf_area),
@@ -138,8 +150,6 @@ class EmitterTable:
         self.pdf_area = np.ascontiguousarray(self.pdf_area_of_triangle[self.index])
         self.choice = scale * self._prob64
         self._scale = scale
-        if self._tree is not None:  # the tree only where the area emitters take a share worth it
-            self.tree = self._tree if scale >= LIGHT_TREE_MIN_SHARE else None
 
     def _mean_emission(self, scene) -> np.ndarray:
         """(k, 3) mean emitted radiance of each emissive triangle: the factor, times the mean of
