@@ -1,19 +1,25 @@
-"""Side-by-side with Mitsuba 3 on two Cornell scenes: images agree, then time to equal error.
+"""Side-by-side with Mitsuba 3 on Cornell and light-sampling scenes: images agree, then time to equal error.
 
     pip install -e '.[compare]'                    # mitsuba (and drjit) from PyPI
     apt-get install libllvm19                      # for the llvm_ad_rgb variant
-    python benchmarks/vs_mitsuba.py --out DIR [--quick] [--all-samplers]
+    python benchmarks/vs_mitsuba.py --out DIR [--quick] [--all-samplers] [--scenes NAME,...]
 
-Two scenes: the Lambertian Cornell box (scenes/cornell-box/cornell-box.obj) and the same measured
-walls and light with a mirror sphere and a glass sphere (scenes/cornell-spheres/cornell-spheres.obj).
-Both renderers get the same triangles (written to PLY files for Mitsuba, flat-shaded like the OBJ)
+Scenes (--scenes, default the two Cornell ones): the Lambertian Cornell box
+(scenes/cornell-box/cornell-box.obj) and the same measured walls and light with a mirror sphere and
+a glass sphere (scenes/cornell-spheres/cornell-spheres.obj), both with the original Cornell camera
+(the OBJ files have none); and the two light-sampling scenes of issue 23, many-lights (64 small
+lamps over two decades of radiance in an occluded hall) and large-light (a room lit by a panel a
+quarter of its back wall), written by scenes/lights/make_lights.py into a temporary folder and seen
+with its CAMERAS. Both renderers get the same triangles (written to PLY files for Mitsuba, flat-shaded like the OBJ)
 and the same materials, mapped as this renderer reads the MTL: diffuse Kd -> `diffuse`; mirror
 (illum 3, Ns >= 1000: perfect reflection tinted by Ks) -> `conductor` with material "none" and
 specular_reflectance Ks; glass (smooth dielectric, exact Fresnel, index Ni, tint Tf, refracted
 radiance scaled by 1/eta^2) -> `dielectric` with int_ior Ni, ext_ior 1 and the tint as
 specular_reflectance and specular_transmittance (Mitsuba scales by 1/eta^2 in radiance mode too);
-emission Ke -> an `area` emitter. The original Cornell camera for both (the OBJ files have none),
-256x256, max depth 8, box filter, all cores.
+emission Ke -> an `area` emitter of radiance Ke, one-sided as here (it emits from the
+counter-clockwise front face: the PLY keeps the winding and Mitsuba's face normals follow it). The
+same perspective camera for both (look-at, up +y, this project's fov vertical: Mitsuba's fov_axis
+"y"), 256x256, max depth 8, box filter, all cores.
 
 Samplers: this project's "sobol" (default) and "independent"; Mitsuba's "independent",
 "stratified" and "multijitter" in both variants (the lowest-error one chosen in llvm_ad_rgb, error
@@ -24,8 +30,10 @@ box's mean 0.2-0.3% dark at 16-256 spp in both variants, averaged over 4-16 seed
 blocks 6-7 sigma off at 256 spp), "orthogonal" rounds 16, 64, 256 spp up to 25, 121, 289 and
 was less efficient than multijitter at those counts (0.1-0.8x, one shared-machine run).
 First the images must agree: the mean of every 16x16 block within 5 sigma of this project's
-default (sigma from this project's per-pixel variance, estimated from the reference's samples of
-this project and doubled for the two independent estimates). Then, for each spp, the median
+default (sigma^2 the sum of the two images' block variances: this project's from its per-pixel
+variance over the reference's samples of it, the other's the larger of that and its own from the
+per-pixel variance of its repeated runs; Mitsuba's uniform choice among 64 lamps has several times
+this project's variance on many-lights). Then, for each spp, the median
 render time of repeated runs (scene loading and BVH build excluded; the renderers interleaved, one
 run of each in turn, so that a shared machine's drift falls on all alike), the relative MSE against
 one high-spp reference per scene, and efficiency =
@@ -39,6 +47,7 @@ Writes DIR/report.md and DIR/results.json.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -56,6 +65,11 @@ SCENES = {"cornell-box": os.path.join(ROOT, "scenes", "cornell-box", "cornell-bo
 SCENE = SCENES["cornell-box"]
 FOV = 2 * math.degrees(math.atan(12.5 / 35))
 EYE, TARGET = (-278.0, 273.0, 800.0), (-278.0, 273.0, 0.0)
+CORNELL_VIEW = {"look_from": EYE, "look_at": TARGET, "fov": FOV}  # the original Cornell camera
+# written by scenes/lights/make_lights.py (main(folder), CAMERAS) into a temporary folder
+LIGHTS_SCENES = ("many-lights", "large-light")
+TITLES = {"cornell-box": "Cornell box", "cornell-spheres": "Cornell box with a mirror and a glass sphere",
+          "many-lights": "many lights: 64 lamps in an occluded hall", "large-light": "large light: a panel in a room"}
 LLVM_CANDIDATES = ["/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so",
                    "/usr/lib/aarch64-linux-gnu/libLLVM-19.so"]
 OURS_SAMPLERS = ("sobol", "independent")
@@ -64,6 +78,21 @@ MITSUBA_SAMPLERS = ("independent", "stratified", "multijitter")  # exact at 16, 
 # prime squared: never at equal spp), information only
 INFO_SAMPLERS = ("ldsampler", "orthogonal")
 REF_SAMPLERS = ("sobol", "multijitter")  # reference: this project's and Mitsuba's stratified samplers
+
+
+def scene_files(names, folder: str) -> dict:
+    """{name: (OBJ path, view: look_from, look_at, vertical fov in degrees)} of the scenes named; the
+    light-sampling ones written into folder."""
+    unknown = [name for name in names if name not in SCENES and name not in LIGHTS_SCENES]
+    if unknown:
+        raise ValueError(f"unknown scene(s) {', '.join(unknown)}: not in {', '.join(list(SCENES) + list(LIGHTS_SCENES))}")
+    files = {name: (path, CORNELL_VIEW) for name, path in SCENES.items()}
+    if any(name in LIGHTS_SCENES for name in names):
+        spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        files.update({name: (path, module.CAMERAS[name]) for name, path in module.main(folder).items()})
+    return {name: files[name] for name in names}
 
 
 def _write_ply(path: str, v: np.ndarray) -> None:
@@ -95,11 +124,14 @@ def mitsuba_bsdf(scene, m: int) -> dict:
     raise ValueError(f"material {mats.names[m]!r}: kind {kind} has no Mitsuba mapping here")
 
 
-def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independent") -> dict:
+def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independent", view: dict = CORNELL_VIEW) -> dict:
+    """The scene for Mitsuba: one PLY per material, seen from view (look_from, look_at, fov: this
+    project's vertical fov, so fov_axis "y"; up +y as this project's look-at camera)."""
     corners = scene.corners().astype(np.float64) + scene.center
     d = {"type": "scene", "integrator": {"type": "path", "max_depth": 8},
-         "sensor": {"type": "perspective", "fov": FOV, "fov_axis": "y",
-                    "to_world": mi.ScalarTransform4f().look_at(origin=list(EYE), target=list(TARGET), up=[0, 1, 0]),
+         "sensor": {"type": "perspective", "fov": float(view["fov"]), "fov_axis": "y",
+                    "to_world": mi.ScalarTransform4f().look_at(origin=[float(x) for x in view["look_from"]],
+                                                               target=[float(x) for x in view["look_at"]], up=[0, 1, 0]),
                     "film": {"type": "hdrfilm", "width": size, "height": size, "rfilter": {"type": "box"},
                              "pixel_format": "rgb"},
                     "sampler": {"type": sampler, "sample_count": 4}}}
@@ -131,6 +163,8 @@ def main() -> None:
                         help="also Mitsuba's ldsampler and orthogonal (llvm_ad_rgb), for information")
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite OUT/report.md from the OUT/results.json of an earlier run, measuring nothing")
+    parser.add_argument("--scenes", default=",".join(SCENES),
+                        help=f"comma-separated, of {', '.join(list(SCENES) + list(LIGHTS_SCENES))} (default: %(default)s)")
     args = parser.parse_args()
     if args.report_only:
         return report_from(args.out)
@@ -146,7 +180,6 @@ def main() -> None:
     except ImportError:
         sys.exit("mitsuba is not installed: pip install -e '.[compare]'")
     import pathtracer
-    from pathtracer.scene.camera import look_at
 
     size = 64 if args.quick else 256
     spps = (4, 16, 64) if args.quick else (16, 64, 256)
@@ -155,7 +188,6 @@ def main() -> None:
     # reference: this project's sobol + Mitsuba's multijitter (fastest variant), each as two halves
     # with independent seeds (their difference estimates the reference's own noise)
     ref_spp = (256, 2048) if args.quick else (1024, 8192)  # halves of squares: exact for multijitter
-    camera = look_at(EYE, TARGET, (0, 1, 0), FOV)
     variants = ["scalar_rgb"]
     if os.environ.get("DRJIT_LIBLLVM_PATH") and os.path.exists(os.environ["DRJIT_LIBLLVM_PATH"]):
         variants.append("llvm_ad_rgb")
@@ -166,10 +198,15 @@ def main() -> None:
     info_samplers = INFO_SAMPLERS if args.all_samplers else ()
 
     results = {}
-    for scene_name, scene_path in SCENES.items():
-        print(f"== {scene_name}", file=sys.stderr, flush=True)
-        results[scene_name] = measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, repeats,
-                                            check_spp, ref_spp, variants, fast, info_samplers, args.out)
+    with tempfile.TemporaryDirectory() as folder:  # the light-sampling scenes' OBJ files
+        try:
+            files = scene_files([name for name in args.scenes.split(",") if name], folder)
+        except ValueError as error:
+            sys.exit(str(error))
+        for scene_name, (scene_path, view) in files.items():
+            print(f"== {scene_name}", file=sys.stderr, flush=True)
+            results[scene_name] = measure_scene(mi, pathtracer, scene_name, scene_path, view, size, spps, repeats,
+                                                check_spp, ref_spp, variants, fast, info_samplers, args.out)
     measure_seconds = time.perf_counter() - wall_start
     text = report(results, mi.__version__, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers,
                   measure_seconds)
@@ -187,9 +224,11 @@ def main() -> None:
         sys.exit("the images disagree: the timings above compare different images")
 
 
-def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, repeats, check_spp, ref_spp,
+def measure_scene(mi, pathtracer, scene_name, scene_path, view, size, spps, repeats, check_spp, ref_spp,
                   variants, fast, info_samplers, out) -> dict:
+    from pathtracer.scene.camera import look_at
     scene = pathtracer.load_scene(scene_path)
+    camera = look_at(view["look_from"], view["look_at"], (0, 1, 0), view["fov"])
     tmp = tempfile.mkdtemp()
 
     def ours(spp, seed, sampler="sobol"):
@@ -200,7 +239,7 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
 
     def mitsuba_renderer(variant, sampler):
         mi.set_variant(variant)
-        mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp, sampler))
+        mscene = mi.load_dict(mitsuba_scene_dict(mi, scene, size, tmp, sampler, view))
         np.asarray(mi.render(mscene, spp=1))  # JIT warm-up and BVH
 
         def mitsuba(spp, seed):
@@ -241,8 +280,10 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
     rows, images = [], {}
 
     def record(name, spp, runs):
-        if spp == check_spp:
-            images[name] = runs[0][0]
+        if spp == check_spp:  # the first run, and the variance of its block means from every run's pixels
+            stack = np.stack([r[0].astype(np.float64) for r in runs])
+            spread = block_means(stack.var(axis=0, ddof=1)) / 256.0 if len(runs) > 1 else None
+            images[name] = (runs[0][0], spread)
         seconds = statistics.median(r[1] for r in runs)
         err = statistics.median(relmse(r[0], reference) for r in runs)
         actual = runs[0][3]
@@ -284,10 +325,15 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
     # to check_spp (the image's own 256-sample estimate misses the rare caustic paths through the
     # glass sphere often enough to fail blocks of this project's own independent render)
     image = ours(check_spp, 5)[0]
-    ours_blocks, sigma = block_means(image), np.sqrt(block_means(sample_variance / check_spp) / 256.0 * 2.0)
+    ours_blocks, ours_var = block_means(image), block_means(sample_variance / check_spp) / 256.0
     agreement = {}
-    for name, other in images.items():
-        z = np.abs(block_means(other) - ours_blocks) / np.maximum(sigma, 1e-12)
+    for name, (other, spread) in images.items():
+        # sigma of the difference: this project's block variance plus the other image's, the larger
+        # of this project's and the other renderer's own from its runs' per-pixel variance (a
+        # renderer of higher variance, as Mitsuba choosing among many emitters uniformly, needs its
+        # own; three runs can miss rare caustic paths, so never below this project's)
+        other_var = ours_var if spread is None else np.maximum(spread, ours_var)
+        z = np.abs(block_means(other) - ours_blocks) / np.maximum(np.sqrt(ours_var + other_var), 1e-12)
         agreement[name] = float(z.max())
     info_names = {f"mitsuba {fast} {s}" for s in info_samplers}
     ok = all(z < 5.0 for name, z in agreement.items() if name not in info_names)
@@ -296,19 +342,21 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, camera, size, spps, re
     out_exr = os.path.join(tmp, "small.exr")
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "pathtracer.cli", "render", scene_path, "-o", out_exr, "--width", "64",
-                    "--spp", "4", "-q", "--look-from", ",".join(map(str, EYE)), "--look-at", ",".join(map(str, TARGET)),
-                    "--fov", str(FOV)], check=True)
+                    "--spp", "4", "-q", "--look-from", ",".join(map(str, view["look_from"])),
+                    "--look-at", ",".join(map(str, view["look_at"])), "--fov", str(view["fov"])], check=True)
     process = {"pathtracer": time.perf_counter() - start}  # default sampler (sobol)
     for variant in variants:
         code = (f"import mitsuba as mi, sys; mi.set_variant('{variant}'); sys.path.insert(0, {ROOT!r}); "
                 f"sys.path.insert(0, {os.path.join(ROOT, 'benchmarks')!r}); import vs_mitsuba as v, pathtracer; "
-                f"s = pathtracer.load_scene(v.SCENES[{scene_name!r}]); import numpy as np, tempfile; "
-                f"np.asarray(mi.render(mi.load_dict(v.mitsuba_scene_dict(mi, s, 64, tempfile.mkdtemp())), spp=4))")
+                f"s = pathtracer.load_scene({scene_path!r}); import numpy as np, tempfile; "
+                f"np.asarray(mi.render(mi.load_dict(v.mitsuba_scene_dict(mi, s, 64, tempfile.mkdtemp(), "
+                f"view={dict(view)!r})), spp=4))")
         start = time.perf_counter()
         subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ))
         process[f"mitsuba {variant}"] = time.perf_counter() - start
     return {"rows": rows, "agreement": agreement, "agree": ok, "best_ours": best_ours, "best_mitsuba": best_mitsuba,
             "reference_noise_relmse": reference_noise, "process_seconds": process,
+            "view": {key: list(v) if isinstance(v, tuple) else v for key, v in view.items()},
             "materials": {scene.materials.names[m]: mitsuba_bsdf(scene, m)["type"] for m in np.unique(scene.material)}}
 
 
@@ -343,8 +391,10 @@ def most_efficient(r: dict, prefix: str, samplers, spp: int) -> str:
 
 
 def report(results, version, size, spps, repeats, check_spp, ref_spp, variants, fast, info_samplers, seconds_total) -> str:
-    lines = ["# pathtracer vs Mitsuba 3 (Cornell box; Cornell box with a mirror and a glass sphere)", "",
-             f"{size}x{size}, max depth 8, box filter, original Cornell camera; {os.cpu_count()} cores; "
+    cornell = all(name in SCENES for name in results)
+    lines = ["# pathtracer vs Mitsuba 3 (" + "; ".join(TITLES.get(name, name) for name in results) + ")", "",
+             f"{size}x{size}, max depth 8, box filter, " +
+             ("original Cornell camera" if cornell else "each scene's camera (below)") + f"; {os.cpu_count()} cores; "
              f"mitsuba {version}; median of {repeats} run(s). Reference per scene: this project's sobol "
              f"at {ref_spp[0]} spp and Mitsuba {fast} multijitter at {ref_spp[1]} spp, averaged weighted by spp "
              "(each as two halves with independent seeds; their difference gives the reference's own noise, "
@@ -393,10 +443,15 @@ def report(results, version, size, spps, repeats, check_spp, ref_spp, variants, 
             lines.append(f"| {scene_name} | {variant} | " + " | ".join(cells) + f" | {share} |")
     for scene_name, r in results.items():
         smallest = min(row["relmse"] for row in r["rows"])
+        view = r.get("view")  # results.json files of before --scenes lack it: the Cornell camera
+        camera = (f"Camera: from {tuple(view['look_from'])} at {tuple(view['look_at'])}, vertical fov "
+                  f"{view['fov']:.4g} degrees." if view else "Camera: the original Cornell one.")
         lines += ["", f"## {scene_name}", "",
                   "Materials -> Mitsuba: " + ", ".join(f"{k} -> {v}" for k, v in r["materials"].items()) + ".", "",
+                  camera, "",
                   f"Agreement (max |block mean difference| / sigma over 16x16 blocks, {check_spp} spp, against this "
-                  f"project's sobol; sigma from its per-pixel variance over {ref_spp[0]} spp, x sqrt 2): " +
+                  f"project's sobol; sigma^2 its block variance from {ref_spp[0]} spp plus the other's, the larger of "
+                  "that and the one from its runs' per-pixel variance): " +
                   ", ".join(f"{k} {v:.2f}" + (" (information only)" if k.split()[-1] in info_samplers else "")
                             for k, v in r["agreement"].items()) +
                   (" — agree" if r["agree"] else " — DISAGREE"), "",
