@@ -58,8 +58,8 @@ def main() -> int:
     lights.LIGHT_TREE_MIN = 2
     start = time.perf_counter()
     table = lights.EmitterTable(scene)
+    tree = table.tree  # built on first use
     build = time.perf_counter() - start
-    tree = table.tree
     if tree is None:
         sys.exit(f"{args.scene}: fewer than 2 emissive triangles of nonzero power: no tree")
     rng = np.random.default_rng(1)
