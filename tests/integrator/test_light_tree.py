@@ -225,12 +225,14 @@ def test_two_lights_the_tree_prefers_differently_from_the_power_table(convention
         assert abs(mean - expected) < 5 * stderr + 1e-6 * expected, (k, mean, expected, stderr)
 
 
-def test_the_many_lights_scene_has_the_expectation_of_the_power_table(monkeypatch, tmp_path):
+@pytest.mark.parametrize("name", ["many-lights", "hall-16", "hall-4", "large-light-8x8"])
+def test_the_benchmark_scenes_have_the_expectation_of_the_power_table(name, monkeypatch, tmp_path):
+    """Every benchmark scene the tree is used on: 16x16 block means of tree and table within 5 SE."""
     spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    scene = pathtracer.load_scene(module.main(str(tmp_path))["many-lights"])
-    settings = dict(sampler="independent", threads=1, **module.CAMERAS["many-lights"])
+    scene = pathtracer.load_scene(module.main(str(tmp_path), halls=True)[name])
+    settings = dict(sampler="independent", threads=1, **module.CAMERAS[name])
     monkeypatch.setattr(lights, "LIGHT_TREE_MIN", None)
     table = pathtracer.render(scene, 32, 32, spp=256, seed=1, **settings)
     monkeypatch.setattr(lights, "LIGHT_TREE_MIN", 2)
