@@ -3,8 +3,9 @@ triangles on): the frequency with which traversal picks each light equals the pr
 reports and the probability recomputed along the light's bit trail (chi-square, many receivers:
 far, among the lights, on a light's plane, at a light's centre, grazing normals); the two are equal
 to the last bit; the nodes bound what is below them; direct lighting through the tree equals
-Lambert's polygon formula in every convention (MIS with BSDF-sampled hits included); and the
-many-lights image has the expectation of the power table's (16x16 block means within 5 SE)."""
+Lambert's polygon formula in every convention (MIS with BSDF-sampled hits included); and every
+benchmark scene the tree is used on has the expectation of the power table's image (16x16 block
+means within 5 SE)."""
 from __future__ import annotations
 
 import importlib.util
