@@ -61,6 +61,25 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
 
 
+def make_lights():
+    """scenes/lights/make_lights.py as a module (it is a script, not in the package)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def block_z(a, b, block: int = 16) -> np.ndarray:
+    """|difference| / standard error of the block x block means of two independent renders a and b
+    (RenderResults with their variance layers: the variance of each pixel's mean)."""
+    def blocks(x):
+        h, w = x.shape[:2]
+        return x.reshape(h // block, block, w // block, block, -1).mean(axis=(1, 3))
+    se = np.sqrt(blocks(a.variance) / block ** 2 + blocks(b.variance) / block ** 2)
+    return np.abs(blocks(a.image) - blocks(b.image)) / se
+
+
 def box_triangles(lo, hi, inward: bool):
     """12 triangles of an axis-aligned box, wound to face out (or in)."""
     x0, y0, z0 = lo

@@ -4,22 +4,18 @@ times larger than their spacing, with occluders; a panel of at least a quarter o
 surfaces within one panel width of it; and both render finite images from their cameras."""
 from __future__ import annotations
 
-import importlib.util
-import os
 
 import numpy as np
 import pytest
 
 import pathtracer
 
-from tests.conftest import ROOT
+from tests.conftest import make_lights
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     paths = module.main(str(tmp_path_factory.mktemp("lights")))
     return {name: pathtracer.load_scene(path) for name, path in paths.items()}, module.CAMERAS
 
@@ -67,9 +63,7 @@ def test_halls_with_fewer_lamps(tmp_path):
     """hall-4 and hall-16 (for choosing LIGHT_TREE_MIN) are the hall with 2 x 2 and 4 x 4 lamps over
     the same two decades of radiance; the 8 x 8 hall is the many-lights scene itself; and
     large-light-8x8 is the large-light room with its panel in 64 quads."""
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     paths = module.main(str(tmp_path), halls=True)
     for name, lamps in (("hall-4", 4), ("hall-16", 16)):
         scene = pathtracer.load_scene(paths[name])

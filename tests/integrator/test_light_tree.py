@@ -8,8 +8,6 @@ benchmark scene the tree is used on has the expectation of the power table's ima
 means within 5 SE)."""
 from __future__ import annotations
 
-import importlib.util
-import os
 
 import numpy as np
 import pytest
@@ -21,7 +19,7 @@ from pathtracer.integrator.light_tree import LightTree, union_cones
 from pathtracer.integrator.path import PathIntegrator
 from pathtracer.render.settings import RenderSettings
 
-from tests.conftest import ROOT, chi2_test, make_scene, quad
+from tests.conftest import block_z, chi2_test, make_lights, make_scene, quad
 from tests.integrator import test_analytic as analytic
 
 
@@ -229,22 +227,14 @@ def test_two_lights_the_tree_prefers_differently_from_the_power_table(convention
 @pytest.mark.parametrize("name", ["many-lights", "hall-16", "hall-4", "large-light-8x8"])
 def test_the_benchmark_scenes_have_the_expectation_of_the_power_table(name, monkeypatch, tmp_path):
     """Every benchmark scene the tree is used on: 16x16 block means of tree and table within 5 SE."""
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     scene = pathtracer.load_scene(module.main(str(tmp_path), halls=True)[name])
     settings = dict(sampler="independent", threads=1, **module.CAMERAS[name])
     monkeypatch.setattr(lights, "LIGHT_TREE_MIN", None)
     table = pathtracer.render(scene, 32, 32, spp=256, seed=1, **settings)
     monkeypatch.setattr(lights, "LIGHT_TREE_MIN", 2)
     tree = pathtracer.render(scene, 32, 32, spp=256, seed=2, **settings)
-
-    def blocks(a):
-        return a.reshape(2, 16, 2, 16, 3).mean(axis=(1, 3))
-
-    # the variance layer is the variance of each pixel's mean: a block mean's is their mean / 256
-    se = np.sqrt(blocks(table.variance) / 256 + blocks(tree.variance) / 256)
-    z = np.abs(blocks(tree.image) - blocks(table.image)) / se
+    z = block_z(tree, table)
     assert z.max() < 5, z
 
 

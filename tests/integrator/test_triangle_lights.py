@@ -6,8 +6,6 @@ equals Lambert's polygon formula in every convention; and a whole image, the lar
 has the expectation of area sampling (16x16 block means within 5 standard errors)."""
 from __future__ import annotations
 
-import importlib.util
-import os
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ import pathtracer
 from pathtracer.integrator import lights
 from pathtracer.integrator.triangle_lights import SOLID_ANGLE_MAX, SOLID_ANGLE_MIN, Frame, candidates
 
-from tests.conftest import ROOT
+from tests.conftest import block_z, make_lights
 from tests.integrator import test_analytic as analytic
 
 
@@ -63,19 +61,11 @@ def test_direct_lighting_still_matches_polygon_irradiance(convention, monkeypatc
 
 
 def test_the_large_light_scene_has_the_expectation_of_area_sampling(monkeypatch, tmp_path):
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     scene = pathtracer.load_scene(module.main(str(tmp_path))["large-light"])
     settings = dict(sampler="independent", threads=1, **module.CAMERAS["large-light"])
     area = pathtracer.render(scene, 32, 32, spp=512, seed=1, **settings)
     monkeypatch.setattr(lights, "SOLID_ANGLE_SAMPLING", True)
     angle = pathtracer.render(scene, 32, 32, spp=256, seed=2, **settings)
-
-    def blocks(a):
-        return a.reshape(2, 16, 2, 16, 3).mean(axis=(1, 3))
-
-    # the variance layer is the variance of each pixel's mean: a block mean's is their mean / 256
-    se = np.sqrt(blocks(area.variance) / 256 + blocks(angle.variance) / 256)
-    z = np.abs(blocks(angle.image) - blocks(area.image)) / se
+    z = block_z(angle, area)
     assert z.max() < 5, z
