@@ -152,6 +152,22 @@ def _splits(lights, seg, n, data):
     return dim, plane, bucket, np.isfinite(best)
 
 
+def _chosen(p0: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The probability of the child taken, p0 for the first, 1 - p0 for the second (exact: one
+    term is 0); float32."""
+    return p0 * ~second + (np.float32(1.0) - p0) * second
+
+
+def _choose(u: np.ndarray, p0: np.ndarray):
+    """(second (m,) bool: u >= p0, the probability of the child taken, u's remainder in [0, 1)
+    within it, float32)."""
+    second = ~(u < p0)
+    chosen = _chosen(p0, second)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rest = np.minimum((u - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
+    return second, chosen, rest
+
+
 class LightTree:
     """Flat binary tree over k lights (k >= 2): node 0 the root, the children of node i at
     child[i] and child[i] + 1 (-1 for a leaf), light[i] the light of leaf i.
@@ -347,16 +363,11 @@ class LightTree:
         u = np.array(u, np.float32)
         p, n = self.pairs(p), self.pairs(n)
         lanes = None
-        one = np.float32(1.0)
         while self.descend[0]:  # (not at all where the root's children are twins)
             at = node if lanes is None else node[lanes]
             c0, p0, alive = self._step(at, p, n)
             uu = u if lanes is None else u[lanes]
-            first = uu < p0
-            second = ~first
-            chosen = p0 * first + (one - p0) * second  # exact: one term is 0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rest = np.minimum((uu - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
+            second, chosen, rest = _choose(uu, p0)
             at = c0 + second
             keep = alive & self.descend[at]
             if lanes is None:
@@ -374,11 +385,8 @@ class LightTree:
         twins = np.flatnonzero(node >= 0)
         twins = twins[~np.isnan(self.twin_p0[node[twins]])]
         if len(twins):  # the twin leaves' parent: pick one by power
-            p0, uu = self.twin_p0[node[twins]], u[twins]
-            second = uu >= p0
-            chosen = p0 * ~second + (one - p0) * second
+            second, chosen, u[twins] = _choose(u[twins], self.twin_p0[node[twins]])
             prob[twins] *= chosen
-            u[twins] = np.minimum((uu - p0 * second) / chosen, np.float32(1 - 2.0 ** -24))
             node[twins] = self.child[node[twins]] + second
         light = np.where(node >= 0, self.light[np.maximum(node, 0)], -1)
         return light, prob, u
@@ -396,7 +404,7 @@ class LightTree:
         while len(lanes):
             c0, p0, alive = self._step(node[lanes], p, n)
             second = ((trail[lanes] >> np.uint64(level)) & np.uint64(1)).astype(bool)
-            prob[lanes] *= np.where(alive, p0 * ~second + (np.float32(1) - p0) * second, 0)
+            prob[lanes] *= np.where(alive, _chosen(p0, second), 0)
             node[lanes] = np.where(alive, c0 + second, 0)
             level += 1
             keep = alive & self.descend[node[lanes]]
@@ -407,5 +415,5 @@ class LightTree:
         if len(twins):  # ended at the twin leaves' parent, as sample does: the last bit picks by power
             p0 = self.twin_p0[node[twins]]
             second = ((trail[twins] >> (depth[twins] - 1).astype(np.uint64)) & np.uint64(1)).astype(bool)
-            prob[twins] *= p0 * ~second + (np.float32(1) - p0) * second
+            prob[twins] *= _chosen(p0, second)
         return prob
