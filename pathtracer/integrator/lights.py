@@ -410,11 +410,13 @@ class LightSampler:
         lanes_of = (lambda a: a) if area is None else (lambda a: take(a, area))
         table = self.emitters
         y, ny, slot, (lprim, b1, b2), (u1, u2), choice = table.sample_points(*area_u, lanes_of(p), lanes_of(shade))
-        # by area from the table: pdf_area gathered at the lanes kept (below); by the tree: P / area
-        pdf_area = None if choice is None else choice / table.area[slot]
+        # pdf_area at the lanes kept (below): the table's, or by the tree P / area; every lane's
+        # only where some lanes are sampled by solid angle
+        pdf_area = None
         if self.solid_angle:
+            pdf_area = table.pdf_area[slot] if choice is None else choice / table.area[slot]
             y, b1, b2, pdf_area = self._by_solid_angle(slot, lanes_of(p), lanes_of(shade), (u1, u2), (y, b1, b2),
-                                                       table.pdf_area[slot] if choice is None else pdf_area, choice)
+                                                       pdf_area, choice)
         to_light = y - lanes_of(p)
         dist2 = dot(to_light, to_light)
         inv_dist = F32_1 / np.sqrt(np.where(dist2 > 0, dist2, F32_1))
@@ -439,7 +441,10 @@ class LightSampler:
         seg -= start
         length = np.sqrt(dot(seg, seg))
         seg /= length  # aim the shadow ray between the offset end points
-        pdf_k = table.pdf_area[slot_k] if pdf_area is None else pdf_area[k]
+        if pdf_area is not None:
+            pdf_k = pdf_area[k]
+        else:
+            pdf_k = table.pdf_area[slot_k] if choice is None else choice[k] / table.area[slot_k]
         return lanes, seg, cos_x[k], value, length, (pdf_k, dist2[k], cos_y[k])
 
     def _by_solid_angle(self, slot, p, shade, u, sample, pdf_area, choice=None):
