@@ -11,7 +11,6 @@ only figures of one run).
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import statistics
 import sys
@@ -19,19 +18,16 @@ import tempfile
 import time
 
 import numpy as np
+from light_scenes import make_lights
 
 import pathtracer
 from pathtracer.integrator import lights
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _scene_path(name: str, folder: str) -> str:
     if os.path.exists(name):
         return name
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     paths = module.main(folder, halls=True)
     if name not in paths:
         sys.exit(f"unknown scene {name!r}: a path, or one of {', '.join(paths)}")

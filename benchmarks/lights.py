@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import glob
-import importlib.util
 import json
 import os
 import statistics
@@ -38,6 +37,7 @@ import tempfile
 import time
 
 import numpy as np
+from light_scenes import make_lights
 
 import pathtracer
 from pathtracer.bench.conventions import relmse
@@ -55,9 +55,7 @@ VARIANTS = {"table": {"LIGHT_TREE_MIN": None, "SOLID_ANGLE_SAMPLING": False},
 
 
 def _scenes(folder: str) -> tuple:
-    spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = make_lights()
     paths = dict(module.main(folder, halls=True), **{c: os.path.join(ROOT, "scenes", c, f"{c}.obj") for c in ("cornell-box", "cornell-spheres")})
     cameras = dict(module.CAMERAS, **{"cornell-box": CORNELL, "cornell-spheres": CORNELL})
     for name in sorted(os.listdir(SHARED)) if os.path.isdir(SHARED) else []:  # third-party glTF: their own cameras

@@ -47,7 +47,6 @@ Writes DIR/report.md and DIR/results.json.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import os
@@ -58,6 +57,9 @@ import tempfile
 import time
 
 import numpy as np
+from light_scenes import make_lights
+
+from pathtracer.bench.conventions import relmse
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENES = {"cornell-box": os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj"),
@@ -88,9 +90,7 @@ def scene_files(names, folder: str) -> dict:
         raise ValueError(f"unknown scene(s) {', '.join(unknown)}: not in {', '.join(list(SCENES) + list(LIGHTS_SCENES))}")
     files = {name: (path, CORNELL_VIEW) for name, path in SCENES.items()}
     if any(name in LIGHTS_SCENES for name in names):
-        spec = importlib.util.spec_from_file_location("make_lights", os.path.join(ROOT, "scenes", "lights", "make_lights.py"))
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        module = make_lights()
         files.update({name: (path, module.CAMERAS[name]) for name, path in module.main(folder).items()})
     return {name: files[name] for name in names}
 
@@ -144,10 +144,6 @@ def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independe
             shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": scene.materials.emission[m].tolist()}}
         d[f"shape{m}"] = shape
     return d
-
-
-def relmse(image, reference):
-    return float(np.mean((image.astype(np.float64) - reference) ** 2 / (reference ** 2 + 1e-2)))
 
 
 def block_means(image, block=16):
