@@ -32,7 +32,7 @@ was less efficient than multijitter at those counts (0.1-0.8x, one shared-machin
 First the images must agree: the mean of every 16x16 block within 5 sigma of this project's
 default (sigma^2 the sum of the two images' block variances: this project's from its per-pixel
 variance over the reference's samples of it, the other's the larger of that and its own from the
-per-pixel variance of its repeated runs; Mitsuba's uniform choice among 64 lamps has several times
+per-pixel variance of its repeated runs, of two with --quick; Mitsuba's uniform choice among 64 lamps has several times
 this project's variance on many-lights). Then, for each spp, the median
 render time of repeated runs (scene loading and BVH build excluded; the renderers interleaved, one
 run of each in turn, so that a shared machine's drift falls on all alike), the relative MSE against
@@ -327,8 +327,12 @@ def measure_scene(mi, pathtracer, scene_name, scene_path, view, size, spps, repe
         # sigma of the difference: this project's block variance plus the other image's, the larger
         # of this project's and the other renderer's own from its runs' per-pixel variance (a
         # renderer of higher variance, as Mitsuba choosing among many emitters uniformly, needs its
-        # own; three runs can miss rare caustic paths, so never below this project's)
-        other_var = ours_var if spread is None else np.maximum(spread, ours_var)
+        # own; three runs can miss rare caustic paths, so never below this project's); with one run
+        # (--quick), a second one gives it: (a - b)^2 / 2 per pixel
+        if spread is None:
+            second = named[name](check_spp, 99)[0].astype(np.float64)
+            spread = block_means((other.astype(np.float64) - second) ** 2 / 2) / 256.0
+        other_var = np.maximum(spread, ours_var)
         z = np.abs(block_means(other) - ours_blocks) / np.maximum(np.sqrt(ours_var + other_var), 1e-12)
         agreement[name] = float(z.max())
     info_names = {f"mitsuba {fast} {s}" for s in info_samplers}
