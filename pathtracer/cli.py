@@ -20,6 +20,7 @@ from pathtracer.io.preview import FORMATS as PREVIEW_FORMATS
 from pathtracer.io.preview import TONEMAPS
 from pathtracer.render.settings import (
     AOVS,
+    GUIDING_MODES,
     MAX_THREADS,
     PARALLEL_MODES,
     SAMPLERS,
@@ -185,6 +186,12 @@ def main():
 @click.option("--max-depth", type=int, default=RenderSettings.max_depth, show_default=True,
               help="Longest path, counted as in Mitsuba 3: 1 = emitters seen directly, "
                    "2 = direct lighting, -1 = unlimited (Russian roulette ends paths).")
+@click.option("--guiding", type=click.Choice(GUIDING_MODES), default=RenderSettings.guiding, show_default=True,
+              help="Path guiding (Mueller et al. 2017): BSDF samples of non-delta surfaces mixed half and "
+                   "half with a learned distribution of incoming light (an SD-tree), trained in passes of "
+                   "doubling length from the light the paths bring back; all samples stay in the image. "
+                   "auto: from 16 spp, and only while the guided passes measure more efficient than "
+                   "the first, unguided one (rays counted, not timed: the same image in every run).")
 @click.option("--pdf-convention", type=click.Choice([c.value for c in Convention]),
               default=RenderSettings.pdf_convention.value, show_default=True,
               help="Measure sampling routines report densities in: per projected solid angle (weight "

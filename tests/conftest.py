@@ -70,6 +70,15 @@ def make_lights():
     return module
 
 
+def make_indirect():
+    """scenes/indirect/make_indirect.py as a module (a script, like make_lights.py)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("make_indirect", os.path.join(ROOT, "scenes", "indirect", "make_indirect.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def block_z(a, b, block: int = 16) -> np.ndarray:
     """|difference| / standard error of the block x block means of two independent renders a and b
     (RenderResults with their variance layers: the variance of each pixel's mean)."""

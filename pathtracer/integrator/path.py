@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from pathtracer.core.measures import (
+    Convention,
     Reported,
     density_in,
     light_density_in,
@@ -39,6 +40,7 @@ from pathtracer.core.vector import (
     take,
 )
 from pathtracer.integrator.accel import Accelerator, RayOffsets
+from pathtracer.integrator.guided import GuidedLanes, mix
 from pathtracer.integrator.kinds import KindQueues
 from pathtracer.integrator.lights import LightSampler, emission
 from pathtracer.integrator.state import Interaction, Lanes, PathState, Vectors
@@ -125,7 +127,7 @@ class PathIntegrator:
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
-              sampler=None, aov: np.ndarray | None = None) -> np.ndarray:
+              sampler=None, aov: np.ndarray | None = None, guide=None, recorder=None) -> np.ndarray:
         """Radiance along each primary ray: (3, n) float32, component-major.
 
         origin, direction : (3, n) float32 in scene coordinates, unit directions.
@@ -133,6 +135,8 @@ class PathIntegrator:
         every number of the light sample and of the BSDF sample of the first LD_BOUNCES bounces
         (triples 2d - 1 and 2d at depth d), where stratification pays; the others come from rng.
         aov : (AOV_ROWS, n) float32 zeros to fill with the AOVs (AOV_LAYOUT), or None: no AOV work.
+        guide : an integrator/guiding.py SDTree that BSDF samples of smooth lobes mix in, or None;
+        recorder : a guided.Recorder that keeps every smooth vertex's record, or None.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
@@ -154,6 +158,8 @@ class PathIntegrator:
             if last and aov is None:
                 break
             self._surface(state, it)
+            if guide is not None:
+                it.guided = GuidedLanes(guide, it.p, it.shade, self._reflects_only(it))
             if aov is not None:
                 self._record_aovs(state, it, aov, depth)
                 if last:
@@ -162,7 +168,10 @@ class PathIntegrator:
             if self.lights.has_lights and self.any_smooth:
                 u = self._uniforms(rng, ld, 2 * depth - 1, state.lane, NEE_LD_ROWS)
                 self._next_event(state, it, u, ld is not None, rng, result)
-            self._sample_bsdf(state, it, self._uniforms(rng, ld, 2 * depth, state.lane, BSDF_LD_ROWS))
+            p_sa = self._sample_bsdf(state, it, self._uniforms(rng, ld, 2 * depth, state.lane, BSDF_LD_ROWS), rng,
+                                     recorder is not None)
+            if recorder is not None:
+                recorder.add(state.lane, it.p, state.direction, p_sa, state.beta, result)
             depth += 1
             state = self._roulette(state, rng, depth)
         return result
@@ -291,6 +300,15 @@ class PathIntegrator:
                                                  self._surface_of(it, direction, idx))) for lobe, idx in slices]
 
     @staticmethod
+    def _reflects_only(it: Interaction) -> np.ndarray:
+        """(m,) bool: the lane's lobe samples no direction below the surface (guided.GuidedLanes folds)."""
+        fold = np.ones(len(it.mat), dtype=bool)
+        for lobe, idx, _ in it.groups:
+            if lobe.transmits:
+                fold[idx] = False
+        return fold
+
+    @staticmethod
     def _surface_of(it: Interaction, direction: Vectors, idx: slice) -> Surface:
         """The lanes idx of the interaction as a lobe's parameters read them (views)."""
         return Surface(it.mat[idx], it.prim[idx], it.bu[idx], it.bv[idx], it.shade[:, idx], it.tangent[:, idx],
@@ -389,8 +407,11 @@ class PathIntegrator:
             P = P_group.take(at)
             wo = take(it.wo_local, lanes) if wi_local is not None else None
             wi = wi_local[:, rows] if wi_local is not None else np.broadcast_to(ls.cos_x[rows], (3, len(lanes)))
+            lobe_density = lobe.density(P, wo, wi, it.entering[lanes])
+            if it.guided is not None:  # the density of the mixture the BSDF sample is drawn from
+                lobe_density = it.guided.density(lobe_density, lanes, ls.wi[:, rows])
             parts.append((rows, lobe.eval(P, wo, wi, it.entering[lanes]),
-                          density_in(lobe.density(P, wo, wi, it.entering[lanes]), wi[2], self.measures.of(lobe))))
+                          density_in(lobe_density, wi[2], self.measures.of(lobe))))
         if len(parts) == 1 and len(parts[0][2]) == k:  # one kind at every sample: its arrays are the result
             return parts[0][1], parts[0][2]
         f, density = np.zeros((3, k), dtype=np.float32), np.zeros(k, dtype=np.float32)
@@ -399,10 +420,12 @@ class PathIntegrator:
         return f, density
 
     # ---------------------------------------------------------------- BSDF sampling
-    def _sample_bsdf(self, state: PathState, it: Interaction, u) -> None:
-        """Samples every lane's lobe: the next ray (origin, direction), beta *= weight, and the
-        sample's density, cos, no_mis, measure and eta scale for the next hit."""
-        wi_local, weight, density, delta, eta2 = self._sample_lobes(state, it, u)
+    def _sample_bsdf(self, state: PathState, it: Interaction, u, rng, record: bool = False):
+        """Samples every lane's lobe (mixed with the guide where it.guided says): the next ray
+        (origin, direction), beta *= weight, and the sample's density, cos, no_mis, measure and eta
+        scale for the next hit. Returns, with `record`, each sample's p_sa (m,) (0: not recorded,
+        delta lobes), else None."""
+        wi_local, weight, density, delta, eta2, p_sa = self._sample_lobes(state, it, u, rng, record)
         # unit to float32 rounding: the local direction is unit and the frame orthonormal
         direction = it.tangent * wi_local[0]
         direction += it.bitangent * wi_local[1]
@@ -426,31 +449,59 @@ class PathIntegrator:
             state.origin[:, below] = it.below[:, below]
             if state.sigma_a is not None and len(below):  # entering or leaving a volume
                 state.sigma_a[:, below] = self._medium_across(state.sigma_a[:, below], it, below)
+        return p_sa
 
-    def _sample_lobes(self, state: PathState, it: Interaction, u) -> tuple:
+    def _sample_lobes(self, state: PathState, it: Interaction, u, rng, record: bool) -> tuple:
         """Each kind's lobe sampled at its lanes, stated in the convention: (wi_local (3, m),
         weight (3, m), density (m,), delta (m,), eta2 (m,) the (eta_t/eta_i)^2 of the samples or
-        None when nothing refracts); one kind's arrays are used as they are."""
+        None when nothing refracts, p_sa (m,) with `record` else None); one kind's arrays are used
+        as they are."""
         m = len(state.lane)
         parts = []
         for lobe, idx, P in it.groups:
             wo = None if it.wo_local is None else it.wo_local[:, idx]  # a slice: views
             entering = it.entering[idx]
             sample = lobe.sample(P, wo, u[:, idx], entering)
-            weight, density = sample_in(sample, lobe.natural, self.convention, lambda: lobe.eval(P, wo, sample.wi, entering))
-            eta2 = lobe.eta_squared(P, sample.wi, entering)  # None: the lobe refracts nothing
-            parts.append((idx, sample.wi, weight, density, sample.delta, eta2))
+            wi, (weight, density) = sample.wi, sample_in(sample, lobe.natural, self.convention,
+                                                         lambda: lobe.eval(P, wo, sample.wi, entering))
+            p_sa = None
+            if record:
+                p_sa = (density_in(sample.density, wi[2], Convention.SOLID_ANGLE) if lobe.smooth
+                        else np.zeros(len(sample.delta), np.float32))
+            if it.guided is not None and lobe.smooth:
+                wi, weight, density, p_sa = self._guide_lobe((lobe, P, wo, entering), sample, it, idx, rng,
+                                                            (wi, weight, density, p_sa))
+            eta2 = lobe.eta_squared(P, wi, entering)  # None: the lobe refracts nothing
+            parts.append((idx, wi, weight, density, sample.delta, eta2, p_sa))
         if len(parts) == 1:  # one kind at every lane
-            _, wi, weight, density, delta, eta2 = parts[0]
-            return wi, weight, density, delta, eta2 if state.eta_scale is not None else None
+            _, wi, weight, density, delta, eta2, p_sa = parts[0]
+            return wi, weight, density, delta, eta2 if state.eta_scale is not None else None, p_sa
         wi_local, weight = np.empty((3, m), dtype=np.float32), np.empty((3, m), dtype=np.float32)
         density, delta = np.empty(m, dtype=np.float32), np.empty(m, dtype=bool)
         eta2 = np.ones(m, dtype=np.float32) if state.eta_scale is not None else None
-        for idx, wi_k, weight_k, density_k, delta_k, eta2_k in parts:
+        p_sa = np.zeros(m, dtype=np.float32) if record else None
+        for idx, wi_k, weight_k, density_k, delta_k, eta2_k, p_sa_k in parts:
             wi_local[:, idx], weight[:, idx], density[idx], delta[idx] = wi_k, weight_k, density_k, delta_k
             if eta2 is not None and eta2_k is not None:
                 eta2[idx] = eta2_k
-        return wi_local, weight, density, delta, eta2
+            if p_sa is not None:
+                p_sa[idx] = p_sa_k
+        return wi_local, weight, density, delta, eta2, p_sa
+
+    def _guide_lobe(self, kind: tuple, sample, it: Interaction, idx: slice, rng, plain: tuple) -> tuple:
+        """One kind's (wi, weight, density, p_sa) with its guided lanes' samples from the mixture of
+        the guide and the lobe (kind: lobe, P, wo, entering; integrator/guided.py mix); `plain` the
+        lobe's own, kept elsewhere."""
+        lanes = np.arange(len(it.mat))[idx]
+        frame = (it.tangent[:, idx], it.bitangent[:, idx], it.shade[:, idx])
+        rows, wi_g, weight_g, density_g, p_sa_g = mix(kind, sample, frame, lanes, it.guided, rng, self.measures.of(kind[0]))
+        if not len(rows):
+            return plain
+        wi, weight, density, p_sa = (None if a is None else a.copy() for a in plain)
+        wi[:, rows], weight[:, rows], density[rows] = wi_g, weight_g, density_g
+        if p_sa is not None:
+            p_sa[rows] = p_sa_g
+        return wi, weight, density, p_sa
 
     # ------------------------------------------------------- roulette and compaction
     def _roulette(self, state: PathState, rng, depth: int) -> PathState:

@@ -89,6 +89,8 @@ class Interaction:
     groups                      [(lobe, lanes (a slice: the escape stage leaves the lanes in kind
                                 order), parameters P)] per kind
     smooth_end int or None      the lanes [0, smooth_end) are those of smooth kinds (None: all)
+    guided                      integrator/guided.py GuidedLanes: the guide at these lanes (None:
+                                no guide)
     """
 
     t: Lanes
@@ -111,3 +113,4 @@ class Interaction:
     rank: Lanes = None
     groups: list = None
     smooth_end: int | None = None
+    guided: object = None

@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pathtracer.materials.registry import LOBES
 from pathtracer.render.film import Film
+from pathtracer.render.guiding import GuideTraining
 from pathtracer.render.result import relative_error
 from pathtracer.render.setup import _Setup
 
@@ -46,7 +48,7 @@ class _PassLoop:
     stopped by its target error ends at or below it, usually with no pass more than it needed.
     Every decision depends only on the film, so the image stays the same for a seed."""
 
-    def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple) -> None:
+    def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple, scene) -> None:
         self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
         self.progress, self.status, self.should_stop = callbacks
         n_pixels = setup.width * setup.height
@@ -59,12 +61,14 @@ class _PassLoop:
         self.stopped_by, self.hold = None, False  # a final stop (interrupt, time-limit); the target reached
         self.reached_at = None  # samples per pixel when the estimate reached the target, passes still in flight
         self.embree_seconds, self.rays = 0.0, 0
+        smooth = any(LOBES[k].smooth for k in scene.kinds_present())
+        self.training = GuideTraining(scene, setup.settings, self.spp_per_pass, smooth)  # the path guide
 
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
         while True:
             while (self.stopped_by is None and not self.hold and self.submitted < self.spp
-                   and len(self.pending) < self.in_flight):
+                   and len(self.pending) < self.in_flight and self.training.may_submit(self.submitted)):
                 self._submit()
             if not self.pending:
                 stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
@@ -73,9 +77,10 @@ class _PassLoop:
             self._decide()
 
     def _submit(self) -> None:
-        count = min(self.spp_per_pass, self.spp - self.submitted)
+        count = self.training.pass_count(self.submitted, min(self.spp_per_pass, self.spp - self.submitted))
         batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
-        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi))
+        guide = self.training.job_args()
+        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi, *guide))
                 for b, (lo, hi) in enumerate(batches)]
         self.pending.append((count, jobs))
         self.submitted += count
@@ -83,14 +88,17 @@ class _PassLoop:
 
     def _accumulate(self, count: int, jobs: list) -> None:
         film = self.film
+        self.training.begin(film)
         for lo, hi, future in jobs:  # in batch order: deterministic sums
-            value, batch_embree, batch_rays, aov = future.result()
+            value, batch_embree, batch_rays, aov, guide_stats = future.result()
             film.add_lanes(lo, hi, count, value, film.samples)
             if aov is not None:
                 film.add_aov_lanes(lo, hi, count, aov)
+            self.training.add(guide_stats, batch_rays)
             self.embree_seconds += batch_embree
             self.rays += batch_rays
         film.samples += count
+        self.training.after_pass(film)
 
     def _decide(self) -> None:
         """Reports the pass, then sets stopped_by or hold (see the class)."""

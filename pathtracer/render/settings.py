@@ -22,6 +22,7 @@ from pathtracer.scene.camera import DEFAULT_FOV, Camera, look_at
 from pathtracer.scene.environment import EnvironmentMap
 
 SAMPLERS = ("sobol", "independent")
+GUIDING_MODES = ("auto", "on", "off")
 PARALLEL_MODES = ("auto", "threads", "processes")
 # extra EXR layers: the first-hit AOVs (path.AOV_LAYOUT) and the variance of the pixel mean
 AOVS = ("albedo", "normal", "depth", "position", "variance")
@@ -82,6 +83,8 @@ class RenderSettings:
     # --- light transport ---
     #: longest path as in Mitsuba 3: 1 = emitters seen directly, 2 = direct lighting, -1 = unlimited
     max_depth: int = 8
+    #: path guiding (render/guiding.py): "on", "off" or "auto" (on where it pays, judged while it trains)
+    guiding: str = "auto"
     #: first depth (>= 0) at which Russian roulette may end paths
     rr_depth: int = 5
     #: the measure sampling routines report densities in: a measures.Convention or its name
@@ -172,6 +175,7 @@ class RenderSettings:
             self._set("spp", _integer(self.spp, "spp", 1, MAX_SPP))
         self._set("seed", _integer(self.seed, "seed", 0, MAX_SEED))
         _choice(self.sampler, "sampler", SAMPLERS)
+        _choice(self.guiding, "guiding", GUIDING_MODES)
         for name in ("time_limit", "target_error"):
             if getattr(self, name) is not None:
                 self._set(name, _real(getattr(self, name), name))

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathtracer.core.sobol import SobolSampler
+from pathtracer.integrator.guided import Recorder
 from pathtracer.integrator.path import AOV_LAYOUT, AOV_ROWS, PathIntegrator
 from pathtracer.render.settings import FORK_OK, RenderSettings
 from pathtracer.render.setup import _Setup
@@ -25,14 +26,17 @@ PROCESS_MIN_SAMPLES = 1 << 18
 
 class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
-    count - 1 of each pixel. Returns (radiance (3, hi - lo) float32, Embree seconds, rays, the
-    per-sample AOV rows (path.AOV_ROWS, hi - lo) float32 or None when aovs is False)."""
+    count - 1 of each pixel, guided by `guide` (an integrator/guiding.py SDTree, or None) and, with
+    `record`, binning its records into the guide's building trees. Returns (radiance (3, hi - lo)
+    float32, Embree seconds, rays, the per-sample AOV rows (path.AOV_ROWS, hi - lo) float32 or None
+    when aovs is False, the binned records (energy, count) or None)."""
 
     def __init__(self, integrator, rays, seed: int, sampler: str, replicates: int = 1, aovs: bool = False) -> None:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
         self.replicates, self.aovs = replicates, aovs
 
-    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int):
+    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int,
+                 guide=None, record: bool = False):
         timer = self.integrator.accel.timer
         before = timer.thread_totals()
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([self.seed, pass_index, batch_index])))
@@ -42,9 +46,12 @@ class _BatchJob:
         jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
         aov = np.zeros((AOV_ROWS, hi - lo), dtype=np.float32) if self.aovs else None
-        value = self.integrator.trace(origin, direction, rng, ld, aov)
+        recorder = Recorder() if record else None
+        value = self.integrator.trace(origin, direction, rng, ld, aov, None if guide is None or not guide.guided.any()
+                                      else guide, recorder)
+        stats = guide.bin_records(*recorder.records(value)) if record else None
         after = timer.thread_totals()
-        return value, after[0] - before[0], after[1] - before[1], aov
+        return value, after[0] - before[0], after[1] - before[1], aov, stats
 
 
 @dataclass(frozen=True)

@@ -93,7 +93,7 @@ def test_lane_order_within_a_kind_changes_no_lane_result(spheres):
         return lanes[order], values[..., order]
 
     u = np.random.default_rng(4).random((3, n), dtype=F32)  # per batch lane
-    samples = [integrator._sample_lobes(st, it, u[:, st.lane]) for st, it in zip(states, its)]
+    samples = [integrator._sample_lobes(st, it, u[:, st.lane], None, False) for st, it in zip(states, its)]
     for a, b in zip(samples[0][:4], samples[1][:4]):
         np.testing.assert_array_equal(by_lane(state, a)[1], by_lane(shuffled, b)[1])
 

@@ -151,7 +151,7 @@ def test_same_seed_same_image_whatever_the_threads(cornell):
 
 def test_interrupted_render_keeps_whole_passes(cornell):
     calls = []
-    result = pathtracer.render(cornell, 16, 16, spp=40, batch_size=16 * 16 * 4,
+    result = pathtracer.render(cornell, 16, 16, spp=40, batch_size=16 * 16 * 4, guiding="off",  # passes of 4
                                should_stop=lambda: len(calls) >= 2,
                                progress=lambda done, total: calls.append(done))
     # the stop is seen after pass 2; pass 3 was already in flight (two passes are) and is kept

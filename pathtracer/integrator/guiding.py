@@ -1,0 +1,328 @@
+"""Path guiding: the SD-tree of Mueller, Gross and Novak 2017 ("Practical Path Guiding for Efficient
+Light-Transport Simulation"), as flat arrays that all lanes descend together, one level a step.
+
+- The spatial tree: a binary tree over the scene's bounding box, each level halving its node along
+  x, y, z in turn; a leaf is split (after an iteration) where it recorded more than
+  SPATIAL_THRESHOLD x sqrt(2^k) path vertices in iteration k.
+- The directional trees: per spatial leaf a quadtree over the square [0, 1)^2 of the cylindrical
+  map (a, b) = ((cos theta + 1) / 2, phi / (2 pi)) of the sphere of directions, which preserves
+  area: a density p_sq on the square is p_sa = p_sq / (4 pi) per unit solid angle. A cell is
+  split where it holds more than QUAD_FRACTION of its tree's energy, to QUAD_DEPTH levels.
+  Sampling descends by the children's energies; the density of a direction is the product of
+  4 e_child / e_node down to its leaf, / (4 pi).
+
+Each leaf holds two directional trees: the sampling one (the energies of the iteration before)
+and the building one (the structure refined from it, its energies summed from this iteration's
+records). Records are binned in the worker that made them (`bin_records`, by np.bincount in
+record order) and summed by the pass loop in batch order, so the trees and the images do not depend
+on how many workers there are. Densities are float64 while descending (a product of up to
+QUAD_DEPTH factors, a uniform rescaled as many times), returned float32.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+SPATIAL_THRESHOLD = 12000  # Mueller et al.'s c: a leaf splits above c sqrt(2^k) records in iteration k
+QUAD_FRACTION = 0.01       # rho: a cell splits above this fraction of its tree's energy
+QUAD_DEPTH = 20            # the deepest level of a directional tree
+SPATIAL_DEPTH = 48         # the deepest level of the spatial tree (16 halvings of each axis)
+GUIDE_FRACTION = np.float32(0.5)  # alpha: the probability of sampling the guide, not the BSDF
+INV_4PI = 1.0 / (4.0 * np.pi)
+
+
+def direction_to_square(d: np.ndarray) -> tuple:
+    """(a, b) float64 in [0, 1)^2 of unit directions d (3, m): a = (z + 1) / 2, b = phi / (2 pi)."""
+    a = np.clip((d[2].astype(np.float64) + 1.0) * 0.5, 0.0, np.nextafter(1.0, 0.0))
+    b = np.arctan2(d[1].astype(np.float64), d[0].astype(np.float64)) * (0.5 / np.pi)
+    b = np.where(b < 0, b + 1.0, b)
+    return a, np.minimum(b, np.nextafter(1.0, 0.0))
+
+
+def square_to_direction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unit directions (3, m) float32 of points (a, b) of the square (the inverse map)."""
+    z = 2.0 * a - 1.0
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    phi = 2.0 * np.pi * b
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z]).astype(np.float32)
+
+
+@dataclass
+class Quadtrees:
+    """Directional trees in one pool: child (Q, 4) int32, the node of each quadrant's cell (0: the
+    cell is a leaf; a root is never a child), energy (Q, 4) float64 per cell (a cell's energy
+    includes its subtree's), root (D,) int32 the root of each tree. Quadrant q = (a >= 1/2) + 2 (b >= 1/2)."""
+
+    child: np.ndarray
+    energy: np.ndarray
+    root: np.ndarray
+
+    @staticmethod
+    def flat(count: int) -> "Quadtrees":
+        """`count` trees of one node each (four leaf cells), no energy."""
+        return Quadtrees(np.zeros((count, 4), np.int32), np.zeros((count, 4)), np.arange(count, dtype=np.int32))
+
+    def total(self) -> np.ndarray:
+        """(D,) float64 the energy of each tree."""
+        return self.energy[self.root].sum(axis=1)
+
+    def cells(self, tree: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(m,) int64 the leaf cell (node * 4 + quadrant) of the points (a, b) in trees `tree`."""
+        walk, _, _, _, depth = self._tables()
+        sentinel = len(self.child)
+        node, cell = self.root[tree].astype(np.int64), np.zeros(len(tree), np.int64)
+        code = _morton(a, b)
+        for level in range(depth):
+            c = node * 4 + ((code >> (2 * (QUAD_DEPTH - 1 - level))) & 3)
+            cell = np.where(node != sentinel, c, cell)
+            node = walk[c]
+        return cell
+
+    def pdf_square(self, tree: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(m,) float64 the density per unit area of the square of the points (a, b) under trees
+        `tree`: the product of 4 e_cell / e_node down to the leaf (a node without energy: 1)."""
+        walk, factor, _, _, depth = self._tables()
+        node, pdf = self.root[tree].astype(np.int64), np.ones(len(tree))
+        code = _morton(a, b)
+        for level in range(depth):
+            c = node * 4 + ((code >> (2 * (QUAD_DEPTH - 1 - level))) & 3)
+            pdf *= factor[c]
+            node = walk[c]
+        return pdf
+
+    def _tables(self) -> tuple:
+        """What the descents read, made once per tree: walk (Q * 4 + 4,) the node a cell leads to,
+        leaf cells leading to a sentinel node (index Q) that leads to itself with four cells of
+        probability 1/4, so all lanes take the same number of steps and none is dropped (below a
+        leaf the walk subdivides uniformly: the density and the uniform point in the leaf are
+        unchanged); factor 4 p per cell (p the cell's share of its node's energy, 1/4 in a node
+        without energy), prob (Q + 1, 4) and cum their cumulative sums; depth the levels to walk."""
+        tables = getattr(self, "_cached", None)
+        if tables is None:
+            q = len(self.child)
+            s = self.energy.sum(axis=1, keepdims=True)
+            p = np.vstack([np.where(s > 0, self.energy / np.where(s > 0, s, 1.0), 0.25), np.full((1, 4), 0.25)])
+            walk = np.append(np.where(self.child.ravel() != 0, self.child.ravel(), q), [q] * 4).astype(np.int64)
+            tables = self._cached = (walk, (4.0 * p).ravel(), p, np.cumsum(p, axis=1), self.depth() + 1)
+        return tables
+
+    def depth(self) -> int:
+        """The deepest level of a node below a root (0: every tree is one node)."""
+        level, deepest = np.zeros(len(self.child), np.int64), 0
+        inner = np.flatnonzero(self.child.ravel())
+        for cell in inner:  # parents before children
+            child = self.child.ravel()[cell]
+            level[child] = level[cell // 4] + 1
+            deepest = max(deepest, int(level[child]))
+        return deepest
+
+    def sample_square(self, tree: np.ndarray, u: np.ndarray) -> tuple:
+        """Points (a, b) float64 of the square drawn from trees `tree` with uniforms u (3, m)
+        float64: u[0] picks a cell at each level by the energies (rescaled to [0, 1) each time), u[1],
+        u[2] the point in the leaf cell (below it the walk goes on uniformly, _tables)."""
+        walk, _, prob, cum, depth = self._tables()
+        m = len(tree)
+        node = self.root[tree].astype(np.int64)
+        a0, b0, size, pick = np.zeros(m), np.zeros(m), 1.0, u[0].astype(np.float64)
+        lanes = np.arange(m)
+        for _ in range(depth):
+            c_node = cum[node]
+            q = np.minimum((pick[:, None] >= c_node[:, :3]).sum(axis=1), 3)
+            p_q = prob[node, q]
+            while np.any(bad := (p_q == 0) & (q > 0)):  # rounding at a boundary: the cell before
+                q[bad] -= 1
+                p_q = prob[node, q]
+            pick = np.clip((pick - (c_node[lanes, q] - p_q)) / np.where(p_q > 0, p_q, 1.0), 0.0, np.nextafter(1.0, 0.0))
+            size *= 0.5
+            a0 += (q & 1) * size
+            b0 += (q >> 1) * size
+            node = walk[node * 4 + q]
+        return a0 + u[1] * size, b0 + u[2] * size
+
+
+def _morton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m,) int64 the QUAD_DEPTH-level quadrant code of points (a, b) of [0, 1)^2: the quadrant at
+    level l, (a bit) + 2 (b bit), in bits 2 (QUAD_DEPTH - 1 - l) and up."""
+    return _spread(np.floor(a * (1 << QUAD_DEPTH)).astype(np.int64)) | (_spread(np.floor(b * (1 << QUAD_DEPTH)).astype(np.int64)) << 1)
+
+
+def _spread(x: np.ndarray) -> np.ndarray:
+    """The bits of x (< 2^32) spread to the even bit positions."""
+    x = (x | (x << 16)) & 0x0000FFFF0000FFFF
+    x = (x | (x << 8)) & 0x00FF00FF00FF00FF
+    x = (x | (x << 4)) & 0x0F0F0F0F0F0F0F0F
+    x = (x | (x << 2)) & 0x3333333333333333
+    return (x | (x << 1)) & 0x5555555555555555
+
+
+@dataclass
+class SDTree:
+    """The guide of one training iteration: the spatial tree (child (S,) int32, the first of a
+    node's two children, 0 for a leaf; leaf (S,) int32, a leaf's index, -1 for inner nodes), over
+    the box lo + [0, size)^3 (float64 (3,)); per spatial leaf a sampling tree (`sampling`, its
+    energies those recorded in the iteration before) and a building tree (`building`: the structure
+    records are binned into, its energies unused); the iteration index; `guided` (L,) bool per
+    leaf: whether its sampling tree has energy (else the BSDF alone samples there)."""
+
+    lo: np.ndarray
+    size: np.ndarray
+    child: np.ndarray
+    leaf: np.ndarray
+    sampling: Quadtrees
+    building: Quadtrees
+    iteration: int
+    guided: np.ndarray
+
+    @staticmethod
+    def start(lo, hi) -> "SDTree":
+        """Iteration 0: one spatial leaf, nothing learned (no lane is guided)."""
+        lo = np.asarray(lo, np.float64)
+        size = np.maximum(np.asarray(hi, np.float64) - lo, 1e-6) * (1 + 1e-6)
+        return SDTree(lo, size, np.zeros(1, np.int32), np.zeros(1, np.int32), Quadtrees.flat(1), Quadtrees.flat(1),
+                      0, np.zeros(1, bool))
+
+    @property
+    def leaves(self) -> int:
+        return len(self.guided)
+
+    def leaf_of(self, p: np.ndarray) -> np.ndarray:
+        """(m,) int32 the spatial leaf of points p (3, m) (outside the box: clamped into it)."""
+        x = np.clip((p.astype(np.float64) - self.lo[:, None]) / self.size[:, None], 0.0, np.nextafter(1.0, 0.0))
+        node = np.zeros(x.shape[1], np.int64)
+        live = np.flatnonzero(self.child[node] != 0)
+        level = 0
+        while len(live):
+            axis = level % 3
+            side = x[axis, live] >= 0.5
+            x[axis, live] = 2.0 * x[axis, live] - side
+            node[live] = self.child[node[live]] + side
+            live = live[self.child[node[live]] != 0]
+            level += 1
+        return self.leaf[node]
+
+    def is_guided(self, leaf: np.ndarray) -> np.ndarray:
+        return self.guided[leaf]
+
+    def pdf_sa(self, leaf: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(m,) float32 the guide's density per unit solid angle of world directions d (3, m)."""
+        a, b = direction_to_square(d)
+        return (self.sampling.pdf_square(leaf, a, b) * INV_4PI).astype(np.float32)
+
+    def sample(self, leaf: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """World directions (3, m) float32 drawn from the leaves' sampling trees, u (3, m) float64."""
+        return square_to_direction(*self.sampling.sample_square(leaf, u))
+
+    def bin_records(self, p: np.ndarray, d: np.ndarray, value: np.ndarray) -> tuple:
+        """Records (points p (3, k), directions d (3, k), value (k,) float the radiance estimate /
+        p_sa) binned: (energy (Qb * 4,) float64 per building cell, count (L,) float64 per leaf)."""
+        leaf = self.leaf_of(p)
+        cell = self.building.cells(leaf, *direction_to_square(d))
+        energy = np.bincount(cell, weights=value.astype(np.float64), minlength=self.building.child.size)
+        return energy, np.bincount(leaf, minlength=self.leaves).astype(np.float64)
+
+    def next(self, energy: np.ndarray, count: np.ndarray) -> "SDTree":
+        """The guide of the next iteration from this one's summed records: the building trees with
+        their energies become the sampling trees, leaves that recorded more than SPATIAL_THRESHOLD
+        sqrt(2^iteration) vertices split (the halves share the tree), and each leaf's building tree
+        is refined from its sampling tree by energy."""
+        built = Quadtrees(self.building.child, energy.reshape(-1, 4).copy(), self.building.root)
+        _sum_up(built)
+        child, leaf, of = _split_spatial(self.child, self.leaf, count, SPATIAL_THRESHOLD * np.sqrt(2.0 ** self.iteration))
+        sampling = _subset(built, of)
+        building = _refined(sampling)
+        return SDTree(self.lo, self.size, child, leaf, sampling, building, self.iteration + 1, sampling.total() > 0)
+
+
+def _sum_up(trees: Quadtrees) -> None:
+    """Every inner cell's energy becomes the sum of its subtree's leaf cells (children have
+    larger indices than their parents: one pass from the last node back)."""
+    inner = np.flatnonzero(trees.child.ravel())
+    for cell in inner[::-1]:
+        trees.energy.ravel()[cell] = trees.energy[trees.child.ravel()[cell]].sum()
+
+
+def _split_spatial(child: np.ndarray, leaf: np.ndarray, count: np.ndarray, threshold: float) -> tuple:
+    """The spatial tree with leaves above `threshold` records split (again, while half the count
+    stays above it): (child, leaf, of) with of (L',) the old leaf each new leaf inherits its tree from."""
+    child, old_leaf = list(child), list(leaf)
+    work = [(node, count[leaf[node]], 0) for node in range(len(child)) if leaf[node] >= 0]
+    depth = _node_depths(np.asarray(child))
+    while work:
+        node, n, _ = work.pop()
+        if n <= threshold or depth.get(node, 0) >= SPATIAL_DEPTH:
+            continue
+        first = len(child)
+        child[node] = first
+        child += [0, 0]
+        old_leaf += [old_leaf[node], old_leaf[node]]
+        old_leaf[node] = -1
+        depth[first] = depth[first + 1] = depth.get(node, 0) + 1
+        work += [(first, n / 2, 0), (first + 1, n / 2, 0)]
+    old = np.asarray(old_leaf, np.int64)
+    is_leaf = old >= 0
+    new_leaf = np.full(len(old), -1, np.int32)
+    new_leaf[is_leaf] = np.arange(int(is_leaf.sum()), dtype=np.int32)
+    return np.asarray(child, np.int32), new_leaf, old[is_leaf]
+
+
+def _node_depths(child: np.ndarray) -> dict:
+    depth, stack = {0: 0}, [0]
+    while stack:
+        node = stack.pop()
+        if child[node]:
+            for c in (child[node], child[node] + 1):
+                depth[int(c)] = depth[node] + 1
+                stack.append(int(c))
+    return depth
+
+
+def _subset(trees: Quadtrees, of: np.ndarray) -> Quadtrees:
+    """The trees `of` (repeats allowed: leaves that share a tree get their own copy), one pool."""
+    child, energy, root = [], [], []
+    base = 0
+    for d in of:
+        nodes = np.asarray(_tree_nodes(trees, int(trees.root[d])), np.int64)
+        order = np.argsort(nodes)
+        c = trees.child[nodes].astype(np.int64)
+        renamed = base + order[np.minimum(np.searchsorted(nodes[order], c), len(nodes) - 1)]  # old node -> its place in `nodes`
+        child.append(np.where(c != 0, renamed, 0).astype(np.int32))
+        energy.append(trees.energy[nodes])
+        root.append(base)
+        base += len(nodes)
+    return Quadtrees(np.concatenate(child), np.concatenate(energy), np.asarray(root, np.int32))
+
+
+def _tree_nodes(trees: Quadtrees, root: int) -> list:
+    """The nodes of one tree, parents before children (breadth first)."""
+    nodes, i = [root], 0
+    while i < len(nodes):
+        nodes += [int(c) for c in trees.child[nodes[i]] if c]
+        i += 1
+    return nodes
+
+
+def _refined(sampling: Quadtrees) -> Quadtrees:
+    """Building trees refined from the sampling trees: a cell is a node where it holds more than
+    QUAD_FRACTION of its tree's energy (a leaf cell split so shares its energy in four), breadth
+    first, to QUAD_DEPTH levels; a tree without energy is one node."""
+    total = sampling.total()
+    child, root = [], []
+    for d in range(len(sampling.root)):
+        root.append(len(child))
+        child.append([0, 0, 0, 0])
+        if total[d] <= 0:
+            continue
+        queue = deque([(root[-1], int(sampling.root[d]), sampling.energy[sampling.root[d]], 1)])
+        while queue:
+            new, src, e, level = queue.popleft()
+            for q in range(4):
+                if e[q] > QUAD_FRACTION * total[d] and level < QUAD_DEPTH:
+                    child[new][q] = len(child)
+                    child.append([0, 0, 0, 0])
+                    c = int(sampling.child[src, q]) if src >= 0 else 0
+                    e_child = sampling.energy[c] if c else np.full(4, e[q] / 4)
+                    queue.append((child[new][q], c if c else -1, e_child, level + 1))
+    child = np.asarray(child, np.int32)
+    return Quadtrees(child, np.zeros(child.shape), np.asarray(root, np.int32))
