@@ -27,6 +27,7 @@ from pathtracer.core.vector import dot, stack3
 from pathtracer.integrator.guiding import GUIDE_FRACTION
 
 F1 = np.float32(1.0)
+SAMPLE_GUIDE = True  # False: the guide drives Russian roulette only (benchmarks/guiding.py compares)
 
 
 def mixture_density(density: Density, p_guide_sa: np.ndarray, alpha: np.ndarray) -> Density:
@@ -60,14 +61,14 @@ class GuidedLanes:
     def __init__(self, guide, p: np.ndarray, normal: np.ndarray, fold: np.ndarray) -> None:
         self.guide, self.normal, self.fold = guide, normal, fold
         self.leaf = guide.leaf_of(p)
-        self.guided = guide.is_guided(self.leaf)
+        self.guided = guide.is_guided(self.leaf) & SAMPLE_GUIDE
 
     def alpha(self, lanes) -> np.ndarray:
         """(k,) float32 the probability of the guide at `lanes`: alpha where guided, else 0."""
         return np.where(self.guided[lanes], GUIDE_FRACTION, np.float32(0.0))
 
     def sample(self, lanes, u: np.ndarray) -> np.ndarray:
-        """World directions (3, k) from the guide at `lanes` (u (3, k) float64), folded where fold."""
+        """World directions (3, k) from the guide at `lanes` (u (4, k) float64), folded where fold."""
         d = self.guide.sample(self.leaf[lanes], u)
         n = self.normal[:, lanes]
         cos = dot(d, n)
@@ -77,15 +78,17 @@ class GuidedLanes:
         return d
 
     def pdf_sa(self, lanes, d: np.ndarray) -> np.ndarray:
-        """(k,) float32 the density per unit solid angle of world directions d (3, k) at `lanes`."""
-        leaf = self.leaf[lanes]
-        p = self.guide.pdf_sa(leaf, d)
-        folded = np.flatnonzero(self.fold[lanes])
-        if len(folded):
-            n = self.normal[:, lanes[folded]]
-            cos = dot(d[:, folded], n)
-            mirrored = self.guide.pdf_sa(leaf[folded], d[:, folded] - (2 * cos) * n)
-            p[folded] = np.where(cos > 0, p[folded] + mirrored, np.float32(0.0))
+        """(k,) float32 the density per unit solid angle of world directions d (3, k) at `lanes`
+        (folded lanes: p(d) + p(mirror of d) above the surface, 0 below, not looked up)."""
+        leaf, p = self.leaf[lanes], np.zeros(len(lanes), np.float32)
+        fold = self.fold[lanes]
+        n = self.normal[:, lanes]
+        cos = dot(d, n)
+        look = np.flatnonzero(~fold | (cos > 0))
+        p[look] = self.guide.pdf_sa(leaf[look], d[:, look])
+        up = np.flatnonzero(fold & (cos > 0))
+        if len(up):
+            p[up] += self.guide.pdf_sa(leaf[up], d[:, up] - (2 * cos[up]) * n[:, up])
         return p
 
     def density(self, lobe_density: Density, lanes, d_world: np.ndarray) -> Density:
@@ -114,7 +117,7 @@ def mix(kind: tuple, sample, frame: tuple, lanes: np.ndarray, guide: GuidedLanes
     wi = sample.wi[:, rows].copy()
     pick = np.flatnonzero(rng.random(len(rows), dtype=np.float32) < GUIDE_FRACTION)
     if len(pick):
-        d = guide.sample(at[pick], rng.random((3, len(pick))))
+        d = guide.sample(at[pick], rng.random((4, len(pick))))
         wi[:, pick] = to_local(d, tangent[:, pick], bitangent[:, pick], shade[:, pick])
     d_world = to_world(wi, tangent, bitangent, shade)
     mixed = guide.density(lobe.density(Pg, wo_g, wi, ent), at, d_world)
@@ -141,13 +144,15 @@ class Recorder:
             self.parts.append((at, p[:, keep], d[:, keep], p_sa[keep], beta[:, keep], result[:, at].copy()))
 
     def records(self, result: np.ndarray) -> tuple:
-        """(p (3, k), d (3, k), value (k,) float64): every record's radiance estimate / p_sa."""
+        """(p (3, k), d (3, k), value (k,) float64, arrived (k,) float64): every record's radiance
+        estimate (channel mean) / p_sa, and the estimate itself."""
         if not self.parts:
-            return np.zeros((3, 0), np.float32), np.zeros((3, 0), np.float32), np.zeros(0)
-        p, d, value = [], [], []
+            return np.zeros((3, 0), np.float32), np.zeros((3, 0), np.float32), np.zeros(0), np.zeros(0)
+        p, d, arrived = [], [], []
         for at, p_k, d_k, p_sa, beta, before in self.parts:
-            arrived = (result[:, at].astype(np.float64) - before) / beta
             p.append(p_k)
             d.append(d_k)
-            value.append(np.maximum(arrived.mean(axis=0), 0.0) / p_sa)
-        return np.concatenate(p, axis=1), np.concatenate(d, axis=1), np.concatenate(value)
+            arrived.append(np.maximum(((result[:, at].astype(np.float64) - before) / beta).mean(axis=0), 0.0))
+        p_sa = np.concatenate([part[3] for part in self.parts])
+        arrived = np.concatenate(arrived)
+        return np.concatenate(p, axis=1), np.concatenate(d, axis=1), arrived / p_sa, arrived

@@ -7,16 +7,19 @@ Light-Transport Simulation"), as flat arrays that all lanes descend together, on
 - The directional trees: per spatial leaf a quadtree over the square [0, 1)^2 of the cylindrical
   map (a, b) = ((cos theta + 1) / 2, phi / (2 pi)) of the sphere of directions, which preserves
   area: a density p_sq on the square is p_sa = p_sq / (4 pi) per unit solid angle. A cell is
-  split where it holds more than QUAD_FRACTION of its tree's energy, to QUAD_DEPTH levels.
-  Sampling descends by the children's energies; the density of a direction is the product of
-  4 e_child / e_node down to its leaf, / (4 pi).
+  split where it holds more than QUAD_FRACTION of its tree's energy, to QUAD_DEPTH levels; the
+  tree's density of a point is the product of 4 e_child / e_node down to its leaf.
+- What the paths sample: each leaf's tree drawn on a GRID x GRID grid of the square (its density
+  at the cells' centres, normalised), sampled by one search in cumulative sums and looked up by
+  one gather, where a descent of the tree took a NumPy step per level (3-4x the time).
 
 Each leaf holds two directional trees: the sampling one (the energies of the iteration before)
 and the building one (the structure refined from it, its energies summed from this iteration's
 records). Records are binned in the worker that made them (`bin_records`, by np.bincount in
 record order) and summed by the pass loop in batch order, so the trees and the images do not depend
-on how many workers there are. Densities are float64 while descending (a product of up to
-QUAD_DEPTH factors, a uniform rescaled as many times), returned float32.
+on how many workers there are. Densities are float64 while descending a tree (a product of up to
+QUAD_DEPTH factors) and in the grids' cumulative sums (offset by a leaf index, they need the
+bits), returned float32.
 """
 from __future__ import annotations
 
@@ -28,6 +31,7 @@ import numpy as np
 SPATIAL_THRESHOLD = 12000  # Mueller et al.'s c: a leaf splits above c sqrt(2^k) records in iteration k
 QUAD_FRACTION = 0.01       # rho: a cell splits above this fraction of its tree's energy
 QUAD_DEPTH = 20            # the deepest level of a directional tree
+GRID = 64                  # the guide samples from its trees drawn on a GRID x GRID grid of the square
 SPATIAL_DEPTH = 48         # the deepest level of the spatial tree (16 halvings of each axis)
 GUIDE_FRACTION = np.float32(0.5)  # alpha: the probability of sampling the guide, not the BSDF
 INV_4PI = 1.0 / (4.0 * np.pi)
@@ -36,7 +40,8 @@ INV_4PI = 1.0 / (4.0 * np.pi)
 def direction_to_square(d: np.ndarray) -> tuple:
     """(a, b) float64 in [0, 1)^2 of unit directions d (3, m): a = (z + 1) / 2, b = phi / (2 pi)."""
     a = np.clip((d[2].astype(np.float64) + 1.0) * 0.5, 0.0, np.nextafter(1.0, 0.0))
-    b = np.arctan2(d[1].astype(np.float64), d[0].astype(np.float64)) * (0.5 / np.pi)
+    # float32 atan2 (2x faster): b to 2^-24, finer than the deepest cell (2^-QUAD_DEPTH)
+    b = np.arctan2(d[1], d[0], dtype=np.float32).astype(np.float64) * (0.5 / np.pi)
     b = np.where(b < 0, b + 1.0, b)
     return a, np.minimum(b, np.nextafter(1.0, 0.0))
 
@@ -70,7 +75,7 @@ class Quadtrees:
 
     def cells(self, tree: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m,) int64 the leaf cell (node * 4 + quadrant) of the points (a, b) in trees `tree`."""
-        walk, _, _, _, depth = self._tables()
+        walk, _, depth = self._tables()
         sentinel = len(self.child)
         node, cell = self.root[tree].astype(np.int64), np.zeros(len(tree), np.int64)
         code = _morton(a, b)
@@ -83,7 +88,7 @@ class Quadtrees:
     def pdf_square(self, tree: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m,) float64 the density per unit area of the square of the points (a, b) under trees
         `tree`: the product of 4 e_cell / e_node down to the leaf (a node without energy: 1)."""
-        walk, factor, _, _, depth = self._tables()
+        walk, factor, depth = self._tables()
         node, pdf = self.root[tree].astype(np.int64), np.ones(len(tree))
         code = _morton(a, b)
         for level in range(depth):
@@ -96,16 +101,15 @@ class Quadtrees:
         """What the descents read, made once per tree: walk (Q * 4 + 4,) the node a cell leads to,
         leaf cells leading to a sentinel node (index Q) that leads to itself with four cells of
         probability 1/4, so all lanes take the same number of steps and none is dropped (below a
-        leaf the walk subdivides uniformly: the density and the uniform point in the leaf are
-        unchanged); factor 4 p per cell (p the cell's share of its node's energy, 1/4 in a node
-        without energy), prob (Q + 1, 4) and cum their cumulative sums; depth the levels to walk."""
+        leaf the density is unchanged); factor 4 p per cell (p the cell's share of its node's energy, 1/4 in a node
+        without energy); depth the levels to walk."""
         tables = getattr(self, "_cached", None)
         if tables is None:
             q = len(self.child)
             s = self.energy.sum(axis=1, keepdims=True)
             p = np.vstack([np.where(s > 0, self.energy / np.where(s > 0, s, 1.0), 0.25), np.full((1, 4), 0.25)])
             walk = np.append(np.where(self.child.ravel() != 0, self.child.ravel(), q), [q] * 4).astype(np.int64)
-            tables = self._cached = (walk, (4.0 * p).ravel(), p, np.cumsum(p, axis=1), self.depth() + 1)
+            tables = self._cached = (walk, (4.0 * p).ravel(), self.depth() + 1)
         return tables
 
     def depth(self) -> int:
@@ -117,30 +121,6 @@ class Quadtrees:
             level[child] = level[cell // 4] + 1
             deepest = max(deepest, int(level[child]))
         return deepest
-
-    def sample_square(self, tree: np.ndarray, u: np.ndarray) -> tuple:
-        """Points (a, b) float64 of the square drawn from trees `tree` with uniforms u (3, m)
-        float64: u[0] picks a cell at each level by the energies (rescaled to [0, 1) each time), u[1],
-        u[2] the point in the leaf cell (below it the walk goes on uniformly, _tables)."""
-        walk, _, prob, cum, depth = self._tables()
-        m = len(tree)
-        node = self.root[tree].astype(np.int64)
-        a0, b0, size, pick = np.zeros(m), np.zeros(m), 1.0, u[0].astype(np.float64)
-        lanes = np.arange(m)
-        for _ in range(depth):
-            c_node = cum[node]
-            q = np.minimum((pick[:, None] >= c_node[:, :3]).sum(axis=1), 3)
-            p_q = prob[node, q]
-            while np.any(bad := (p_q == 0) & (q > 0)):  # rounding at a boundary: the cell before
-                q[bad] -= 1
-                p_q = prob[node, q]
-            pick = np.clip((pick - (c_node[lanes, q] - p_q)) / np.where(p_q > 0, p_q, 1.0), 0.0, np.nextafter(1.0, 0.0))
-            size *= 0.5
-            a0 += (q & 1) * size
-            b0 += (q >> 1) * size
-            node = walk[node * 4 + q]
-        return a0 + u[1] * size, b0 + u[2] * size
-
 
 def _morton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(m,) int64 the QUAD_DEPTH-level quadrant code of points (a, b) of [0, 1)^2: the quadrant at
@@ -164,7 +144,14 @@ class SDTree:
     the box lo + [0, size)^3 (float64 (3,)); per spatial leaf a sampling tree (`sampling`, its
     energies those recorded in the iteration before) and a building tree (`building`: the structure
     records are binned into, its energies unused); the iteration index; `guided` (L,) bool per
-    leaf: whether its sampling tree has energy (else the BSDF alone samples there)."""
+    leaf: whether its sampling tree has energy (else the BSDF alone samples there); `radiance`
+    (L,) float32 per leaf the mean radiance its records of the iteration before found arriving
+    along the direction taken (channel mean; 0: none recorded), for Russian roulette; `grid`
+    (L, GRID * GRID) float32 the density per unit area of the square that the guide samples and
+    reports: each leaf's sampling tree evaluated at the centres of a GRID x GRID grid, normalised to
+    integrate to 1 (one gather a lookup instead of a descent a level a step; a tree's cells finer
+    than the grid are averaged by where the centres fall, and the grid is then the distribution:
+    its sampling and its density agree exactly). Row i of a leaf's grid: a in [i, i + 1) / GRID."""
 
     lo: np.ndarray
     size: np.ndarray
@@ -174,6 +161,8 @@ class SDTree:
     building: Quadtrees
     iteration: int
     guided: np.ndarray
+    radiance: np.ndarray
+    grid: np.ndarray | None = None
 
     @staticmethod
     def start(lo, hi) -> "SDTree":
@@ -181,7 +170,7 @@ class SDTree:
         lo = np.asarray(lo, np.float64)
         size = np.maximum(np.asarray(hi, np.float64) - lo, 1e-6) * (1 + 1e-6)
         return SDTree(lo, size, np.zeros(1, np.int32), np.zeros(1, np.int32), Quadtrees.flat(1), Quadtrees.flat(1),
-                      0, np.zeros(1, bool))
+                      0, np.zeros(1, bool), np.zeros(1, np.float32))
 
     @property
     def leaves(self) -> int:
@@ -207,22 +196,53 @@ class SDTree:
 
     def pdf_sa(self, leaf: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(m,) float32 the guide's density per unit solid angle of world directions d (3, m)."""
-        a, b = direction_to_square(d)
-        return (self.sampling.pdf_square(leaf, a, b) * INV_4PI).astype(np.float32)
+        return (self.pdf_square(leaf, *direction_to_square(d)) * INV_4PI).astype(np.float32)
+
+    def pdf_square(self, leaf: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(m,) float32 the density per unit area of the square of points (a, b) at leaves `leaf`."""
+        cell = (a * GRID).astype(np.int64) * GRID + (b * GRID).astype(np.int64)
+        return self.grid.ravel()[leaf.astype(np.int64) * (GRID * GRID) + cell]
 
     def sample(self, leaf: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """World directions (3, m) float32 drawn from the leaves' sampling trees, u (3, m) float64."""
-        return square_to_direction(*self.sampling.sample_square(leaf, u))
+        """World directions (3, m) float32 drawn from the leaves' grids, u (4, m) float64."""
+        return square_to_direction(*self.sample_square(leaf, u))
 
-    def bin_records(self, p: np.ndarray, d: np.ndarray, value: np.ndarray) -> tuple:
+    def sample_square(self, leaf: np.ndarray, u: np.ndarray) -> tuple:
+        """Points (a, b) float64 of the square drawn from the leaves' grids: the row by u[0] from the
+        rows' masses, the column by u[1] from the row's cells, the point in the cell by u[2], u[3]."""
+        rows, cells = self._cumulative()
+        leaf = leaf.astype(np.int64)
+        row = _search(rows, leaf * GRID, u[0])
+        col = _search(cells, (leaf * GRID + row) * GRID, u[1])
+        return (row + u[2]) / GRID, (col + u[3]) / GRID
+
+    def _cumulative(self) -> tuple:
+        """The grids' cumulative sums, float64, made once per tree: rows (L * GRID,) each leaf's
+        cumulative row masses, cells (L * GRID * GRID,) each row's cumulative cell masses; each
+        sequence's last value exactly 1."""
+        cached = getattr(self, "_cached", None)
+        if cached is None:
+            mass = self.grid.reshape(-1, GRID, GRID).astype(np.float64)
+            row_mass = mass.sum(axis=2)
+            rows = np.cumsum(row_mass, axis=1) / np.maximum(row_mass.sum(axis=1, keepdims=True), 1e-300)
+            rows[:, -1] = 1.0
+            cells = np.cumsum(mass, axis=2) / np.maximum(row_mass[..., None], 1e-300)
+            cells[..., -1] = 1.0
+            cached = self._cached = (rows.ravel(), cells.ravel())
+        return cached
+
+    def bin_records(self, p: np.ndarray, d: np.ndarray, value: np.ndarray, arrived: np.ndarray | None = None) -> tuple:
         """Records (points p (3, k), directions d (3, k), value (k,) float the radiance estimate /
-        p_sa) binned: (energy (Qb * 4,) float64 per building cell, count (L,) float64 per leaf)."""
+        p_sa, arrived (k,) the radiance estimate itself or None) binned: (energy (Qb * 4,) float64
+        per building cell, count (L,) float64 per leaf, arrived (L,) float64 summed per leaf)."""
         leaf = self.leaf_of(p)
         cell = self.building.cells(leaf, *direction_to_square(d))
         energy = np.bincount(cell, weights=value.astype(np.float64), minlength=self.building.child.size)
-        return energy, np.bincount(leaf, minlength=self.leaves).astype(np.float64)
+        arrived = np.zeros(len(value)) if arrived is None else arrived.astype(np.float64)
+        return (energy, np.bincount(leaf, minlength=self.leaves).astype(np.float64),
+                np.bincount(leaf, weights=arrived, minlength=self.leaves))
 
-    def next(self, energy: np.ndarray, count: np.ndarray) -> "SDTree":
+    def next(self, energy: np.ndarray, count: np.ndarray, arrived: np.ndarray | None = None) -> "SDTree":
         """The guide of the next iteration from this one's summed records: the building trees with
         their energies become the sampling trees, leaves that recorded more than SPATIAL_THRESHOLD
         sqrt(2^iteration) vertices split (the halves share the tree), and each leaf's building tree
@@ -232,7 +252,32 @@ class SDTree:
         child, leaf, of = _split_spatial(self.child, self.leaf, count, SPATIAL_THRESHOLD * np.sqrt(2.0 ** self.iteration))
         sampling = _subset(built, of)
         building = _refined(sampling)
-        return SDTree(self.lo, self.size, child, leaf, sampling, building, self.iteration + 1, sampling.total() > 0)
+        mean = np.zeros(len(count)) if arrived is None else arrived / np.maximum(count, 1)
+        return SDTree(self.lo, self.size, child, leaf, sampling, building, self.iteration + 1, sampling.total() > 0,
+                      mean[of].astype(np.float32), _grids(sampling))
+
+
+def _search(cumulative: np.ndarray, start: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(m,) int64 the cell i of each lane's sequence cumulative[start : start + GRID] (increasing,
+    last 1) with cumulative[i - 1] <= x < cumulative[i]: cells of no mass are never chosen. A
+    binary search of log2(GRID) gathers inside each lane's own sequence."""
+    pos = np.zeros(len(x), np.int64)
+    step = GRID // 2
+    while step:
+        pos += step * (cumulative[start + pos + step - 1] <= x)
+        step //= 2
+    return pos
+
+
+def _grids(trees: Quadtrees) -> np.ndarray:
+    """(D, GRID * GRID) float32 each tree's density at the centres of the grid's cells, normalised
+    to integrate to 1 over the square (a tree without energy: uniform, 1)."""
+    centre = (np.arange(GRID) + 0.5) / GRID
+    a, b = (np.repeat(centre, GRID), np.tile(centre, GRID))
+    d = len(trees.root)
+    grid = trees.pdf_square(np.repeat(np.arange(d), GRID * GRID), np.tile(a, d), np.tile(b, d)).reshape(d, -1)
+    mean = grid.mean(axis=1, keepdims=True)
+    return np.where(mean > 0, grid / np.where(mean > 0, mean, 1.0), 1.0).astype(np.float32)
 
 
 def _sum_up(trees: Quadtrees) -> None:

@@ -51,6 +51,7 @@ from pathtracer.materials.registry import LOBES
 
 F32_1 = np.float32(1.0)
 RR_MAX = np.float32(0.95)
+RR_WINDOW = np.float32(3.0)  # guided roulette: q = 3 x expected / pixel (ADRRS's window of width 5: (1 + 5) / 2)
 LD_BOUNCES = 1  # bounces whose light and BSDF samples come from the low-discrepancy sampler (more: +4-18% time, -1-6% relMSE)
 # the rows of a bounce's u (3, m) that a sampler triple's (0,2)-net pair fills, and the row its third
 # (1-D stratified) number fills: the point on the light, the BSDF direction; the light and lobe choice
@@ -61,6 +62,7 @@ AOV_ROWS = 10
 # next-event estimation through smooth transmitting lobes (issue 14); False: lights on the wo side
 # only and transmitted BSDF samples weighted 1, as before (benchmarks/transmission_nee.py compares)
 NEE_THROUGH_TRANSMISSION = True
+GUIDED_BOUNCES = 8
 
 
 def transmittance(sigma: Vectors, length: Lanes) -> Vectors:
@@ -127,7 +129,7 @@ class PathIntegrator:
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
-              sampler=None, aov: np.ndarray | None = None, guide=None, recorder=None) -> np.ndarray:
+              sampler=None, aov: np.ndarray | None = None, guide=None, recorder=None, estimate=None) -> np.ndarray:
         """Radiance along each primary ray: (3, n) float32, component-major.
 
         origin, direction : (3, n) float32 in scene coordinates, unit directions.
@@ -136,7 +138,8 @@ class PathIntegrator:
         (triples 2d - 1 and 2d at depth d), where stratification pays; the others come from rng.
         aov : (AOV_ROWS, n) float32 zeros to fill with the AOVs (AOV_LAYOUT), or None: no AOV work.
         guide : an integrator/guiding.py SDTree that BSDF samples of smooth lobes mix in, or None;
-        recorder : a guided.Recorder that keeps every smooth vertex's record, or None.
+        recorder : a guided.Recorder that keeps every smooth vertex's record, or None;
+        estimate : (n,) float32 each lane's pixel mean so far (with a guide: its Russian roulette), or None.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
@@ -158,7 +161,7 @@ class PathIntegrator:
             if last and aov is None:
                 break
             self._surface(state, it)
-            if guide is not None:
+            if guide is not None and depth <= GUIDED_BOUNCES:
                 it.guided = GuidedLanes(guide, it.p, it.shade, self._reflects_only(it))
             if aov is not None:
                 self._record_aovs(state, it, aov, depth)
@@ -170,10 +173,10 @@ class PathIntegrator:
                 self._next_event(state, it, u, ld is not None, rng, result)
             p_sa = self._sample_bsdf(state, it, self._uniforms(rng, ld, 2 * depth, state.lane, BSDF_LD_ROWS), rng,
                                      recorder is not None)
-            if recorder is not None:
+            if recorder is not None and depth <= GUIDED_BOUNCES:
                 recorder.add(state.lane, it.p, state.direction, p_sa, state.beta, result)
             depth += 1
-            state = self._roulette(state, rng, depth)
+            state = self._roulette(state, rng, depth, self._expected(state, it, estimate))
         return result
 
     @staticmethod
@@ -504,14 +507,29 @@ class PathIntegrator:
         return wi, weight, density, p_sa
 
     # ------------------------------------------------------- roulette and compaction
-    def _roulette(self, state: PathState, rng, depth: int) -> PathState:
+    @staticmethod
+    def _expected(state: PathState, it: Interaction, estimate):
+        """(m,) float32 each path's expected contribution relative to its pixel's mean, beta x (the
+        mean radiance the guide's leaf found arriving along sampled directions) / (the pixel's mean),
+        for the guide's Russian roulette; NaN where either is unknown (0); None without a guide."""
+        if it.guided is None or estimate is None:
+            return None
+        radiance, pixel = it.guided.guide.radiance[it.guided.leaf], estimate[state.lane]
+        known = (radiance > 0) & (pixel > 0)
+        return np.where(known, max3(state.beta) * radiance / np.where(known, pixel, F32_1), np.float32(np.nan))
+
+    def _roulette(self, state: PathState, rng, depth: int, expected=None) -> PathState:
         """Past rr_depth a path survives with probability q = min(max(beta) eta_scale, RR_MAX) and
         is divided by q (unbiased; eta_scale as in Mitsuba and pbrt, so that radiance scaled by
-        1/eta^2 inside glass is not killed more often than its energy warrants); paths with zero
-        throughput end. Returns the compacted state."""
+        1/eta^2 inside glass is not killed more often than its energy warrants); with the guide's
+        `expected` contribution relative to the pixel (where known), q = min(RR_WINDOW x expected
+        x eta_scale, RR_MAX) instead (Vorba and Krivanek 2016's adjoint-driven roulette, without
+        splitting: a path that can still matter to its pixel is kept, however small its beta); paths
+        with zero throughput end. Returns the compacted state."""
         beta_max = max3(state.beta)
         if depth > self.settings.rr_depth:
-            q = np.minimum(beta_max if state.eta_scale is None else beta_max * state.eta_scale, RR_MAX)
+            q = beta_max if expected is None else np.where(np.isnan(expected), beta_max, RR_WINDOW * expected)
+            q = np.minimum(q if state.eta_scale is None else q * state.eta_scale, RR_MAX)
             survive = rng.random(len(state.lane), dtype=np.float32) < q
             state.beta /= np.where(survive, q, F32_1)
             alive = np.flatnonzero(survive & (beta_max > 0))

@@ -28,7 +28,10 @@ import numpy as np
 from pathtracer.integrator.guiding import SDTree
 
 GUIDING_MIN_SPP = 16  # auto: fewer samples than this leave too little to train with
-GUIDED_COST = 1.15    # time of a guided sample / an unguided one at equal rays (benchmarks/guiding.py)
+# time per ray of a guided, recording sample / an unguided, recording one: 1.9x measured on the
+# indirect-lit scene (a batch of 16,384 paths, 2-core AMD EPYC Zen 3, 2026-12-22)
+GUIDED_COST = 2.0
+AUTO_FROM = 3  # auto judges from iteration 3 on: the guide of iteration 1 is four cells, of 2 one refinement
 
 
 class GuideTraining:
@@ -43,7 +46,8 @@ class GuideTraining:
         self.tree = SDTree.start(*_bounds(scene)) if on else None
         self.iteration_end = self._end(0, 0) if on else spp
         self.recording = on and self.iteration_end < spp
-        self.energy = self.count = None
+        self.energy = None       # the records' sums (building energies, counts, radiance per leaf)
+        self.estimate = None     # (n,) float32 each pixel's mean (channel mean) when the guide was built
         self.start_sums = None   # (sum, sum_sq, samples, rays) of the film when the iteration began
         self.baseline = None     # iteration 0's (per-pixel sample variance, rays per sample)
         self.rays = 0
@@ -68,21 +72,22 @@ class GuideTraining:
         """Whether a pass may start at `submitted` samples per pixel: not past the iteration's end."""
         return self.tree is None or submitted < self.iteration_end
 
-    def job_args(self) -> tuple:
-        """(guide or None, record) for the batches of a pass of this iteration (a guide that has
-        learned nothing only bins the records: the batch samples the BSDF alone)."""
+    def job_args(self, lo: int, hi: int, count: int) -> tuple:
+        """(guide or None, record, estimate) for batch [lo, hi) of a pass with `count` samples per
+        pixel of this iteration (a guide that has learned nothing only bins the records: the batch
+        samples the BSDF alone); estimate: the pixel means of its pixels (Russian roulette, None
+        before any guide)."""
         if self.tree is None or not (self.recording or self.tree.guided.any()):
-            return None, False
-        return self.tree, self.recording
+            return None, False, None
+        estimate = None if self.estimate is None else self.estimate[lo // count:(hi - 1) // count + 1]
+        return self.tree, self.recording, estimate
 
     def add(self, stats, rays: int) -> None:
         """A batch's binned records (energy, count) or None, in batch order."""
         self.rays += rays
         if stats is None:
             return
-        energy, count = stats
-        self.energy = energy if self.energy is None else self.energy + energy
-        self.count = count if self.count is None else self.count + count
+        self.energy = list(stats) if self.energy is None else [a + b for a, b in zip(self.energy, stats)]
 
     def begin(self, film) -> None:
         """Called before the iteration's first pass is added to the film."""
@@ -97,14 +102,15 @@ class GuideTraining:
         k = self.tree.iteration
         if k == 0:
             self.baseline = (variance, rays)
-        elif self.mode == "auto" and not self._pays(film, variance, rays):
+        elif self.mode == "auto" and k >= AUTO_FROM and not self._pays(film, variance, rays):
             self.tree, self.switched_off_at, self.iteration_end = None, film.samples, self.spp
             return
-        energy = self.energy if self.energy is not None else np.zeros(self.tree.building.child.size)
-        count = self.count if self.count is not None else np.zeros(self.tree.leaves)
-        self.tree = self.tree.next(energy, count)
+        sums = self.energy if self.energy is not None else (np.zeros(self.tree.building.child.size),
+                                                            np.zeros(self.tree.leaves), np.zeros(self.tree.leaves))
+        self.tree = self.tree.next(*sums)
+        self.estimate = (film.sum.mean(axis=0) / film.samples).astype(np.float32)
         self.iterations += 1
-        self.energy = self.count = self.start_sums = None
+        self.energy = self.start_sums = None
         self.iteration_end = self._end(film.samples, k + 1)
         self.recording = self.iteration_end < self.spp
 

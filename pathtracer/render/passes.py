@@ -79,8 +79,8 @@ class _PassLoop:
     def _submit(self) -> None:
         count = self.training.pass_count(self.submitted, min(self.spp_per_pass, self.spp - self.submitted))
         batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
-        guide = self.training.job_args()
-        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi, *guide))
+        jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi,
+                                          self.training.job_args(lo, hi, count)))
                 for b, (lo, hi) in enumerate(batches)]
         self.pending.append((count, jobs))
         self.submitted += count

@@ -26,8 +26,10 @@ PROCESS_MIN_SAMPLES = 1 << 18
 
 class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
-    count - 1 of each pixel, guided by `guide` (an integrator/guiding.py SDTree, or None) and, with
-    `record`, binning its records into the guide's building trees. Returns (radiance (3, hi - lo)
+    count - 1 of each pixel; guiding = (guide, record, estimate) or None: guided by `guide` (an
+    integrator/guiding.py SDTree, or None) and, with `record`, binning its records into the guide's
+    building trees; `estimate` the pixel means of the batch's pixels when the guide was built (its
+    Russian roulette). Returns (radiance (3, hi - lo)
     float32, Embree seconds, rays, the per-sample AOV rows (path.AOV_ROWS, hi - lo) float32 or None
     when aovs is False, the binned records (energy, count) or None)."""
 
@@ -35,8 +37,7 @@ class _BatchJob:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
         self.replicates, self.aovs = replicates, aovs
 
-    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int,
-                 guide=None, record: bool = False):
+    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int, guiding=None):
         timer = self.integrator.accel.timer
         before = timer.thread_totals()
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([self.seed, pass_index, batch_index])))
@@ -46,9 +47,13 @@ class _BatchJob:
         jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
         aov = np.zeros((AOV_ROWS, hi - lo), dtype=np.float32) if self.aovs else None
+        guide, record, estimate = guiding or (None, False, None)
         recorder = Recorder() if record else None
-        value = self.integrator.trace(origin, direction, rng, ld, aov, None if guide is None or not guide.guided.any()
-                                      else guide, recorder)
+        guided = guide is not None and guide.guided.any()
+        if guided and estimate is not None:  # each lane's pixel mean, for the guide's Russian roulette
+            estimate = estimate[pixel - lo // count]
+        value = self.integrator.trace(origin, direction, rng, ld, aov, guide if guided else None, recorder,
+                                      estimate if guided else None)
         stats = guide.bin_records(*recorder.records(value)) if record else None
         after = timer.thread_totals()
         return value, after[0] - before[0], after[1] - before[1], aov, stats

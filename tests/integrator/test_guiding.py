@@ -51,16 +51,24 @@ def test_quadtree_density_integrates_to_one():
     assert np.all(empty.sampling.pdf_square(np.zeros(5, int), np.linspace(0, 0.99, 5), np.full(5, 0.3)) == 1.0)
 
 
-def test_quadtree_sampling_matches_its_density():
+def test_grid_integrates_to_one_and_its_sampling_matches_its_density():
     tree = _trained()
     rng = np.random.default_rng(7)
-    n = 400_000
+    n, g = 400_000, guiding.GRID
+    centre = (np.arange(g) + 0.5) / g
     for leaf in (0, tree.leaves - 1):
-        a, b = tree.sampling.sample_square(np.full(n, leaf), rng.random((3, n)))
+        density = tree.pdf_square(np.full(g * g, leaf), np.repeat(centre, g), np.tile(centre, g)).reshape(g, g)
+        assert density.mean() == pytest.approx(1.0, rel=1e-5)
+        # the grid is the tree's density at the cells' centres (cells no finer than the grid: exact)
+        np.testing.assert_allclose(density, tree.sampling.pdf_square(np.full(g * g, leaf), np.repeat(centre, g),
+                                                                     np.tile(centre, g)).reshape(g, g)
+                                   / tree.sampling.pdf_square(np.full(g * g, leaf), np.repeat(centre, g),
+                                                              np.tile(centre, g)).mean(), rtol=1e-5)
+        a, b = tree.sample_square(np.full(n, leaf), rng.random((4, n)))
         assert np.all((a >= 0) & (a < 1) & (b >= 0) & (b < 1))
-        observed = np.histogram2d(a, b, bins=64, range=[[0, 1], [0, 1]])[0]
-        p, dof = chi2_test(observed, _cell_masses(tree.sampling, leaf, 6) * n)
-        assert dof > 500 and p > 1e-4, (p, dof)
+        observed = np.histogram2d(a, b, bins=g, range=[[0, 1], [0, 1]])[0]
+        p, dof = chi2_test(observed, density / (g * g) * n)
+        assert dof > 1000 and p > 1e-4, (p, dof)
 
 
 def test_the_sphere_map_preserves_area_and_inverts():
@@ -80,15 +88,19 @@ def test_records_land_in_their_leaf_and_cell_and_the_tree_refines():
     rng = np.random.default_rng(5)
     tree = SDTree.start([0, 0, 0], [1, 1, 1])
     p, d, value = _records(rng, 50_000)
-    energy, count = tree.bin_records(p, d, value)
+    arrived = value / (4 * np.pi)
+    energy, count, radiance = tree.bin_records(p, d, value, arrived)
     assert count.sum() == 50_000 and energy.sum() == pytest.approx(value.sum())
-    nxt = tree.next(energy, count)
+    assert radiance.sum() == pytest.approx(arrived.sum())
+    nxt = tree.next(energy, count, radiance)
+    # each new leaf keeps its parent's mean arrived radiance (for the guide's Russian roulette)
+    np.testing.assert_allclose(nxt.radiance, arrived.mean(), rtol=1e-6)
     # 50,000 records > SPATIAL_THRESHOLD: the root splits until halves hold no more than it
     assert nxt.leaves == 1 << int(np.ceil(np.log2(50_000 / guiding.SPATIAL_THRESHOLD)))
     assert nxt.guided.all() and len(nxt.building.child) > nxt.leaves  # refined by energy
     # the building trees' cells where energy was recorded: each leaf's total is what it received
     leaf = nxt.leaf_of(p)
-    e2, c2 = nxt.bin_records(p, d, value)
+    e2, c2, _ = nxt.bin_records(p, d, value)
     assert np.array_equal(c2, np.bincount(leaf, minlength=nxt.leaves))
     totals = e2.reshape(-1, 4)[nxt.building.root].sum(axis=1)  # roots only hold their leaf cells here
     assert np.all(totals <= np.bincount(leaf, weights=value, minlength=nxt.leaves) * (1 + 1e-12))
@@ -130,7 +142,7 @@ def test_guided_lambertian_mixture_matches_its_density(convention):
     ga, gb = np.meshgrid(0.5 + (np.arange(16 * fine) + 0.5) / (32 * fine), (np.arange(32 * fine) + 0.5) / (32 * fine),
                          indexing="ij")
     ga, gb = ga.ravel(), gb.ravel()
-    trees = tree.sampling
+    trees = tree  # what the guide samples: its grid
     ids = np.full(ga.size, leaf)
     density_sq = 0.5 * (trees.pdf_square(ids, ga, gb) + trees.pdf_square(ids, 1 - ga, gb)) + 0.5 * (2 * ga - 1) * 4
     expected = (density_sq / (32 * fine) ** 2).reshape(16, fine, 32, fine).sum(axis=(1, 3)) * n

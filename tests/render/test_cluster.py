@@ -240,3 +240,14 @@ def test_cluster_workers_apply_the_malloc_setting(cluster, cornell):
     state = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"),
                                 cluster_module._batch_friendly_malloc.cache_info().currsize))
     assert state and all(s == ("65536", 1) for s in state.values()), state
+
+
+def test_a_guided_render_on_the_cluster_is_the_local_image(cluster, cornell, small_tasks):
+    """Path guiding (render/guiding.py): the guide is built from records summed in batch order and
+    shipped with every batch, so the cluster's image is the local one, bit for bit."""
+    local, client = cluster
+    options = dict(spp=24, seed=3, batch_size=256, guiding="on")
+    here = pathtracer.render(cornell, 32, 32, **options)
+    there = pathtracer.render(cornell, 32, 32, **options, scheduler=client)
+    assert _same_bits(here.image, there.image)
+    assert not _same_bits(here.image, pathtracer.render(cornell, 32, 32, **{**options, "guiding": "off"}).image)
