@@ -190,7 +190,7 @@ def main():
               help="Path guiding (Mueller et al. 2017): BSDF samples of non-delta surfaces mixed half and "
                    "half with a learned distribution of incoming light (an SD-tree), trained in passes of "
                    "doubling length from the light the paths bring back; all samples stay in the image. "
-                   "auto: from 16 spp, and only while the guided passes measure more efficient than "
+                   "auto: from 256 spp, and only while the guided passes measure more efficient than "
                    "the first, unguided one (rays counted, not timed: the same image in every run).")
 @click.option("--pdf-convention", type=click.Choice([c.value for c in Convention]),
               default=RenderSettings.pdf_convention.value, show_default=True,

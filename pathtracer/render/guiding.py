@@ -27,11 +27,15 @@ import numpy as np
 
 from pathtracer.integrator.guiding import SDTree
 
-GUIDING_MIN_SPP = 16  # auto: fewer samples than this leave too little to train with
+# auto: fewer samples than this leave too little to train with (benchmarks/guiding.py, 160x120: at 64
+# spp the guide's training cost more than it saved on all three scenes)
+GUIDING_MIN_SPP = 256
 # time per ray of a guided, recording sample / an unguided, recording one: 1.9x measured on the
 # indirect-lit scene (a batch of 16,384 paths, 2-core AMD EPYC Zen 3, 2026-12-22)
 GUIDED_COST = 2.0
-AUTO_FROM = 3  # auto judges from iteration 3 on: the guide of iteration 1 is four cells, of 2 one refinement
+# auto judges from iteration AUTO_FROM on; judging at 3 (a guide refined twice) cost 27% of the
+# efficiency of the indirect scene at 256 spp where the guide was then switched off: 1 judges early
+AUTO_FROM = 1
 
 
 class GuideTraining:

@@ -81,7 +81,7 @@ def test_training_iterations_double_and_the_rest_is_one_last_iteration():
     assert ends == [2, 4, 8, 16, 32, 64, 130]  # the last takes the rest: less than its size would be left
     assert GuideTraining(scene, _Settings(256, "off"), 1, smooth=True).tree is None
     assert GuideTraining(scene, _Settings(256), 1, smooth=False).tree is None  # nothing to guide
-    assert GuideTraining(scene, _Settings(8, "auto"), 1, smooth=True).tree is None
+    assert GuideTraining(scene, _Settings(GUIDING_MIN_SPP - 1, "auto"), 1, smooth=True).tree is None
     assert GuideTraining(scene, _Settings(8, "on"), 1, smooth=True).tree is not None
     assert GuideTraining(scene, _Settings(10 ** 6, "auto", progressive=True), 1, smooth=True).tree is None
     assert GuideTraining(scene, _Settings(64, "on"), 3, smooth=True)._size(0) == 3  # whole passes
