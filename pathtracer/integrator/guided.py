@@ -106,16 +106,19 @@ def mix(kind: tuple, sample, frame: tuple, lanes: np.ndarray, guide: GuidedLanes
     """The lobe's sample (a BsdfSample at one kind's lanes, `lanes` their indices in the bounce;
     kind = (lobe, P, wo, entering) there) turned into the mixture's at its guided lanes: (rows, wi (3, k), weight (3, k), density (k,)
     in `measure`, p_sa (k,)) for rows, the positions within the kind of the lanes guided (empty:
-    none is; the lobe's sample stands). frame: (tangent, bitangent, shade) (3, m) of the kind."""
+    none is, the lobe's sample stands; slice(None): all are). frame: (tangent, bitangent, shade) (3, m) of the kind."""
     lobe, P, wo, entering = kind
     rows = np.flatnonzero(guide.guided[lanes])
     if not len(rows):
         return rows, None, None, None, None
-    at = lanes[rows]
-    Pg, wo_g, ent = P.take(rows), None if wo is None else wo[:, rows], None if entering is None else entering[rows]
-    tangent, bitangent, shade = (v[:, rows] for v in frame)
+    if len(rows) == len(lanes):  # every lane guided (the common case): views, no gathers
+        rows, at, Pg, wo_g, ent, (tangent, bitangent, shade) = slice(None), lanes, P, wo, entering, frame
+    else:
+        at = lanes[rows]
+        Pg, wo_g, ent = P.take(rows), None if wo is None else wo[:, rows], None if entering is None else entering[rows]
+        tangent, bitangent, shade = (v[:, rows] for v in frame)
     wi = sample.wi[:, rows].copy()
-    pick = np.flatnonzero(rng.random(len(rows), dtype=np.float32) < GUIDE_FRACTION)
+    pick = np.flatnonzero(rng.random(len(at), dtype=np.float32) < GUIDE_FRACTION)
     if len(pick):
         d = guide.sample(at[pick], rng.random((4, len(pick))))
         wi[:, pick] = to_local(d, tangent[:, pick], bitangent[:, pick], shade[:, pick])
@@ -137,22 +140,27 @@ class Recorder:
     def __init__(self) -> None:
         self.parts = []  # (lanes, p, d, p_sa, beta, result at lanes when recorded)
 
-    def add(self, lanes, p, d, p_sa, beta, result: np.ndarray) -> None:
+    def add(self, lanes, p, d, p_sa, beta, result: np.ndarray, leaf=None) -> None:
+        """A bounce's vertices (leaf: their spatial leaves where known, else None)."""
         keep = np.flatnonzero((p_sa > 0) & (beta.max(axis=0) > 0))
         if len(keep):
             at = lanes[keep]
-            self.parts.append((at, p[:, keep], d[:, keep], p_sa[keep], beta[:, keep], result[:, at].copy()))
+            self.parts.append((at, p[:, keep], d[:, keep], p_sa[keep], beta[:, keep], result[:, at].copy(),
+                               None if leaf is None else leaf[keep]))
 
     def records(self, result: np.ndarray) -> tuple:
-        """(p (3, k), d (3, k), value (k,) float64, arrived (k,) float64): every record's radiance
-        estimate (channel mean) / p_sa, and the estimate itself."""
+        """(p (3, k), d (3, k), value (k,) float64, arrived (k,) float64, leaf (k,) or None): every
+        record's radiance estimate (channel mean) / p_sa, the estimate itself, and the spatial
+        leaves where every bounce knew them."""
         if not self.parts:
-            return np.zeros((3, 0), np.float32), np.zeros((3, 0), np.float32), np.zeros(0), np.zeros(0)
+            return np.zeros((3, 0), np.float32), np.zeros((3, 0), np.float32), np.zeros(0), np.zeros(0), None
         p, d, arrived = [], [], []
-        for at, p_k, d_k, p_sa, beta, before in self.parts:
+        for at, p_k, d_k, p_sa, beta, before, _ in self.parts:
             p.append(p_k)
             d.append(d_k)
             arrived.append(np.maximum(((result[:, at].astype(np.float64) - before) / beta).mean(axis=0), 0.0))
         p_sa = np.concatenate([part[3] for part in self.parts])
         arrived = np.concatenate(arrived)
-        return np.concatenate(p, axis=1), np.concatenate(d, axis=1), arrived / p_sa, arrived
+        leaves = [part[6] for part in self.parts]
+        leaf = None if any(x is None for x in leaves) else np.concatenate(leaves)
+        return np.concatenate(p, axis=1), np.concatenate(d, axis=1), arrived / p_sa, arrived, leaf

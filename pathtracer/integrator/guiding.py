@@ -32,6 +32,7 @@ SPATIAL_THRESHOLD = 12000  # Mueller et al.'s c: a leaf splits above c sqrt(2^k)
 QUAD_FRACTION = 0.01       # rho: a cell splits above this fraction of its tree's energy
 QUAD_DEPTH = 20            # the deepest level of a directional tree
 GRID = 64                  # the guide samples from its trees drawn on a GRID x GRID grid of the square
+VOXEL_DEPTH = 16           # spatial trees up to this deep get a voxel grid of their leaves (2^16 voxels at most)
 SPATIAL_DEPTH = 48         # the deepest level of the spatial tree (16 halvings of each axis)
 GUIDE_FRACTION = np.float32(0.5)  # alpha: the probability of sampling the guide, not the BSDF
 INV_4PI = 1.0 / (4.0 * np.pi)
@@ -81,7 +82,10 @@ class Quadtrees:
         code = _morton(a, b)
         for level in range(depth):
             c = node * 4 + ((code >> (2 * (QUAD_DEPTH - 1 - level))) & 3)
-            cell = np.where(node != sentinel, c, cell)
+            inner = node != sentinel
+            if not inner.any():
+                break
+            cell = np.where(inner, c, cell)
             node = walk[c]
         return cell
 
@@ -151,7 +155,10 @@ class SDTree:
     reports: each leaf's sampling tree evaluated at the centres of a GRID x GRID grid, normalised to
     integrate to 1 (one gather a lookup instead of a descent a level a step; a tree's cells finer
     than the grid are averaged by where the centres fall, and the grid is then the distribution:
-    its sampling and its density agree exactly). Row i of a leaf's grid: a in [i, i + 1) / GRID."""
+    its sampling and its density agree exactly). Row i of a leaf's grid: a in [i, i + 1) / GRID.
+    `voxels` (nx, ny, nz) int16 or int32: the leaf of each voxel of a grid as fine as the spatial
+    tree's deepest split along each axis (so each voxel lies in one leaf), for trees no deeper than
+    VOXEL_DEPTH (None: leaf_of descends the tree)."""
 
     lo: np.ndarray
     size: np.ndarray
@@ -163,6 +170,7 @@ class SDTree:
     guided: np.ndarray
     radiance: np.ndarray
     grid: np.ndarray | None = None
+    voxels: np.ndarray | None = None
 
     @staticmethod
     def start(lo, hi) -> "SDTree":
@@ -177,8 +185,18 @@ class SDTree:
         return len(self.guided)
 
     def leaf_of(self, p: np.ndarray) -> np.ndarray:
-        """(m,) int32 the spatial leaf of points p (3, m) (outside the box: clamped into it)."""
+        """(m,) int32 the spatial leaf of points p (3, m) (outside the box: clamped into it): from
+        the voxel grid where the tree has one (one gather), else by descending the tree."""
         x = np.clip((p.astype(np.float64) - self.lo[:, None]) / self.size[:, None], 0.0, np.nextafter(1.0, 0.0))
+        if self.voxels is not None:
+            n = self.voxels.shape
+            return self.voxels.ravel()[((x[0] * n[0]).astype(np.int64) * n[1] + (x[1] * n[1]).astype(np.int64)) * n[2]
+                                       + (x[2] * n[2]).astype(np.int64)].astype(np.int32)
+        return self._descend_spatial(x)
+
+    def _descend_spatial(self, x: np.ndarray) -> np.ndarray:
+        """The leaves of points x (3, m) float64 of the unit box, a level a step."""
+        x = x.copy()
         node = np.zeros(x.shape[1], np.int64)
         live = np.flatnonzero(self.child[node] != 0)
         level = 0
@@ -231,11 +249,13 @@ class SDTree:
             cached = self._cached = (rows.ravel(), cells.ravel())
         return cached
 
-    def bin_records(self, p: np.ndarray, d: np.ndarray, value: np.ndarray, arrived: np.ndarray | None = None) -> tuple:
+    def bin_records(self, p: np.ndarray, d: np.ndarray, value: np.ndarray, arrived: np.ndarray | None = None,
+                    leaf: np.ndarray | None = None) -> tuple:
         """Records (points p (3, k), directions d (3, k), value (k,) float the radiance estimate /
-        p_sa, arrived (k,) the radiance estimate itself or None) binned: (energy (Qb * 4,) float64
-        per building cell, count (L,) float64 per leaf, arrived (L,) float64 summed per leaf)."""
-        leaf = self.leaf_of(p)
+        p_sa, arrived (k,) the radiance estimate itself or None, leaf (k,) their leaves or None: found
+        here) binned: (energy (Qb * 4,) float64 per building cell, count (L,) float64 per leaf,
+        arrived (L,) float64 summed per leaf)."""
+        leaf = self.leaf_of(p) if leaf is None else leaf
         cell = self.building.cells(leaf, *direction_to_square(d))
         energy = np.bincount(cell, weights=value.astype(np.float64), minlength=self.building.child.size)
         arrived = np.zeros(len(value)) if arrived is None else arrived.astype(np.float64)
@@ -253,8 +273,20 @@ class SDTree:
         sampling = _subset(built, of)
         building = _refined(sampling)
         mean = np.zeros(len(count)) if arrived is None else arrived / np.maximum(count, 1)
-        return SDTree(self.lo, self.size, child, leaf, sampling, building, self.iteration + 1, sampling.total() > 0,
+        tree = SDTree(self.lo, self.size, child, leaf, sampling, building, self.iteration + 1, sampling.total() > 0,
                       mean[of].astype(np.float32), _grids(sampling))
+        tree.voxels = tree._voxels()
+        return tree
+
+    def _voxels(self):
+        """The voxel grid of the leaves (see the class), or None for a tree deeper than VOXEL_DEPTH."""
+        depth = max(_node_depths(self.child).values())
+        if depth > VOXEL_DEPTH:
+            return None
+        n = [1 << -(-(depth - axis) // 3) for axis in range(3)]  # the splits along x, y, z
+        centres = [(np.arange(k) + 0.5) / k for k in n]
+        x = np.stack([g.ravel() for g in np.meshgrid(*centres, indexing="ij")])
+        return self._descend_spatial(x).astype(np.int16 if self.leaves < 32768 else np.int32).reshape(n)
 
 
 def _search(cumulative: np.ndarray, start: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -62,7 +62,6 @@ AOV_ROWS = 10
 # next-event estimation through smooth transmitting lobes (issue 14); False: lights on the wo side
 # only and transmitted BSDF samples weighted 1, as before (benchmarks/transmission_nee.py compares)
 NEE_THROUGH_TRANSMISSION = True
-GUIDED_BOUNCES = 8
 
 
 def transmittance(sigma: Vectors, length: Lanes) -> Vectors:
@@ -161,7 +160,7 @@ class PathIntegrator:
             if last and aov is None:
                 break
             self._surface(state, it)
-            if guide is not None and depth <= GUIDED_BOUNCES:
+            if guide is not None:
                 it.guided = GuidedLanes(guide, it.p, it.shade, self._reflects_only(it))
             if aov is not None:
                 self._record_aovs(state, it, aov, depth)
@@ -173,8 +172,9 @@ class PathIntegrator:
                 self._next_event(state, it, u, ld is not None, rng, result)
             p_sa = self._sample_bsdf(state, it, self._uniforms(rng, ld, 2 * depth, state.lane, BSDF_LD_ROWS), rng,
                                      recorder is not None)
-            if recorder is not None and depth <= GUIDED_BOUNCES:
-                recorder.add(state.lane, it.p, state.direction, p_sa, state.beta, result)
+            if recorder is not None:
+                recorder.add(state.lane, it.p, state.direction, p_sa, state.beta, result,
+                             None if it.guided is None else it.guided.leaf)
             depth += 1
             state = self._roulette(state, rng, depth, self._expected(state, it, estimate))
         return result
@@ -498,6 +498,8 @@ class PathIntegrator:
         lanes = np.arange(len(it.mat))[idx]
         frame = (it.tangent[:, idx], it.bitangent[:, idx], it.shade[:, idx])
         rows, wi_g, weight_g, density_g, p_sa_g = mix(kind, sample, frame, lanes, it.guided, rng, self.measures.of(kind[0]))
+        if isinstance(rows, slice):  # every lane guided: the mixture's arrays are the kind's
+            return wi_g, weight_g, density_g, None if plain[3] is None else p_sa_g
         if not len(rows):
             return plain
         wi, weight, density, p_sa = (None if a is None else a.copy() for a in plain)

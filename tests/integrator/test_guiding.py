@@ -133,7 +133,7 @@ def test_guided_lambertian_mixture_matches_its_density(convention):
     sample = Diffuse.sample(P, None, rng.random((3, n), dtype=np.float32))
     frame = (np.float32([[1], [0], [0]]).repeat(n, 1), np.float32([[0], [1], [0]]).repeat(n, 1), up)
     rows, wi, weight, density, p_sa = mix((Diffuse, P, None, None), sample, frame, np.arange(n), guided, rng, convention)
-    assert len(rows) == n and np.all(wi[2] >= 0)
+    assert rows == slice(None) and np.all(wi[2] >= 0)  # every lane guided
     leaf = tree.leaf_of(point[:, :1])[0]
     a, b = direction_to_square(wi)
     observed = np.histogram2d(a, b, bins=[16, 32], range=[[0.5, 1], [0, 1]])[0]
@@ -153,3 +153,11 @@ def test_guided_lambertian_mixture_matches_its_density(convention):
         + 0.5 * wi[2].astype(np.float64) / np.pi
     np.testing.assert_allclose(p_sa, exact, rtol=2e-4)
     np.testing.assert_allclose(weight[0], 0.8 / np.pi * wi[2] / exact, rtol=5e-4)
+
+
+def test_the_voxel_grid_gives_the_leaves_the_tree_gives():
+    tree = _trained(iterations=4, k=80_000)
+    assert tree.voxels is not None and tree.leaves > 4
+    p = np.random.default_rng(9).random((3, 100_000)) * 1.2 - 0.1  # outside the box too: clamped
+    x = np.clip((p - tree.lo[:, None]) / tree.size[:, None], 0.0, np.nextafter(1.0, 0.0))
+    assert np.array_equal(tree.leaf_of(p), tree._descend_spatial(x))
