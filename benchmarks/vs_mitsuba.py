@@ -10,7 +10,9 @@ a glass sphere (scenes/cornell-spheres/cornell-spheres.obj), both with the origi
 (the OBJ files have none); and the two light-sampling scenes of issue 23, many-lights (64 small
 lamps over two decades of radiance in an occluded hall) and large-light (a room lit by a panel a
 quarter of its back wall), written by scenes/lights/make_lights.py into a temporary folder and seen
-with its CAMERAS. Both renderers get the same triangles (written to PLY files for Mitsuba, flat-shaded like the OBJ)
+with its CAMERAS; and issue 24's indirect (a room lit only through a lamp shade that opens towards
+one wall), likewise from scenes/indirect/make_indirect.py. This renderer runs with its defaults
+(path guiding `auto`: at 256 spp it trains and keeps the guide only where it measures better). Both renderers get the same triangles (written to PLY files for Mitsuba, flat-shaded like the OBJ)
 and the same materials, mapped as this renderer reads the MTL: diffuse Kd -> `diffuse`; mirror
 (illum 3, Ns >= 1000: perfect reflection tinted by Ks) -> `conductor` with material "none" and
 specular_reflectance Ks; glass (smooth dielectric, exact Fresnel, index Ni, tint Tf, refracted
@@ -57,7 +59,7 @@ import tempfile
 import time
 
 import numpy as np
-from light_scenes import make_lights
+from light_scenes import make_indirect, make_lights
 
 from pathtracer.bench.conventions import relmse
 
@@ -70,8 +72,10 @@ EYE, TARGET = (-278.0, 273.0, 800.0), (-278.0, 273.0, 0.0)
 CORNELL_VIEW = {"look_from": EYE, "look_at": TARGET, "fov": FOV}  # the original Cornell camera
 # written by scenes/lights/make_lights.py (main(folder), CAMERAS) into a temporary folder
 LIGHTS_SCENES = ("many-lights", "large-light")
+INDIRECT_SCENES = ("indirect",)  # written by scenes/indirect/make_indirect.py, likewise
 TITLES = {"cornell-box": "Cornell box", "cornell-spheres": "Cornell box with a mirror and a glass sphere",
-          "many-lights": "many lights: 64 lamps in an occluded hall", "large-light": "large light: a panel in a room"}
+          "many-lights": "many lights: 64 lamps in an occluded hall", "large-light": "large light: a panel in a room",
+          "indirect": "indirect: a room lit through a lamp shade"}
 LLVM_CANDIDATES = ["/usr/lib/x86_64-linux-gnu/libLLVM-19.so", "/usr/lib/llvm-19/lib/libLLVM-19.so",
                    "/usr/lib/aarch64-linux-gnu/libLLVM-19.so"]
 OURS_SAMPLERS = ("sobol", "independent")
@@ -85,13 +89,15 @@ REF_SAMPLERS = ("sobol", "multijitter")  # reference: this project's and Mitsuba
 def scene_files(names, folder: str) -> dict:
     """{name: (OBJ path, view: look_from, look_at, vertical fov in degrees)} of the scenes named; the
     light-sampling ones written into folder."""
-    unknown = [name for name in names if name not in SCENES and name not in LIGHTS_SCENES]
+    known = list(SCENES) + list(LIGHTS_SCENES) + list(INDIRECT_SCENES)
+    unknown = [name for name in names if name not in known]
     if unknown:
-        raise ValueError(f"unknown scene(s) {', '.join(unknown)}: not in {', '.join(list(SCENES) + list(LIGHTS_SCENES))}")
+        raise ValueError(f"unknown scene(s) {', '.join(unknown)}: not in {', '.join(known)}")
     files = {name: (path, CORNELL_VIEW) for name, path in SCENES.items()}
-    if any(name in LIGHTS_SCENES for name in names):
-        module = make_lights()
-        files.update({name: (path, module.CAMERAS[name]) for name, path in module.main(folder).items()})
+    for made, maker in ((LIGHTS_SCENES, make_lights), (INDIRECT_SCENES, make_indirect)):
+        if any(name in made for name in names):
+            module = maker()
+            files.update({name: (path, module.CAMERAS[name]) for name, path in module.main(folder).items()})
     return {name: files[name] for name in names}
 
 
@@ -160,7 +166,8 @@ def main() -> None:
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite OUT/report.md from the OUT/results.json of an earlier run, measuring nothing")
     parser.add_argument("--scenes", default=",".join(SCENES),
-                        help=f"comma-separated, of {', '.join(list(SCENES) + list(LIGHTS_SCENES))} (default: %(default)s)")
+                        help=f"comma-separated, of {', '.join(list(SCENES) + list(LIGHTS_SCENES) + list(INDIRECT_SCENES))} "
+                             "(default: %(default)s)")
     args = parser.parse_args()
     if args.report_only:
         return report_from(args.out)
