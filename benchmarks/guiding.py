@@ -1,4 +1,4 @@
-"""Path guiding (issue 24) on the indirect-lit scene (scenes/indirect/make_indirect.py), cornell-spheres
+"""Path guiding and adaptive sampling (issue 24) on the indirect-lit scene (scenes/indirect/make_indirect.py), cornell-spheres
 and the Cornell box: relMSE against a high-spp reference, seconds, and efficiency 1 / (relMSE x
 seconds) at each spp, the median over seeds, each variant against `off` (the renderer without a
 guide, as before issue 24) in the same run.
@@ -10,8 +10,9 @@ guide, as before issue 24) in the same run.
 Variants: off; on (the guide trained in iterations of doubling length, BSDF samples of smooth lobes
 mixed half and half with it, and its Russian roulette: render/guiding.py, integrator/guided.py);
 roulette (the guide trained and used for Russian roulette only, integrator/guided.py SAMPLE_GUIDE =
-False); auto (the default: on only while the guided iterations measure more efficient). Training
-is included in the seconds. The variants render each seed interleaved, so a shared machine's load
+False); auto (the default: on only while the guided iterations measure more efficient); adaptive
+(adaptive sampling, render/adaptive.py, without a guide). Training and the pilot are included in
+the seconds. The variants render each seed interleaved, so a shared machine's load
 falls on all.
 
 relMSE is mean((I - R)^2 / (R^2 + 0.01)) less the reference's own expected relMSE (from its
@@ -38,7 +39,9 @@ from pathtracer.integrator import guided
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORNELL = {"look_from": (-278.0, 273.0, 800.0), "look_at": (-278.0, 273.0, 0.0), "fov": 39.3}
-VARIANTS = {"off": ("off", True), "on": ("on", True), "roulette": ("on", False), "auto": ("auto", True)}
+# variant: (render options, whether the guide samples directions: integrator/guided.py SAMPLE_GUIDE)
+VARIANTS = {"off": ({"guiding": "off"}, True), "on": ({"guiding": "on"}, True), "roulette": ({"guiding": "on"}, False),
+            "auto": ({"guiding": "auto"}, True), "adaptive": ({"guiding": "off", "adaptive": True}, True)}
 
 
 def _cpu() -> str:
@@ -75,9 +78,9 @@ def _measure(scene, size, spp, camera, args, variants) -> tuple:
     errors, seconds = ({v: [] for v in variants} for _ in range(2))
     for seed in range(args.seeds):
         for variant in variants:
-            mode, guided.SAMPLE_GUIDE = VARIANTS[variant]
+            options, guided.SAMPLE_GUIDE = VARIANTS[variant]
             start = time.perf_counter()
-            image = pathtracer.render(scene, *size, spp=spp, seed=seed, threads=args.threads, guiding=mode, **camera).image
+            image = pathtracer.render(scene, *size, spp=spp, seed=seed, threads=args.threads, **options, **camera).image
             seconds[variant].append(time.perf_counter() - start)
             errors[variant].append(image)
     guided.SAMPLE_GUIDE = True
@@ -121,7 +124,7 @@ def main() -> int:
     parser.add_argument("--scenes", default="indirect,cornell-spheres,cornell-box")
     parser.add_argument("--variants", default="off,on,roulette,auto", help=f"from {', '.join(VARIANTS)}; the first is the base")
     args = parser.parse_args()
-    print(f"# Path guiding: pathtracer {pathtracer.__version__}, python {sys.version.split()[0]}, {_cpu()}, "
+    print(f"# Path guiding and adaptive sampling: pathtracer {pathtracer.__version__}, python {sys.version.split()[0]}, {_cpu()}, "
           f"{args.threads} thread(s), median of {args.seeds} seeds")
     results = run(args)
     if args.json:

@@ -192,6 +192,12 @@ def main():
                    "doubling length from the light the paths bring back; all samples stay in the image. "
                    "auto: from 256 spp, and only while the guided passes measure more efficient than "
                    "the first, unguided one (rays counted, not timed: the same image in every run).")
+@click.option("--adaptive", is_flag=True,
+              help="Adaptive sampling: after a pilot of a quarter of --spp (at least 8), the rest of the samples "
+                   "go to the pixels by their estimated relative error per unit cost (unbiased: each of two "
+                   "independent halves of the samples is allocated from the other's pilot). Needs a fixed "
+                   "--spp; not with --time-limit, --target-error, --aov other than variance, --denoise or "
+                   "--guiding on yet.")
 @click.option("--pdf-convention", type=click.Choice([c.value for c in Convention]),
               default=RenderSettings.pdf_convention.value, show_default=True,
               help="Measure sampling routines report densities in: per projected solid angle (weight "

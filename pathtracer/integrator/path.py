@@ -128,7 +128,7 @@ class PathIntegrator:
 
     # --------------------------------------------------------------------- trace
     def trace(self, origin: np.ndarray, direction: np.ndarray, rng: np.random.Generator,
-              sampler=None, aov: np.ndarray | None = None, guide=None, recorder=None, estimate=None) -> np.ndarray:
+              sampler=None, aov: np.ndarray | None = None, guiding=None, rays: np.ndarray | None = None) -> np.ndarray:
         """Radiance along each primary ray: (3, n) float32, component-major.
 
         origin, direction : (3, n) float32 in scene coordinates, unit directions.
@@ -136,9 +136,11 @@ class PathIntegrator:
         every number of the light sample and of the BSDF sample of the first LD_BOUNCES bounces
         (triples 2d - 1 and 2d at depth d), where stratification pays; the others come from rng.
         aov : (AOV_ROWS, n) float32 zeros to fill with the AOVs (AOV_LAYOUT), or None: no AOV work.
-        guide : an integrator/guiding.py SDTree that BSDF samples of smooth lobes mix in, or None;
-        recorder : a guided.Recorder that keeps every smooth vertex's record, or None;
-        estimate : (n,) float32 each lane's pixel mean so far (with a guide: its Russian roulette), or None.
+        guiding : (guide, recorder, estimate) or None: guide an integrator/guiding.py SDTree that BSDF
+        samples of smooth lobes mix in, or None; recorder a guided.Recorder that keeps every smooth
+        vertex's record, or None; estimate (n,) float32 each lane's pixel mean so far (with a guide:
+        its Russian roulette), or None.
+        rays : (n,) int32 zeros to count each lane's intersection rays in (its path's length), or None.
         """
         result = np.zeros((3, direction.shape[1]), dtype=np.float32)
         state = PathState.start(origin, direction, self.measures.per_lane, self.transmits, aov is not None)
@@ -147,7 +149,10 @@ class PathIntegrator:
         if self.lights.needs_prev:  # the camera ray's emission has full weight: never read
             state.prev_p = state.prev_n = np.zeros((3, direction.shape[1]), dtype=np.float32)
         max_depth, depth = self.settings.max_depth, 1
+        guide, recorder, estimate = guiding or (None, None, None)
         while len(state.lane):
+            if rays is not None:
+                rays[state.lane] += 1
             hits = self.visibility.intersect(state.origin, state.direction, rng)
             if state.sigma_a is not None:
                 self._absorb(state, hits)

@@ -6,6 +6,7 @@ import dataclasses
 import time
 
 from pathtracer.integrator.path import AOV_ROWS
+from pathtracer.render.adaptive import AdaptiveFilm
 from pathtracer.render.film import Film
 from pathtracer.render.passes import _PassLoop
 from pathtracer.render.result import RenderResult, _result
@@ -32,7 +33,8 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     setup = _set_up(scene, settings)
     recipe = JobRecipe.of(scene, setup)
     job = recipe if settings.scheduler is not None else recipe.build()  # a cluster's workers build their own
-    film = Film(setup.width, setup.height, settings.paired, AOV_ROWS if traces_aovs(settings) else 0)
+    film = (AdaptiveFilm(setup.width, setup.height) if settings.adaptive else
+            Film(setup.width, setup.height, settings.paired, AOV_ROWS if traces_aovs(settings) else 0))
     start = time.perf_counter()
     with _pool(job, setup) as pool:
         outcome = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop), scene).run()

@@ -46,7 +46,8 @@ class GuideTraining:
     def __init__(self, scene, settings, spp_per_pass: int, smooth: bool) -> None:
         mode, spp = settings.guiding, settings.samples_per_pixel
         self.mode, self.spp, self.step = mode, spp, spp_per_pass
-        on = smooth and (mode == "on" or (mode == "auto" and spp >= GUIDING_MIN_SPP and not settings.progressive))
+        on = smooth and (mode == "on" or (mode == "auto" and spp >= GUIDING_MIN_SPP and not settings.progressive
+                                                 and not getattr(settings, "adaptive", False)))
         self.tree = SDTree.start(*_bounds(scene)) if on else None
         self.iteration_end = self._end(0, 0) if on else spp
         self.recording = on and self.iteration_end < spp

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathtracer.materials.registry import LOBES
+from pathtracer.render.adaptive import lanes_of, pilot_spp
 from pathtracer.render.film import Film
 from pathtracer.render.guiding import GuideTraining
 from pathtracer.render.result import relative_error
@@ -63,35 +64,82 @@ class _PassLoop:
         self.embree_seconds, self.rays = 0.0, 0
         smooth = any(LOBES[k].smooth for k in scene.kinds_present())
         self.training = GuideTraining(scene, setup.settings, self.spp_per_pass, smooth)  # the path guide
+        # adaptive sampling (render/adaptive.py): uniform passes for the pilot, then the allocated samples
+        self.uniform_end = pilot_spp(self.spp) if setup.settings.adaptive else self.spp
+        self.allocated, self.cursor = None, 0  # the allocated (pixel, sample number) lanes; how many are submitted
 
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
         while True:
-            while (self.stopped_by is None and not self.hold and self.submitted < self.spp
-                   and len(self.pending) < self.in_flight and self.training.may_submit(self.submitted)):
+            while self.stopped_by is None and not self.hold and len(self.pending) < self.in_flight and self._can_submit():
                 self._submit()
             if not self.pending:
+                if self._allocate():
+                    continue
                 stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
                 return stopped_by, self.embree_seconds, self.rays, self.reached_at if stopped_by == "target-error" else None
             self._accumulate(*self.pending.popleft())
             self._decide()
 
+    def _can_submit(self) -> bool:
+        """Whether a pass may start: uniform passes up to uniform_end (the guide's iterations
+        permitting), then the allocated samples of adaptive sampling once they are allocated."""
+        if self.submitted < self.uniform_end:
+            return self.training.may_submit(self.submitted)
+        return self.allocated is not None and self.cursor < len(self.allocated[0])
+
+    def _allocate(self) -> bool:
+        """Adaptive sampling, once the pilot is in the film: the rest of the samples allocated
+        (render/adaptive.py); whether there are any to render."""
+        if self.allocated is not None or self.uniform_end >= self.spp or self.stopped_by is not None:
+            return False
+        self.allocated = lanes_of(self.film.allocation(self.spp - self.uniform_end), self.uniform_end)
+        return len(self.allocated[0]) > 0
+
     def _submit(self) -> None:
-        count = self.training.pass_count(self.submitted, min(self.spp_per_pass, self.spp - self.submitted))
+        if self.submitted >= self.uniform_end:
+            return self._submit_allocated()
+        count = self.training.pass_count(self.submitted, min(self.spp_per_pass, self.uniform_end - self.submitted))
         batches = _batches(self.setup.width * self.setup.height, count, self.setup.settings.batch_size)
         jobs = [(lo, hi, self.pool.submit(self.job, self.pass_index, b, count, self.submitted, lo, hi,
-                                          self.training.job_args(lo, hi, count)))
+                                          (self.training.job_args(lo, hi, count), None)))
                 for b, (lo, hi) in enumerate(batches)]
         self.pending.append((count, jobs))
         self.submitted += count
         self.pass_index += 1
 
-    def _accumulate(self, count: int, jobs: list) -> None:
+    def _submit_allocated(self) -> None:
+        """A pass of allocated samples: as many as a uniform pass has lanes, in batches (lo, hi are
+        positions in the allocated lanes)."""
+        n_pixels, batch = self.setup.width * self.setup.height, self.setup.settings.batch_size
+        end = min(len(self.allocated[0]), self.cursor + max(n_pixels * self.spp_per_pass, batch))
+        jobs = []
+        for b, lo in enumerate(range(self.cursor, end, batch)):
+            hi = min(lo + batch, end)
+            samples = (self.allocated[0][lo:hi], self.allocated[1][lo:hi])
+            jobs.append((lo, hi, self.pool.submit(self.job, self.pass_index, b, 0, 0, 0, hi - lo, (None, samples))))
+        self.pending.append((None, jobs))
+        self.cursor = end
+        self.pass_index += 1
+
+    def _accumulate(self, count: int | None, jobs: list) -> None:
+        """A pass's batches added to the film in batch order (count None: allocated samples)."""
         film = self.film
+        if count is None:
+            for lo, hi, future in jobs:
+                value, batch_embree, batch_rays, _, _, lane_rays = future.result()
+                film.add_samples(self.allocated[0][lo:hi], self.allocated[1][lo:hi], value, lane_rays)
+                self.embree_seconds += batch_embree
+                self.rays += batch_rays
+            film.samples = film.total // (self.setup.width * self.setup.height)
+            return
         self.training.begin(film)
         for lo, hi, future in jobs:  # in batch order: deterministic sums
-            value, batch_embree, batch_rays, aov, guide_stats = future.result()
-            film.add_lanes(lo, hi, count, value, film.samples)
+            value, batch_embree, batch_rays, aov, guide_stats, lane_rays = future.result()
+            if lane_rays is None:
+                film.add_lanes(lo, hi, count, value, film.samples)
+            else:  # adaptive sampling's pilot: the film keeps each pixel's rays too
+                film.add_lanes(lo, hi, count, value, film.samples, lane_rays)
             if aov is not None:
                 film.add_aov_lanes(lo, hi, count, aov)
             self.training.add(guide_stats, batch_rays)
@@ -138,5 +186,8 @@ class _PassLoop:
             count, jobs = self.pending.pop()
             for _, _, future in jobs:
                 future.cancel()
-            self.submitted -= count
+            if count is None:  # allocated samples: submitted again from the first of them
+                self.cursor = jobs[0][0]
+            else:
+                self.submitted -= count
             self.pass_index -= 1

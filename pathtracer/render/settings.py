@@ -85,6 +85,10 @@ class RenderSettings:
     max_depth: int = 8
     #: path guiding (render/guiding.py): "on", "off" or "auto" (on where it pays, judged while it trains)
     guiding: str = "auto"
+    #: adaptive sampling (render/adaptive.py): after a pilot, the samples allocated by each pixel's
+    #: estimated error, unbiased; a fixed spp of at least adaptive.PILOT_MIN, no time limit, target
+    #: error, AOV layer but variance, or guiding "on" (auto is then off)
+    adaptive: bool = False
     #: first depth (>= 0) at which Russian roulette may end paths
     rr_depth: int = 5
     #: the measure sampling routines report densities in: a measures.Convention or its name
@@ -130,6 +134,7 @@ class RenderSettings:
         self._check_transport()
         self._check_view()
         self._check_execution()
+        self._check_adaptive()
 
     @property
     def progressive(self) -> bool:
@@ -189,6 +194,19 @@ class RenderSettings:
         for aov in aovs:
             _choice(aov, "aovs", AOVS)
         self._set("aovs", tuple(dict.fromkeys(aovs)))  # each once, in the order given
+
+    def _check_adaptive(self) -> None:
+        if not isinstance(self.adaptive, bool):
+            raise SettingsError("{0} must be True or False (got {got!r})", "adaptive", got=self.adaptive)
+        if not self.adaptive:
+            return
+        clash = [name for name in ("time_limit", "target_error") if getattr(self, name) is not None]
+        clash += ["aovs"] if any(name != "variance" for name in self.aovs) else []
+        clash += ["guiding"] if self.guiding == "on" else []
+        if clash:
+            raise SettingsError("{0} does not combine with " + ", ".join(clash) + " yet", "adaptive")
+        if self.spp is None or self.spp < 8:
+            raise SettingsError("{0} needs spp of at least 8 (got {got})", "adaptive", got=self.spp)
 
     def _check_transport(self) -> None:
         self._set("max_depth", _whole(self.max_depth, "max_depth"))

@@ -26,24 +26,32 @@ PROCESS_MIN_SAMPLES = 1 << 18
 
 class _BatchJob:
     """Traces one batch: lanes [lo, hi) of a pass whose samples are numbers first .. first +
-    count - 1 of each pixel; guiding = (guide, record, estimate) or None: guided by `guide` (an
-    integrator/guiding.py SDTree, or None) and, with `record`, binning its records into the guide's
-    building trees; `estimate` the pixel means of the batch's pixels when the guide was built (its
-    Russian roulette). Returns (radiance (3, hi - lo)
+    count - 1 of each pixel, or with options = (guiding, (pixel, number)) the samples number[i] of
+    pixels pixel[i] (k,) (adaptive sampling; lo = 0, hi = k); guiding = (guide, record, estimate) or
+    None: guided by `guide` (an integrator/guiding.py SDTree, or None) and, with `record`, binning
+    its records into the guide's building trees; `estimate` the pixel means of the batch's pixels
+    from its first on, when the guide was built (its Russian roulette). Returns (radiance (3, hi - lo)
     float32, Embree seconds, rays, the per-sample AOV rows (path.AOV_ROWS, hi - lo) float32 or None
-    when aovs is False, the binned records (energy, count) or None)."""
+    when aovs is False, the binned records (energy, count) or None, each lane's intersection rays
+    (hi - lo,) int32 for adaptive sampling or None)."""
 
     def __init__(self, integrator, rays, seed: int, sampler: str, replicates: int = 1, aovs: bool = False) -> None:
         self.integrator, self.rays, self.seed, self.sampler = integrator, rays, seed, sampler
         self.replicates, self.aovs = replicates, aovs
+        self.count_rays = bool(getattr(integrator.settings, "adaptive", False))  # adaptive sampling weighs pixels by cost
 
-    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int, guiding=None):
+    def __call__(self, pass_index: int, batch_index: int, count: int, first: int, lo: int, hi: int, options=None):
         timer = self.integrator.accel.timer
         before = timer.thread_totals()
         rng = np.random.Generator(np.random.SFC64(np.random.SeedSequence([self.seed, pass_index, batch_index])))
-        lanes = np.arange(lo, hi, dtype=np.int64)
-        pixel = lanes // count
-        ld = SobolSampler(pixel, first + lanes % count, self.seed, self.replicates) if self.sampler == "sobol" else None
+        guiding, samples = options or (None, None)
+        lane_rays = np.zeros(hi - lo, np.int32) if samples is not None or self.count_rays else None
+        if samples is None:
+            lanes = np.arange(lo, hi, dtype=np.int64)
+            pixel, number = lanes // count, first + lanes % count
+        else:  # explicit samples (adaptive sampling): lo = 0, hi = their count
+            pixel, number = samples
+        ld = SobolSampler(pixel, number, self.seed, self.replicates) if self.sampler == "sobol" else None
         jitter = rng.random((2, hi - lo), dtype=np.float32) if ld is None else ld.pair(0)
         origin, direction = self.rays.generate(pixel, jitter[0], jitter[1])
         aov = np.zeros((AOV_ROWS, hi - lo), dtype=np.float32) if self.aovs else None
@@ -51,12 +59,12 @@ class _BatchJob:
         recorder = Recorder() if record else None
         guided = guide is not None and guide.guided.any()
         if guided and estimate is not None:  # each lane's pixel mean, for the guide's Russian roulette
-            estimate = estimate[pixel - lo // count]
-        value = self.integrator.trace(origin, direction, rng, ld, aov, guide if guided else None, recorder,
-                                      estimate if guided else None)
+            estimate = estimate[pixel - pixel[0]]
+        value = self.integrator.trace(origin, direction, rng, ld, aov,
+                                      (guide if guided else None, recorder, estimate if guided else None), lane_rays)
         stats = guide.bin_records(*recorder.records(value)) if record else None
         after = timer.thread_totals()
-        return value, after[0] - before[0], after[1] - before[1], aov, stats
+        return value, after[0] - before[0], after[1] - before[1], aov, stats, lane_rays
 
 
 @dataclass(frozen=True)
@@ -82,7 +90,7 @@ class JobRecipe:
         the first-hit AOVs when one is asked for."""
         s = self.settings
         return _BatchJob(PathIntegrator(self.scene, s, self.environment), self.rays, s.seed, s.sampler,
-                         2 if s.paired else 1, traces_aovs(s))
+                         2 if s.paired or s.adaptive else 1, traces_aovs(s))
 
 
 def traces_aovs(settings) -> bool:

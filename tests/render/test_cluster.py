@@ -251,3 +251,13 @@ def test_a_guided_render_on_the_cluster_is_the_local_image(cluster, cornell, sma
     there = pathtracer.render(cornell, 32, 32, **options, scheduler=client)
     assert _same_bits(here.image, there.image)
     assert not _same_bits(here.image, pathtracer.render(cornell, 32, 32, **{**options, "guiding": "off"}).image)
+
+
+def test_an_adaptive_render_on_the_cluster_is_the_local_image(cluster, cornell, small_tasks):
+    """Adaptive sampling (render/adaptive.py): the allocated samples go to the workers as explicit
+    (pixel, sample number) lists and are added in batch order, so the image is the local one."""
+    local, client = cluster
+    options = dict(spp=16, seed=5, batch_size=256, adaptive=True)
+    here = pathtracer.render(cornell, 32, 32, **options)
+    there = pathtracer.render(cornell, 32, 32, **options, scheduler=client)
+    assert _same_bits(here.image, there.image) and _same_bits(here.variance, there.variance)
