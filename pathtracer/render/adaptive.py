@@ -60,15 +60,27 @@ class AdaptiveFilm(Film):
         (np.add.reduceat over the lanes sorted so), then added to the film."""
         half = (sample % 2).astype(np.int64)
         key = pixel.astype(np.int64) * 2 + half
-        order = np.lexsort((sample, key))
-        key, v = key[order], value[:, order].astype(np.float64)
+        order = None
+        if np.any(key[1:] < key[:-1]) or np.any((key[1:] == key[:-1]) & (sample[1:] < sample[:-1])):
+            order = np.lexsort((sample, key))  # lanes_of's batches come in this order already
+            key, value, rays = key[order], value[:, order], None if rays is None else rays[order]
+        v = value.astype(np.float64)
         starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        pixels, halves = key[starts] // 2, key[starts] % 2
-        self.sum_h[halves, :, pixels] += np.add.reduceat(v, starts, axis=1).T
-        self.sum_sq_h[halves, :, pixels] += np.add.reduceat(v * v, starts, axis=1).T
-        self.count_h[halves, pixels] += np.diff(np.r_[starts, len(key)])
+        if len(starts) < len(key):  # several samples of a (pixel, half): their sums first
+            v2, v = np.add.reduceat(v * v, starts, axis=1), np.add.reduceat(v, starts, axis=1)
+            counts = np.diff(np.r_[starts, len(key)])
+            rays = None if rays is None else np.add.reduceat(rays.astype(np.int64), starts)
+        else:
+            v2, counts = v * v, 1
+        flat = (key[starts] % 2) * self.sum_h.shape[2] + key[starts] // 2  # (half, pixel), each once
+        n = self.sum_h.shape[2]
+        for c in range(3):  # views of the contiguous arrays: (half, c, pixel) at (half * 3 + c) n + pixel
+            at = flat + (flat // n) * 2 * n + c * n
+            self.sum_h.reshape(-1)[at] += v[c]
+            self.sum_sq_h.reshape(-1)[at] += v2[c]
+        self.count_h.reshape(-1)[flat] += counts
         if rays is not None:
-            self.rays_h[halves, pixels] += np.add.reduceat(rays[order].astype(np.int64), starts)
+            self.rays_h.reshape(-1)[flat] += rays
         self.total += len(pixel)
 
     def _means(self) -> np.ndarray:
@@ -143,7 +155,7 @@ def _share(weight: np.ndarray, budget: int) -> np.ndarray:
 
 
 def lanes_of(allocation: np.ndarray, first: int) -> tuple:
-    """(pixel, sample number) (k,) int64 of the allocated samples in pixel order, then sample order:
+    """(pixel, sample number) (k,) int64 of the allocated samples by pixel, then half, then number:
     half h's j-th extra sample of a pixel is number first + 2 j + h."""
     pixels, samples = [], []
     for half in (0, 1):
@@ -153,5 +165,5 @@ def lanes_of(allocation: np.ndarray, first: int) -> tuple:
         pixels.append(pixel)
         samples.append(first + 2 * j + half)
     pixel, sample = np.concatenate(pixels), np.concatenate(samples)
-    order = np.lexsort((sample, pixel))
+    order = np.lexsort((sample, sample % 2, pixel))  # by pixel, then half, then number (AdaptiveFilm's order)
     return pixel[order], sample[order]
