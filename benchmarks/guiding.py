@@ -6,6 +6,7 @@ guide, as before issue 24) in the same run.
     python benchmarks/guiding.py [--size 160x120] [--spp 64,256] [--seeds 3] [--ref-spp 4096]
                                  [--threads 2] [--cache DIR] [--json FILE]
                                  [--scenes indirect,cornell-spheres,cornell-box] [--variants off,on,roulette,auto]
+                                 [--curve SCENE]   (error versus time at each --spp instead)
 
 Variants: off; on (the guide trained in iterations of doubling length, BSDF samples of smooth lobes
 mixed half and half with it, and its Russian roulette: render/guiding.py, integrator/guided.py);
@@ -87,6 +88,31 @@ def _measure(scene, size, spp, camera, args, variants) -> tuple:
     return errors, seconds
 
 
+def curve(args) -> dict:
+    """--curve SCENE: relMSE against seconds at doubling spp for each variant, one seed: error
+    versus time, a table to plot (log-log)."""
+    size = tuple(int(x) for x in args.size.split("x"))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths, cameras = _scenes(tmp)
+        scene = pathtracer.load_scene(paths[args.curve])
+        reference, noise = _reference(args.curve, scene, cameras[args.curve], size, args.ref_spp, args.threads, args.cache)
+        print(f"\n## error versus time: {args.curve} ({size[0]}x{size[1]}, seed 0)\n")
+        print("| spp | guiding | seconds | relMSE |\n|---:|---|---:|---:|")
+        for spp in args.spp:
+            for variant in args.variants.split(","):
+                options, guided.SAMPLE_GUIDE = VARIANTS[variant]
+                start = time.perf_counter()
+                image = pathtracer.render(scene, *size, spp=spp, seed=0, threads=args.threads, **options,
+                                          **cameras[args.curve]).image
+                seconds = time.perf_counter() - start
+                error = relmse(image, reference) - noise
+                out.setdefault(variant, []).append({"spp": spp, "seconds": seconds, "relmse": error})
+                print(f"| {spp} | {variant} | {seconds:.3f} | {error:.4g} |", flush=True)
+        guided.SAMPLE_GUIDE = True
+    return out
+
+
 def run(args) -> dict:
     size = tuple(int(x) for x in args.size.split("x"))
     results = {}
@@ -123,10 +149,11 @@ def main() -> int:
     parser.add_argument("--json")
     parser.add_argument("--scenes", default="indirect,cornell-spheres,cornell-box")
     parser.add_argument("--variants", default="off,on,roulette,auto", help=f"from {', '.join(VARIANTS)}; the first is the base")
+    parser.add_argument("--curve", metavar="SCENE", help="instead: error versus time on SCENE at each --spp, one seed")
     args = parser.parse_args()
     print(f"# Path guiding and adaptive sampling: pathtracer {pathtracer.__version__}, python {sys.version.split()[0]}, {_cpu()}, "
           f"{args.threads} thread(s), median of {args.seeds} seeds")
-    results = run(args)
+    results = curve(args) if args.curve else run(args)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump(results, handle, indent=1)
