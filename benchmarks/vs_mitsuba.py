@@ -18,6 +18,7 @@ and the same materials, mapped as this renderer reads the MTL: diffuse Kd -> `di
 specular_reflectance Ks; glass (smooth dielectric, exact Fresnel, index Ni, tint Tf, refracted
 radiance scaled by 1/eta^2) -> `dielectric` with int_ior Ni, ext_ior 1 and the tint as
 specular_reflectance and specular_transmittance (Mitsuba scales by 1/eta^2 in radiance mode too);
+diffuse and mirror wrapped in `twosided`, as this renderer's surfaces reflect on both sides;
 emission Ke -> an `area` emitter of radiance Ke, one-sided as here (it emits from the
 counter-clockwise front face: the PLY keeps the winding and Mitsuba's face normals follow it). The
 same perspective camera for both (look-at, up +y, this project's fov vertical: Mitsuba's fov_axis
@@ -115,15 +116,19 @@ def _write_ply(path: str, v: np.ndarray) -> None:
 
 
 def mitsuba_bsdf(scene, m: int) -> dict:
-    """Material m of this renderer's scene as the Mitsuba BSDF that computes the same thing."""
+    """Material m of this renderer's scene as the Mitsuba BSDF that computes the same thing: this
+    renderer's surfaces reflect on both sides, Mitsuba's diffuse and conductor on their front alone,
+    so those two are wrapped in `twosided` (the lamp shade of the indirect scene is lit from behind
+    its quads' fronts; the Cornell and light-sampling scenes are seen and lit from the fronts only)."""
     from pathtracer.materials.registry import KIND_DIELECTRIC, KIND_DIFFUSE, KIND_MIRROR
     mats = scene.materials
     kind = int(mats.kind[m])
     rgb = lambda value: {"type": "rgb", "value": [float(x) for x in value]}
     if kind == KIND_DIFFUSE:
-        return {"type": "diffuse", "reflectance": rgb(mats.albedo[m])}
+        return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": rgb(mats.albedo[m])}}
     if kind == KIND_MIRROR:  # perfect specular reflection, weight = tint
-        return {"type": "conductor", "material": "none", "specular_reflectance": rgb(mats.specular[m])}
+        return {"type": "twosided", "bsdf": {"type": "conductor", "material": "none",
+                                             "specular_reflectance": rgb(mats.specular[m])}}
     if kind == KIND_DIELECTRIC:  # smooth, exact Fresnel, the tint on both lobes, 1/eta^2 in radiance mode
         return {"type": "dielectric", "int_ior": float(mats.ior[m]), "ext_ior": 1.0,
                 "specular_reflectance": rgb(mats.specular[m]), "specular_transmittance": rgb(mats.specular[m])}
