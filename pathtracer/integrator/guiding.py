@@ -117,14 +117,15 @@ class Quadtrees:
         return tables
 
     def depth(self) -> int:
-        """The deepest level of a node below a root (0: every tree is one node)."""
-        level, deepest = np.zeros(len(self.child), np.int64), 0
-        inner = np.flatnonzero(self.child.ravel())
-        for cell in inner:  # parents before children
-            child = self.child.ravel()[cell]
-            level[child] = level[cell // 4] + 1
-            deepest = max(deepest, int(level[child]))
-        return deepest
+        """The deepest level of a node below a root (0: every tree is one node): the roots' children,
+        their children, ..., one NumPy step a level."""
+        nodes, deepest = np.unique(self.root), 0
+        while True:
+            nodes = self.child[nodes].ravel()
+            nodes = nodes[nodes != 0]
+            if not len(nodes):
+                return deepest
+            deepest += 1
 
 def _morton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(m,) int64 the QUAD_DEPTH-level quadrant code of points (a, b) of [0, 1)^2: the quadrant at
