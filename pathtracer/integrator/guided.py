@@ -80,15 +80,16 @@ class GuidedLanes:
     def pdf_sa(self, lanes, d: np.ndarray) -> np.ndarray:
         """(k,) float32 the density per unit solid angle of world directions d (3, k) at `lanes`
         (folded lanes: p(d) + p(mirror of d) above the surface, 0 below, not looked up)."""
-        leaf, p = self.leaf[lanes], np.zeros(len(lanes), np.float32)
-        fold = self.fold[lanes]
-        n = self.normal[:, lanes]
+        leaf, fold = self.leaf.take(lanes), self.fold.take(lanes)
+        n = self.normal.take(lanes, axis=1)
         cos = dot(d, n)
-        look = np.flatnonzero(~fold | (cos > 0))
-        p[look] = self.guide.pdf_sa(leaf[look], d[:, look])
-        up = np.flatnonzero(fold & (cos > 0))
-        if len(up):
-            p[up] += self.guide.pdf_sa(leaf[up], d[:, up] - (2 * cos[up]) * n[:, up])
+        p = self.guide.pdf_sa(leaf, d)  # every lane looked up: cheaper than gathering the ones that count
+        up = fold & (cos > 0)
+        p *= ~fold | up
+        if up.any():
+            mirrored = n * (-2 * cos)
+            mirrored += d
+            p += up * self.guide.pdf_sa(leaf, mirrored)
         return p
 
     def density(self, lobe_density: Density, lanes, d_world: np.ndarray) -> Density:

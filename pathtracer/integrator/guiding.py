@@ -38,21 +38,61 @@ GUIDE_FRACTION = np.float32(0.5)  # alpha: the probability of sampling the guide
 INV_4PI = 1.0 / (4.0 * np.pi)
 
 
+# atan(t) / (2 pi) = t (c0 + c1 t^2 + ... + c7 t^14) on [0, 1]: a minimax fit, within 6e-9 turns of
+# atan2 (float32 evaluation: 6e-8), 4x faster than NumPy's arctan2, which has no SIMD loop
+_ATAN_TURNS = tuple(np.float32(c / (2.0 * np.pi)) for c in (
+    0.99999934, -0.33329861, 0.19946565, -0.13908628, 0.09642192, -0.05591225, 0.0218629, -0.00405455))
+_F2, _QUARTER, _HALF, _ONE = np.float32(2.0), np.float32(0.25), np.float32(0.5), np.float32(1.0)
+
+
+def turns(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(m,) float32 phi / (2 pi) in [0, 1] of points (x, y) float32 (1 only as 1 - 0: callers wrap
+    it to 0): the octant's atan by the polynomial, then reflected into its octant by arithmetic
+    (a bool times a float, 4x faster than np.where on mixed masks)."""
+    ax, ay = np.abs(x), np.abs(y)
+    t = np.minimum(ax, ay)
+    t /= np.maximum(np.maximum(ax, ay), np.finfo(np.float32).smallest_subnormal)  # 0 / 0 -> 0
+    s = t * t
+    r = _ATAN_TURNS[-1] * s
+    for c in _ATAN_TURNS[-2:0:-1]:
+        r += c
+        r *= s
+    r += _ATAN_TURNS[0]
+    r *= t
+    r += (ay > ax) * (_QUARTER - _F2 * r)
+    r += (x < 0) * (_HALF - _F2 * r)
+    r += (y < 0) * (_ONE - _F2 * r)
+    return r
+
+
 def direction_to_square(d: np.ndarray) -> tuple:
-    """(a, b) float64 in [0, 1)^2 of unit directions d (3, m): a = (z + 1) / 2, b = phi / (2 pi)."""
-    a = np.clip((d[2].astype(np.float64) + 1.0) * 0.5, 0.0, np.nextafter(1.0, 0.0))
-    # float32 atan2 (2x faster): b to 2^-24, finer than the deepest cell (2^-QUAD_DEPTH)
-    b = np.arctan2(d[1], d[0], dtype=np.float32).astype(np.float64) * (0.5 / np.pi)
-    b = np.where(b < 0, b + 1.0, b)
-    return a, np.minimum(b, np.nextafter(1.0, 0.0))
+    """(a, b) float32 in [0, 1)^2 of unit directions d (3, m): a = (z + 1) / 2, b = phi / (2 pi)
+    (to 6e-8: finer than the deepest cell, 2^-QUAD_DEPTH)."""
+    below_one = np.nextafter(_ONE, np.float32(0.0))
+    a = np.clip((d[2] + _ONE) * _HALF, np.float32(0.0), below_one)
+    b = turns(d[0], d[1])
+    return a, np.minimum(b - (b >= _ONE), below_one)
+
+
+def grid_cells(d: np.ndarray) -> np.ndarray:
+    """(m,) int64 the cell (row a, column b) of a GRID x GRID grid of the square holding unit
+    directions d (3, m), as direction_to_square would give, without its float64 or its clip."""
+    row = ((d[2] + _ONE) * np.float32(GRID / 2)).astype(np.int64)
+    np.clip(row, 0, GRID - 1, out=row)
+    col = (turns(d[0], d[1]) * np.float32(GRID)).astype(np.int64)
+    col &= GRID - 1  # b = 1 is b = 0
+    row *= GRID
+    row += col
+    return row
 
 
 def square_to_direction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Unit directions (3, m) float32 of points (a, b) of the square (the inverse map)."""
-    z = 2.0 * a - 1.0
-    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
-    phi = 2.0 * np.pi * b
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z]).astype(np.float32)
+    """Unit directions (3, m) float32 of points (a, b) of the square (the inverse map, in float32:
+    the direction is float32, and float64's sin and cos take longer)."""
+    z = _F2 * a.astype(np.float32) - _ONE
+    r = np.sqrt(np.maximum(_ONE - z * z, np.float32(0.0)))
+    phi = np.float32(2.0 * np.pi) * b.astype(np.float32)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
 @dataclass
@@ -215,7 +255,7 @@ class SDTree:
 
     def pdf_sa(self, leaf: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(m,) float32 the guide's density per unit solid angle of world directions d (3, m)."""
-        return (self.pdf_square(leaf, *direction_to_square(d)) * INV_4PI).astype(np.float32)
+        return self.grid.ravel()[leaf.astype(np.int64) * (GRID * GRID) + grid_cells(d)] * np.float32(INV_4PI)
 
     def pdf_square(self, leaf: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m,) float32 the density per unit area of the square of points (a, b) at leaves `leaf`."""

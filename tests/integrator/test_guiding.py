@@ -84,6 +84,28 @@ def test_the_sphere_map_preserves_area_and_inverts():
     assert np.allclose(np.bincount(octant) / len(a), 1 / 8, atol=0.005)
 
 
+def test_the_polynomial_angle_is_atan2_to_float32_everywhere_and_cells_agree_with_the_map():
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(3, 200_000)).astype(np.float32)
+    # the hard cases: axes, signed zeros, octant diagonals, tiny components, float32's largest
+    edge = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [-1, -0.0, 0], [-1, 1e-30, 0], [1, -1e-30, 0],
+                     [1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0], [0, 0, 1], [0, 0, -1], [0, -0.0, -1],
+                     [3e38, 1e38, 0], [1e-38, -1e-38, 0.5]], np.float32).T
+    d = np.concatenate([d, edge], axis=1)
+    exact = np.arctan2(d[1].astype(np.float64), d[0].astype(np.float64)) / (2 * np.pi) % 1.0
+    t = guiding.turns(d[0], d[1]).astype(np.float64)
+    assert t.min() >= 0 and t.max() <= 1
+    gap = np.abs(t - exact)
+    assert np.minimum(gap, 1 - gap).max() < 1.2e-7
+    unit = d / np.maximum(np.linalg.norm(d.astype(np.float64), axis=0), 1e-300).astype(np.float32)
+    a, b = direction_to_square(unit)
+    assert a.min() >= 0 and a.max() < 1 and b.min() >= 0 and b.max() < 1
+    cells = guiding.grid_cells(unit)
+    expected = np.floor(a * guiding.GRID).astype(np.int64) * guiding.GRID + np.floor(b * guiding.GRID).astype(np.int64)
+    assert np.mean(cells != expected) < 1e-4  # only where a or b is within rounding of a cell's edge
+    assert cells.min() >= 0 and cells.max() < guiding.GRID ** 2
+
+
 def test_records_land_in_their_leaf_and_cell_and_the_tree_refines():
     rng = np.random.default_rng(5)
     tree = SDTree.start([0, 0, 0], [1, 1, 1])
