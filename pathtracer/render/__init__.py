@@ -37,9 +37,12 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
             Film(setup.width, setup.height, settings.paired, AOV_ROWS if traces_aovs(settings) else 0))
     start = time.perf_counter()
     with _pool(job, setup) as pool:
-        outcome = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop), scene).run()
+        loop = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop), scene)
+        outcome = loop.run()
         execution = pool.header_fields() if hasattr(pool, "header_fields") else {}
-    return _result(setup, film, time.perf_counter() - start, outcome, execution)
+    result = _result(setup, film, time.perf_counter() - start, outcome, execution)
+    result.guide = loop.training.tree
+    return result
 
 
 def _settings_of(args: tuple, settings: RenderSettings | None, options: dict) -> RenderSettings:

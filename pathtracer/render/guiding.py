@@ -30,9 +30,10 @@ from pathtracer.integrator.guiding import SDTree
 # auto: fewer samples than this leave too little to train with (benchmarks/guiding.py, 160x120: at 64
 # spp the guide's training cost more than it saved on all three scenes)
 GUIDING_MIN_SPP = 256
-# time per ray of a guided, recording sample / an unguided, recording one: 1.9x measured on the
-# indirect-lit scene (a batch of 16,384 paths, 2-core AMD EPYC Zen 3, 2026-12-22)
-GUIDED_COST = 2.0
+# time per ray of a guided, recording sample / an unguided, recording one: 1.42x on the indirect-lit
+# scene, 1.45x on cornell-spheres (batches of 19,200 paths, 2-core AMD EPYC Zen 3, 2026-12-22, after
+# the guide's float32 lookups; 1.9x before them)
+GUIDED_COST = 1.45
 # auto judges from iteration AUTO_FROM on; judging at 3 (a guide refined twice) cost 27% of the
 # efficiency of the indirect scene at 256 spp where the guide was then switched off: 1 judges early
 AUTO_FROM = 1

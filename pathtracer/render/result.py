@@ -29,6 +29,9 @@ class RenderResult:
     # stopped by a target error whose estimate was already reached at fewer samples per pixel than
     # the render ended with (a pass in flight is kept): those samples per pixel, else None
     target_reached_at: int | None = None
+    # the path guide the last samples used (an integrator/guiding.py SDTree, in scene coordinates:
+    # world - scene.center), None without guiding or where auto switched it off
+    guide: object = None
 
     @property
     def relative_error(self) -> float:

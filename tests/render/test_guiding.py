@@ -43,6 +43,8 @@ def test_guided_indirect_scene_block_means_agree_with_unguided(indirect):
     z = block_z(guided, plain)
     assert z.max() < 5, z.max()
     assert not np.array_equal(guided.image, pathtracer.render(scene, 48, 48, guiding="off", seed=1, **kw).image)
+    # the result carries the guide its last samples used: trained, and it has learned somewhere
+    assert guided.guide.iteration >= 2 and guided.guide.guided.any() and plain.guide is None
 
 
 def test_guided_images_are_the_same_with_threads_and_processes():
