@@ -351,17 +351,20 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
             logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     previous = signal.signal(signal.SIGINT, on_sigint)
     show = not quiet and _stderr_is_terminal()
+    # a cluster's dashboard address, printed with the first pass (on a terminal the bar's line is drawn by then)
+    dashboard = _DashboardLine(sys.stderr, erase=show and not settings.progressive) if not quiet else None
     try:
         if settings.progressive:
             line = _StatusLine(sys.stderr) if show else None
             try:
-                return run_render(scene, settings, status=line, should_stop=lambda: stop["requested"])
+                return run_render(scene, settings, status=_each(dashboard, line), should_stop=lambda: stop["requested"])
             finally:
                 if line is not None:
                     line.close()
         with click.progressbar(length=settings.samples_per_pixel, label="rendering", file=sys.stderr,
                                hidden=not show) as bar:
-            return run_render(scene, settings, progress=lambda done, total: bar.update(done - bar.pos),
+            # the bar follows the status, so that it is redrawn after the dashboard line
+            return run_render(scene, settings, status=_each(dashboard, lambda status: bar.update(status.samples - bar.pos)),
                               should_stop=lambda: stop["requested"])
     finally:
         signal.signal(signal.SIGINT, previous)
@@ -384,6 +387,35 @@ class _StatusLine:
         if self.width:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class _DashboardLine:
+    """A cluster render's Dask dashboard address (PassStatus.dashboard) on a line of its own, once,
+    with the first pass's status, before that pass's progress; erase: first clear the progress
+    bar's line (drawn on a terminal from the start)."""
+
+    def __init__(self, stream, erase: bool) -> None:
+        self.stream, self.erase, self.done = stream, erase, False
+
+    def __call__(self, status) -> None:
+        if self.done:
+            return
+        self.done = True
+        if status.dashboard:
+            self.stream.write(("\r\x1b[2K" if self.erase else "") + f"dashboard: {status.dashboard}\n")
+            self.stream.flush()
+
+
+def _each(*callbacks):
+    """One callback calling those given that are not None, in order (None if none is given)."""
+    callbacks = [callback for callback in callbacks if callback is not None]
+    if not callbacks:
+        return None
+
+    def call(*args) -> None:
+        for callback in callbacks:
+            callback(*args)
+    return call
 
 
 def status_text(status) -> str:

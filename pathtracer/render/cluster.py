@@ -36,6 +36,7 @@ from collections import OrderedDict, deque
 from concurrent.futures import CancelledError
 
 from pathtracer.core.errors import PathtracerError
+from pathtracer.render import film as film_layout
 
 TASK_LANES = 1 << 18         # lanes a task renders at least: ~0.3 s of one worker thread on the Cornell box (~1M samples/s)
 TASKS_PER_THREAD = 2         # tasks in flight per worker thread: one running, one queued behind it
@@ -161,12 +162,38 @@ def _connect(scheduler, timeout: float) -> tuple:
                               "pip install 'pathtracer[distributed]'") from None
     if not isinstance(scheduler, str):
         return scheduler, False
+    problem = _tls_problem(scheduler)
+    if problem is not None:
+        raise PathtracerError(problem)
     try:
         # direct_to_workers: results come from the workers, not through the scheduler
         client = distributed.Client(scheduler, timeout=timeout, set_as_default=False, direct_to_workers=True)
     except (OSError, TimeoutError, ValueError) as exc:  # refused, unreachable, timed out, bad address
         raise PathtracerError(f"cannot reach the Dask scheduler at {scheduler} within {timeout:g} s ({exc})") from None
     return client, True
+
+
+# Dask's configuration keys (and environment variables) a client's TLS credentials come from
+TLS_CONFIG = (("distributed.comm.tls.ca-file", "DASK_DISTRIBUTED__COMM__TLS__CA_FILE"),
+              ("distributed.comm.tls.client.cert", "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT"),
+              ("distributed.comm.tls.client.key", "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY"))
+
+
+def _tls_problem(scheduler: str) -> str | None:
+    """For a tls:// address, what is missing from Dask's configuration for distributed.Client to
+    make its TLS context (a CA and a client certificate; the key may be in the certificate's file),
+    or None: without them distributed fails with a TypeError, not a message."""
+    if not scheduler.lower().startswith("tls://"):
+        return None
+    from distributed.security import Security
+    security = Security()  # what distributed.Client reads when given no security=
+    if security.tls_ca_file and security.tls_client_cert:
+        return None
+    keys = ", ".join(key for key, _ in TLS_CONFIG)
+    variables = ", ".join(variable for _, variable in TLS_CONFIG)
+    return (f"the Dask scheduler at {scheduler} needs TLS, and Dask's configuration has no TLS credentials: "
+            f"set {keys} (the key unless the certificate's file holds it), in Dask's configuration "
+            f"or as the environment variables {variables}")
 
 
 def _check_workers(client, timeout: float) -> None:
@@ -190,10 +217,10 @@ class _Task:
     """Consecutive batches sent as one Dask task: future (None once gathered or cancelled),
     values (their results once gathered), cancelled (how many of its batches are no longer wanted)."""
 
-    __slots__ = ("future", "values", "size", "cancelled")
+    __slots__ = ("future", "values", "size", "cancelled", "consumed")
 
     def __init__(self, future, size: int) -> None:
-        self.future, self.values, self.size, self.cancelled = future, None, size, 0
+        self.future, self.values, self.size, self.cancelled, self.consumed = future, None, size, 0, 0
 
 
 class _BatchFuture:
@@ -227,6 +254,8 @@ class DaskPool:
     lanes or more. Connects, waits for a worker and checks every worker's versions on creation
     (PathtracerError)."""
 
+    film_on_workers = True  # render/passes.py keeps the film on the workers (render/cluster_film.py)
+
     def __init__(self, recipe, settings) -> None:
         self.job = recipe
         self.client, self._owned = _connect(settings.scheduler, settings.scheduler_timeout)
@@ -244,7 +273,7 @@ class DaskPool:
         except BaseException:
             self._close()
             raise
-        self._buffer, self._buffered_lanes = [], 0  # batches not yet sent, in submission order
+        self._buffer, self._buffered_lanes = {}, 0  # batches not yet sent, by tile, in submission order
         self._sent = deque()  # tasks sent and not yet gathered, in submission order
         self._numbers = itertools.count()
 
@@ -262,9 +291,16 @@ class DaskPool:
         """What the EXR header records of the cluster: the scheduler and the workers at the start."""
         return {"scheduler": self.client.scheduler.address, "workers": self.workers}
 
+    def dashboard_link(self) -> str | None:
+        try:
+            return self.client.dashboard_link
+        except Exception:  # a scheduler without a dashboard
+            return None
+
     def passes_in_flight(self, lanes_per_pass: int) -> int:
         """Passes to keep submitted: enough for TASKS_PER_THREAD tasks of TASK_LANES per worker
-        thread (at least 2, as locally), within MAX_BYTES_IN_FLIGHT of results."""
+        thread of the moment (asked before each pass: workers that join get a deeper queue; at
+        least 2, as locally), within MAX_BYTES_IN_FLIGHT of results."""
         threads = sum(self.client.nthreads().values())
         wanted = math.ceil((TASKS_PER_THREAD * threads + 1) * TASK_LANES / lanes_per_pass)
         return max(2, min(wanted, MAX_BYTES_IN_FLIGHT // (LANE_BYTES * lanes_per_pass)))
@@ -273,24 +309,59 @@ class DaskPool:
         """A future of fn(*args); fn must be the pool's job (the workers build it, no pickle per task)."""
         assert fn is self.job
         future = _BatchFuture(self, args)
-        self._buffer.append(future)
-        self._buffered_lanes += args[5] - args[4]  # args: pass, batch, count, first, lo, hi
+        count, lo, hi = args[2], args[4], args[5]  # args: pass, batch, count, first, lo, hi, options
+        tile = lo // count // film_layout.TILE_PIXELS if count else 0  # allocated samples (count 0): one stream
+        self._buffer.setdefault(tile, []).append(future)
+        self._buffered_lanes += hi - lo
         if self._buffered_lanes >= TASK_LANES:
             self.flush()
         return future
 
     def flush(self) -> None:
-        """Sends the buffered batches that are still wanted as one task."""
-        batches = [future for future in self._buffer if not future.cancelled]
-        self._buffer, self._buffered_lanes = [], 0
-        if not batches:
-            return
-        key = f"pathtracer-batches-{self.render_id}-{next(self._numbers)}"
-        task = _Task(self.client.submit(_render_batches, self._recipe.key, self.render_id, self.versions,
-                                        [future.args for future in batches], key=key, pure=False), len(batches))
-        for index, future in enumerate(batches):
-            future.task, future.index = task, index
-        self._sent.append(task)
+        """Sends the buffered batches that are still wanted, a task for each tile's (a task never
+        holds two tiles' batches: a tile's sums on the workers need only their own)."""
+        buffer, self._buffer, self._buffered_lanes = self._buffer, {}, 0
+        for tile in sorted(buffer):
+            batches = [future for future in buffer[tile] if not future.cancelled]
+            if not batches:
+                continue
+            key = f"pathtracer-batches-{self.render_id}-{next(self._numbers)}"
+            task = _Task(self.client.submit(_render_batches, self._recipe.key, self.render_id, self.versions,
+                                            [future.args for future in batches], key=key, pure=False), len(batches))
+            for index, future in enumerate(batches):
+                future.task, future.index = task, index
+            self._sent.append(task)
+
+    def parts_by_tile(self, count: int, jobs: list, tile_pixels: int) -> dict:
+        """A pass's batches [(lo, hi, future)] as {tile: [(render task future, [(index, lo, hi)])]}
+        in batch order, for cluster_film's tiles; the tasks whose every batch is now handed on are
+        let go (the tile tasks that depend on them keep them on the cluster until they ran)."""
+        if any(future.task is None for _, _, future in jobs):
+            self.flush()
+        parts, tasks = {}, {}
+        for lo, hi, future in jobs:
+            groups = parts.setdefault(lo // count // tile_pixels, [])
+            if not groups or groups[-1][0] is not future.task.future:
+                groups.append((future.task.future, []))
+            groups[-1][1].append((future.index, lo, hi))
+            future.task.consumed += 1
+            tasks[id(future.task)] = future.task
+        for task in tasks.values():
+            if task.consumed + task.cancelled >= task.size:
+                task.future = None
+        self._sent = deque(t for t in self._sent if t.future is not None)
+        return parts
+
+    def gather_futures(self, futures: list) -> list:
+        """client.gather(futures), a lost cluster or a task that killed workers as PathtracerError."""
+        import distributed
+        try:
+            return self.client.gather(futures)
+        except distributed.KilledWorker as exc:
+            raise PathtracerError(f"a render task took down several Dask workers in turn ({exc})") from None
+        except (CancelledError, OSError) as exc:
+            raise PathtracerError(f"lost the Dask scheduler at {self.client.scheduler.address} "
+                                  f"({type(exc).__name__}: {exc})") from None
 
     def value(self, task: _Task, index: int):
         """The index-th batch result of task, gathered with the other tasks that have finished."""
@@ -301,16 +372,9 @@ class DaskPool:
 
     def _gather(self, task: _Task) -> None:
         """Gathers task and up to PREFETCH_TASKS other finished ones in one round trip."""
-        import distributed
         ready = [t for t in self._sent if t.future is not None and (t is task or t.future.done())]
         ready = [task] + [t for t in ready if t is not task][:PREFETCH_TASKS - 1]
-        try:
-            values = self.client.gather([t.future for t in ready])
-        except distributed.KilledWorker as exc:
-            raise PathtracerError(f"a render task took down several Dask workers in turn ({exc})") from None
-        except (CancelledError, OSError) as exc:
-            raise PathtracerError(f"lost the Dask scheduler at {self.client.scheduler.address} "
-                                  f"({type(exc).__name__}: {exc})") from None
+        values = self.gather_futures([t.future for t in ready])
         for t, v in zip(ready, values):
             t.values, t.future = v, None  # releasing the future frees the result on the worker
         self._sent = deque(t for t in self._sent if t.future is not None)
@@ -323,7 +387,7 @@ class DaskPool:
             if task.future is not None:
                 task.future.cancel()
         self._sent.clear()
-        self._buffer = []
+        self._buffer = {}
         try:
             self.client.run(_forget_render, self.render_id, on_error="ignore")
         except Exception:  # the cluster may be gone; its workers then forget by themselves

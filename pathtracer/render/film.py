@@ -12,6 +12,31 @@ from __future__ import annotations
 
 import numpy as np
 
+# The image in tiles of this many consecutive pixels (the last one shorter): no batch of a pass
+# crosses a tile's edge (render/passes.py), so a tile's sums are the same whether one film adds its
+# batches or the tile's own film on a cluster worker does (render/cluster_film.py). 2^18 pixels:
+# 12 MiB of float64 sums, ~0.3 s of one thread a sample per pixel, one cluster task's worth
+# (cluster.TASK_LANES); a 3840x2160 image is 32 tiles, one of 512x512 or less is one.
+TILE_PIXELS = 1 << 18
+
+
+def tiles(n_pixels: int) -> list:
+    """The pixel ranges [t0, t1) of the tiles of an image of n_pixels pixels."""
+    return [(t0, min(t0 + TILE_PIXELS, n_pixels)) for t0 in range(0, n_pixels, TILE_PIXELS)]
+
+
+def relative_error_of(sums: list) -> float:
+    """The estimated relative RMS error sqrt(sum var / sum mean^2) from per-tile (sum of the pixel
+    means' variances, sum of their squares) in tile order (Film.error_sums): inf where the image is
+    black but not its variance."""
+    variance, power = 0.0, 0.0
+    for v, p in sums:
+        variance += v
+        power += p
+    if power <= 0:
+        return float("inf") if variance != 0 else 0.0
+    return float(np.sqrt(variance / power))
+
 
 class Film:
     """sum, sum_sq : (3, H*W) float64, component-major; samples : int, per pixel (every pixel gets
@@ -59,6 +84,26 @@ class Film:
         self.sum_sq[:, p0:p1] += (v * v).sum(axis=1)
         if self.sum_odd is not None:
             self.sum_odd[:, p0:p1] += v[:, (1 - first % 2)::2].sum(axis=1)
+
+    def tile(self, t0: int, t1: int) -> "Film":
+        """Pixels [t0, t1) as a Film of one row whose sums are views of this film's (no copy)."""
+        part = Film.__new__(Film)
+        part.width, part.height, part.samples = t1 - t0, 1, self.samples
+        for name in ("sum", "sum_sq", "sum_odd", "aov_sum"):
+            a = getattr(self, name)
+            setattr(part, name, None if a is None else a[:, t0:t1])
+        return part
+
+    def error_sums(self, paired: bool) -> tuple:
+        """(sum of the pixel means' estimated variances, sum of the squared means) over this film's
+        pixels and channels, float64 sums of the float32 images (the paired estimate where paired)."""
+        variance = self.paired_error_variance() if paired else self.variance_of_mean()
+        return float(np.sum(variance.astype(np.float64))), float(np.sum(self.image().astype(np.float64) ** 2))
+
+    def relative_error(self, paired: bool) -> float:
+        """The estimated relative RMS error of the image, summed tile by tile (relative_error_of), as
+        a cluster's film on its workers sums it, so that both reach the same decisions."""
+        return relative_error_of([self.tile(t0, t1).error_sums(paired) for t0, t1 in tiles(self.width * self.height)])
 
     def _image(self, a: np.ndarray) -> np.ndarray:
         """(3, H*W) -> (H, W, 3) float32."""

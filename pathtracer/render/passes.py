@@ -10,17 +10,20 @@ import numpy as np
 
 from pathtracer.materials.registry import LOBES
 from pathtracer.render.adaptive import lanes_of, pilot_spp
-from pathtracer.render.film import Film
+from pathtracer.render.film import Film, tiles
 from pathtracer.render.guiding import GuideTraining
-from pathtracer.render.result import relative_error
 from pathtracer.render.setup import _Setup
 
 
 def _batches(n_pixels: int, count: int, batch_size: int) -> list:
-    """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major)."""
-    lanes = n_pixels * count
-    k = -(-lanes // batch_size)
-    return [(b * lanes // k, (b + 1) * lanes // k) for b in range(k)]
+    """Lane ranges [lo, hi) of a pass with `count` samples per pixel (pixel-major): each tile's
+    lanes (film.tiles) in as few batches of at most batch_size as can be, evenly."""
+    batches = []
+    for t0, t1 in tiles(n_pixels):
+        base, lanes = t0 * count, (t1 - t0) * count
+        k = -(-lanes // batch_size)
+        batches += [(base + b * lanes // k, base + (b + 1) * lanes // k) for b in range(k)]
+    return batches
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,7 @@ class PassStatus:
     relative_error: float | None  # the estimate a target error is compared with (None without one, or < 2 spp)
     time_limit: float | None      # settings.time_limit
     target_error: float | None    # settings.target_error
+    dashboard: str | None = None  # a cluster's Dask dashboard address (pool.dashboard_link), None without one
 
 
 class _PassLoop:
@@ -52,6 +56,8 @@ class _PassLoop:
     def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple, scene) -> None:
         self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
         self.progress, self.status, self.should_stop = callbacks
+        dashboard_link = getattr(pool, "dashboard_link", None)  # a DaskPool's; asked once, for the status only
+        self.dashboard = (dashboard_link() or None) if dashboard_link is not None and self.status is not None else None
         n_pixels = setup.width * setup.height
         self.spp = setup.settings.samples_per_pixel
         self.spp_per_pass = int(max(1, min(self.spp, setup.settings.batch_size // n_pixels)))
@@ -67,6 +73,12 @@ class _PassLoop:
         # adaptive sampling (render/adaptive.py): uniform passes for the pilot, then the allocated samples
         self.uniform_end = pilot_spp(self.spp) if setup.settings.adaptive else self.spp
         self.allocated, self.cursor = None, 0  # the allocated (pixel, sample number) lanes; how many are submitted
+        # a cluster keeps the film on its workers (render/cluster_film.py) where nothing needs the
+        # sums between passes: not while a guide trains (it reads them) nor for adaptive sampling
+        self.remote = None
+        if getattr(pool, "film_on_workers", False) and self.training.tree is None and not setup.settings.adaptive:
+            from pathtracer.render.cluster_film import RemoteFilm
+            self.remote = RemoteFilm(pool, film)
 
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
@@ -76,10 +88,15 @@ class _PassLoop:
             if not self.pending:
                 if self._allocate():
                     continue
+                if self.remote is not None:  # the tiles come to the client once, now
+                    embree_seconds, rays = self.remote.gather_into(self.film)
+                    self.embree_seconds, self.rays = self.embree_seconds + embree_seconds, self.rays + rays
                 stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
                 return stopped_by, self.embree_seconds, self.rays, self.reached_at if stopped_by == "target-error" else None
             self._accumulate(*self.pending.popleft())
             self._decide()
+            if hasattr(self.pool, "passes_in_flight"):  # a cluster's workers of the moment
+                self.in_flight = self.pool.passes_in_flight(self.setup.width * self.setup.height * self.spp_per_pass)
 
     def _can_submit(self) -> bool:
         """Whether a pass may start: uniform passes up to uniform_end (the guide's iterations
@@ -133,6 +150,10 @@ class _PassLoop:
                 self.rays += batch_rays
             film.samples = film.total // (self.setup.width * self.setup.height)
             return
+        if self.remote is not None:  # added on the workers, in the same order
+            self.remote.add_pass(count, jobs)
+            film.samples += count
+            return
         self.training.begin(film)
         for lo, hi, future in jobs:  # in batch order: deterministic sums
             value, batch_embree, batch_rays, aov, guide_stats, lane_rays = future.result()
@@ -156,7 +177,8 @@ class _PassLoop:
         if self.progress is not None:
             self.progress(film.samples, spp)
         if self.status is not None:
-            self.status(PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error))
+            self.status(PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error,
+                                   self.dashboard))
         if self.stopped_by is not None:
             return
         if film.samples < spp and self.should_stop is not None and self.should_stop():
@@ -178,7 +200,7 @@ class _PassLoop:
         film, setup = self.film, self.setup
         if setup.settings.target_error is None or film.samples < 2:
             return None
-        return relative_error(film.image(), film.paired_error_variance() if setup.settings.paired else film.variance_of_mean())
+        return (self.remote or film).relative_error(setup.settings.paired)
 
     def _cancel_beyond_next(self) -> None:
         """Cancels the passes in flight after the next (only a cluster keeps more than two in flight)."""

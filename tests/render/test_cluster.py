@@ -261,3 +261,75 @@ def test_an_adaptive_render_on_the_cluster_is_the_local_image(cluster, cornell, 
     here = pathtracer.render(cornell, 32, 32, **options)
     there = pathtracer.render(cornell, 32, 32, **options, scheduler=client)
     assert _same_bits(here.image, there.image) and _same_bits(here.variance, there.variance)
+
+
+# --- tls:// schedulers and the dashboard address -----------------------------------------------
+
+import dask  # noqa: E402
+from distributed.security import Security  # noqa: E402
+
+TLS_KEYS = ("distributed.comm.tls.ca-file", "distributed.comm.tls.client.cert", "distributed.comm.tls.client.key")
+
+
+def _temporary_security(folder):
+    """Security.temporary(): one self-signed certificate and key, in memory, for every role (it needs
+    the cryptography package: the test extra brings it)."""
+    pytest.importorskip("cryptography")
+    return Security.temporary()
+
+
+@pytest.fixture(scope="module")
+def tls_cluster(tmp_path_factory):
+    """(cluster, security): one in-process worker behind a tls:// scheduler, Dask's temporary certificates."""
+    security = _temporary_security(tmp_path_factory.mktemp("tls"))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tls",
+                                  security=security, dashboard_address=":0", silence_logs=50) as local:
+        yield local, security
+
+
+def test_a_tls_scheduler_given_as_a_client_renders_the_local_image(tls_cluster, cornell):
+    local, security = tls_cluster
+    assert local.scheduler_address.startswith("tls://")
+    here = pathtracer.render(cornell, 16, 16, spp=4, seed=1)
+    with distributed.Client(local, security=security) as client:
+        there = pathtracer.render(cornell, 16, 16, spp=4, seed=1, scheduler=client)
+    assert _same_bits(here.image, there.image) and there.settings["scheduler"] == local.scheduler_address
+
+
+def test_a_tls_address_uses_dasks_tls_configuration(tls_cluster, cornell, tmp_path):
+    """The address alone: distributed.Client reads the certificate files from Dask's configuration
+    (here dask.config.set; DASK_DISTRIBUTED__COMM__TLS__* variables set the same keys)."""
+    local, security = tls_cluster
+    files = {}
+    for key, text in zip(TLS_KEYS, (security.tls_ca_file, security.tls_client_cert, security.tls_client_key)):
+        files[key] = tmp_path / (key.split("tls.", 1)[1] + ".pem")
+        files[key].write_text(text)
+    here = pathtracer.render(cornell, 16, 16, spp=4, seed=1)
+    with dask.config.set({key: str(path) for key, path in files.items()}):
+        there = pathtracer.render(cornell, 16, 16, spp=4, seed=1, scheduler=local.scheduler_address)
+    assert _same_bits(here.image, there.image) and there.settings["scheduler"] == local.scheduler_address
+
+
+def test_a_tls_address_without_tls_configuration_is_one_clear_error(tls_cluster, cornell, tmp_path):
+    local, _ = tls_cluster
+    expected = (rf"the Dask scheduler at {local.scheduler_address} needs TLS, and Dask's configuration has no "
+                r"TLS credentials: set distributed\.comm\.tls\.ca-file, .* DASK_DISTRIBUTED__COMM__TLS__CA_FILE")
+    with dask.config.set({key: None for key in TLS_KEYS}), pytest.raises(PathtracerError, match=expected):
+        pathtracer.render(cornell, 8, 8, spp=1, scheduler=local.scheduler_address)
+    env = {name: value for name, value in os.environ.items() if not name.startswith("DASK_DISTRIBUTED__COMM__TLS")}
+    run = subprocess.run(_cli("-o", tmp_path / "t.exr", "--width", 8, "--spp", 1, "--scheduler", local.scheduler_address),
+                         capture_output=True, text=True, timeout=WAIT, env=env)
+    assert run.returncode == 1 and run.stderr.count("\n") == 1, run.stderr
+    assert run.stderr.startswith(f"error: the Dask scheduler at {local.scheduler_address} needs TLS")
+    assert not os.listdir(tmp_path)
+
+
+def test_cli_prints_the_dashboard_address_once_unless_quiet(cluster, tmp_path):
+    local, client = cluster
+    link = client.dashboard_link
+    assert link.startswith("http")
+    for args, times in ((["--spp", 4], 1), (["--time-limit", 0.3], 1), (["--spp", 4, "-q"], 0)):
+        run = subprocess.run(_cli("-o", tmp_path / "d.exr", "--width", 16, *args, "--scheduler", local.scheduler_address),
+                             capture_output=True, text=True, timeout=WAIT)
+        assert run.returncode == 0, run.stderr
+        assert run.stderr.count(link) == times and run.stderr.count(f"dashboard: {link}\n") == times, (args, run.stderr)

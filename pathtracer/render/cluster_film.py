@@ -1,0 +1,131 @@
+"""The film of a cluster render kept on the workers (issue 25): what reaches the client grows with
+the pixels, not with the samples.
+
+The image is cut into the tiles of render/film.py (TILE_PIXELS consecutive pixels; no batch
+crosses a tile's edge). Each tile's sums are a Film of its own that lives on a worker as the
+result of a chain of Dask tasks, one a pass: _add_to_tile(the tile after the pass before, the
+render tasks' results holding the pass's batches of the tile) adds the batches in batch order
+with Film.add_lanes, the very additions a local film makes on the same pixels, so the sums are
+the local render's bit for bit whichever worker ran which task and when. The client submits the
+chain links in pass order and waits for them (no data comes back); with a target error each
+pass's tiles send back two floats each (Film.error_sums, summed in tile order as a local film
+sums them); the tiles themselves come to the client once, at the end.
+
+A worker that dies takes its tiles with it: Dask recomputes them from their lineage (the chain's
+earlier links and the render tasks they used, all pure), so nothing is lost and the image does
+not change; it costs the lost tiles' passes again. A worker that joins takes tasks at once (the
+scheduler places them by load) and the pass loop sizes its queue by the workers of the moment
+(cluster.DaskPool.passes_in_flight).
+"""
+from __future__ import annotations
+
+import copy
+
+from pathtracer.render import film as film_layout
+from pathtracer.render.film import Film, relative_error_of, tiles
+
+
+class _TileState:
+    """What a worker holds of a tile: its Film (one row of pixels) and the Embree seconds and rays
+    of the batches added to it."""
+
+    __slots__ = ("film", "embree_seconds", "rays")
+
+    def __init__(self, film: Film, embree_seconds: float = 0.0, rays: int = 0) -> None:
+        self.film, self.embree_seconds, self.rays = film, embree_seconds, rays
+
+
+def _new_tile(pixels: int, paired: bool, aov_rows: int) -> _TileState:
+    return _TileState(Film(pixels, 1, paired, aov_rows))
+
+
+def _add_to_tile(tile: _TileState, t0: int, count: int, first: int, parts: list) -> _TileState:
+    """A task: the tile after a pass, a new object (the one before is a dependency that a rerun
+    may need unchanged). parts: [(a render task's results, [(index, lo, hi), ...])] the pass's
+    batches of this tile in batch order, lanes [lo, hi) of the whole image's pass."""
+    film = copy.deepcopy(tile.film)
+    embree_seconds, rays, base = tile.embree_seconds, tile.rays, t0 * count
+    for results, picks in parts:
+        for index, lo, hi in picks:
+            value, batch_embree, batch_rays, aov = results[index][:4]
+            film.add_lanes(lo - base, hi - base, count, value, first)
+            if aov is not None:
+                film.add_aov_lanes(lo - base, hi - base, count, aov)
+            embree_seconds += batch_embree
+            rays += batch_rays
+    film.samples += count
+    return _TileState(film, embree_seconds, rays)
+
+
+def _tile_error_sums(tile: _TileState, paired: bool) -> tuple:
+    return tile.film.error_sums(paired)
+
+
+class RemoteFilm:
+    """The pass loop's film for a cluster render (see the module): add_pass(count, jobs) with the
+    pass's batch futures from cluster.DaskPool, samples, relative_error(paired), and gather_into(film)
+    at the end. bytes_gathered: the payload bytes it brought to the client (the error sums and the
+    final tiles)."""
+
+    def __init__(self, pool, film: Film) -> None:
+        self.pool, self.client = pool, pool.client
+        self.width, self.height, self.samples = film.width, film.height, 0
+        self.tiles = tiles(film.width * film.height)
+        self.paired = film.sum_odd is not None
+        aov_rows = 0 if film.aov_sum is None else len(film.aov_sum)
+        self.states = [self.client.submit(_new_tile, t1 - t0, self.paired, aov_rows, pure=False,
+                                          key=f"pathtracer-tile-{pool.render_id}-{i}-start")
+                       for i, (t0, t1) in enumerate(self.tiles)]
+        self.bytes_gathered = 0
+        self._passes = 0
+
+    def add_pass(self, count: int, jobs: list) -> None:
+        """A pass's batches [(lo, hi, future)] added to their tiles' chains, waited for."""
+        parts = self.pool.parts_by_tile(count, jobs, film_layout.TILE_PIXELS)
+        first, links = self.samples, []
+        for tile, groups in sorted(parts.items()):
+            key = f"pathtracer-tile-{self.pool.render_id}-{tile}-{self._passes}"
+            self.states[tile] = self.client.submit(_add_to_tile, self.states[tile], self.tiles[tile][0], count, first,
+                                                   groups, key=key, pure=False)
+            links.append(self.states[tile])
+        self._passes += 1
+        self._wait(links)
+        self.samples += count
+
+    def relative_error(self, paired: bool) -> float:
+        sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False) for state in self.states])
+        self.bytes_gathered += 16 * len(sums)
+        return relative_error_of(sums)
+
+    def gather_into(self, film: Film) -> tuple:
+        """The tiles' sums copied into `film` (its samples set), tile by tile; returns (Embree
+        seconds, rays) of every batch added."""
+        embree_seconds, rays = 0.0, 0
+        for (t0, t1), state in zip(self.tiles, self.states):
+            tile = self._gather([state])[0]
+            for name in ("sum", "sum_sq", "sum_odd", "aov_sum"):
+                part = getattr(tile.film, name)
+                if part is not None:
+                    getattr(film, name)[:, t0:t1] = part
+                    self.bytes_gathered += part.nbytes
+            embree_seconds += tile.embree_seconds
+            rays += tile.rays
+        film.samples = self.samples
+        return embree_seconds, rays
+
+    def _wait(self, futures: list) -> None:
+        import distributed
+        with self.client.as_current():  # wait() asks for the default client, which ours need not be
+            distributed.wait(futures)
+        for future in futures:
+            if future.status == "error":
+                self._gather([future])  # raises the task's exception
+
+    def _gather(self, futures: list) -> list:
+        return self.pool.gather_futures(futures)
+
+    def release(self) -> None:
+        for state in self.states:
+            state.release()
+        self.states = []
+
