@@ -273,7 +273,7 @@ class DaskPool:
         except BaseException:
             self._close()
             raise
-        self._buffer, self._buffered_lanes = {}, 0  # batches not yet sent, by tile, in submission order
+        self._buffer, self._buffered_lanes = {}, {}  # batches not yet sent (and their lanes), by tile, in submission order
         self._sent = deque()  # tasks sent and not yet gathered, in submission order
         self._numbers = itertools.count()
 
@@ -312,17 +312,18 @@ class DaskPool:
         count, lo, hi = args[2], args[4], args[5]  # args: pass, batch, count, first, lo, hi, options
         tile = lo // count // film_layout.TILE_PIXELS if count else 0  # allocated samples (count 0): one stream
         self._buffer.setdefault(tile, []).append(future)
-        self._buffered_lanes += hi - lo
-        if self._buffered_lanes >= TASK_LANES:
-            self.flush()
+        self._buffered_lanes[tile] = self._buffered_lanes.get(tile, 0) + hi - lo
+        if self._buffered_lanes[tile] >= TASK_LANES:
+            self.flush(tile)
         return future
 
-    def flush(self) -> None:
-        """Sends the buffered batches that are still wanted, a task for each tile's (a task never
-        holds two tiles' batches: a tile's sums on the workers need only their own)."""
-        buffer, self._buffer, self._buffered_lanes = self._buffer, {}, 0
-        for tile in sorted(buffer):
-            batches = [future for future in buffer[tile] if not future.cancelled]
+    def flush(self, tile: int | None = None) -> None:
+        """Sends the buffered batches (of `tile`, else of every tile) that are still wanted, a task
+        for each tile's (a task never holds two tiles' batches: a tile's sums on the workers need
+        only their own; a tile's batches of several passes make one task of TASK_LANES lanes)."""
+        for tile in sorted(self._buffer) if tile is None else [tile]:
+            batches = [future for future in self._buffer.pop(tile) if not future.cancelled]
+            self._buffered_lanes.pop(tile)
             if not batches:
                 continue
             key = f"pathtracer-batches-{self.render_id}-{next(self._numbers)}"
@@ -387,7 +388,7 @@ class DaskPool:
             if task.future is not None:
                 task.future.cancel()
         self._sent.clear()
-        self._buffer = {}
+        self._buffer, self._buffered_lanes = {}, {}
         try:
             self.client.run(_forget_render, self.render_id, on_error="ignore")
         except Exception:  # the cluster may be gone; its workers then forget by themselves

@@ -7,8 +7,10 @@ result of a chain of Dask tasks, one a pass: _add_to_tile(the tile after the pas
 render tasks' results holding the pass's batches of the tile) adds the batches in batch order
 with Film.add_lanes, the very additions a local film makes on the same pixels, so the sums are
 the local render's bit for bit whichever worker ran which task and when. The client submits the
-chain links in pass order and waits for them (no data comes back); with a target error each
-pass's tiles send back two floats each (Film.error_sums, summed in tile order as a local film
+chain links in pass order once the pass's render tasks are done (it waits for them as a local
+pass loop waits for its batches; no data comes back) and does not wait for the links, which the
+workers run ahead of queued render tasks; with a target error each pass's tiles send back two
+floats each (Film.error_sums, summed in tile order as a local film
 sums them); the tiles themselves come to the client once, at the end.
 
 A worker that dies takes its tiles with it: Dask recomputes them from their lineage (the chain's
@@ -80,20 +82,22 @@ class RemoteFilm:
         self._passes = 0
 
     def add_pass(self, count: int, jobs: list) -> None:
-        """A pass's batches [(lo, hi, future)] added to their tiles' chains, waited for."""
+        """A pass's batches [(lo, hi, future)] added to their tiles' chains once rendered: waits for
+        the render tasks (as a local pass loop waits for its batches), not for the additions,
+        which run ahead of the render tasks queued on the workers (a higher priority) while the
+        pass loop goes on."""
         parts = self.pool.parts_by_tile(count, jobs, film_layout.TILE_PIXELS)
-        first, links = self.samples, []
+        self._wait([future for groups in parts.values() for future, _ in groups])
         for tile, groups in sorted(parts.items()):
             key = f"pathtracer-tile-{self.pool.render_id}-{tile}-{self._passes}"
-            self.states[tile] = self.client.submit(_add_to_tile, self.states[tile], self.tiles[tile][0], count, first,
-                                                   groups, key=key, pure=False)
-            links.append(self.states[tile])
+            self.states[tile] = self.client.submit(_add_to_tile, self.states[tile], self.tiles[tile][0], count,
+                                                   self.samples, groups, key=key, pure=False, priority=1)
         self._passes += 1
-        self._wait(links)
         self.samples += count
 
     def relative_error(self, paired: bool) -> float:
-        sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False) for state in self.states])
+        sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False, priority=1)
+                             for state in self.states])
         self.bytes_gathered += 16 * len(sums)
         return relative_error_of(sums)
 
