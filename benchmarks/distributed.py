@@ -72,15 +72,19 @@ def _render(scene, size, spp, client) -> tuple:
     if client is None:
         result = pathtracer.render(scene, width, height, spp=spp, seed=1, **CAMERA)
         return width * height * result.spp / result.seconds, None, result.image
+    marks = []  # bytes read when each pass was in: the most a pass brought, the final tiles aside
     with get_task_stream(client) as stream:
         read, cpu = _read_bytes(), time.process_time()
-        result = pathtracer.render(scene, width, height, spp=spp, seed=1, scheduler=client, **CAMERA)
+        marks.append(read)
+        result = pathtracer.render(scene, width, height, spp=spp, seed=1, scheduler=client,
+                                   progress=lambda done, total: marks.append(_read_bytes()), **CAMERA)
         read, cpu = _read_bytes() - read, time.process_time() - cpu  # before the stream's records come back
     stats = _task_stats(stream.data, result.seconds, len(client.nthreads()))
     passes = result.spp  # images above 2^15 pixels: one sample per pixel a pass
     final = width * height * 48  # the film's float64 sums and sums of squares, gathered once
     per_pass = max(read - final, 0) / passes
     stats.update({"bytes": read, "bytes_per_pass": per_pass, "bytes_per_sample": per_pass / (width * height),
+                  "max_bytes_a_pass": max(b - a for a, b in zip(marks, marks[1:])),
                   "client_cpu_per_task": cpu / max(stats["tasks"], 1), "client_cpu_per_sample": cpu / (width * height * spp)})
     return width * height * result.spp / result.seconds, stats, result.image
 
@@ -195,11 +199,25 @@ def _uhd(scene, spp: int, client) -> dict:
     return stats
 
 
+def _feeding(last: dict) -> list:
+    """How many workers of the measured speed one client feeds, by its CPU and by its link."""
+    per_thread = statistics.median(last["samples_per_s"])
+    link = last["bytes_per_sample"] * per_thread  # bytes/s one worker thread sends the client
+    cpu = last["client_cpu_per_sample"] * per_thread  # client CPU seconds per second per worker thread
+    return ["", f"One single-threaded worker: {per_thread / 1e6:.2f}M samples/s; the client receives "
+            f"{last['bytes_per_sample']:.4f} bytes a sample in the passes (besides the final tiles) and spends "
+            f"{last['client_cpu_per_sample'] * 1e9:.0f} ns of CPU a sample "
+            f"({last['size'][0]}x{last['size'][1]} x {last['spp']} spp), {link / 1e3:.1f} kB/s a worker thread.",
+            f"Workers (of this speed) one client can feed: {1 / cpu:,.0f} by its CPU; "
+            f"{GBIT / link:,.0f} on a 1 Gbit/s link, {10 * GBIT / link:,.0f} on 10 Gbit/s "
+            f"(the tiles at the end aside: {48 * last['size'][0] * last['size'][1] / 1e6:.0f} MB once)."]
+
+
 def _report(runs: dict, sizes: list, add_rate: float, uhd: dict | None) -> tuple:
     """The markdown tables and the extrapolation, and the figures as a dict."""
     lines = ["| image | spp | renderer | samples/s (median) | vs local | tasks | s of work a task | overhead a task (s) "
-             "| MB to the client | bytes a pass | bytes a sample (passes) | client CPU ms a task |",
-             "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| MB to the client | bytes a pass | most in a pass | bytes a sample (passes) | client CPU ms a task |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     results = {"runs": [], "client_add_lanes_per_s": add_rate, "uhd": uhd}
     for size, spp in sizes:
         local = statistics.median(r[0] for r in runs[size, spp, "local"])
@@ -208,30 +226,25 @@ def _report(runs: dict, sizes: list, add_rate: float, uhd: dict | None) -> tuple
             stats = [r[1] for r in runs[size, spp, config] if r[1] is not None]
             med = statistics.median(rates)
             row = {"size": size, "spp": spp, "config": config, "samples_per_s": rates}
-            cells = ["–"] * 7
+            cells = ["–"] * 8
             if stats:
                 row.update({k: statistics.median(s[k] for s in stats) for k in stats[0]})
                 cells = [f"{row['tasks']:.0f}", f"{row['task_seconds']:.2f}", f"{row['overhead_per_task']:.3f}",
-                         f"{row['bytes'] / 1e6:.1f}", f"{row['bytes_per_pass']:,.0f}", f"{row['bytes_per_sample']:.3f}",
+                         f"{row['bytes'] / 1e6:.1f}", f"{row['bytes_per_pass']:,.0f}", f"{row['max_bytes_a_pass']:,.0f}",
+                         f"{row['bytes_per_sample']:.3f}",
                          f"{row['client_cpu_per_task'] * 1e3:.1f}"]
             results["runs"].append(row)
             lines.append(f"| {size[0]}x{size[1]} | {spp} | {config} | {med:,.0f} | {med / local:.0%} | " + " | ".join(cells) + " |")
-    last = [r for r in results["runs"] if r["config"] == "1 worker"][-1]
-    per_thread = statistics.median(last["samples_per_s"])
-    link = last["bytes_per_sample"] * per_thread  # bytes/s one worker thread sends the client
-    cpu = last["client_cpu_per_sample"] * per_thread  # client CPU seconds per second per worker thread
-    lines += ["", f"One single-threaded worker: {per_thread / 1e6:.2f}M samples/s; the client receives "
-              f"{last['bytes_per_sample']:.4f} bytes a sample in the passes (besides the final tiles) and spends {last['client_cpu_per_sample'] * 1e9:.0f} ns of CPU a sample "
-              f"({last['size'][0]}x{last['size'][1]} x {last['spp']} spp), {link / 1e3:.1f} kB/s a worker thread.",
-              f"Workers (of this speed) one client can feed: {1 / cpu:,.0f} by its CPU; "
-              f"{GBIT / link:,.0f} on a 1 Gbit/s link, {10 * GBIT / link:,.0f} on 10 Gbit/s "
-              f"(the tiles at the end aside: {48 * last['size'][0] * last['size'][1] / 1e6:.0f} MB once)."]
+    workers = [r for r in results["runs"] if r["config"] == "1 worker"]
+    lines += [] if workers else ["(no interleaved runs: --repeats 0)"]
+    lines += _feeding(workers[-1]) if workers else []
     if uhd:
         film_bytes = 3840 * 2160 * 48
+        bound = 2 * 3840 * 2160 * 24
         lines += [f"3840x2160 x {uhd['spp']} spp on 2 workers: {uhd['bytes'] / 1e6:.1f} MB reached the client, "
-                  f"{uhd['bytes_per_pass']:,.0f} bytes a pass besides the final tiles ({film_bytes / 1e6:.0f} MB); "
-                  f"the target, 2 x pixels x 3 x 8 = {2 * 3840 * 2160 * 24:,} bytes a pass, "
-                  f"{'met' if uhd['bytes_per_pass'] <= 2 * 3840 * 2160 * 24 else 'missed'}; the image "
+                  f"{uhd['bytes_per_pass']:,.0f} bytes a pass on average besides the final tiles ({film_bytes / 1e6:.0f} MB), "
+                  f"{uhd['max_bytes_a_pass']:,} in the pass that brought the most; the target, at most "
+                  f"2 x pixels x 3 x 8 = {bound:,} bytes a pass, {'met' if uhd['max_bytes_a_pass'] <= bound else 'MISSED'}; the image "
                   f"{'is' if uhd['same_image'] else 'is NOT'} the local render's bit for bit."]
     lines.append(f"Client accumulation before issue 25 (Film.add_lanes, 1920x1080 passes): {add_rate / 1e6:.0f}M lanes/s.")
     for path in (CORNELL, SHARED_1M):

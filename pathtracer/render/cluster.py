@@ -276,6 +276,7 @@ class DaskPool:
         self._buffer, self._buffered_lanes = {}, {}  # batches not yet sent (and their lanes), by tile, in submission order
         self._sent = deque()  # tasks sent and not yet gathered, in submission order
         self._numbers = itertools.count()
+        self._guide = (None, None)  # the guide the batches use (an SDTree) and its future, scattered once
 
     def _prepare(self) -> None:
         """Every worker gets the recipe and builds the job before the first render task."""
@@ -328,13 +329,26 @@ class DaskPool:
                 continue
             key = f"pathtracer-batches-{self.render_id}-{next(self._numbers)}"
             task = _Task(self.client.submit(_render_batches, self._recipe.key, self.render_id, self.versions,
-                                            [future.args for future in batches], key=key, pure=False), len(batches))
+                                            [self._shared(future.args) for future in batches], key=key, pure=False),
+                         len(batches))
             for index, future in enumerate(batches):
                 future.task, future.index = task, index
             self._sent.append(task)
 
+    def _shared(self, args: tuple) -> tuple:
+        """A batch's args with its guide (options[0][0], an SDTree of up to tens of MB) replaced by
+        the future of one copy on the cluster, sent once an iteration (not in every task's spec)."""
+        options = args[6] if len(args) > 6 else None
+        guiding = options[0] if options else None
+        if not guiding or guiding[0] is None:
+            return args
+        tree = guiding[0]
+        if self._guide[0] is not tree:
+            self._guide = (tree, self.client.scatter(tree, hash=False))
+        return (*args[:6], ((self._guide[1], *guiding[1:]), *options[1:]))
+
     def parts_by_tile(self, count: int, jobs: list, tile_pixels: int) -> dict:
-        """A pass's batches [(lo, hi, future)] as {tile: [(render task future, [(index, lo, hi)])]}
+        """A pass's batches [(lo, hi, future)] as {tile: [(render task future or its gathered results, [(index, lo, hi)])]}
         in batch order, for cluster_film's tiles; the tasks whose every batch is now handed on are
         let go (the tile tasks that depend on them keep them on the cluster until they ran)."""
         if any(future.task is None for _, _, future in jobs):
@@ -342,8 +356,10 @@ class DaskPool:
         parts, tasks = {}, {}
         for lo, hi, future in jobs:
             groups = parts.setdefault(lo // count // tile_pixels, [])
-            if not groups or groups[-1][0] is not future.task.future:
-                groups.append((future.task.future, []))
+            # a task the client gathered already (with a pass before the film went to the workers): its results themselves
+            source = future.task.future if future.task.future is not None else future.task.values
+            if not groups or groups[-1][0] is not source:
+                groups.append((source, []))
             groups[-1][1].append((future.index, lo, hi))
             future.task.consumed += 1
             tasks[id(future.task)] = future.task

@@ -75,9 +75,14 @@ class RemoteFilm:
         self.tiles = tiles(film.width * film.height)
         self.paired = film.sum_odd is not None
         aov_rows = 0 if film.aov_sum is None else len(film.aov_sum)
-        self.states = [self.client.submit(_new_tile, t1 - t0, self.paired, aov_rows, pure=False,
-                                          key=f"pathtracer-tile-{pool.render_id}-{i}-start")
-                       for i, (t0, t1) in enumerate(self.tiles)]
+        if film.samples:  # the film so far (a guide's training passes), sent once
+            self.samples = film.samples
+            self.states = self.client.scatter([_TileState(copy.deepcopy(film.tile(t0, t1))) for t0, t1 in self.tiles],
+                                              hash=False)
+        else:
+            self.states = [self.client.submit(_new_tile, t1 - t0, self.paired, aov_rows, pure=False,
+                                              key=f"pathtracer-tile-{pool.render_id}-{i}-start")
+                           for i, (t0, t1) in enumerate(self.tiles)]
         self.bytes_gathered = 0
         self._passes = 0
 
@@ -87,7 +92,7 @@ class RemoteFilm:
         which run ahead of the render tasks queued on the workers (a higher priority) while the
         pass loop goes on."""
         parts = self.pool.parts_by_tile(count, jobs, film_layout.TILE_PIXELS)
-        self._wait([future for groups in parts.values() for future, _ in groups])
+        self._wait([source for groups in parts.values() for source, _ in groups if hasattr(source, "key")])
         for tile, groups in sorted(parts.items()):
             key = f"pathtracer-tile-{self.pool.render_id}-{tile}-{self._passes}"
             self.states[tile] = self.client.submit(_add_to_tile, self.states[tile], self.tiles[tile][0], count,

@@ -70,6 +70,10 @@ class GuideTraining:
         end = start + self._size(k)
         return self.spp if self.spp - end < self._size(k) else end
 
+    def needs_film(self) -> bool:
+        """Whether the film's sums are read between passes: while iterations are recorded."""
+        return self.tree is not None and self.recording
+
     def pass_count(self, submitted: int, count: int) -> int:
         """The samples per pixel of the next pass: `count`, cut at the iteration's end."""
         return min(count, self.iteration_end - submitted) if self.tree is not None else count

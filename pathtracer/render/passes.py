@@ -73,12 +73,17 @@ class _PassLoop:
         # adaptive sampling (render/adaptive.py): uniform passes for the pilot, then the allocated samples
         self.uniform_end = pilot_spp(self.spp) if setup.settings.adaptive else self.spp
         self.allocated, self.cursor = None, 0  # the allocated (pixel, sample number) lanes; how many are submitted
-        # a cluster keeps the film on its workers (render/cluster_film.py) where nothing needs the
-        # sums between passes: not while a guide trains (it reads them) nor for adaptive sampling
-        self.remote = None
-        if getattr(pool, "film_on_workers", False) and self.training.tree is None and not setup.settings.adaptive:
+        self.remote = None  # the film on a cluster's workers, once it is there (_film_to_workers)
+        self._film_to_workers()
+
+    def _film_to_workers(self) -> None:
+        """A cluster keeps the film on its workers (render/cluster_film.py) from the first pass on
+        where nothing reads the sums between passes: not while a guide trains (from the pass its
+        training ends, starting from the film's sums so far) nor for adaptive sampling."""
+        if (self.remote is None and getattr(self.pool, "film_on_workers", False) and not self.training.needs_film()
+                and not self.setup.settings.adaptive):
             from pathtracer.render.cluster_film import RemoteFilm
-            self.remote = RemoteFilm(pool, film)
+            self.remote = RemoteFilm(self.pool, self.film)
 
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
@@ -168,6 +173,7 @@ class _PassLoop:
             self.rays += batch_rays
         film.samples += count
         self.training.after_pass(film)
+        self._film_to_workers()
 
     def _decide(self) -> None:
         """Reports the pass, then sets stopped_by or hold (see the class)."""

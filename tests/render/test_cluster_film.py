@@ -151,3 +151,40 @@ def test_a_worker_that_joins_mid_render_takes_tasks(cluster, cornell, small_tile
     finally:
         local.scale(2)
         _workers(client, 2)
+
+
+def test_a_guided_render_moves_its_film_to_the_workers_when_training_ends(cluster, cornell, monkeypatch):
+    """Training reads the film between passes (on the client); from the pass it ends, the film
+    goes to the workers (its sums so far sent once) and the image is still the local one."""
+    from pathtracer.render import cluster as cluster_module
+    monkeypatch.setattr(film_module, "TILE_PIXELS", 256)
+    monkeypatch.setattr(cluster_module, "TASK_LANES", 1024)
+    _, client = cluster
+    options = dict(spp=24, seed=5, batch_size=300, guiding="on")
+    with distributed.get_task_stream(client) as stream:
+        there = pathtracer.render(cornell, 32, 24, **options, scheduler=client)
+    tiles_added = [r for r in stream.data if str(r["key"]).startswith("pathtracer-tile")]
+    assert tiles_added  # the last iteration's passes were added on the workers
+    assert _same_bits(there.image, pathtracer.render(cornell, 32, 24, **options).image)
+
+
+def test_cli_denoise_and_aovs_with_a_scheduler_write_the_local_file(cluster, tmp_path):
+    """--denoise (Open Image Denoise on the gathered film, on the client, from the albedo and normal
+    layers summed on the workers) and --aov with --scheduler: the denoised image is the local one."""
+    pytest.importorskip("pyoidn")
+    import subprocess
+    import sys
+
+    from pathtracer.io.exr import read_exr
+    local, _ = cluster
+    files = []
+    for where in ((), ("--scheduler", local.scheduler_address)):
+        out = tmp_path / f"d{len(files)}.exr"
+        args = ["-o", out, "--width", 24, "--spp", 4, "--seed", 3, "--denoise", "--aov", "depth", *where]
+        run = subprocess.run([sys.executable, "-m", "pathtracer.cli", "render", CORNELL_OBJ, *map(str, args)],
+                             capture_output=True, text=True, timeout=WAIT)
+        assert run.returncode == 0, run.stderr
+        files.append(read_exr(str(out)))
+    (here, _), (there, header) = files
+    assert header["denoised"] == "true" and header["workers"] == 2
+    assert _same_bits(here, there)
