@@ -348,7 +348,7 @@ class DaskPool:
         return (*args[:6], ((self._guide[1], *guiding[1:]), *options[1:]))
 
     def parts_by_tile(self, count: int, jobs: list, tile_pixels: int) -> dict:
-        """A pass's batches [(lo, hi, future)] as {tile: [(render task future or its gathered results, [(index, lo, hi)])]}
+        """A pass's batches [(lo, hi, future)] as {tile: [(render task future, [(index, lo, hi)])]}
         in batch order, for cluster_film's tiles; the tasks whose every batch is now handed on are
         let go (the tile tasks that depend on them keep them on the cluster until they ran)."""
         if any(future.task is None for _, _, future in jobs):
@@ -356,10 +356,8 @@ class DaskPool:
         parts, tasks = {}, {}
         for lo, hi, future in jobs:
             groups = parts.setdefault(lo // count // tile_pixels, [])
-            # a task the client gathered already (with a pass before the film went to the workers): its results themselves
-            source = future.task.future if future.task.future is not None else future.task.values
-            if not groups or groups[-1][0] is not source:
-                groups.append((source, []))
+            if not groups or groups[-1][0] is not future.task.future:
+                groups.append((future.task.future, []))
             groups[-1][1].append((future.index, lo, hi))
             future.task.consumed += 1
             tasks[id(future.task)] = future.task

@@ -11,7 +11,9 @@ chain links in pass order once the pass's render tasks are done (it waits for th
 pass loop waits for its batches; no data comes back) and does not wait for the links, which the
 workers run ahead of queued render tasks; with a target error each pass's tiles send back two
 floats each (Film.error_sums, summed in tile order as a local film
-sums them); the tiles themselves come to the client once, at the end.
+sums them); the tiles themselves come to the client once, at the end, and at the end of each
+iteration of a path guide's training (render/guiding.py reads the film's sums then), with the
+guide's records of the iteration, which _add_stats sums on the workers in batch order.
 
 A worker that dies takes its tiles with it: Dask recomputes them from their lineage (the chain's
 earlier links and the render tasks they used, all pure), so nothing is lost and the image does
@@ -59,6 +61,18 @@ def _add_to_tile(tile: _TileState, t0: int, count: int, first: int, parts: list)
     return _TileState(film, embree_seconds, rays)
 
 
+def _add_stats(stats, parts: list):
+    """A task: the guide's binned records (energy, count, arrived) summed in batch order, as
+    render/guiding.py GuideTraining.add sums them on a local render; parts as _add_to_tile's, of
+    the whole pass in batch order. None while no batch has recorded."""
+    for results, picks in parts:
+        for index, _, _ in picks:
+            batch = results[index][4]
+            if batch is not None:
+                stats = list(batch) if stats is None else [a + b for a, b in zip(stats, batch)]
+    return stats
+
+
 def _tile_error_sums(tile: _TileState, paired: bool) -> tuple:
     return tile.film.error_sums(paired)
 
@@ -74,31 +88,48 @@ class RemoteFilm:
         self.width, self.height, self.samples = film.width, film.height, 0
         self.tiles = tiles(film.width * film.height)
         self.paired = film.sum_odd is not None
-        aov_rows = 0 if film.aov_sum is None else len(film.aov_sum)
-        if film.samples:  # the film so far (a guide's training passes), sent once
-            self.samples = film.samples
-            self.states = self.client.scatter([_TileState(copy.deepcopy(film.tile(t0, t1))) for t0, t1 in self.tiles],
-                                              hash=False)
-        else:
-            self.states = [self.client.submit(_new_tile, t1 - t0, self.paired, aov_rows, pure=False,
-                                              key=f"pathtracer-tile-{pool.render_id}-{i}-start")
-                           for i, (t0, t1) in enumerate(self.tiles)]
+        self.aov_rows = 0 if film.aov_sum is None else len(film.aov_sum)
+        self.states = [self.client.submit(_new_tile, t1 - t0, self.paired, self.aov_rows, pure=False,
+                                          key=f"pathtracer-tile-{pool.render_id}-{i}-start")
+                       for i, (t0, t1) in enumerate(self.tiles)]
+        self.stats = None  # the future of the guide's records summed on the workers this iteration, or None
         self.bytes_gathered = 0
         self._passes = 0
 
-    def add_pass(self, count: int, jobs: list) -> None:
+    def add_pass(self, count: int, jobs: list, record: bool = False) -> None:
         """A pass's batches [(lo, hi, future)] added to their tiles' chains once rendered: waits for
         the render tasks (as a local pass loop waits for its batches), not for the additions,
         which run ahead of the render tasks queued on the workers (a higher priority) while the
         pass loop goes on."""
         parts = self.pool.parts_by_tile(count, jobs, film_layout.TILE_PIXELS)
-        self._wait([source for groups in parts.values() for source, _ in groups if hasattr(source, "key")])
+        self._wait([future for groups in parts.values() for future, _ in groups])
         for tile, groups in sorted(parts.items()):
             key = f"pathtracer-tile-{self.pool.render_id}-{tile}-{self._passes}"
             self.states[tile] = self.client.submit(_add_to_tile, self.states[tile], self.tiles[tile][0], count,
                                                    self.samples, groups, key=key, pure=False, priority=1)
+        if record:  # the guide's records, summed on the workers in batch order (tiles in order)
+            ordered = [group for tile in sorted(parts) for group in parts[tile]]
+            self.stats = self.client.submit(_add_stats, self.stats, ordered, pure=False, priority=1,
+                                            key=f"pathtracer-stats-{self.pool.render_id}-{self._passes}")
         self._passes += 1
         self.samples += count
+
+    def take_stats(self):
+        """The guide's records of the iteration (energy, count, arrived) summed, or None; the next
+        iteration's sum starts afresh."""
+        stats, self.stats = self.stats, None
+        if stats is None:
+            return None
+        value = self._gather([stats])[0]
+        self.bytes_gathered += sum(a.nbytes for a in value) if value is not None else 0
+        return value
+
+    def snapshot(self) -> tuple:
+        """(a Film of the sums so far, Embree seconds, rays): what a guide's training reads at the
+        end of an iteration, the tiles gathered (they stay on the workers too)."""
+        film = Film(self.width, self.height, self.paired, self.aov_rows)
+        embree_seconds, rays = self.gather_into(film)
+        return film, embree_seconds, rays
 
     def relative_error(self, paired: bool) -> float:
         sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False, priority=1)

@@ -73,17 +73,11 @@ class _PassLoop:
         # adaptive sampling (render/adaptive.py): uniform passes for the pilot, then the allocated samples
         self.uniform_end = pilot_spp(self.spp) if setup.settings.adaptive else self.spp
         self.allocated, self.cursor = None, 0  # the allocated (pixel, sample number) lanes; how many are submitted
-        self.remote = None  # the film on a cluster's workers, once it is there (_film_to_workers)
-        self._film_to_workers()
-
-    def _film_to_workers(self) -> None:
-        """A cluster keeps the film on its workers (render/cluster_film.py) from the first pass on
-        where nothing reads the sums between passes: not while a guide trains (from the pass its
-        training ends, starting from the film's sums so far) nor for adaptive sampling."""
-        if (self.remote is None and getattr(self.pool, "film_on_workers", False) and not self.training.needs_film()
-                and not self.setup.settings.adaptive):
+        # a cluster keeps the film on its workers (render/cluster_film.py), but for adaptive sampling
+        self.remote = None
+        if getattr(pool, "film_on_workers", False) and not setup.settings.adaptive:
             from pathtracer.render.cluster_film import RemoteFilm
-            self.remote = RemoteFilm(self.pool, self.film)
+            self.remote = RemoteFilm(pool, film)
 
     def run(self) -> tuple:
         """(stopped_by, Embree seconds, rays cast, target_reached_at)."""
@@ -156,8 +150,7 @@ class _PassLoop:
             film.samples = film.total // (self.setup.width * self.setup.height)
             return
         if self.remote is not None:  # added on the workers, in the same order
-            self.remote.add_pass(count, jobs)
-            film.samples += count
+            self._accumulate_remote(count, jobs)
             return
         self.training.begin(film)
         for lo, hi, future in jobs:  # in batch order: deterministic sums
@@ -173,7 +166,20 @@ class _PassLoop:
             self.rays += batch_rays
         film.samples += count
         self.training.after_pass(film)
-        self._film_to_workers()
+
+    def _accumulate_remote(self, count: int, jobs: list) -> None:
+        """A pass added on the cluster's workers (the film and a training guide's records); at the
+        end of a training iteration the film's sums and the records come to the client once, and
+        the guide reads them as a local render's guide reads its film."""
+        training, recording = self.training, self.training.needs_film()
+        training.begin(self.film)  # the empty film: only the render's first pass starts from it
+        self.remote.add_pass(count, jobs, recording)
+        self.film.samples += count
+        if recording and self.film.samples >= training.iteration_end:
+            snapshot, _, training.rays = self.remote.snapshot()
+            training.energy = self.remote.take_stats()
+            training.after_pass(snapshot)
+            training.begin(snapshot)  # the next iteration starts from these sums
 
     def _decide(self) -> None:
         """Reports the pass, then sets stopped_by or hold (see the class)."""

@@ -153,19 +153,17 @@ def test_a_worker_that_joins_mid_render_takes_tasks(cluster, cornell, small_tile
         _workers(client, 2)
 
 
-def test_a_guided_render_moves_its_film_to_the_workers_when_training_ends(cluster, cornell, monkeypatch):
-    """Training reads the film between passes (on the client); from the pass it ends, the film
-    goes to the workers (its sums so far sent once) and the image is still the local one."""
-    from pathtracer.render import cluster as cluster_module
-    monkeypatch.setattr(film_module, "TILE_PIXELS", 256)
-    monkeypatch.setattr(cluster_module, "TASK_LANES", 1024)
+def test_a_guided_render_keeps_its_film_and_the_guides_records_on_the_workers(cluster, cornell, small_tiles):
+    """Training reads the film and the summed records at the end of each iteration: they come to the
+    client then (no batch's samples ever do) and the image is still the local one."""
     _, client = cluster
     options = dict(spp=24, seed=5, batch_size=300, guiding="on")
     with distributed.get_task_stream(client) as stream:
         there = pathtracer.render(cornell, 32, 24, **options, scheduler=client)
-    tiles_added = [r for r in stream.data if str(r["key"]).startswith("pathtracer-tile")]
-    assert tiles_added  # the last iteration's passes were added on the workers
+    keys = [str(r["key"]) for r in stream.data]
+    assert any(k.startswith("pathtracer-stats") for k in keys) and any(k.startswith("pathtracer-tile") for k in keys)
     assert _same_bits(there.image, pathtracer.render(cornell, 32, 24, **options).image)
+    assert there.guide is not None and there.guide.iteration >= 2
 
 
 def test_cli_denoise_and_aovs_with_a_scheduler_write_the_local_file(cluster, tmp_path):
