@@ -46,6 +46,10 @@ SLOW = {
     "test_light_through_a_rough_pane_matches_quadrature": 1,        # 13.8
     "test_memory_does_not_grow_with_passes": 1,                     # 13.1
     "test_tilted_coat_white_furnace_is_at_most_one": 1,             # 12.0
+    # cluster tests that restart or add workers, or run the CLI twice (render/cluster_film.py)
+    "test_a_worker_that_joins_mid_render_takes_tasks": 0,
+    "test_a_worker_killed_mid_render_loses_no_tile": 0,
+    "test_cli_denoise_and_aovs_with_a_scheduler_write_the_local_file": 0,
 }
 
 
