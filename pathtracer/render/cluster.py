@@ -8,17 +8,15 @@ The design (docs/cluster.md gives the figures):
   of the render, and builds the job (integrator and Embree BVH) once per render (_worker_job, a
   cache keyed by the render id) for all of that render's tasks. The scheduler keeps the task's
   bytes, so a recipe lost with a worker is rebuilt, not lost.
-- A task is a run of consecutive batches of the pass loop (_render_batches), at least TASK_LANES
-  lanes (~0.3 s of one worker thread; 2^19 lanes measured no better), possibly from several
-  passes; every batch still draws from its own stream (seed, pass, batch), so the grouping changes
-  no sample.
-- Workers return each batch's per-lane radiance, (3, lanes) float32: 12 bytes a sample. The client
-  adds them to the film with Film.add_lanes in batch order, as a local render does, so the image
-  is bit-identical to the local render's whatever the number of workers and the order in which
-  tasks finish. Per-pixel sums would not be smaller for the usual passes of one sample per pixel
-  (the batch size limits a pass to 2^15 samples, so images above 2^15 pixels get one sample per
-  pixel and pass; float64 sum and sum of squares are 48 bytes a pixel), and sums over several
-  passes would change the float64 summation order of the film.
+- A task is a run of one tile's consecutive batches (render/film.py tiles: no batch crosses one),
+  at least TASK_LANES lanes (~0.3 s of one worker thread; 2^19 lanes measured no better), possibly
+  from several passes; every batch still draws from its own stream (seed, pass, batch), so the
+  grouping changes no sample.
+- The film stays on the workers (render/cluster_film.py): each tile a Film grown by a chain of
+  tasks in batch order, the local film's additions; the client gathers no batch's samples, only
+  the tiles at the end (and at a path guide's iteration ends, with its records). Adaptive sampling
+  alone still has its batches' per-lane radiance (12 bytes a sample) gathered and added to the
+  client's film in batch order (value()).
 - Tasks are pure (their result is a function of their arguments), so the tasks of a worker that
   dies are rerun by Dask elsewhere with the same result, and the image does not change.
 """
