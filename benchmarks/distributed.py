@@ -219,7 +219,7 @@ def _report(runs: dict, sizes: list, add_rate: float, uhd: dict | None) -> tuple
              "| MB to the client | bytes a pass | most in a pass | bytes a sample (passes) | client CPU ms a task |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     results = {"runs": [], "client_add_lanes_per_s": add_rate, "uhd": uhd}
-    for size, spp in sizes:
+    for size, spp in sizes if runs else []:  # --repeats 0: none
         local = statistics.median(r[0] for r in runs[size, spp, "local"])
         for config in ("local", "1 worker", "2 workers"):
             rates = [r[0] for r in runs[size, spp, config]]
