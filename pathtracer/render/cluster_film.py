@@ -80,8 +80,7 @@ def _tile_error_sums(tile: _TileState, paired: bool) -> tuple:
 class RemoteFilm:
     """The pass loop's film for a cluster render (see the module): add_pass(count, jobs) with the
     pass's batch futures from cluster.DaskPool, samples, relative_error(paired), and gather_into(film)
-    at the end. bytes_gathered: the payload bytes it brought to the client (the error sums and the
-    final tiles)."""
+    at the end."""
 
     def __init__(self, pool, film: Film) -> None:
         self.pool, self.client = pool, pool.client
@@ -93,7 +92,6 @@ class RemoteFilm:
                                           key=f"pathtracer-tile-{pool.render_id}-{i}-start")
                        for i, (t0, t1) in enumerate(self.tiles)]
         self.stats = None  # the future of the guide's records summed on the workers this iteration, or None
-        self.bytes_gathered = 0
         self._passes = 0
 
     def add_pass(self, count: int, jobs: list, record: bool = False) -> None:
@@ -121,7 +119,6 @@ class RemoteFilm:
         if stats is None:
             return None
         value = self._gather([stats])[0]
-        self.bytes_gathered += sum(a.nbytes for a in value) if value is not None else 0
         return value
 
     def snapshot(self) -> tuple:
@@ -134,7 +131,6 @@ class RemoteFilm:
     def relative_error(self, paired: bool) -> float:
         sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False, priority=1)
                              for state in self.states])
-        self.bytes_gathered += 16 * len(sums)
         return relative_error_of(sums)
 
     def gather_into(self, film: Film) -> tuple:
@@ -147,7 +143,6 @@ class RemoteFilm:
                 part = getattr(tile.film, name)
                 if part is not None:
                     getattr(film, name)[:, t0:t1] = part
-                    self.bytes_gathered += part.nbytes
             embree_seconds += tile.embree_seconds
             rays += tile.rays
         film.samples = self.samples
@@ -163,9 +158,3 @@ class RemoteFilm:
 
     def _gather(self, futures: list) -> list:
         return self.pool.gather_futures(futures)
-
-    def release(self) -> None:
-        for state in self.states:
-            state.release()
-        self.states = []
-
