@@ -12,8 +12,9 @@ pass loop waits for its batches; no data comes back) and does not wait for the l
 workers run ahead of queued render tasks; with a target error each pass's tiles send back two
 floats each (Film.error_sums, summed in tile order as a local film
 sums them); the tiles themselves come to the client once, at the end, and at the end of each
-iteration of a path guide's training (render/guiding.py reads the film's sums then), with the
-guide's records of the iteration, which _add_stats sums on the workers in batch order.
+iteration of a path guide's training only what render/guiding.py reads then: each tile's owner
+computes its iteration_summary (_end_iteration: 4 bytes a pixel, the pixel means, and two sums a
+tile), and the guide's records of the iteration, which _add_stats sums on the workers in batch order.
 
 A worker that dies takes its tiles with it: Dask recomputes them from their lineage (the chain's
 earlier links and the render tasks they used, all pure), so nothing is lost and the image does
@@ -27,16 +28,22 @@ import copy
 
 from pathtracer.render import film as film_layout
 from pathtracer.render.film import Film, relative_error_of, tiles
+from pathtracer.render.guiding import iteration_summary
 
 
 class _TileState:
-    """What a worker holds of a tile: its Film (one row of pixels) and the Embree seconds and rays
-    of the batches added to it."""
+    """What a worker holds of a tile: its Film (one row of pixels), the Embree seconds and rays of
+    the batches added to it, and for a guide's training the tile's sums when the iteration began
+    (start, None: empty), iteration 0's sample variances (baseline) and, after an iteration's
+    end, its render/guiding.py iteration_summary (summary). A state is never changed once made
+    (_add_to_tile copies the film), so start may hold the arrays of an earlier state."""
 
-    __slots__ = ("film", "embree_seconds", "rays")
+    __slots__ = ("film", "embree_seconds", "rays", "start", "baseline", "summary")
 
-    def __init__(self, film: Film, embree_seconds: float = 0.0, rays: int = 0) -> None:
+    def __init__(self, film: Film, embree_seconds: float = 0.0, rays: int = 0, start=None, baseline=None,
+                 summary=None) -> None:
         self.film, self.embree_seconds, self.rays = film, embree_seconds, rays
+        self.start, self.baseline, self.summary = start, baseline, summary
 
 
 def _new_tile(pixels: int, paired: bool, aov_rows: int) -> _TileState:
@@ -58,7 +65,22 @@ def _add_to_tile(tile: _TileState, t0: int, count: int, first: int, parts: list)
             embree_seconds += batch_embree
             rays += batch_rays
     film.samples += count
-    return _TileState(film, embree_seconds, rays)
+    return _TileState(film, embree_seconds, rays, tile.start, tile.baseline)
+
+
+def _end_iteration(tile: _TileState, first: bool) -> _TileState:
+    """A task at the end of a guide's training iteration: the tile with its iteration_summary
+    (estimate, guided, base) and the next iteration's start; first: iteration 0, whose sample
+    variances become the baseline."""
+    film = tile.film
+    estimate, variance, guided, base = iteration_summary((film.sum, film.sum_sq, film.samples), tile.start,
+                                                         tile.baseline)
+    return _TileState(film, tile.embree_seconds, tile.rays, (film.sum, film.sum_sq, film.samples),
+                      variance if first else tile.baseline, ((estimate, guided, base), tile.rays))
+
+
+def _summary(tile: _TileState) -> tuple:
+    return tile.summary
 
 
 def _add_stats(stats, parts: list):
@@ -121,12 +143,17 @@ class RemoteFilm:
         value = self._gather([stats])[0]
         return value
 
-    def snapshot(self) -> tuple:
-        """(a Film of the sums so far, Embree seconds, rays): what a guide's training reads at the
-        end of an iteration, the tiles gathered (they stay on the workers too)."""
-        film = Film(self.width, self.height, self.paired, self.aov_rows)
-        embree_seconds, rays = self.gather_into(film)
-        return film, embree_seconds, rays
+    def end_iteration(self, first: bool) -> tuple:
+        """(each tile's (estimate, guided, base) in tile order, rays of every batch so far): what a
+        guide's training reads at the end of an iteration, computed where the tiles are (4 bytes
+        a pixel and three numbers a tile reach the client); first: iteration 0 (its variances
+        stay on the workers as the baseline)."""
+        self.states = [self.client.submit(_end_iteration, state, first, pure=False, priority=1,
+                                          key=f"pathtracer-tile-{self.pool.render_id}-{i}-end-{self._passes}")
+                       for i, state in enumerate(self.states)]
+        summaries = self._gather([self.client.submit(_summary, state, pure=False, priority=1)
+                                  for state in self.states])
+        return [part for part, _ in summaries], sum(rays for _, rays in summaries)
 
     def relative_error(self, paired: bool) -> float:
         sums = self._gather([self.client.submit(_tile_error_sums, state, paired, pure=False, priority=1)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from pathtracer.integrator.guiding import SDTree
+from pathtracer.render.film import tiles
 
 # auto: fewer samples than this leave too little to train with (benchmarks/guiding.py, 160x120: at 64
 # spp the guide's training cost more than it saved on all three scenes)
@@ -39,10 +40,31 @@ GUIDED_COST = 1.45
 AUTO_FROM = 1
 
 
+def iteration_summary(sums: tuple, start: tuple | None, baseline: np.ndarray | None) -> tuple:
+    """One tile's figures at the end of an iteration (a cluster's tile owner computes them where
+    its sums are, a local render tile by tile: the same additions). sums = (sum, sum_sq, samples)
+    of the film now, start the same when the iteration began (None: an empty film), baseline
+    iteration 0's per-pixel sample variance of the tile or None. Returns (estimate (n,) float32
+    each pixel's channel mean, variance (3, n) the iteration's sample variance s^2, guided =
+    sum of s^2 / (mu^2 + 0.01), base = the same sum for the baseline (0.0 without one))."""
+    total, total_sq, samples = sums
+    sum0, sum_sq0, samples0 = (0.0, 0.0, 0) if start is None else start
+    n = samples - samples0
+    mean = (total - sum0) / n
+    variance = np.maximum((total_sq - sum_sq0) / n - mean * mean, 0.0) * (n / (n - 1))  # unbiased s^2
+    mu = total / samples
+    scale = 1.0 / (mu * mu + 1e-2)
+    estimate = (total.mean(axis=0) / samples).astype(np.float32)
+    base = 0.0 if baseline is None else float(np.sum(baseline * scale))
+    return estimate, variance, float(np.sum(variance * scale)), base
+
+
 class GuideTraining:
     """The guide's state in one render: `tree` the SDTree of the iteration under way (None: no
     guiding), iteration_end the samples per pixel at which it ends, recording whether its
-    samples are recorded; energy and count the records summed in batch order."""
+    samples are recorded; energy and count the records summed in batch order. A local render
+    calls begin(film) and after_pass(film); a cluster render's tile owners compute
+    iteration_summary themselves and the pass loop calls conclude() with the figures."""
 
     def __init__(self, scene, settings, spp_per_pass: int, smooth: bool) -> None:
         mode, spp = settings.guiding, settings.samples_per_pixel
@@ -54,8 +76,10 @@ class GuideTraining:
         self.recording = on and self.iteration_end < spp
         self.energy = None       # the records' sums (building energies, counts, radiance per leaf)
         self.estimate = None     # (n,) float32 each pixel's mean (channel mean) when the guide was built
-        self.start_sums = None   # (sum, sum_sq, samples, rays) of the film when the iteration began
-        self.baseline = None     # iteration 0's (per-pixel sample variance, rays per sample)
+        self.start = None        # (samples per pixel, rays) when the iteration began
+        self.start_sums = None   # a local film's (sum, sum_sq, samples) when the iteration began
+        self.baseline = None     # a local film's iteration-0 sample variances, one (3, n) array a tile
+        self.baseline_rays = None  # iteration 0's rays per sample
         self.rays = 0
         self.switched_off_at = None  # samples per pixel where auto turned the guide off
         self.iterations = 0
@@ -73,6 +97,10 @@ class GuideTraining:
     def needs_film(self) -> bool:
         """Whether the film's sums are read between passes: while iterations are recorded."""
         return self.tree is not None and self.recording
+
+    def at_end(self, samples: int) -> bool:
+        """Whether a recorded iteration ends at `samples` samples per pixel."""
+        return self.needs_film() and samples >= self.iteration_end
 
     def pass_count(self, submitted: int, count: int) -> int:
         """The samples per pixel of the next pass: `count`, cut at the iteration's end."""
@@ -99,48 +127,60 @@ class GuideTraining:
             return
         self.energy = list(stats) if self.energy is None else [a + b for a, b in zip(self.energy, stats)]
 
-    def begin(self, film) -> None:
-        """Called before the iteration's first pass is added to the film."""
-        if self.start_sums is None:
-            self.start_sums = (film.sum.copy(), film.sum_sq.copy(), film.samples, self.rays)
+    def begin(self, film, sums: bool = True) -> None:
+        """Called before the iteration's first pass is added to the film; sums: keep a copy of
+        the film's sums (a local render; a cluster's tile owners keep their own)."""
+        if self.start is None:
+            self.start = (film.samples, self.rays)
+            if sums:
+                self.start_sums = (film.sum.copy(), film.sum_sq.copy(), film.samples)
 
     def after_pass(self, film) -> None:
-        """At an iteration's end: judge it (auto), build the next guide, set the next end."""
-        if self.tree is None or film.samples < self.iteration_end or not self.recording:
+        """A local render's pass added: at an iteration's end the summary tile by tile, then conclude."""
+        if not self.at_end(film.samples):
             return
-        variance, rays = self._variance(film)
+        first, parts = self.tree.iteration == 0, []
+        for i, (t0, t1) in enumerate(tiles(film.sum.shape[1])):
+            start = None if self.start_sums is None else tuple(a[:, t0:t1] for a in self.start_sums[:2]) + \
+                (self.start_sums[2],)
+            part = iteration_summary((film.sum[:, t0:t1], film.sum_sq[:, t0:t1], film.samples), start,
+                                     None if self.baseline is None else self.baseline[i])
+            parts.append(part)
+        if first:
+            self.baseline = [variance for _, variance, _, _ in parts]
+        self.conclude(film.samples, film.sum.shape[1], [(e, g, b) for e, _, g, b in parts])
+
+    def conclude(self, samples: int, pixels: int, parts: list) -> None:
+        """At an iteration's end: judge it (auto), build the next guide, set the next end. parts:
+        each tile's (estimate, guided, base) of iteration_summary in tile order; self.rays the
+        render's rays so far."""
+        samples0, rays0 = self.start
+        rays = (self.rays - rays0) / ((samples - samples0) * pixels)
         k = self.tree.iteration
+        self.start = self.start_sums = None
         if k == 0:
-            self.baseline = (variance, rays)
-        elif self.mode == "auto" and k >= AUTO_FROM and not self._pays(film, variance, rays):
-            self.tree, self.switched_off_at, self.iteration_end = None, film.samples, self.spp
+            self.baseline_rays = rays
+        elif self.mode == "auto" and k >= AUTO_FROM and not self._pays(parts, rays):
+            self.tree, self.switched_off_at, self.iteration_end = None, samples, self.spp
+            self.baseline = None
             return
         sums = self.energy if self.energy is not None else (np.zeros(self.tree.building.child.size),
                                                             np.zeros(self.tree.leaves), np.zeros(self.tree.leaves))
         self.tree = self.tree.next(*sums)
-        self.estimate = (film.sum.mean(axis=0) / film.samples).astype(np.float32)
+        self.estimate = np.concatenate([estimate for estimate, _, _ in parts])
         self.iterations += 1
-        self.energy = self.start_sums = None
-        self.iteration_end = self._end(film.samples, k + 1)
+        self.energy = None
+        self.iteration_end = self._end(samples, k + 1)
         self.recording = self.iteration_end < self.spp
 
-    def _variance(self, film) -> tuple:
-        """(per-pixel sample variance (3, n) of the iteration just ended, its rays per sample)."""
-        sum0, sum_sq0, samples0, rays0 = self.start_sums
-        n = film.samples - samples0
-        mean = (film.sum - sum0) / n
-        variance = np.maximum((film.sum_sq - sum_sq0) / n - mean * mean, 0.0) * (n / (n - 1))
-        return variance, (self.rays - rays0) / (n * film.sum.shape[1])
-
-    def _pays(self, film, variance, rays) -> bool:
+    def _pays(self, parts: list, rays: float) -> bool:
         """Whether the guided iteration's efficiency per sample, 1 / (relative variance x rays x
         GUIDED_COST), is at least iteration 0's; both relative to the pixel means of all samples so
-        far, (sigma^2 / (mu^2 + 0.01)) averaged over pixels and channels."""
-        mu = film.sum / film.samples
-        scale = 1.0 / (mu * mu + 1e-2)
-        base_variance, base_rays = self.baseline
-        guided = float(np.mean(variance * scale)) * rays * GUIDED_COST
-        return guided <= float(np.mean(base_variance * scale)) * base_rays
+        far, sum of s^2 / (mu^2 + 0.01) over pixels and channels (the tiles' sums added in tile
+        order: the same figure on a cluster)."""
+        guided = sum(g for _, g, _ in parts) * rays * GUIDED_COST
+        return guided <= sum(b for _, _, b in parts) * self.baseline_rays
+
 
 def _bounds(scene) -> tuple:
     """The scene's bounding box (scene coordinates), float64."""

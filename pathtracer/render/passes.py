@@ -169,17 +169,16 @@ class _PassLoop:
 
     def _accumulate_remote(self, count: int, jobs: list) -> None:
         """A pass added on the cluster's workers (the film and a training guide's records); at the
-        end of a training iteration the film's sums and the records come to the client once, and
-        the guide reads them as a local render's guide reads its film."""
+        end of a training iteration the tiles' owners compute what the guide reads of the film
+        (render/guiding.py iteration_summary) and that and the records come to the client once."""
         training, recording = self.training, self.training.needs_film()
-        training.begin(self.film)  # the empty film: only the render's first pass starts from it
+        training.begin(self.film, sums=False)
         self.remote.add_pass(count, jobs, recording)
         self.film.samples += count
-        if recording and self.film.samples >= training.iteration_end:
-            snapshot, _, training.rays = self.remote.snapshot()
+        if training.at_end(self.film.samples):
+            parts, training.rays = self.remote.end_iteration(training.tree.iteration == 0)
             training.energy = self.remote.take_stats()
-            training.after_pass(snapshot)
-            training.begin(snapshot)  # the next iteration starts from these sums
+            training.conclude(self.film.samples, self.film.width * self.film.height, parts)
 
     def _decide(self) -> None:
         """Reports the pass, then sets stopped_by or hold (see the class)."""
