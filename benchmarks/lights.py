@@ -40,7 +40,7 @@ import numpy as np
 from light_scenes import make_lights
 
 import pathtracer
-from pathtracer.bench.conventions import relmse
+from pathtracer.bench.metrics import relmse
 from pathtracer.integrator import lights
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -62,7 +62,7 @@ import time
 import numpy as np
 from light_scenes import make_indirect, make_lights
 
-from pathtracer.bench.conventions import relmse
+from pathtracer.bench.metrics import block_means, relmse
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENES = {"cornell-box": os.path.join(ROOT, "scenes", "cornell-box", "cornell-box.obj"),
@@ -155,11 +155,6 @@ def mitsuba_scene_dict(mi, scene, size: int, tmp: str, sampler: str = "independe
             shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": scene.materials.emission[m].tolist()}}
         d[f"shape{m}"] = shape
     return d
-
-
-def block_means(image, block=16):
-    h, w = image.shape[:2]
-    return image[:h - h % block, :w - w % block].reshape(h // block, block, w // block, block, 3).mean(axis=(1, 3))
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ import ast
 import pathlib
 
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "pathtracer"
-EXEMPT = {("cli.py", "render")}  # paths relative to pathtracer/  # the click command: one parameter per option
+EXEMPT = {("cli/__init__.py", "render")}  # paths relative to pathtracer/  # the click command: one parameter per option
 MAX_LINES, MAX_PARAMETERS = 60, 8
 
 

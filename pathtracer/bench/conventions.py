@@ -35,6 +35,7 @@ from pathtracer.materials.registry import KIND_GLTF
 from pathtracer.render import render
 from pathtracer.scene.camera import look_at
 
+from .metrics import relmse  # re-exported: benchmarks/guiding.py imports it from here
 from .references import LOBES, lane_params, reference_weight
 from .scenes import BUNDLED, bundled_scene, make_scene, quad
 
@@ -171,11 +172,6 @@ def _scenes():
     m.roughness[~emitting] = 0.3
     scenes["glossy"] = (glossy, None)
     return scenes
-
-
-def relmse(image, reference) -> float:
-    """mean((I - R)^2 / (R^2 + 0.01)) of an image against its reference."""
-    return float(np.mean((image.astype(np.float64) - reference) ** 2 / (reference ** 2 + 1e-2)))
 
 
 def _code_digest() -> str:

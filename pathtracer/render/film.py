@@ -40,7 +40,8 @@ def relative_error_of(sums: list) -> float:
 
 class Film:
     """sum, sum_sq : (3, H*W) float64, component-major; samples : int, per pixel (every pixel gets
-    the same); aov_sum : (k, H*W) float64 sums of per-sample AOV rows, or None."""
+    the same, but for a pass a time limit cut: extra, counts()); aov_sum : (k, H*W) float64 sums of
+    per-sample AOV rows, or None."""
 
     def __init__(self, width: int, height: int, paired: bool = False, aov_rows: int = 0) -> None:
         """paired: also sum the samples with odd sample numbers (for paired_error_variance);
@@ -52,6 +53,19 @@ class Film:
         self.sum_odd = np.zeros((3, n), dtype=np.float64) if paired else None
         self.aov_sum = np.zeros((aov_rows, n), dtype=np.float64) if aov_rows else None
         self.samples = 0
+        self.extra = None  # (H*W,) int64 samples of a pass a time limit cut (render/deadline.py), or None
+
+    def add_extra(self, lo: int, hi: int, count: int) -> None:
+        """Counts lanes [lo, hi) of a pass with `count` samples per pixel as samples beyond `samples`
+        (a cut pass: its pixels then differ in samples)."""
+        if self.extra is None:
+            self.extra = np.zeros(self.sum.shape[1], dtype=np.int64)
+        pixels, lanes = np.unique(np.arange(lo, hi) // count, return_counts=True)
+        self.extra[pixels] += lanes
+
+    def counts(self):
+        """Samples per pixel: `samples`, or with a cut pass the (H*W,) int64 count of each pixel."""
+        return self.samples if self.extra is None else self.samples + self.extra
 
     def add_aov_lanes(self, lo: int, hi: int, count: int, aov: np.ndarray) -> None:
         """Add lanes [lo, hi) of per-sample AOV rows aov (k, hi - lo) (as add_lanes adds radiance)."""
@@ -62,7 +76,7 @@ class Film:
 
     def aov_image(self, rows: slice) -> np.ndarray:
         """(H, W, k) float32 per-pixel mean of AOV rows `rows`."""
-        mean = self.aov_sum[rows] / max(self.samples, 1)
+        mean = self.aov_sum[rows] / np.maximum(self.counts(), 1)
         return np.ascontiguousarray(mean.T, dtype=np.float32).reshape(self.height, self.width, -1)
 
     def add_lanes(self, lo: int, hi: int, count: int, value: np.ndarray, first: int = 0) -> None:
@@ -89,6 +103,7 @@ class Film:
         """Pixels [t0, t1) as a Film of one row whose sums are views of this film's (no copy)."""
         part = Film.__new__(Film)
         part.width, part.height, part.samples = t1 - t0, 1, self.samples
+        part.extra = None if self.extra is None else self.extra[t0:t1]
         for name in ("sum", "sum_sq", "sum_odd", "aov_sum"):
             a = getattr(self, name)
             setattr(part, name, None if a is None else a[:, t0:t1])
@@ -111,7 +126,7 @@ class Film:
 
     def image(self) -> np.ndarray:
         """(H, W, 3) float32 mean radiance."""
-        return self._image(self.sum / max(self.samples, 1))
+        return self._image(self.sum / np.maximum(self.counts(), 1))
 
     def paired_error_variance(self) -> np.ndarray:
         """(H, W, 3) float32 ((m_even - m_odd) / 2)^2, m the means of the samples with even and
@@ -127,8 +142,8 @@ class Film:
 
     def variance_of_mean(self) -> np.ndarray:
         """(H, W, 3) float32 unbiased estimate of the variance of each pixel mean."""
-        k = self.samples
-        if k < 2:
+        k = self.counts()
+        if self.samples < 2:
             return np.full((self.height, self.width, 3), np.inf, dtype=np.float32)
         mean = self.sum / k
         var = np.maximum(self.sum_sq / k - mean * mean, 0.0) * (k / (k - 1))

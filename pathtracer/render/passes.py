@@ -10,6 +10,7 @@ import numpy as np
 
 from pathtracer.materials.registry import LOBES
 from pathtracer.render.adaptive import lanes_of, pilot_spp
+from pathtracer.render.deadline import Deadline
 from pathtracer.render.film import Film, tiles
 from pathtracer.render.guiding import GuideTraining
 from pathtracer.render.setup import _Setup
@@ -68,6 +69,8 @@ class _PassLoop:
         self.stopped_by, self.hold = None, False  # a final stop (interrupt, time-limit); the target reached
         self.reached_at = None  # samples per pixel when the estimate reached the target, passes still in flight
         self.embree_seconds, self.rays = 0.0, 0
+        limit = setup.settings.time_limit  # render/deadline.py: which passes start; the pass it cuts
+        self.deadline = None if limit is None else Deadline(start, limit, getattr(pool, "workers", setup.threads))
         smooth = any(LOBES[k].smooth for k in scene.kinds_present())
         self.training = GuideTraining(scene, setup.settings, self.spp_per_pass, smooth)  # the path guide
         # adaptive sampling (render/adaptive.py): uniform passes for the pilot, then the allocated samples
@@ -92,17 +95,37 @@ class _PassLoop:
                     self.embree_seconds, self.rays = self.embree_seconds + embree_seconds, self.rays + rays
                 stopped_by = self.stopped_by or ("target-error" if self.hold else "spp")
                 return stopped_by, self.embree_seconds, self.rays, self.reached_at if stopped_by == "target-error" else None
-            self._accumulate(*self.pending.popleft())
+            if self._cut():
+                continue
+            count, jobs = self.pending.popleft()
+            self._accumulate(count, jobs)
+            if self.deadline is not None:
+                self.deadline.pass_done(sum(hi - lo for lo, hi, _ in jobs))
             self._decide()
             if hasattr(self.pool, "passes_in_flight"):  # a cluster's workers of the moment
                 self.in_flight = self.pool.passes_in_flight(self.setup.width * self.setup.height * self.spp_per_pass)
 
     def _can_submit(self) -> bool:
         """Whether a pass may start: uniform passes up to uniform_end (the guide's iterations
-        permitting), then the allocated samples of adaptive sampling once they are allocated."""
+        permitting), then the allocated samples of adaptive sampling once they are allocated;
+        under a time limit, only a pass predicted to end within it (_fits)."""
         if self.submitted < self.uniform_end:
-            return self.training.may_submit(self.submitted)
-        return self.allocated is not None and self.cursor < len(self.allocated[0])
+            lanes = self.setup.width * self.setup.height * min(self.spp_per_pass, self.uniform_end - self.submitted)
+            return self.training.may_submit(self.submitted) and self._fits(lanes)
+        return self.allocated is not None and self.cursor < len(self.allocated[0]) and self._fits(
+            min(len(self.allocated[0]) - self.cursor, self._allocated_pass_lanes()))
+
+    def _fits(self, lanes: int) -> bool:
+        """Under a time limit, whether a pass of `lanes` lanes is predicted to end within it
+        (render/deadline.py); one that does not ends the render."""
+        if self.deadline is None:
+            return True
+        if not self.deadline.measured():
+            return self.deadline.first_round(self.pending)
+        if self.deadline.fits(self.pending, lanes):
+            return True
+        self.stopped_by = self.stopped_by or "time-limit"
+        return False
 
     def _allocate(self) -> bool:
         """Adaptive sampling, once the pilot is in the film: the rest of the samples allocated
@@ -124,11 +147,14 @@ class _PassLoop:
         self.submitted += count
         self.pass_index += 1
 
+    def _allocated_pass_lanes(self) -> int:
+        return max(self.setup.width * self.setup.height * self.spp_per_pass, self.setup.settings.batch_size)
+
     def _submit_allocated(self) -> None:
         """A pass of allocated samples: as many as a uniform pass has lanes, in batches (lo, hi are
         positions in the allocated lanes)."""
-        n_pixels, batch = self.setup.width * self.setup.height, self.setup.settings.batch_size
-        end = min(len(self.allocated[0]), self.cursor + max(n_pixels * self.spp_per_pass, batch))
+        batch = self.setup.settings.batch_size
+        end = min(len(self.allocated[0]), self.cursor + self._allocated_pass_lanes())
         jobs = []
         for b, lo in enumerate(range(self.cursor, end, batch)):
             hi = min(lo + batch, end)
@@ -137,6 +163,33 @@ class _PassLoop:
         self.pending.append((None, jobs))
         self.cursor = end
         self.pass_index += 1
+
+    def _cut(self) -> bool:
+        """Under a time limit, waits for the next pass until the limit (render/deadline.py); if
+        it is not all in by then, the batches that are go into the film (their pixels' samples
+        counted per pixel, Film.extra), the rest are dropped, and the render ends. Whole passes
+        only for a film on a cluster's workers, a paired film and allocated samples."""
+        count, jobs = self.pending[0]
+        if self.deadline is None or self.remote is not None or count is None or self.film.sum_odd is not None:
+            return False
+        done = self.deadline.wait(jobs)
+        if done is None:
+            return False
+        film = self.film
+        for lo, hi, future in done:
+            value, batch_embree, batch_rays, aov = future.result()[:4]
+            film.add_lanes(lo, hi, count, value, film.samples)
+            film.add_extra(lo, hi, count)
+            if aov is not None:
+                film.add_aov_lanes(lo, hi, count, aov)
+            self.embree_seconds += batch_embree
+            self.rays += batch_rays
+        for _, pass_jobs in self.pending:
+            for _, _, future in pass_jobs:
+                future.cancel()
+        self.pending.clear()
+        self.stopped_by = "time-limit"
+        return True
 
     def _accumulate(self, count: int | None, jobs: list) -> None:
         """A pass's batches added to the film in batch order (count None: allocated samples)."""

@@ -32,6 +32,9 @@ class RenderResult:
     # the path guide the last samples used (an integrator/guiding.py SDTree, in scene coordinates:
     # world - scene.center), None without guiding or where auto switched it off
     guide: object = None
+    # samples of a last pass that a time limit cut at a batch boundary (render/deadline.py), in the
+    # pixels its finished batches cover; spp counts whole passes; 0 without a cut
+    cut_samples: int = 0
 
     @property
     def relative_error(self) -> float:
@@ -58,7 +61,7 @@ def _result(setup: _Setup, film: Film, seconds: float, outcome: tuple, execution
     settings = setup.settings
     stopped_by, embree_seconds, rays, reached_at = outcome
     variance = film.variance_of_mean()
-    return RenderResult(
+    result = RenderResult(
         image=film.image(), variance=variance, spp=film.samples, seconds=seconds,
         paired_variance=film.paired_error_variance() if settings.paired else None,
         embree_seconds=embree_seconds, rays=rays,
@@ -71,4 +74,8 @@ def _result(setup: _Setup, film: Film, seconds: float, outcome: tuple, execution
                   **{name: getattr(settings, name) for name in ("time_limit", "target_error")
                      if getattr(settings, name) is not None}, **execution},
         aovs={name: variance if name == "variance" else film.aov_image(AOV_LAYOUT[name]) for name in settings.aovs},
+        cut_samples=0 if film.extra is None else int(film.extra.sum()),
     )
+    if result.cut_samples:  # the EXR header says so: its pixels differ in samples
+        result.settings["cut_samples"] = result.cut_samples
+    return result

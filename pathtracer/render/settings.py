@@ -71,7 +71,8 @@ class RenderSettings:
     #: "sobol" (pixel position, light point and BSDF direction of the first bounces from shuffled
     #: Owen-scrambled Sobol pairs, see core/sobol.py) or "independent" (all pseudo-random)
     sampler: str = "sobol"
-    #: seconds (finite, > 0): no new pass starts once they are spent; None: no limit
+    #: seconds (finite, > 0): the render ends by then (a pass starts only if predicted to end within
+    #: them; the first pass always runs); None: no limit
     time_limit: float | None = None
     #: relative RMS error (finite, > 0, see RenderResult.relative_error) that ends the render; None: none
     target_error: float | None = None

@@ -121,6 +121,13 @@ class _Pending:
     def result(self):
         return self._async.get()
 
+    def done(self) -> bool:
+        return self._async.ready()
+
+    def cancel(self) -> bool:
+        """A pool's batch cannot be withdrawn: it runs, and the pool's end (terminate) drops it."""
+        return False
+
 
 class _ProcessPool:
     """Forked workers that inherit `job` (scene, BVH, integrator), with a submit() like an executor's."""

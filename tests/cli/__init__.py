@@ -1,1 +1,1 @@
-"""Tests of pathtracer/cli.py: commands end to end, what they print, fuzzed input."""
+"""Tests of pathtracer/cli/: commands end to end, what they print, fuzzed input."""

@@ -283,3 +283,26 @@ def test_sobol_target_error_estimate_tracks_the_actual_error(cornell):
         estimated.append(r.relative_error)
     rms_actual, rms_estimated = np.sqrt(np.mean(np.square(actual))), np.sqrt(np.mean(np.square(estimated)))
     assert rms_estimated == pytest.approx(rms_actual, rel=0.25), (actual, estimated)
+
+
+_TIMED_RENDER = """
+import sys, pathtracer
+scene = pathtracer.load_scene(sys.argv[1])
+r = pathtracer.render(scene, width=int(sys.argv[3]), height=int(sys.argv[3]), time_limit=float(sys.argv[2]), threads=2)
+print(r.seconds, r.spp, r.stopped_by)
+"""
+
+
+@pytest.mark.parametrize("limit, size", [(1.5, 384), (2.0, 512)])  # keeping the pass in flight overran by 0.24-0.64 s
+def test_time_limit_holds_on_a_loaded_machine(limit, size):
+    """Two renders at once on the same cores, each stops within max(5% of its limit, 0.2 s) of it
+    (a pass of 1 spp takes 0.15-0.5 s here; the first pass, which always runs, well within the limit)."""
+    import subprocess
+    import sys
+    runs = [subprocess.Popen([sys.executable, "-c", _TIMED_RENDER, CORNELL_OBJ, str(limit), str(size)],
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) for _ in range(2)]
+    for run in runs:
+        out, _ = run.communicate(timeout=120)
+        seconds, spp, stopped_by = out.split()
+        assert stopped_by == "time-limit" and int(spp) >= 1
+        assert float(seconds) <= limit + max(0.05 * limit, 0.2), out

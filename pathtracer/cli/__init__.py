@@ -164,7 +164,8 @@ def main():
               help="Samples per pixel [default: 64; with --time-limit or --target-error, the maximum, "
                    "unlimited by default].")
 @click.option("--time-limit", type=float, default=None, metavar="SECONDS",
-              help="Render passes until this much time is spent, then write the image.")
+              help="Render for at most this long (a pass starts only if it is predicted to end in "
+                   "time; the first, 1 spp, always runs), then write the image.")
 @click.option("--target-error", type=float, default=None, metavar="REL",
               help="Render passes until the estimated relative RMS error of the image is this small "
                    "(with --sampler sobol, two independently scrambled sequences per pixel, so that "
@@ -468,7 +469,9 @@ def _write_outputs(scene_path, output, preview_look, result) -> None:
 def _summary(output, result) -> str:
     """The line every render ends with: size, spp, time, rate, error and what stopped it."""
     width, height = result.settings["width"], result.settings["height"]
-    rate = result.spp * width * height / max(result.seconds, 1e-9)
+    rate = (result.spp * width * height + result.cut_samples) / max(result.seconds, 1e-9)
+    spp = f"{result.spp} spp" if not result.cut_samples else \
+        f"{result.spp} spp (+{result.cut_samples / (width * height):.2f} of a pass the time limit cut)"
     stopped = {"spp": "", "interrupt": ", interrupted",
                "time-limit": f", stopped by --time-limit {result.settings.get('time_limit', 0):g} s",
                "target-error": f", stopped by --target-error {result.settings.get('target_error', 0):g}"
@@ -476,7 +479,7 @@ def _summary(output, result) -> str:
     if result.target_reached_at is not None:
         stopped += f" (reached at {result.target_reached_at} spp; the pass already in flight was kept)"
     cluster = f" on {result.settings['workers']} Dask worker(s)" if "workers" in result.settings else ""
-    return (f"{output}: {width}x{height}, {result.spp} spp in {result.seconds:.2f} s{cluster} "
+    return (f"{output}: {width}x{height}, {spp} in {result.seconds:.2f} s{cluster} "
             f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}{stopped}")
 
 
@@ -610,6 +613,10 @@ def bench_conventions(out, quick, threads):
         _fail(str(exc))
     click.echo(f"wrote {os.path.join(out, 'report.md')}", err=True)
 
+
+from pathtracer.cli.compare import compare  # noqa: E402 (it imports the helpers above only inside the command)
+
+main.add_command(compare)
 
 if __name__ == "__main__":
     main()
