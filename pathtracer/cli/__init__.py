@@ -138,6 +138,18 @@ def _limits(allow_outside_files, max_file_bytes, max_image_pixels):
                        max_image_pixels=max_image_pixels)
 
 
+def _address(ctx, param, value):
+    """--display-server HOST:PORT checked (a click error otherwise)."""
+    if value is None:
+        return None
+    from pathtracer.io.tev import parse_address
+    try:
+        parse_address(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+    return value
+
+
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="pathtracer")
 def main():
@@ -246,11 +258,21 @@ def main():
                    "and the same pathtracer, embreex and numpy versions on every worker.")
 @click.option("--scheduler-timeout", type=float, default=RenderSettings.scheduler_timeout, show_default=True,
               metavar="SECONDS", help="How long to wait for the scheduler to answer and to have a worker.")
+@click.option("--display-server", default=None, metavar="HOST:PORT", callback=_address,
+              help="Show the image in a running tev viewer as it renders (tev listens on 127.0.0.1:14158), "
+                   "each pass updating it in place, with the --aov layers; needs the tev extra. A viewer "
+                   "that is not there or goes away costs a warning: the render goes on.")
+@click.option("--ref", "ref_path", default=None, metavar="REF.exr",
+              help="A reference image of the render's size: after each pass the relative MSE against it "
+                   "(mean((I - R)^2 / (R^2 + 0.01))) on the status line.")
+@click.option("--error-log", default=None, metavar="OUT.csv",
+              help="With --ref: a CSV row per pass (seconds, spp, relmse, flip where flip-evaluator is "
+                   "installed, measure_seconds), an error-versus-time curve for `pathtracer plot`.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 @_input_options
 @click.pass_context
 def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_file_bytes, max_image_pixels,
-           **options):
+           display_server, ref_path, error_log, **options):
     """Render SCENE (SCENE_SUFFIXES) to an EXR file.
 
     Without a camera in the scene and without --look-from/--look-at, the
@@ -262,8 +284,11 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     Exit status: 0 done; 1 a file is missing, unreadable, malformed or unsafe, or
     the scene cannot be rendered; 2 the command line is wrong; 130 aborted.
     """
+    from pathtracer.bench import metrics
+    from pathtracer.cli.watch import Watchers, check_log_path, read_reference
     from pathtracer.io.files import check_writable
     from pathtracer.io.loader import load_scene
+    from pathtracer.io.tev import require_tevclient
     from pathtracer.render.denoise import NEEDED_AOVS, require_oidn
     from pathtracer.render.denoise import denoise as denoise_result
 
@@ -275,16 +300,27 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
     output = _output_names(scene_path, output, preview, options["environment"])
     limits = _limits(allow_outside_files, max_file_bytes, max_image_pixels)
     settings = _settings(ctx, options, limits)
+    if error_log is not None:
+        check_log_path(error_log, ref_path)
+    watchers = None
     try:
         if denoise:
             require_oidn()  # a missing `denoise` extra fails here, before the scene is read or rendered
+        if display_server is not None:
+            require_tevclient()
         check_writable(output)
         if preview:
             check_writable(preview)
+        reference = None if ref_path is None else read_reference(ref_path, limits)
         scene = load_scene(scene_path, limits)
-        result = _render_until_stopped(scene, settings, quiet)
+        if reference is not None:
+            _check_reference_size(scene, settings, reference, ref_path)
+        watchers = Watchers(os.path.basename(output), display_server, reference, error_log,
+                            flip=error_log is not None and metrics.flip_version() is not None)
+        result = _render_until_stopped(scene, settings, quiet, watchers)
         if denoise:
             result = denoise_result(result)  # the denoised image, the noisy one as layer "noisy"
+        watchers.finish(result)
         _write_outputs(scene_path, output, (preview, look), result)
         if not quiet:
             click.echo(_summary(output, result), err=True)
@@ -295,6 +331,20 @@ def render(ctx, scene_path, output, preview, quiet, allow_outside_files, max_fil
         sys.exit(EXIT_ABORTED)
     except MemoryError:
         _fail("out of memory")
+    finally:
+        if watchers is not None:
+            watchers.close()
+
+
+def _check_reference_size(scene, settings, reference, ref_path) -> None:
+    """--ref's image must have the render's size (PathtracerError before anything is rendered)."""
+    from pathtracer.render.setup import view
+    with warnings.catch_warnings():  # the render's own set-up says them
+        warnings.simplefilter("ignore")
+        _, width, height = view(scene, settings)
+    if reference.shape[:2] != (height, width):
+        raise PathtracerError(f"{ref_path} is {reference.shape[1]}x{reference.shape[0]} pixels but the render is "
+                              f"{width}x{height}: --ref needs an image of the render's size")
 
 
 render.help = render.help.replace("SCENE_SUFFIXES", suffixes())  # the formats io/loader.py READERS reads
@@ -334,10 +384,12 @@ def _stderr_is_terminal() -> bool:
     return sys.stderr.isatty()
 
 
-def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
+def _render_until_stopped(scene, settings: RenderSettings, quiet: bool, watchers=None):
     """render() with its progress on a terminal (unless quiet) and Ctrl-C handled: the first stops
     after the current pass, a second aborts. The progress is a bar of samples per pixel, or for a
-    time-limited or error-targeted render (whose length is not known) a status line (_StatusLine)."""
+    time-limited or error-targeted render (whose length is not known) a status line (_StatusLine);
+    watchers (cli/watch.py) after each pass, with their error on the bar or the line."""
+    watch = watchers if watchers is not None and watchers.active else None
     from pathtracer.render import render as run_render
     stop = {"requested": False}
 
@@ -356,17 +408,21 @@ def _render_until_stopped(scene, settings: RenderSettings, quiet: bool):
     dashboard = _DashboardLine(sys.stderr, erase=show and not settings.progressive) if not quiet else None
     try:
         if settings.progressive:
-            line = _StatusLine(sys.stderr) if show else None
+            line = _StatusLine(sys.stderr, watchers) if show else None
             try:
-                return run_render(scene, settings, status=_each(dashboard, line), should_stop=lambda: stop["requested"])
+                return run_render(scene, settings, status=_each(dashboard, line), should_stop=lambda: stop["requested"],
+                                  watch=watch)
             finally:
                 if line is not None:
                     line.close()
         with click.progressbar(length=settings.samples_per_pixel, label="rendering", file=sys.stderr,
                                hidden=not show) as bar:
-            # the bar follows the status, so that it is redrawn after the dashboard line
-            return run_render(scene, settings, status=_each(dashboard, lambda status: bar.update(status.samples - bar.pos)),
-                              should_stop=lambda: stop["requested"])
+            def on_pass(status) -> None:  # the bar follows the status, so that it is redrawn after the dashboard line
+                error = watchers.error_text() if watchers is not None else ""
+                bar.label = f"rendering ({error})" if error else "rendering"
+                bar.update(status.samples - bar.pos)
+            return run_render(scene, settings, status=_each(dashboard, on_pass), should_stop=lambda: stop["requested"],
+                              watch=watch)
     finally:
         signal.signal(signal.SIGINT, previous)
 
@@ -375,11 +431,13 @@ class _StatusLine:
     """The progress of a time-limited or error-targeted render: one line on `stream`, rewritten
     after each pass (render's status callback) and ended by close()."""
 
-    def __init__(self, stream) -> None:
-        self.stream, self.width = stream, 0
+    def __init__(self, stream, watchers=None) -> None:
+        self.stream, self.width, self.watchers = stream, 0, watchers
 
     def __call__(self, status) -> None:
         text = status_text(status)
+        error = self.watchers.error_text() if self.watchers is not None else ""
+        text += f", {error}" if error else ""
         self.stream.write("\r" + text.ljust(self.width))
         self.stream.flush()
         self.width = len(text)
@@ -614,9 +672,11 @@ def bench_conventions(out, quick, threads):
     click.echo(f"wrote {os.path.join(out, 'report.md')}", err=True)
 
 
-from pathtracer.cli.compare import compare  # noqa: E402 (it imports the helpers above only inside the command)
+from pathtracer.cli.compare import compare  # noqa: E402 (they import the helpers above only inside the command)
+from pathtracer.cli.plot import plot  # noqa: E402
 
 main.add_command(compare)
+main.add_command(plot)
 
 if __name__ == "__main__":
     main()

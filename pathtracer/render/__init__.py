@@ -16,7 +16,7 @@ from pathtracer.render.workers import JobRecipe, _pool, traces_aovs
 
 
 def render(scene, *args, settings: RenderSettings | None = None, progress=None, should_stop=None, status=None,
-           **options) -> RenderResult:
+           watch=None, **options) -> RenderResult:
     """Render ``scene``; the result's image is (H, W, 3) float32 linear RGB.
 
     render(scene, settings) with a RenderSettings (render/settings.py documents every option), or the
@@ -26,7 +26,9 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     rendered with this scene (see _set_up and view) raises PathtracerError.
     progress(done_spp, total_spp) and status(PassStatus) are called after each pass (the status
     also has the seconds spent and, with a target error, the error estimate); should_stop() is
-    polled between passes (an interrupted render keeps the samples it has). The image is the same bit for bit
+    polled between passes (an interrupted render keeps the samples it has); watch(PassStatus,
+    PassImages) is called after each pass, before status, with the image so far on request
+    (render/passes.py PassImages: image(), layers()). The image is the same bit for bit
     whatever settings.threads and settings.parallel.
     """
     settings = _settings_of(args, settings, options)
@@ -37,7 +39,7 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
             Film(setup.width, setup.height, settings.paired, AOV_ROWS if traces_aovs(settings) else 0))
     start = time.perf_counter()
     with _pool(job, setup) as pool:
-        loop = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop), scene)
+        loop = _PassLoop(pool, job, film, setup, start, (progress, status, should_stop, watch), scene)
         outcome = loop.run()
         execution = pool.header_fields() if hasattr(pool, "header_fields") else {}
     result = _result(setup, film, time.perf_counter() - start, outcome, execution)

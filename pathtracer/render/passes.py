@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pathtracer.integrator.path import AOV_LAYOUT
 from pathtracer.materials.registry import LOBES
 from pathtracer.render.adaptive import lanes_of, pilot_spp
 from pathtracer.render.deadline import Deadline
@@ -40,6 +41,36 @@ class PassStatus:
     dashboard: str | None = None  # a cluster's Dask dashboard address (pool.dashboard_link), None without one
 
 
+class PassImages:
+    """What render()'s `watch` callback may read after a pass, computed only when asked: image()
+    the (H, W, 3) float32 mean so far and layers() the AOV layers asked for (name -> (H, W, k)
+    float32); a cluster's film on its workers is then gathered once for the pass (a preview
+    request: 48 bytes a pixel reach the client)."""
+
+    def __init__(self, loop) -> None:
+        self._loop, self._film = loop, None
+
+    def _current(self) -> Film:
+        loop = self._loop
+        if self._film is None:
+            if loop.remote is None:
+                self._film = loop.film
+            else:
+                film = loop.film
+                self._film = Film(film.width, film.height, film.sum_odd is not None,
+                                  0 if film.aov_sum is None else len(film.aov_sum))
+                loop.remote.gather_into(self._film)
+        return self._film
+
+    def image(self) -> np.ndarray:
+        return self._current().image()
+
+    def layers(self) -> dict:
+        film = self._current()
+        return {name: film.variance_of_mean() if name == "variance" else film.aov_image(AOV_LAYOUT[name])
+                for name in self._loop.setup.settings.aovs}
+
+
 class _PassLoop:
     """Adds passes to film until the settings' samples per pixel or a stop; two passes are in flight
     (the pool starts the next while this thread adds the last to the film, and a pass's slowest
@@ -56,7 +87,7 @@ class _PassLoop:
 
     def __init__(self, pool, job, film: Film, setup: _Setup, start: float, callbacks: tuple, scene) -> None:
         self.pool, self.job, self.film, self.setup, self.start = pool, job, film, setup, start
-        self.progress, self.status, self.should_stop = callbacks
+        self.progress, self.status, self.should_stop, self.watch = callbacks
         dashboard_link = getattr(pool, "dashboard_link", None)  # a DaskPool's; asked once, for the status only
         self.dashboard = (dashboard_link() or None) if dashboard_link is not None and self.status is not None else None
         n_pixels = setup.width * setup.height
@@ -240,9 +271,12 @@ class _PassLoop:
         seconds = time.perf_counter() - self.start
         if self.progress is not None:
             self.progress(film.samples, spp)
+        status = PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error,
+                            self.dashboard)
+        if self.watch is not None:  # before the status: a watcher's figures (an error) may be shown with it
+            self.watch(status, PassImages(self))
         if self.status is not None:
-            self.status(PassStatus(film.samples, spp, seconds, error, settings.time_limit, settings.target_error,
-                                   self.dashboard))
+            self.status(status)
         if self.stopped_by is not None:
             return
         if film.samples < spp and self.should_stop is not None and self.should_stop():
