@@ -15,7 +15,8 @@ PACKAGE = ROOT / "pathtracer"
 LAYERS = ("core", "scene", "materials", "integrator", "render", "top")
 # io reads and writes files: it may use the data layers, and only these call it
 IO_MAY_IMPORT = {"core", "scene", "materials", "io"}
-IO_CALLERS = {"pathtracer.io", "pathtracer.render.setup", "pathtracer.cli", "pathtracer.bench", "pathtracer"}
+IO_CALLERS = {"pathtracer.io", "pathtracer.render.setup", "pathtracer.render.result", "pathtracer.cli", "pathtracer.bench",
+              "pathtracer"}
 ONLY_IMPORTER = {"embreex": "pathtracer.integrator.accel", "trimesh": "pathtracer.io.gltf.geometry",
                  "OpenEXR": "pathtracer.io.exr"}
 

@@ -66,3 +66,33 @@ def write_preview(path: str, image: np.ndarray, exposure: float = 0.0, tonemap: 
     picture = Image.fromarray(display(image, exposure, tonemap), mode="RGB")
     options = {"quality": JPEG_QUALITY, "subsampling": 0} if fmt == "JPEG" else {}  # 4:4:4 chroma
     atomic_write(path, lambda tmp: picture.save(tmp, format=fmt, **options))
+
+
+def png_bytes(image: np.ndarray, exposure: float = 0.0, tonemap: str = "clip") -> bytes:
+    """display(image, exposure, tonemap) encoded as PNG, in memory (a notebook's picture)."""
+    import io
+
+    from PIL import Image
+    buffer = io.BytesIO()
+    Image.fromarray(display(image, exposure, tonemap), mode="RGB").save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+class Picture:
+    """A linear HDR image that shows itself in Jupyter and IPython (_repr_png_: the preview's
+    tone mapping, exposure and tonemap as write_preview's); pathtracer.show() makes one."""
+
+    def __init__(self, image: np.ndarray, exposure: float = 0.0, tonemap: str = "clip", name: str = "") -> None:
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"a picture is an (H, W, 3) image (got shape {image.shape})")
+        if tonemap not in TONEMAPS:
+            raise ValueError(f"tonemap must be one of {', '.join(TONEMAPS)} (got {tonemap!r})")
+        self.image, self.exposure, self.tonemap, self.name = image, float(exposure), tonemap, name
+
+    def _repr_png_(self) -> bytes:
+        return png_bytes(self.image, self.exposure, self.tonemap)
+
+    def __repr__(self) -> str:
+        height, width = self.image.shape[:2]
+        return f"<Picture {self.name + ' ' if self.name else ''}{width}x{height}, exposure {self.exposure:g} EV, {self.tonemap}>"

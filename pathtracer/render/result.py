@@ -36,6 +36,16 @@ class RenderResult:
     # pixels its finished batches cover; spp counts whole passes; 0 without a cut
     cut_samples: int = 0
 
+    def _repr_png_(self) -> bytes:
+        """The image as a notebook shows it: the preview's sRGB, clipped (io/preview.py)."""
+        from pathtracer.io.preview import png_bytes
+        return png_bytes(self.image)
+
+    def __repr__(self) -> str:  # the arrays' reprs would fill a notebook cell
+        height, width = self.image.shape[:2]
+        return (f"<RenderResult {width}x{height}, {self.spp} spp in {self.seconds:.2f} s, "
+                f"stopped by {self.stopped_by}, layers {sorted(self.aovs) or 'none'}>")
+
     @property
     def relative_error(self) -> float:
         """Estimated relative RMS error of the image, sqrt(sum var(mean) / sum mean^2) (inf with
