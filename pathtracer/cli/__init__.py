@@ -222,7 +222,12 @@ def main():
 @click.option("--environment", default=None, metavar="FILE.exr",
               help="Equirectangular environment map (linear RGB EXR, +y up, image centre towards -z), "
                    "importance-sampled and combined with BSDF sampling by MIS.")
-@click.option("--allow-dark", is_flag=True, help="Render even if the scene has no light at all.")
+@click.option("--default-light/--no-default-light", default=True, show_default=True,
+              help="Light a scene that nothing lights (no punctual light, no --background or --environment, "
+                   "and emitters that light little of the view, or none) by a uniform white background, as "
+                   "glTF viewers do; the summary line says so.")
+@click.option("--allow-dark", is_flag=True,
+              help="With --no-default-light: render even if the scene has no light at all.")
 @click.option("--camera", "camera_index", type=int, default=None,
               help="Index of the scene camera to use [default: the first, if any].")
 @click.option("--look-from", callback=_triple(), default=None, metavar="X,Y,Z",
@@ -537,6 +542,9 @@ def _summary(output, result) -> str:
     if result.target_reached_at is not None:
         stopped += f" (reached at {result.target_reached_at} spp; the pass already in flight was kept)"
     cluster = f" on {result.settings['workers']} Dask worker(s)" if "workers" in result.settings else ""
+    if "default_light" in result.settings:
+        stopped += (f", lit by a default {result.settings['default_light']} (nothing in the scene lights most "
+                    "of the view; --no-default-light, --background or --environment to choose)")
     return (f"{output}: {width}x{height}, {spp} in {result.seconds:.2f} s{cluster} "
             f"({rate:,.0f} samples/s), estimated relative RMS error {result.relative_error:.3g}{stopped}")
 
@@ -577,8 +585,10 @@ def info(scene_path, allow_outside_files, max_file_bytes, max_image_pixels):
         click.echo("hint       " + (
             f"its {scene.dropped_emitters} emissive triangle(s) were dropped (zero area or beyond float32): "
             "only --environment FILE.exr can light it" if scene.dropped_emitters else
-            "no emitter and no light: render it with --background R,G,B or --environment FILE.exr "
-            "(--allow-dark renders it black)"))
+            "no emitter and no light: render lights it by a default white background (or give "
+            "--background R,G,B or --environment FILE.exr; --no-default-light --allow-dark renders it black)"))
+    for note in scene.notes:
+        click.echo(f"not used   {note}")
 
 
 INFO_WIDTH = 100  # the longest line of a material list in `info`

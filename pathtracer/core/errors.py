@@ -24,3 +24,10 @@ class SettingsError(PathtracerError):
     def named(self, rename) -> str:
         """The message with each field called rename(field)."""
         return self.template.format(*map(rename, self.fields), **self.values)
+
+
+class NoMeaningHere(UserWarning):
+    """A field of a scene file that has no meaning in a path tracer, read and left out: an
+    ambient colour (MTL Ka, map_Ka) or baked ambient occlusion (glTF occlusionTexture); a path
+    tracer computes the occlusion they stand in for. load_scene keeps these in Scene.notes
+    (`pathtracer info` lists them) instead of showing them: they do not change the image."""

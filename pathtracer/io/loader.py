@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import warnings
 
-from pathtracer.core.errors import SceneError
+from pathtracer.core.errors import NoMeaningHere, SceneError
 from pathtracer.core.limits import InputLimits
 from pathtracer.io.files import SceneFiles, check_regular_input
 
@@ -34,7 +35,17 @@ def load_scene(path, limits: InputLimits | None = None):
     files = SceneFiles(path, limits)
     try:
         module, function = reader
-        return getattr(importlib.import_module(module), function)(path, files)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", NoMeaningHere)
+            scene = getattr(importlib.import_module(module), function)(path, files)
+        notes = []
+        for w in caught:  # fields without meaning here go to scene.notes; the rest are warnings again
+            if issubclass(w.category, NoMeaningHere):
+                notes.append(str(w.message))
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+        scene.notes = tuple(dict.fromkeys(notes))
+        return scene
     except OSError as exc:
         raise SceneError(f"{path}: {exc.strerror or exc}") from None
     except MemoryError:

@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from pathtracer.core.errors import SceneError
+from pathtracer.core.errors import NoMeaningHere, SceneError
 from pathtracer.io.files import SceneFiles
 from pathtracer.io.mtl_maps import MAPS, missing_map
 from pathtracer.materials.registry import (
@@ -33,6 +33,8 @@ SCALAR_KEYS = ("Ns", "Ni", "d", "Tr", "illum", "Pr", "Pm", "Pc", "Pcr", "aniso",
 MAP_KEYWORDS = {"map_Kd": "map_Kd", "map_Ks": "map_Ks", "map_Ke": "map_Ke", "map_Ns": "map_Ns", "map_d": "map_d",
                 "bump": "bump", "map_bump": "bump", "map_Bump": "bump", "norm": "norm", "map_Kn": "norm",
                 "map_Pr": "map_Pr", "map_Pm": "map_Pm", "map_Ps": "map_Ps"}
+# read and left out without a warning: they do not change a path-traced image (Scene.notes lists them)
+NO_MEANING = {"Ka": "Ka (an ambient colour)", "map_Ka": "map_Ka (an ambient texture)"}
 PBR_KEYS = ("Pr", "Pm", "Ps", "Pc", "Pcr", "aniso", "anisor", "map_Pr", "map_Pm", "map_Ps")  # -> _pbr_material
 MIRROR_NS = 1000.0     # illum 3/5 with Ns at least this: a perfect mirror tinted by Ks
 DEFAULT_GLASS_IOR = 1.5
@@ -118,6 +120,11 @@ def parse_mtl(path: str, files: SceneFiles | None = None) -> dict:
         if _is_pbr(f):
             unused = ("Ks", "map_Ks", "map_Ns") + (("Ns",) if "Pr" in f or "map_Pr" in f else ())
             ignored.update(f"{k} (with Pr/Pm)" for k in unused if k in f)
+    meaningless = sorted(ignored & NO_MEANING.keys())
+    ignored.difference_update(meaningless)
+    if meaningless:  # Scene.notes, not a warning (core/errors.py NoMeaningHere)
+        warnings.warn(NoMeaningHere(f"{path}: {', '.join(NO_MEANING[k] for k in meaningless)}: no meaning in a "
+                                    "path tracer, which computes the light an ambient term stands in for"))
     if ignored:
         warnings.warn(f"{path}: ignored MTL field(s): {', '.join(sorted(ignored))}", stacklevel=2)
     return fields

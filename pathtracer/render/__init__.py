@@ -7,6 +7,7 @@ import time
 
 from pathtracer.integrator.path import AOV_ROWS
 from pathtracer.render.adaptive import AdaptiveFilm
+from pathtracer.render.default_light import DEFAULT_BACKGROUND, with_default_light
 from pathtracer.render.film import Film
 from pathtracer.render.passes import _PassLoop
 from pathtracer.render.result import RenderResult, _result
@@ -32,6 +33,7 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
     whatever settings.threads and settings.parallel.
     """
     settings = _settings_of(args, settings, options)
+    settings, lit_by_default = with_default_light(scene, settings)
     setup = _set_up(scene, settings)
     recipe = JobRecipe.of(scene, setup)
     job = recipe if settings.scheduler is not None else recipe.build()  # a cluster's workers build their own
@@ -44,6 +46,8 @@ def render(scene, *args, settings: RenderSettings | None = None, progress=None, 
         execution = pool.header_fields() if hasattr(pool, "header_fields") else {}
     result = _result(setup, film, time.perf_counter() - start, outcome, execution)
     result.guide = loop.training.tree
+    if lit_by_default:  # the header and the summary name the light the scene did not have
+        result.settings["default_light"] = "white background " + ",".join(f"{c:g}" for c in DEFAULT_BACKGROUND)
     return result
 
 

@@ -102,6 +102,10 @@ class RenderSettings:
     input_limits: InputLimits | None = None
     #: render a scene without any light (else a PathtracerError at set-up: the image would be black)
     allow_dark: bool = True
+    #: light a scene that nothing lights (no punctual light, environment or background, and
+    #: emitters that light little of the view, or none) by a uniform white background, as glTF
+    #: viewers light a model (render/default_light.py); the CLI's default, off here
+    default_light: bool = False
     # --- the view: camera, else look_from/look_at, else the scene's camera_index-th (or first), else a framing ---
     #: an explicit camera.Camera
     camera: Camera | None = None
@@ -234,6 +238,7 @@ class RenderSettings:
         if not (self.input_limits is None or isinstance(self.input_limits, InputLimits)):
             raise SettingsError("{0} must be a files.InputLimits (got {got!r})", "input_limits", got=self.input_limits)
         self._set("allow_dark", bool(self.allow_dark))
+        self._set("default_light", bool(self.default_light))
 
     def _check_view(self) -> None:
         if not (self.camera is None or isinstance(self.camera, Camera)):

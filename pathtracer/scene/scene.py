@@ -55,6 +55,9 @@ class Scene:
     tangent: np.ndarray | None = None  # (n, 12) float32 glTF TANGENT corners (xyz, w) x 3; w = 0: none
     color: np.ndarray | None = None  # (n, 12) float32 linear RGBA vertex colours (glTF COLOR_0) r g b a x 3
     dropped_emitters: int = 0  # emissive triangles dropped as degenerate
+    # what the file holds that has no meaning in a path tracer, read and left out (core/errors.py
+    # NoMeaningHere: an ambient colour, baked ambient occlusion); `pathtracer info` lists them
+    notes: tuple = ()
     vertices: np.ndarray | None = None  # (n, 3, 3) float32 corners, or None: rebuilt from v0, e1, e2
 
     @property

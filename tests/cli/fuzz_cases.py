@@ -706,7 +706,10 @@ def transform_cases():
         h["nodes"][1]["matrix"] = [0.0] * 16
     cases += _both("node-zero-scale-empty", "everything-scaled-to-zero", all_zero, (FILE,))
     cases.append(_gltf_case("node-zero-scale-empty", "lamp-scaled-to-zero", _set(("nodes", 1, "scale"), [0.0, 0.0, 0.0]),
-                            (FILE,)))  # no emitter left: the usual 'no light' error
+                            (OK,)))  # no emitter left: lit by the default light (render/default_light.py)
+    cases.append(_gltf_case("node-zero-scale-empty", "lamp-scaled-to-zero-no-default", _set(("nodes", 1, "scale"),
+                                                                                           [0.0, 0.0, 0.0]),
+                            (FILE,), extra=("--no-default-light",)))  # the usual 'no light' error
     cases.append(_gltf_case("node-zero-scale-valid", "lamp-zero-with-background",
                             _set(("nodes", 1, "scale"), [0.0, 0.0, 0.0]), (OK,), extra=("--background", "1,1,1")))
     for label, key, value, expect, warn in (

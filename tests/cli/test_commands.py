@@ -61,7 +61,7 @@ def test_info_lists_the_scene():
     (["render", "{tmp}"], "is a directory", 1),
     (["render", "{tmp}/scene.txt"], "unknown scene format", 1),
     (["render", "{tmp}/empty.obj"], "no faces", 1),
-    (["render", "{tmp}/dark.obj"], "no emitter and no --background", 1),
+    (["render", "{tmp}/dark.obj", "--no-default-light"], "no emitter and no --background", 1),
     (["render", "{tmp}/flatlight.obj"], "zero area", 1),
     (["render", "{tmp}/hot.obj"], "power (pi area Le)", 1),
     (["render", CORNELL_OBJ, "--spp", "0"], "'--spp'", 2),
@@ -164,7 +164,7 @@ def test_files_outside_the_scene_folder_are_refused_unless_allowed(tmp_path):
 
 def test_allow_dark_renders_black(tmp_path):
     (tmp_path / "dark.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    result = run("render", tmp_path / "dark.obj", "-o", tmp_path / "d.exr", "--allow-dark",
+    result = run("render", tmp_path / "dark.obj", "-o", tmp_path / "d.exr", "--allow-dark", "--no-default-light",
                  "--width", 8, "--spp", 1, "-q")
     assert result.exit_code == 0, result.output
     assert np.all(read_exr(str(tmp_path / "d.exr"))[0] == 0)

@@ -270,8 +270,9 @@ def test_info_bounds_have_no_negative_zero_and_a_dark_scene_gets_a_hint(tmp_path
     (tmp_path / "dark.obj").write_text("v -0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     result = run("info", tmp_path / "dark.obj")
     assert result.exit_code == 0
-    assert result.stdout.splitlines()[-1] == ("hint       no emitter and no light: render it with --background R,G,B "
-                                              "or --environment FILE.exr (--allow-dark renders it black)")
+    assert result.stdout.splitlines()[-1] == (
+        "hint       no emitter and no light: render lights it by a default white background (or give "
+        "--background R,G,B or --environment FILE.exr; --no-default-light --allow-dark renders it black)")
 
 
 def test_info_material_column_fits(tmp_path):

@@ -331,12 +331,15 @@ def test_the_ignored_warning_names_only_what_is_still_ignored(tmp_path):
             "map_bump t.png\nmap_Bump t.png\nnorm t.png\nmap_Kn t.png\n")
     pbr = "Pr 0.5\nPm 0\nPs 0\nPc 0\nPcr 0\naniso 0\nanisor 0\nmap_Pr t.png\nmap_Pm t.png\nmap_Ps t.png\nKd 1 1 1\n"
     still = "Ka 1 1 1\nmap_Ka t.png\ndisp t.png\nrefl -type sphere t.png\nsharpness 60\nmap_d -imfchan z t.png\n"
-    _, messages = load(tmp_path, f"newmtl m\n{read}newmtl p\n{pbr}newmtl q\n{still}",
-                       QUAD + "usemtl p\nf 1/1 2/2 3/3\nusemtl q\nf 1/1 3/3 4/4\n", record=True)
+    scene, messages = load(tmp_path, f"newmtl m\n{read}newmtl p\n{pbr}newmtl q\n{still}",
+                           QUAD + "usemtl p\nf 1/1 2/2 3/3\nusemtl q\nf 1/1 3/3 4/4\n", record=True)
     lines = [m for m in messages if "ignored MTL field(s)" in m]
     assert len(lines) == 1, messages
     named = set(re.sub(r".*ignored MTL field\(s\): ", "", lines[0]).split(", "))
-    assert named == {"Ka", "map_Ka", "disp", "refl", "sharpness", "-imfchan z"}
+    assert named == {"disp", "refl", "sharpness", "-imfchan z"}
+    # an ambient colour and texture have no meaning in a path tracer: noted on the scene, no warning
+    assert not any("Ka" in m for m in messages)
+    assert len(scene.notes) == 1 and "Ka (an ambient colour), map_Ka (an ambient texture)" in scene.notes[0]
 
 
 def test_classic_fields_of_a_pbr_material_are_named(tmp_path):
@@ -411,7 +414,8 @@ def test_a_crytek_sponza_leaf_block(tmp_path):
     np.testing.assert_array_equal(texture_of(scene, "alpha_tex").texels[..., 0], [[0, 255]])
     np.testing.assert_array_equal(texture_of(scene, "bump_tex").texels[..., 0], [[10, 200]])
     assert texture_of(scene, "base_tex").name == "sponza_thorn_diff.png"
-    assert [m for m in messages if "ignored" in m] == [f"{tmp_path / 's.mtl'}: ignored MTL field(s): Ka, map_Ka"]
+    assert [m for m in messages if "ignored" in m or "Ka" in m] == []  # Ka, map_Ka: scene.notes
+    assert scene.notes and "no meaning in a path tracer" in scene.notes[0]
 
 
 def test_a_blender_pbr_block(tmp_path):

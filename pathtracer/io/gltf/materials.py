@@ -9,7 +9,7 @@ import warnings
 
 import numpy as np
 
-from pathtracer.core.errors import SceneError
+from pathtracer.core.errors import NoMeaningHere, SceneError
 from pathtracer.io.gltf.data import GltfData, _listed
 from pathtracer.io.gltf.geometry import _TRIANGLE_MODES
 from pathtracer.io.gltf.schema import (
@@ -29,6 +29,7 @@ from pathtracer.scene.materials import ALPHA_BLEND, ALPHA_MASK, TEXTURE_SLOTS
 # Texture slots of a glTF material: (slot, where its textureInfo's owner is in the material,
 # the textureInfo's key, sRGB colour?). Extension owners are always there (gltf_schema's defaults).
 _PBR, _EXT = ("pbrMetallicRoughness",), "extensions"
+OCCLUSION = "occlusionTexture"  # baked ambient occlusion: read and left out (Scene.notes)
 _TEXTURE_INFOS = (
     ("base_tex", _PBR, "baseColorTexture", True),
     ("mr_tex", _PBR, "metallicRoughnessTexture", False),
@@ -56,6 +57,10 @@ def _material_rows(header: dict) -> list:
     features that are not rendered."""
     ignored = set()
     rows = [_material_row(index, material, ignored) for index, material in enumerate(header["materials"])]
+    if OCCLUSION in ignored:  # Scene.notes, not a warning (core/errors.py NoMeaningHere)
+        ignored.discard(OCCLUSION)
+        warnings.warn(NoMeaningHere("occlusionTexture (baked ambient occlusion): no meaning in a path tracer, "
+                                    "which computes occlusion itself"))
     if ignored:
         warnings.warn(f"glTF material features not rendered yet: {', '.join(sorted(ignored))}", stacklevel=3)
     return rows
@@ -85,7 +90,7 @@ def _material_row(index: int, material: dict, ignored: set) -> dict:
     ior = extensions["KHR_materials_ior"]["ior"]
     specular = extensions["KHR_materials_specular"]
     if "occlusionTexture" in material:
-        ignored.add("occlusionTexture (ambient occlusion is not light transport)")
+        ignored.add(OCCLUSION)
     ignored.update(key for key in extensions if key not in MATERIAL_EXTENSIONS)
     row = {
         "name": material["name"] if "name" in material else f"material{index}",
