@@ -15,7 +15,7 @@ import click
 from pathtracer.bench import metrics
 from pathtracer.core.errors import PathtracerError
 from pathtracer.core.limits import InputLimits
-from pathtracer.io.exr import read_exr
+from pathtracer.io.exr import channel_names, read_exr
 from pathtracer.io.files import check_writable, same_file
 
 # (--json key, table heading, format) of the table's metric columns, in order
@@ -69,6 +69,19 @@ def _compare_all(test_paths, reference_path, with_flip: bool, block: int) -> tup
     return rows, reference, image, flip_map
 
 
+def _check_channels(test_paths, reference_path) -> None:
+    """Every TEST file must have the reference's channels (PathtracerError naming the difference)."""
+    wanted = set(channel_names(reference_path, InputLimits()))
+    for path in test_paths:
+        have = set(channel_names(path, InputLimits()))
+        if have != wanted:
+            extra, missing = sorted(have - wanted), sorted(wanted - have)
+            difference = "; ".join(part for part in (f"only it has {', '.join(extra)}" if extra else "",
+                                                     f"it lacks {', '.join(missing)}" if missing else "") if part)
+            raise PathtracerError(f"{path} and the reference {reference_path} have different layers ({difference}): "
+                                  "compare needs images of the same layers (--rgb-only compares their RGB images)")
+
+
 def _cell(value, spec: str) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
@@ -116,7 +129,10 @@ def _check_error_map(error_map: str, paths) -> None:
                    "installed].")
 @click.option("--block", type=click.IntRange(min=1), default=metrics.BLOCK, show_default=True,
               help="Side of the blocks of the block bias, in pixels.")
-def compare(paths, as_json, error_map, use_flip, block):
+@click.option("--rgb-only", is_flag=True,
+              help="Compare the RGB images of files whose other layers differ (by default files with different "
+                   "channels, say an --aov layer in one only, are an error).")
+def compare(paths, as_json, error_map, use_flip, block, rgb_only):
     """Error metrics of each TEST.exr against REF.exr, the last file named (pbrt-v4's imgtool diff
     and flip): one row per TEST file. Images are the EXRs' main RGB layer, of one size.
 
@@ -141,6 +157,8 @@ def compare(paths, as_json, error_map, use_flip, block):
         flip_evaluator = _flip_module(use_flip)
         if error_map is not None:
             _check_error_map(error_map, paths)
+        if not rgb_only:
+            _check_channels(test_paths, reference_path)
         rows, reference, image, flip_map = _compare_all(test_paths, reference_path, flip_evaluator is not None,
                                                         block)
         if error_map is not None:

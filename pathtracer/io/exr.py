@@ -132,3 +132,16 @@ def read_exr(path: str, limits: InputLimits | None = None):
         raise PathtracerError(f"{path}: expected an RGB EXR image, got an array of shape {image.shape}")
     attributes = {k[len(HEADER_PREFIX):]: _typed(v) for k, v in header.items() if k.startswith(HEADER_PREFIX)}
     return image, attributes
+
+
+def channel_names(path: str, limits: InputLimits | None = None) -> tuple:
+    """The EXR's channel names, sorted ("B", "G", "R", "albedo.B", ...), from its header alone."""
+    data = read_regular(path, path, limits or InputLimits())
+    try:
+        with _quiet_stderr():
+            header = OpenEXR.File(io.BytesIO(data), header_only=True).header()
+        return tuple(sorted(channel.name for channel in header.get("channels", ())))
+    except MemoryError:
+        raise PathtracerError(f"{path}: out of memory reading the EXR") from None
+    except Exception as exc:  # OpenEXR's own errors
+        raise PathtracerError(f"{path}: cannot read EXR ({exc})") from None

@@ -170,3 +170,15 @@ def test_flip_equals_flip_evaluators_own_tool(images, tmp_path):
         assert ours[str(images[name])] == theirs
         assert round(row["flip"], 6) == float(theirs) and row["flip"] > 0
     assert "flip-evaluator" in result.output.splitlines()[-1]
+
+
+def test_images_of_different_layers_are_an_error_unless_rgb_only(tmp_path):
+    image = np.full((4, 4, 3), 0.5, np.float32)
+    plain, layered = tmp_path / "plain.exr", tmp_path / "layered.exr"
+    write_exr(str(plain), image)
+    write_exr(str(layered), image, layers={"albedo": image})
+    result = run(layered, plain)
+    assert result.exit_code == 1 and "different layers (only it has albedo.B, albedo.G, albedo.R)" in result.output
+    assert "it lacks albedo.B" in run(plain, layered).output
+    result = run("--rgb-only", "--json", layered, plain)
+    assert result.exit_code == 0 and json.loads(result.output)[0]["relmse"] == 0.0
