@@ -272,7 +272,8 @@ def main():
                    "(mean((I - R)^2 / (R^2 + 0.01))) on the status line.")
 @click.option("--error-log", default=None, metavar="OUT.csv",
               help="With --ref: a CSV row per pass (seconds, spp, relmse, flip where flip-evaluator is "
-                   "installed, measure_seconds), an error-versus-time curve for `pathtracer plot`.")
+                   "installed, measured when the render ends; measure_seconds), an error-versus-time curve "
+                   "for `pathtracer plot`.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line.")
 @_input_options
 @click.pass_context

@@ -4,16 +4,23 @@ status line and, with --error-log, a CSV row per pass, so that an error-versus-t
 command (`pathtracer plot` draws it).
 
 The error log's columns: seconds (the render's time at the end of the pass, less the time spent
-measuring errors until then: the workers go on rendering while the client measures, so it errs
-low by at most that), spp, relmse (bench/metrics.relmse of the image so far against the
-reference, mean((I - R)^2 / (R^2 + 0.01))), flip (HDR-FLIP's mean, with --flip; empty without),
-measure_seconds (the measuring time so far).
+measuring the relative MSE until then), spp, relmse (bench/metrics.relmse of the image so far
+against the reference, mean((I - R)^2 / (R^2 + 0.01))), flip (HDR-FLIP's mean where
+flip-evaluator is installed, else empty), measure_seconds. The relative MSE is measured at once
+(a few NumPy passes over the image); FLIP, which costs far more than a pass of a small image, is
+not measured while the render runs (it would hold up the pass loop and leave the workers idle):
+each pass's image is kept in a temporary folder (12 bytes a pixel a pass) and measured when the
+render ends, and the log is then written again with the column filled.
 """
 from __future__ import annotations
 
 import csv
 import os
+import shutil
+import tempfile
 import time
+
+import numpy as np
 
 from pathtracer.core.errors import PathtracerError
 
@@ -34,15 +41,13 @@ class Watchers:
 
     def __init__(self, name: str, display_server: str | None, reference=None, error_log: str | None = None,
                  flip: bool = False) -> None:
-        self.name, self.address, self.reference, self.flip = name, display_server, reference, flip
-        self.stream, self.layers, self.last = None, (), None  # last: (relmse, flip) of the last pass
+        self.name, self.address, self.reference = name, display_server, reference
+        self.stream, self.layers, self.last = None, (), None  # last: the last pass's relative MSE
         self.measure_seconds = 0.0
-        self.log_file = self.log = None
+        self.log_path, self.rows = error_log, []
+        self.snapshots = tempfile.mkdtemp(prefix="pathtracer-flip-") if flip and error_log is not None else None
         if error_log is not None:
-            self.log_file = open(error_log, "w", newline="")
-            self.log = csv.writer(self.log_file)
-            self.log.writerow(LOG_COLUMNS)
-            self.log_file.flush()
+            self._write_log()
 
     @property
     def active(self) -> bool:
@@ -50,15 +55,14 @@ class Watchers:
         return self.address is not None or self.reference is not None
 
     def __call__(self, status, images) -> None:
-        begin = time.perf_counter()
         image = None
         if self.address is not None:
             image = images.image()
             self._stream(image, images.layers())
         if self.reference is not None:
-            image = images.image() if image is None else image
-            self._measure(status, image)
-        self.measure_seconds += time.perf_counter() - begin
+            begin = time.perf_counter()
+            self._measure(status, images.image() if image is None else image)
+            self.measure_seconds += time.perf_counter() - begin
 
     def _stream(self, image, layers: dict) -> None:
         if self.stream is None:
@@ -74,33 +78,52 @@ class Watchers:
             height, width = self.reference.shape[:2]
             raise PathtracerError(f"the reference is {width}x{height} pixels but the render is "
                                   f"{image.shape[1]}x{image.shape[0]}: --ref needs an image of the render's size")
-        relmse = metrics.relmse(image, self.reference)
-        flip = metrics.flip_error(image, self.reference)[0] if self.flip else None
-        self.last = (relmse, flip)
-        if self.log is not None:
-            self.log.writerow((f"{status.seconds - self.measure_seconds:.4f}", status.samples, f"{relmse:.6g}",
-                               "" if flip is None else f"{flip:.6f}", f"{self.measure_seconds:.4f}"))
-            self.log_file.flush()
+        self.last = metrics.relmse(image, self.reference)
+        if self.log_path is None:
+            return
+        if self.snapshots is not None:
+            np.save(os.path.join(self.snapshots, f"{len(self.rows)}.npy"), image)
+        self.rows.append([f"{status.seconds - self.measure_seconds:.4f}", status.samples, f"{self.last:.6g}", "",
+                          f"{self.measure_seconds:.4f}"])
+        with open(self.log_path, "a", newline="") as f:  # a row a pass; the whole log is written again at the end
+            csv.writer(f).writerow(self.rows[-1])
+
+    def _write_log(self) -> None:
+        from pathtracer.io.files import atomic_write
+
+        def write(path: str) -> None:
+            with open(path, "w", newline="") as f:
+                log = csv.writer(f)
+                log.writerow(LOG_COLUMNS)
+                log.writerows(self.rows)
+        atomic_write(self.log_path, write)
+
+    def _measure_flip(self) -> None:
+        """FLIP of each pass's kept image, into the log (see the module)."""
+        from pathtracer.bench import metrics
+        for number, row in enumerate(self.rows):
+            image = np.load(os.path.join(self.snapshots, f"{number}.npy"))
+            row[3] = f"{metrics.flip_error(image, self.reference)[0]:.6f}"
+        self._write_log()
 
     def error_text(self) -> str:
         """The last pass's error against the reference, for the status line ("" without --ref)."""
-        if self.last is None:
-            return ""
-        relmse, flip = self.last
-        return f"relMSE {relmse:.3g}" + ("" if flip is None else f", FLIP {flip:.4f}") + " vs --ref"
+        return "" if self.last is None else f"relMSE {self.last:.3g} vs --ref"
 
     def finish(self, result) -> None:
-        """The final image (denoised, if it was) to the viewer; the stream and the log closed."""
+        """The final image (denoised, if it was) to the viewer; the log's FLIP column; the stream closed."""
         if self.stream is not None:
             self.stream.update(result.image, {name: result.aovs[name] for name in self.layers if name in result.aovs})
+        if self.snapshots is not None and self.rows:
+            self._measure_flip()
         self.close()
 
     def close(self) -> None:
         if self.stream is not None:
             self.stream.close()
-        if self.log_file is not None:
-            self.log_file.close()
-            self.log_file = None
+        if self.snapshots is not None:
+            shutil.rmtree(self.snapshots, ignore_errors=True)
+            self.snapshots = None
 
 
 def check_log_path(error_log: str, reference) -> None:
