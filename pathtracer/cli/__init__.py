@@ -688,6 +688,3 @@ from pathtracer.cli.plot import plot  # noqa: E402
 
 main.add_command(compare)
 main.add_command(plot)
-
-if __name__ == "__main__":
-    main()

@@ -1,0 +1,4 @@
+"""`python -m pathtracer.cli`: the pathtracer command."""
+from pathtracer.cli import main
+
+main()
