@@ -50,6 +50,10 @@ SLOW = {
     "test_a_worker_that_joins_mid_render_takes_tasks": 0,
     "test_a_worker_killed_mid_render_loses_no_tile": 0,
     "test_cli_denoise_and_aovs_with_a_scheduler_write_the_local_file": 0,
+    # issue 26: subprocess renders against the clock, and a plot of two renders' logs
+    "test_time_limit_holds_on_a_loaded_machine": 0,
+    "test_plot_draws_several_logs": 0,
+    "test_sobol_target_error_estimate_tracks_the_actual_error": 0,                  # 9.1 (loaded machine)
 }
 
 
