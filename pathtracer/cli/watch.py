@@ -22,8 +22,6 @@ import time
 
 import numpy as np
 
-from pathtracer.core.errors import PathtracerError
-
 LOG_COLUMNS = ("seconds", "spp", "relmse", "flip", "measure_seconds")
 
 
@@ -35,7 +33,8 @@ def read_reference(path: str, limits):
 
 
 class Watchers:
-    """The per-pass watchers of one render: __call__(status, images) is render()'s `watch`,
+    """The per-pass watchers of one render (the reference's size checked by the caller, before the
+    render: cli _check_reference_size): __call__(status, images) is render()'s `watch`,
     error_text() the status line's addition, finish(result) the last image (after denoising)
     and the end of the stream and the log."""
 
@@ -74,10 +73,6 @@ class Watchers:
 
     def _measure(self, status, image) -> None:
         from pathtracer.bench import metrics
-        if image.shape != self.reference.shape:
-            height, width = self.reference.shape[:2]
-            raise PathtracerError(f"the reference is {width}x{height} pixels but the render is "
-                                  f"{image.shape[1]}x{image.shape[0]}: --ref needs an image of the render's size")
         self.last = metrics.relmse(image, self.reference)
         if self.log_path is None:
             return

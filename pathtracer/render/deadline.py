@@ -17,10 +17,6 @@ import time
 POLL_SECONDS = 0.002  # how often a pass's batches are looked at while the limit nears
 
 
-def _done(future) -> bool:
-    return future.done()
-
-
 class Deadline:
     """The time limit of one render: start (perf_counter seconds), limit (seconds), workers."""
 
@@ -51,8 +47,8 @@ class Deadline:
         """Waits for a pass's batches [(lo, hi, future)] until the limit: None if they are all
         in by then (or this is the first pass), else the batches finished, in batch order."""
         deadline = self.start + self.limit
-        while not all(_done(future) for _, _, future in jobs):
+        while not all(future.done() for _, _, future in jobs):
             if self.done_at and time.perf_counter() >= deadline:
-                return [job for job in jobs if _done(job[2])]
+                return [job for job in jobs if job[2].done()]
             time.sleep(POLL_SECONDS)
         return None

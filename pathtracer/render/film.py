@@ -60,8 +60,8 @@ class Film:
         (a cut pass: its pixels then differ in samples)."""
         if self.extra is None:
             self.extra = np.zeros(self.sum.shape[1], dtype=np.int64)
-        pixels, lanes = np.unique(np.arange(lo, hi) // count, return_counts=True)
-        self.extra[pixels] += lanes
+        p0 = lo // count
+        self.extra[p0:(hi - 1) // count + 1] += np.bincount(np.arange(lo, hi) // count - p0)  # lanes a pixel
 
     def counts(self):
         """Samples per pixel: `samples`, or with a cut pass the (H*W,) int64 count of each pixel."""

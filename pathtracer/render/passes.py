@@ -206,15 +206,9 @@ class _PassLoop:
         done = self.deadline.wait(jobs)
         if done is None:
             return False
-        film = self.film
         for lo, hi, future in done:
-            value, batch_embree, batch_rays, aov = future.result()[:4]
-            film.add_lanes(lo, hi, count, value, film.samples)
-            film.add_extra(lo, hi, count)
-            if aov is not None:
-                film.add_aov_lanes(lo, hi, count, aov)
-            self.embree_seconds += batch_embree
-            self.rays += batch_rays
+            self._add_batch(lo, hi, count, future.result())
+            self.film.add_extra(lo, hi, count)
         for _, pass_jobs in self.pending:
             for _, _, future in pass_jobs:
                 future.cancel()
@@ -238,18 +232,25 @@ class _PassLoop:
             return
         self.training.begin(film)
         for lo, hi, future in jobs:  # in batch order: deterministic sums
-            value, batch_embree, batch_rays, aov, guide_stats, lane_rays = future.result()
-            if lane_rays is None:
-                film.add_lanes(lo, hi, count, value, film.samples)
-            else:  # adaptive sampling's pilot: the film keeps each pixel's rays too
-                film.add_lanes(lo, hi, count, value, film.samples, lane_rays)
-            if aov is not None:
-                film.add_aov_lanes(lo, hi, count, aov)
-            self.training.add(guide_stats, batch_rays)
-            self.embree_seconds += batch_embree
-            self.rays += batch_rays
+            result = future.result()
+            self._add_batch(lo, hi, count, result)
+            self.training.add(result[4], result[2])  # the guide's records, the batch's rays
         film.samples += count
         self.training.after_pass(film)
+
+    def _add_batch(self, lo: int, hi: int, count: int, result: tuple) -> None:
+        """A batch's samples (and AOV rows) added to the local film as sample numbers
+        film.samples + l % count of its pixels; its Embree seconds and rays counted."""
+        film = self.film
+        value, batch_embree, batch_rays, aov, _, lane_rays = result
+        if lane_rays is None:
+            film.add_lanes(lo, hi, count, value, film.samples)
+        else:  # adaptive sampling's pilot: the film keeps each pixel's rays too
+            film.add_lanes(lo, hi, count, value, film.samples, lane_rays)
+        if aov is not None:
+            film.add_aov_lanes(lo, hi, count, aov)
+        self.embree_seconds += batch_embree
+        self.rays += batch_rays
 
     def _accumulate_remote(self, count: int, jobs: list) -> None:
         """A pass added on the cluster's workers (the film and a training guide's records); at the
