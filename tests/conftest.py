@@ -54,6 +54,8 @@ SLOW = {
     "test_time_limit_holds_on_a_loaded_machine": 0,
     "test_plot_draws_several_logs": 0,
     "test_sobol_target_error_estimate_tracks_the_actual_error": 0,                  # 9.1 (loaded machine)
+    # the everyday loop ran 2:39-3:08 on an idle machine at a44e629: the bench's quick run (16.5 s) leaves it
+    "test_bench_conventions_quick": 0,
 }
 
 
